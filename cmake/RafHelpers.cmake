@@ -1,0 +1,27 @@
+# Adds every direct sub-folder of the current folder that has a CMakeLists.txt,
+# so that a new service or test area needs no edit of a shared file.
+function(raf_add_all_subdirectories)
+  file(GLOB children LIST_DIRECTORIES true RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
+       ${CMAKE_CURRENT_SOURCE_DIR}/*)
+  list(SORT children)
+  foreach(child IN LISTS children)
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${child}/CMakeLists.txt)
+      add_subdirectory(${child})
+    endif()
+  endforeach()
+endfunction()
+
+# raf_test(NAME SOURCES... LIBS ...): a GoogleTest executable registered with ctest.
+function(raf_test name)
+  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main raf_warnings)
+  target_compile_definitions(${name} PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}"
+                                             RAF_BINARY_DIR="${CMAKE_BINARY_DIR}")
+  if(NOT T_TIMEOUT)
+    set(T_TIMEOUT 300)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}"
+                                  ENVIRONMENT "RAF_CONFIG_DIR=${RAF_SOURCE_DIR}/config")
+endfunction()

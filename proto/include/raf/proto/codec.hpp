@@ -1,0 +1,114 @@
+// The one codec of the wire contract: every message is validated against its
+// JSON Schema in proto/schemas (embedded at build time) before it is decoded,
+// so the schemas are what is enforced.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "raf/result.hpp"
+
+// std::optional <-> JSON null (absent keys decode as nullopt too).
+namespace nlohmann {
+template <class T>
+struct adl_serializer<std::optional<T>> {
+  static void to_json(json& j, const std::optional<T>& v) {
+    if (v) {
+      j = *v;
+    } else {
+      j = nullptr;
+    }
+  }
+  static void from_json(const json& j, std::optional<T>& v) {
+    if (j.is_null()) {
+      v.reset();
+    } else {
+      v = j.get<T>();
+    }
+  }
+};
+}  // namespace nlohmann
+
+namespace raf::proto {
+
+using Json = nlohmann::json;
+
+// Default ceiling for one message; sockets set the same as ZMQ_MAXMSGSIZE.
+inline constexpr std::size_t kDefaultMaxBytes = 8 * 1024 * 1024;
+
+// What went wrong, in the form "field: reason" (field is a dotted path, or
+// "(message)" when the whole message is at fault).
+struct DecodeError {
+  enum class Kind { Oversized, NotJson, WrongSchema, Invalid };
+  Kind kind = Kind::Invalid;
+  std::string field;
+  std::string reason;
+  std::string message() const { return field + ": " + reason; }
+};
+const char* to_string(DecodeError::Kind kind);
+
+// "raf.detections/1" -> name "raf.detections", major 1.
+struct SchemaId {
+  std::string name;
+  int major = 0;
+  std::string str() const { return name + "/" + std::to_string(major); }
+};
+
+// Names of every schema in proto/schemas.
+std::vector<std::string> schema_names();
+// The schema document, e.g. for "raf.detections/1".
+const Json* schema_document(const std::string& schema_id);
+
+// Validates a parsed document against the named schema; nullopt when valid.
+std::optional<DecodeError> validate(const Json& doc, const SchemaId& expected);
+
+// Parses bytes and validates them: size, JSON, schema name and major version,
+// then the schema itself.
+raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& expected,
+                                     std::size_t max_bytes, DecodeError* error_out = nullptr);
+
+// Reads just the "schema" field, for routing a message before decoding it.
+std::optional<SchemaId> peek_schema(const Json& doc);
+
+// Typed decode: T must have `static inline const SchemaId kSchema` and
+// nlohmann from_json/to_json.
+template <class T>
+struct Decoded {
+  std::optional<T> value;
+  std::optional<DecodeError> error;
+  explicit operator bool() const { return value.has_value(); }
+};
+
+template <class T>
+Decoded<T> decode(std::string_view bytes, std::size_t max_bytes = kDefaultMaxBytes) {
+  Decoded<T> out;
+  DecodeError err;
+  auto doc = parse_and_validate(bytes, T::kSchema, max_bytes, &err);
+  if (!doc) {
+    out.error = err;
+    return out;
+  }
+  try {
+    out.value = doc->template get<T>();
+  } catch (const Json::exception& e) {
+    out.error = DecodeError{DecodeError::Kind::Invalid, "(message)", e.what()};
+  }
+  return out;
+}
+
+template <class T>
+Json to_json_doc(const T& msg) {
+  Json j = msg;
+  j["schema"] = T::kSchema.str();
+  return j;
+}
+
+template <class T>
+std::string encode(const T& msg) {
+  return to_json_doc(msg).dump();
+}
+
+}  // namespace raf::proto

@@ -1,0 +1,190 @@
+#include "raf/proto/codec.hpp"
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <valijson/adapters/nlohmann_json_adapter.hpp>
+#include <valijson/schema.hpp>
+#include <valijson/schema_parser.hpp>
+#include <valijson/validation_results.hpp>
+#include <valijson/validator.hpp>
+
+namespace raf::proto {
+
+namespace detail {
+const std::vector<std::pair<const char*, const char*>>& embedded_schemas();
+}
+
+namespace {
+
+struct CompiledSchema {
+  Json document;
+  std::unique_ptr<valijson::Schema> schema;
+};
+
+// Schema id ("raf.detections/1") -> compiled schema; built once, read-only after.
+const std::map<std::string, CompiledSchema>& registry() {
+  static const std::map<std::string, CompiledSchema> schemas = [] {
+    std::map<std::string, CompiledSchema> out;
+    for (const auto& [file, text] : detail::embedded_schemas()) {
+      CompiledSchema c;
+      c.document = Json::parse(text);
+      c.schema = std::make_unique<valijson::Schema>();
+      valijson::SchemaParser parser(valijson::SchemaParser::kDraft7);
+      valijson::adapters::NlohmannJsonAdapter adapter(c.document);
+      parser.populateSchema(adapter, *c.schema);
+      std::string id = c.document.at("$id").get<std::string>();
+      out.emplace(id, std::move(c));
+    }
+    return out;
+  }();
+  return schemas;
+}
+
+// valijson's context is like ["<root>", "[parts]", "[0]", "[x]"]; make "parts[0].x".
+std::string field_path(const std::vector<std::string>& context) {
+  std::string path;
+  for (const auto& part : context) {
+    if (part == "<root>" || part.size() < 2) continue;
+    std::string inner = part.substr(1, part.size() - 2);
+    bool index = !inner.empty() && std::all_of(inner.begin(), inner.end(), ::isdigit);
+    if (index) {
+      path += "[" + inner + "]";
+    } else {
+      path += (path.empty() ? "" : ".") + inner;
+    }
+  }
+  return path.empty() ? "(message)" : path;
+}
+
+// nlohmann's parser recurses; a hostile "[[[[..." could exhaust the stack, so
+// the nesting depth is bounded before parsing (outside strings).
+constexpr int kMaxDepth = 64;
+bool nesting_within_limit(std::string_view bytes) {
+  int depth = 0;
+  bool in_string = false, escaped = false;
+  for (char c : bytes) {
+    if (in_string) {
+      if (escaped) {
+        escaped = false;
+      } else if (c == '\\') {
+        escaped = true;
+      } else if (c == '"') {
+        in_string = false;
+      }
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxDepth) return false;
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  return true;
+}
+
+DecodeError fail(DecodeError::Kind kind, std::string field, std::string reason) {
+  return DecodeError{kind, std::move(field), std::move(reason)};
+}
+
+}  // namespace
+
+const char* to_string(DecodeError::Kind kind) {
+  switch (kind) {
+    case DecodeError::Kind::Oversized:
+      return "oversized";
+    case DecodeError::Kind::NotJson:
+      return "not_json";
+    case DecodeError::Kind::WrongSchema:
+      return "wrong_schema";
+    case DecodeError::Kind::Invalid:
+      return "invalid";
+  }
+  return "?";
+}
+
+std::vector<std::string> schema_names() {
+  std::vector<std::string> names;
+  for (const auto& [id, _] : registry()) names.push_back(id);
+  return names;
+}
+
+const Json* schema_document(const std::string& schema_id) {
+  auto it = registry().find(schema_id);
+  return it == registry().end() ? nullptr : &it->second.document;
+}
+
+std::optional<SchemaId> peek_schema(const Json& doc) {
+  if (!doc.is_object()) return std::nullopt;
+  auto it = doc.find("schema");
+  if (it == doc.end() || !it->is_string()) return std::nullopt;
+  const std::string s = it->get<std::string>();
+  auto slash = s.rfind('/');
+  if (slash == std::string::npos || slash + 1 >= s.size()) return std::nullopt;
+  std::string digits = s.substr(slash + 1);
+  if (!std::all_of(digits.begin(), digits.end(), ::isdigit) || digits.size() > 6)
+    return std::nullopt;
+  return SchemaId{s.substr(0, slash), std::stoi(digits)};
+}
+
+std::optional<DecodeError> validate(const Json& doc, const SchemaId& expected) {
+  if (!doc.is_object())
+    return fail(DecodeError::Kind::Invalid, "(message)", "expected a JSON object");
+  auto got = peek_schema(doc);
+  if (!got) {
+    return fail(DecodeError::Kind::WrongSchema, "schema",
+                doc.contains("schema") ? "not of the form name/major" : "missing");
+  }
+  if (got->name != expected.name) {
+    return fail(DecodeError::Kind::WrongSchema, "schema",
+                "expected " + expected.str() + ", got " + got->str());
+  }
+  if (got->major != expected.major) {
+    return fail(DecodeError::Kind::WrongSchema, "schema",
+                "unsupported major version " + std::to_string(got->major) + " (this build speaks " +
+                    expected.str() + ")");
+  }
+  auto it = registry().find(expected.str());
+  if (it == registry().end())
+    return fail(DecodeError::Kind::WrongSchema, "schema",
+                "no schema compiled for " + expected.str());
+  valijson::Validator validator(valijson::Validator::kStrongTypes);
+  valijson::ValidationResults results;
+  valijson::adapters::NlohmannJsonAdapter target(doc);
+  if (validator.validate(*it->second.schema, target, &results)) return std::nullopt;
+  // The deepest error is the most specific one (valijson reports parents too).
+  valijson::ValidationResults::Error best;
+  std::size_t depth = 0;
+  valijson::ValidationResults::Error e;
+  while (results.popError(e)) {
+    if (e.context.size() >= depth) {
+      depth = e.context.size();
+      best = e;
+    }
+  }
+  return fail(DecodeError::Kind::Invalid, field_path(best.context), best.description);
+}
+
+raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& expected,
+                                     std::size_t max_bytes, DecodeError* error_out) {
+  auto reject = [&](DecodeError err) -> raf::Result<Json> {
+    if (error_out) *error_out = err;
+    return raf::make_error(err.message());
+  };
+  if (bytes.size() > max_bytes) {
+    return reject(fail(DecodeError::Kind::Oversized, "(message)",
+                       std::to_string(bytes.size()) + " bytes, more than the limit of " +
+                           std::to_string(max_bytes)));
+  }
+  if (!nesting_within_limit(bytes)) {
+    return reject(fail(DecodeError::Kind::NotJson, "(message)",
+                       "nested deeper than " + std::to_string(kMaxDepth) + " levels"));
+  }
+  Json doc = Json::parse(bytes, nullptr, /*allow_exceptions=*/false);
+  if (doc.is_discarded())
+    return reject(fail(DecodeError::Kind::NotJson, "(message)", "not valid JSON"));
+  if (auto err = validate(doc, expected)) return reject(*err);
+  return doc;
+}
+
+}  // namespace raf::proto

@@ -1,0 +1,70 @@
+// Reading configuration JSON with errors that name the file and the offending key.
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "raf/result.hpp"
+
+namespace raf {
+
+using Json = nlohmann::json;
+
+// Parses a JSON file; the error names the path and the parser's reason.
+Result<Json> load_json_file(const std::filesystem::path& path);
+
+// Thrown by the typed getters below; caught at the loader's edge and turned
+// into an Error "<file>: <key path>: <reason>".
+struct KeyError {
+  std::string key;
+  std::string reason;
+};
+
+// Typed access to a member of an object, reporting the dotted key path.
+class JsonReader {
+ public:
+  JsonReader(const Json& j, std::string path) : j_(j), path_(std::move(path)) {}
+
+  const Json& json() const { return j_; }
+  const std::string& path() const { return path_; }
+  bool has(const std::string& key) const { return j_.is_object() && j_.contains(key); }
+
+  JsonReader at(const std::string& key) const;
+  JsonReader at(std::size_t index) const;
+  std::size_t size() const;
+
+  double number(const std::string& key) const;
+  double number_or(const std::string& key, double fallback) const;
+  int integer(const std::string& key) const;
+  int integer_or(const std::string& key, int fallback) const;
+  std::string string(const std::string& key) const;
+  std::string string_or(const std::string& key, const std::string& fallback) const;
+  bool boolean_or(const std::string& key, bool fallback) const;
+  // The value itself as a number (for array elements).
+  double as_number() const;
+  std::string as_string() const;
+
+  [[noreturn]] void fail(const std::string& reason) const { throw KeyError{path_, reason}; }
+
+ private:
+  std::string child_path(const std::string& key) const;
+  const Json& j_;
+  std::string path_;
+};
+
+// Runs a parse function over a file and turns KeyError and JSON type errors
+// into an Error naming the file and key.
+template <class T, class Fn>
+Result<T> parse_json_file(const std::filesystem::path& file, Fn&& parse) {
+  auto doc = load_json_file(file);
+  if (!doc) return doc.error();
+  try {
+    return parse(JsonReader(*doc, ""));
+  } catch (const KeyError& e) {
+    return make_error(file.string() + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " +
+                      e.reason);
+  }
+}
+
+}  // namespace raf

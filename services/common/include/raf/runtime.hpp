@@ -1,0 +1,44 @@
+// What every executable shares: flags, logging, config lookup, shutdown, time.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+namespace CLI {
+class App;
+}
+
+namespace raf {
+
+// Flags common to all executables: --config, --log-level, --version.
+struct CommonOptions {
+  std::string config_dir;  // empty: search (see find_config_dir)
+  std::string log_level = "info";
+};
+
+// Adds --config DIR, --log-level and --version to an app.
+void add_common_options(CLI::App& app, CommonOptions& options);
+
+// Sets up spdlog with the given level name (trace..critical, off); false on a bad name.
+bool setup_logging(const std::string& level);
+
+// The configuration folder: the explicit one if given, else $RAF_CONFIG_DIR,
+// ./config, <exe>/../share/raf/config, then the source tree's config/.
+std::filesystem::path find_config_dir(const std::string& explicit_dir = "");
+
+// Installs SIGINT/SIGTERM handlers that set a flag; services poll it with
+// short timeouts so that they stop within a second.
+void install_shutdown_handlers();
+bool shutdown_requested();
+void request_shutdown();
+
+// Wall clock for stamps on the wire, monotonic clock for durations.
+std::int64_t wall_ns();
+std::int64_t mono_ns();
+
+const char* version();
+
+}  // namespace raf

@@ -1,0 +1,87 @@
+#include "raf/zmq_util.hpp"
+
+namespace raf {
+
+ZmqSettings ZmqSettings::from_json(const Json& j) {
+  ZmqSettings s;
+  if (!j.is_object()) return s;
+  s.max_message_bytes = j.value("max_message_bytes", s.max_message_bytes);
+  s.reconnect_ivl_ms = j.value("reconnect_ivl_ms", s.reconnect_ivl_ms);
+  s.reconnect_ivl_max_ms = j.value("reconnect_ivl_max_ms", s.reconnect_ivl_max_ms);
+  s.sndhwm = j.value("sndhwm", s.sndhwm);
+  s.rcvhwm = j.value("rcvhwm", s.rcvhwm);
+  return s;
+}
+
+zmq::socket_t make_socket(zmq::context_t& ctx, zmq::socket_type type, const ZmqSettings& s) {
+  zmq::socket_t socket(ctx, type);
+  socket.set(zmq::sockopt::linger, 0);
+  socket.set(zmq::sockopt::maxmsgsize, s.max_message_bytes);
+  socket.set(zmq::sockopt::reconnect_ivl, s.reconnect_ivl_ms);
+  socket.set(zmq::sockopt::reconnect_ivl_max, s.reconnect_ivl_max_ms);
+  socket.set(zmq::sockopt::sndhwm, s.sndhwm);
+  socket.set(zmq::sockopt::rcvhwm, s.rcvhwm);
+  return socket;
+}
+
+bool send_topic_message(zmq::socket_t& socket, const std::string& topic, const std::string& body) {
+  auto first =
+      socket.send(zmq::buffer(topic), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
+  if (!first) return false;
+  return socket.send(zmq::buffer(body), zmq::send_flags::dontwait).has_value();
+}
+
+namespace {
+
+bool wait_readable(zmq::socket_t& socket, std::chrono::milliseconds timeout) {
+  zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
+  return zmq::poll(&item, 1, timeout) > 0;
+}
+
+// Reads every frame of one message (a message is delivered whole or not at all).
+std::vector<std::string> recv_all_frames(zmq::socket_t& socket) {
+  std::vector<std::string> frames;
+  do {
+    zmq::message_t msg;
+    if (!socket.recv(msg, zmq::recv_flags::dontwait)) break;
+    frames.emplace_back(msg.to_string());
+  } while (socket.get(zmq::sockopt::rcvmore));
+  return frames;
+}
+
+}  // namespace
+
+Received recv_topic_message(zmq::socket_t& socket, std::chrono::milliseconds timeout) {
+  Received r;
+  if (!wait_readable(socket, timeout)) return r;
+  auto frames = recv_all_frames(socket);
+  r.frames = frames.size();
+  if (frames.size() != 2) {
+    r.status = frames.empty() ? RecvStatus::Timeout : RecvStatus::BadFrames;
+    return r;
+  }
+  r.status = RecvStatus::Ok;
+  r.message = {std::move(frames[0]), std::move(frames[1])};
+  return r;
+}
+
+std::optional<RouterRequest> recv_router_request(zmq::socket_t& socket,
+                                                 std::chrono::milliseconds timeout) {
+  if (!wait_readable(socket, timeout)) return std::nullopt;
+  auto frames = recv_all_frames(socket);
+  if (frames.size() < 2) return std::nullopt;
+  RouterRequest req;
+  req.routing_id = frames.front();
+  req.has_delimiter = frames.size() >= 3 && frames[1].empty();
+  req.body = frames.back();
+  return req;
+}
+
+bool send_router_reply(zmq::socket_t& socket, const RouterRequest& to, const std::string& body) {
+  const auto more = zmq::send_flags::sndmore | zmq::send_flags::dontwait;
+  if (!socket.send(zmq::buffer(to.routing_id), more)) return false;
+  if (to.has_delimiter && !socket.send(zmq::const_buffer("", 0), more)) return false;
+  return socket.send(zmq::buffer(body), zmq::send_flags::dontwait).has_value();
+}
+
+}  // namespace raf

@@ -1,0 +1,1 @@
+raf_add_all_subdirectories()

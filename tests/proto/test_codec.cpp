@@ -1,0 +1,189 @@
+// The wire contract: every example round-trips through its typed struct, and
+// each kind of bad input is rejected with an error naming the field.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+
+#include "raf/proto/all.hpp"
+
+using namespace raf::proto;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string read_file(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+fs::path examples_dir() {
+  return fs::path(RAF_SOURCE_DIR) / "proto" / "examples";
+}
+
+// Decode with the typed struct, re-encode, and return the re-encoded document.
+template <class T>
+Json round_trip(const std::string& text) {
+  auto d = decode<T>(text);
+  if (!d) throw std::runtime_error(d.error->message());
+  return to_json_doc(*d.value);
+}
+
+const std::map<std::string, std::function<Json(const std::string&)>>& typed() {
+  static const std::map<std::string, std::function<Json(const std::string&)>> m = {
+      {"raf.detections/1", round_trip<Detections>},
+      {"raf.camera.status/1", round_trip<CameraStatus>},
+      {"raf.referee.state/1", round_trip<RefereeState>},
+      {"raf.referee.event/1", round_trip<RefereeEvent>},
+      {"raf.clock.state/1", round_trip<ClockState>},
+      {"raf.clock.run/1", round_trip<ClockRun>},
+      {"raf.command.request/1", round_trip<CommandRequest>},
+      {"raf.command.reply/1", round_trip<CommandReply>},
+      {"raf.mechatag.request/1", round_trip<MechaTagRequest>},
+      {"raf.mechatag.reply/1", round_trip<MechaTagReply>},
+  };
+  return m;
+}
+
+std::string example(const std::string& name) {
+  return read_file(examples_dir() / (name + ".json"));
+}
+
+}  // namespace
+
+TEST(Codec, EverySchemaHasATypedStructAndAnExample) {
+  auto names = schema_names();
+  EXPECT_EQ(names.size(), typed().size());
+  for (const auto& id : names) {
+    EXPECT_TRUE(typed().count(id)) << "no typed struct for " << id;
+    std::string base = id.substr(4, id.find('/') - 4);  // "raf.detections/1" -> "detections"
+    EXPECT_TRUE(fs::exists(examples_dir() / (base + ".json"))) << "no example for " << id;
+  }
+}
+
+TEST(Codec, EveryExampleRoundTripsExactly) {
+  int checked = 0;
+  for (const auto& entry : fs::directory_iterator(examples_dir())) {
+    const std::string text = read_file(entry.path());
+    Json original = Json::parse(text);
+    auto id = peek_schema(original);
+    ASSERT_TRUE(id) << entry.path();
+    auto it = typed().find(id->str());
+    ASSERT_NE(it, typed().end()) << entry.path();
+    Json again = it->second(text);
+    EXPECT_EQ(again, original) << entry.path() << "\n" << again.dump(2);
+    ++checked;
+  }
+  EXPECT_EQ(checked, 10);
+}
+
+TEST(Codec, RejectsNotJson) {
+  auto d = decode<Detections>("{\"schema\": \"raf.detections/1\", ");
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->kind, DecodeError::Kind::NotJson);
+  EXPECT_EQ(d.error->message(), "(message): not valid JSON");
+}
+
+TEST(Codec, RejectsAJsonValueThatIsNotAnObject) {
+  auto d = decode<Detections>("[1, 2, 3]");
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->kind, DecodeError::Kind::Invalid);
+  EXPECT_NE(d.error->reason.find("object"), std::string::npos);
+}
+
+TEST(Codec, RejectsWrongSchemaName) {
+  auto d = decode<Detections>(example("referee.event"));
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->kind, DecodeError::Kind::WrongSchema);
+  EXPECT_EQ(d.error->field, "schema");
+  EXPECT_NE(d.error->reason.find("expected raf.detections/1, got raf.referee.event/1"),
+            std::string::npos);
+}
+
+TEST(Codec, RejectsWrongMajorVersion) {
+  Json j = Json::parse(example("detections"));
+  j["schema"] = "raf.detections/2";
+  auto d = decode<Detections>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->kind, DecodeError::Kind::WrongSchema);
+  EXPECT_NE(d.error->reason.find("unsupported major version 2"), std::string::npos);
+}
+
+TEST(Codec, RejectsMissingSchemaField) {
+  Json j = Json::parse(example("detections"));
+  j.erase("schema");
+  auto d = decode<Detections>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->message(), "schema: missing");
+}
+
+TEST(Codec, RejectsAMissingFieldAndNamesIt) {
+  Json j = Json::parse(example("detections"));
+  j.erase("camera_id");
+  auto d = decode<Detections>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->kind, DecodeError::Kind::Invalid);
+  EXPECT_NE(d.error->reason.find("camera_id"), std::string::npos) << d.error->message();
+}
+
+TEST(Codec, RejectsAMistypedNestedFieldAndNamesItsPath) {
+  Json j = Json::parse(example("detections"));
+  j["parts"][0]["x"] = "left";
+  auto d = decode<Detections>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->field, "parts[0].x") << d.error->message();
+}
+
+TEST(Codec, RejectsAnOutOfRangeEnum) {
+  Json j = Json::parse(example("referee.state"));
+  j["parts"][2]["state"] = "Teleported";
+  auto d = decode<RefereeState>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->field, "parts[2].state") << d.error->message();
+}
+
+TEST(Codec, RejectsAWrongCornerCount) {
+  Json j = Json::parse(example("detections"));
+  j["markers"][0]["corners_px"].erase(0);
+  auto d = decode<Detections>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->field, "markers[0].corners_px") << d.error->message();
+}
+
+TEST(Codec, RejectsOversizedMessagesBeforeParsing) {
+  std::string big = example("detections");
+  auto d = decode<Detections>(big, big.size() - 1);
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->kind, DecodeError::Kind::Oversized);
+  EXPECT_NE(d.error->reason.find("more than the limit"), std::string::npos);
+  EXPECT_TRUE(decode<Detections>(big, big.size()));
+}
+
+TEST(Codec, RejectsHostileNestingWithoutRecursingIntoIt) {
+  std::string deep(100000, '[');
+  auto d = decode<Detections>(deep);
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->kind, DecodeError::Kind::NotJson);
+  EXPECT_NE(d.error->reason.find("nested deeper"), std::string::npos);
+}
+
+TEST(Codec, ClockExampleFitsOneDatagram) {
+  auto d = decode<ClockState>(example("clock.state"));
+  ASSERT_TRUE(d);
+  EXPECT_LT(encode(*d.value).size(), kClockDatagramMaxBytes);
+}
+
+TEST(Codec, EncodedMessagesCarryTheirSchema) {
+  CommandReply r;
+  r.seq = 1;
+  r.id = "x";
+  r.ok = true;
+  Json j = Json::parse(encode(r));
+  EXPECT_EQ(j["schema"], "raf.command.reply/1");
+  EXPECT_TRUE(decode<CommandReply>(j.dump()));
+}
