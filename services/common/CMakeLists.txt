@@ -11,6 +11,6 @@ target_compile_definitions(raf_runtime PRIVATE RAF_VERSION="${PROJECT_VERSION}"
                                                RAF_SOURCE_CONFIG_DIR="${RAF_SOURCE_DIR}/config")
 
 # raf_net: the ZeroMQ and UDP helpers every service's main uses.
-add_library(raf_net src/zmq_util.cpp src/udp.cpp)
+add_library(raf_net src/zmq_util.cpp src/udp.cpp src/command_server.cpp)
 target_include_directories(raf_net PUBLIC include)
-target_link_libraries(raf_net PUBLIC PkgConfig::ZMQ raf_common PRIVATE raf_warnings)
+target_link_libraries(raf_net PUBLIC PkgConfig::ZMQ raf_common raf_proto Threads::Threads PRIVATE raf_warnings)
