@@ -1,3 +1,8 @@
+# RAF_ONLY (optional, e.g. -DRAF_ONLY="sim;camera"): add only these
+# sub-folders of services/, tests/ and bench/ (plus common, tools, proto,
+# config, style), so that one area builds while another is half-written.
+set(RAF_ONLY "" CACHE STRING "Only build these service/test/bench folders (empty: all)")
+
 # Adds every direct sub-folder of the current folder that has a CMakeLists.txt,
 # so that a new service or test area needs no edit of a shared file.
 function(raf_add_all_subdirectories)
@@ -5,7 +10,11 @@ function(raf_add_all_subdirectories)
        ${CMAKE_CURRENT_SOURCE_DIR}/*)
   list(SORT children)
   foreach(child IN LISTS children)
-    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${child}/CMakeLists.txt)
+    set(wanted TRUE)
+    if(RAF_ONLY AND NOT child IN_LIST RAF_ONLY AND NOT child MATCHES "^(common|tools|proto|config|style)$")
+      set(wanted FALSE)
+    endif()
+    if(wanted AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${child}/CMakeLists.txt)
       add_subdirectory(${child})
     endif()
   endforeach()

@@ -9,6 +9,10 @@ target_include_directories(raf_runtime PUBLIC include)
 target_link_libraries(raf_runtime PUBLIC spdlog::spdlog CLI11::CLI11 PRIVATE raf_warnings)
 target_compile_definitions(raf_runtime PRIVATE RAF_VERSION="${PROJECT_VERSION}"
                                                RAF_SOURCE_CONFIG_DIR="${RAF_SOURCE_DIR}/config")
+if(TARGET PkgConfig::SYSTEMD)
+  target_link_libraries(raf_runtime PRIVATE PkgConfig::SYSTEMD)
+  target_compile_definitions(raf_runtime PRIVATE RAF_HAVE_SYSTEMD=1)
+endif()
 
 # raf_net: the ZeroMQ and UDP helpers every service's main uses.
 add_library(raf_net src/zmq_util.cpp src/udp.cpp src/command_server.cpp)

@@ -1,3 +1,7 @@
 add_executable(raf-check check_main.cpp)
 target_link_libraries(raf-check PRIVATE raf_proto raf_common raf_runtime raf_warnings)
 install(TARGETS raf-check)
+
+add_executable(raf-tap tap_main.cpp)
+target_link_libraries(raf-tap PRIVATE raf_proto raf_net raf_runtime raf_warnings)
+install(TARGETS raf-tap)

@@ -7,6 +7,10 @@
 #include <csignal>
 #include <cstdlib>
 
+#ifdef RAF_HAVE_SYSTEMD
+#include <systemd/sd-daemon.h>
+#endif
+
 #ifndef RAF_VERSION
 #define RAF_VERSION "0.0.0"
 #endif

@@ -30,7 +30,8 @@ bool setup_logging(const std::string& level);
 std::filesystem::path find_config_dir(const std::string& explicit_dir = "");
 
 // Installs SIGINT/SIGTERM handlers that set a flag; services poll it with
-// short timeouts so that they stop within a second.
+// short timeouts so that they stop within a second. Polling it also tells
+// systemd (Type=notify) that the service is ready and feeds its watchdog.
 void install_shutdown_handlers();
 bool shutdown_requested();
 void request_shutdown();
