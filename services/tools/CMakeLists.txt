@@ -5,3 +5,7 @@ install(TARGETS raf-check)
 add_executable(raf-tap tap_main.cpp)
 target_link_libraries(raf-tap PRIVATE raf_proto raf_net raf_runtime raf_warnings)
 install(TARGETS raf-tap)
+
+add_executable(raf-annotate annotate_main.cpp)
+target_link_libraries(raf-annotate PRIVATE raf_proto raf_common raf_runtime ${OpenCV_LIBS} raf_warnings)
+install(TARGETS raf-annotate)
