@@ -58,8 +58,10 @@ struct ClockRun {
   double trial_elapsed_s = 0;
   double run_time_s = 0;
   std::vector<DrawnPart> draw;  // on run_started
+  // Optional: why a lifecycle event happened ("operator", "time_up"); absent on ticks.
+  std::optional<std::string> reason;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ClockRun, seq, stamp_ns, event, trial_id, round,
-                                                run, trial_elapsed_s, run_time_s, draw)
+                                                run, trial_elapsed_s, run_time_s, draw, reason)
 
 }  // namespace raf::proto
