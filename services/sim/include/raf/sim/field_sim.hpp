@@ -20,7 +20,7 @@ namespace raf::sim {
 
 // OpenCV pinhole camera with distortion (k1, k2, p1, p2, k3).
 struct CameraIntrinsics {
-  int width = 1640;
+  int width = 1640;  // pixels
   int height = 1232;
   double fx = 1357.1, fy = 1357.1, cx = 820, cy = 616;
   std::array<double, 5> dist{};
@@ -30,8 +30,8 @@ struct CameraIntrinsics {
 
 // Camera extrinsics: x_cam = R * x_field + t (OpenCV's convention, mm).
 struct CameraPose {
-  cv::Vec3d rvec;     // Rodrigues of R
-  cv::Vec3d tvec_mm;  // t
+  cv::Vec3d rvec;                 // Rodrigues of R
+  cv::Vec3d tvec_mm;              // t
   cv::Vec3d position_mm() const;  // camera centre in the field frame: -R^T t
   // A camera at `eye` looking at `target`, with the image's up roughly
   // towards +z of the field (or +y when looking straight down).
@@ -40,7 +40,7 @@ struct CameraPose {
 
 struct PartTruth {
   int id = 0;
-  std::string type;         // "R", "G" or "B" (colour of the body)
+  std::string type;           // "R", "G" or "B" (colour of the body)
   double x_mm = 0, y_mm = 0;  // centre of the top marker, field frame
   double z_mm = 65;           // height of the top marker
   double yaw_deg = 0;         // rotation about +z of the marker's top edge from +y
@@ -66,6 +66,14 @@ struct FrameTruth {
 nlohmann::json to_json(const FrameTruth& truth);
 Result<FrameTruth> frame_truth_from_json(const nlohmann::json& j);
 
+// Intrinsics of a named profile of config/cameras.json ("pi-v2-full", ...).
+Result<CameraIntrinsics> camera_profile(const nlohmann::json& cameras_json,
+                                        const std::string& name);
+
+// Projects field points (mm) with OpenCV's model (cv::projectPoints).
+std::vector<cv::Point2d> project_points(const CameraIntrinsics& intrinsics, const CameraPose& pose,
+                                        const std::vector<cv::Point3d>& points_mm);
+
 struct SimFrame {
   cv::Mat image;  // CV_8UC3 BGR (or CV_8UC1 when the scenario asks for mono)
   FrameTruth truth;
@@ -77,8 +85,22 @@ class Scenario {
  public:
   static Result<Scenario> load(const std::filesystem::path& file);
   static Result<Scenario> from_json(const nlohmann::json& j, const std::string& where);
+  // The same with an explicit configuration folder (cameras.json, parts.json,
+  // field.json are read from it to check profile names, part ids, walls).
+  // Without one: the scenario file's ../ (config/scenarios/ -> config/), then
+  // $RAF_CONFIG_DIR, then the source tree's config/.
+  static Result<Scenario> load(const std::filesystem::path& file,
+                               const std::filesystem::path& config_dir);
+  static Result<Scenario> from_json(const nlohmann::json& j, const std::string& where,
+                                    const std::filesystem::path& config_dir);
   double fps() const;
   std::int64_t frame_count() const;
+  std::string name() const;
+  std::uint64_t seed() const;
+  std::int64_t t_capture_ns(std::int64_t frame_index) const;
+  std::string image_format() const;  // "png" or "jpg"
+  int jpeg_quality() const;          // for image_format() == "jpg"
+  CameraIntrinsics intrinsics() const;
   const nlohmann::json& json() const { return json_; }
   struct Impl;
   std::shared_ptr<const Impl> impl() const { return impl_; }

@@ -1,0 +1,71 @@
+// Camera model: OpenCV pinhole with distortion; poses built from eye/target.
+#include <opencv2/calib3d.hpp>
+
+#include "raf/json_file.hpp"
+#include "raf/sim/field_sim.hpp"
+
+namespace raf::sim {
+
+cv::Mat CameraIntrinsics::camera_matrix() const {
+  return (cv::Mat_<double>(3, 3) << fx, 0, cx, 0, fy, cy, 0, 0, 1);
+}
+
+cv::Mat CameraIntrinsics::dist_coeffs() const {
+  return (cv::Mat_<double>(1, 5) << dist[0], dist[1], dist[2], dist[3], dist[4]);
+}
+
+cv::Vec3d CameraPose::position_mm() const {
+  cv::Matx33d r;
+  cv::Rodrigues(rvec, r);
+  return -(r.t() * tvec_mm);
+}
+
+CameraPose CameraPose::look_at(const cv::Vec3d& eye_mm, const cv::Vec3d& target_mm) {
+  const cv::Vec3d forward = cv::normalize(target_mm - eye_mm);
+  // Image up towards +z; when looking (almost) straight down, towards +y.
+  cv::Vec3d up(0, 0, 1);
+  if (std::abs(forward.dot(up)) > 0.999) up = cv::Vec3d(0, 1, 0);
+  const cv::Vec3d right = cv::normalize(forward.cross(up));
+  const cv::Vec3d down = forward.cross(right);
+  const cv::Matx33d r(right[0], right[1], right[2], down[0], down[1], down[2], forward[0],
+                      forward[1], forward[2]);
+  CameraPose pose;
+  cv::Rodrigues(r, pose.rvec);
+  pose.tvec_mm = -(r * eye_mm);
+  return pose;
+}
+
+std::vector<cv::Point2d> project_points(const CameraIntrinsics& intrinsics, const CameraPose& pose,
+                                        const std::vector<cv::Point3d>& points_mm) {
+  std::vector<cv::Point2d> out;
+  if (points_mm.empty()) return out;
+  cv::projectPoints(points_mm, pose.rvec, pose.tvec_mm, intrinsics.camera_matrix(),
+                    intrinsics.dist_coeffs(), out);
+  return out;
+}
+
+Result<CameraIntrinsics> camera_profile(const nlohmann::json& cameras_json,
+                                        const std::string& name) {
+  try {
+    JsonReader profiles = JsonReader(cameras_json, "").at("profiles");
+    if (!profiles.has(name)) return make_error("profiles: unknown camera profile '" + name + "'");
+    JsonReader p = profiles.at(name);
+    CameraIntrinsics c;
+    c.width = p.integer("width_px");
+    c.height = p.integer("height_px");
+    c.fx = p.number("fx");
+    c.fy = p.number("fy");
+    c.cx = p.number("cx");
+    c.cy = p.number("cy");
+    if (p.has("dist")) {
+      JsonReader d = p.at("dist");
+      if (d.size() != 5) d.fail("expected 5 numbers (k1, k2, p1, p2, k3)");
+      for (std::size_t i = 0; i < 5; ++i) c.dist[i] = d.at(i).as_number();
+    }
+    return c;
+  } catch (const KeyError& e) {
+    return make_error(e.key + ": " + e.reason);
+  }
+}
+
+}  // namespace raf::sim

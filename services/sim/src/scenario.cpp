@@ -1,0 +1,354 @@
+// Scenario files: parsing and validation (errors name the offending key).
+#include <cmath>
+#include <cstdlib>
+#include <set>
+
+#include "raf/json_file.hpp"
+#include "scenario_impl.hpp"
+
+#ifndef RAF_SIM_SOURCE_CONFIG_DIR
+#define RAF_SIM_SOURCE_CONFIG_DIR ""
+#endif
+
+namespace raf::sim {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// What a scenario is checked against: camera profiles, the parts and the walls.
+struct Context {
+  Json cameras;
+  PartsConfig parts;
+  Field field;
+};
+
+bool has_field_config(const fs::path& dir) {
+  std::error_code ec;
+  return !dir.empty() && fs::exists(dir / "field.json", ec) && fs::exists(dir / "parts.json", ec);
+}
+
+fs::path default_config_dir(const fs::path& scenario_file) {
+  const fs::path beside = scenario_file.parent_path().parent_path();
+  if (has_field_config(beside)) return beside;
+  if (const char* env = std::getenv("RAF_CONFIG_DIR"); env && has_field_config(env)) return env;
+  return RAF_SIM_SOURCE_CONFIG_DIR;
+}
+
+Result<Context> load_context(const fs::path& dir) {
+  Context c;
+  auto cameras = load_json_file(dir / "cameras.json");
+  if (!cameras) return cameras.error();
+  c.cameras = *cameras;
+  auto parts = load_parts(dir / "parts.json");
+  if (!parts) return parts.error();
+  c.parts = *parts;
+  auto field = load_field(dir / "field.json");
+  if (!field) return field.error();
+  c.field = *field;
+  return c;
+}
+
+cv::Vec3d read_vec3(const JsonReader& r) {
+  if (r.size() != 3) r.fail("expected 3 numbers");
+  return {r.at(0).as_number(), r.at(1).as_number(), r.at(2).as_number()};
+}
+
+double positive(const JsonReader& r, const std::string& key, double fallback) {
+  const double v = r.number_or(key, fallback);
+  if (!(v > 0)) r.at(key).fail("must be positive");
+  return v;
+}
+
+double non_negative(const JsonReader& r, const std::string& key, double fallback) {
+  const double v = r.number_or(key, fallback);
+  if (!(v >= 0)) r.at(key).fail("must not be negative");
+  return v;
+}
+
+CameraIntrinsics parse_intrinsics(const JsonReader& cam, const Context& ctx) {
+  CameraIntrinsics c;
+  if (cam.has("profile")) {
+    auto p = camera_profile(ctx.cameras, cam.string("profile"));
+    if (!p) cam.at("profile").fail(p.error().message);
+    c = *p;
+  } else {
+    c.width = cam.integer("width_px");
+    c.height = cam.integer("height_px");
+    c.fx = cam.number("fx");
+    c.fy = cam.number("fy");
+    c.cx = cam.number("cx");
+    c.cy = cam.number("cy");
+  }
+  if (cam.has("dist")) {
+    JsonReader d = cam.at("dist");
+    if (d.size() != 5) d.fail("expected 5 numbers (k1, k2, p1, p2, k3)");
+    for (std::size_t i = 0; i < 5; ++i) c.dist[i] = d.at(i).as_number();
+  }
+  if (c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192)
+    cam.fail("image size must be 16..8192 pixels");
+  if (!(c.fx > 0) || !(c.fy > 0)) cam.fail("fx and fy must be positive");
+  return c;
+}
+
+void check_keyframe_time(const JsonReader& key, double t_s, double previous) {
+  if (!std::isfinite(t_s) || t_s < 0) key.at("t_s").fail("must be a time >= 0");
+  if (t_s <= previous) key.at("t_s").fail("keyframe times must increase");
+}
+
+void check_eye(const JsonReader& key, const cv::Vec3d& eye, const cv::Vec3d& target,
+               const Context& ctx) {
+  if (!(eye[2] > 0))
+    key.at("eye_mm").fail("camera at or below the floor (z = " + std::to_string(eye[2]) + ")");
+  for (const Box& w : ctx.field.walls) {
+    bool inside = true;
+    for (int i = 0; i < 3; ++i) inside &= std::abs(eye[i] - w.center_mm[i]) < w.size_mm[i] / 2;
+    if (inside) key.at("eye_mm").fail("camera inside wall '" + w.name + "'");
+  }
+  if (cv::norm(target - eye) < 1) key.at("target_mm").fail("target equals the eye");
+}
+
+Track<6> parse_camera_path(const JsonReader& root, const Context& ctx) {
+  Track<6> track;
+  auto add = [&](const JsonReader& key, double t_s) {
+    const cv::Vec3d eye = read_vec3(key.at("eye_mm"));
+    const cv::Vec3d target = read_vec3(key.at("target_mm"));
+    check_eye(key, eye, target, ctx);
+    track.keys.push_back({t_s,
+                          {eye[0], eye[1], eye[2], target[0], target[1], target[2]},
+                          key.boolean_or("step", false)});
+  };
+  if (root.has("camera_path")) {
+    JsonReader path = root.at("camera_path");
+    if (path.size() == 0) path.fail("needs at least one keyframe");
+    double previous = -1;
+    for (std::size_t i = 0; i < path.size(); ++i) {
+      const double t = path.at(i).number("t_s");
+      check_keyframe_time(path.at(i), t, previous);
+      add(path.at(i), t);
+      previous = t;
+    }
+  } else {
+    add(root.at("camera"), 0);
+  }
+  return track;
+}
+
+// A part or robot keyframe list: "path": [{t_s, x_mm, y_mm, yaw_deg, ...}], or
+// the keys themselves on the object for something that does not move.
+template <class Fn>
+void for_each_keyframe(const JsonReader& obj, Fn&& fn) {
+  if (!obj.has("path")) {
+    fn(obj, 0.0);
+    return;
+  }
+  JsonReader path = obj.at("path");
+  if (path.size() == 0) path.fail("needs at least one keyframe");
+  double previous = -1;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const double t = path.at(i).number("t_s");
+    check_keyframe_time(path.at(i), t, previous);
+    fn(path.at(i), t);
+    previous = t;
+  }
+}
+
+std::vector<PartTrack> parse_parts(const JsonReader& root, const Context& ctx) {
+  std::vector<PartTrack> out;
+  if (!root.has("parts")) return out;
+  JsonReader parts = root.at("parts");
+  std::set<int> seen;
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    JsonReader p = parts.at(i);
+    PartTrack track;
+    track.id = p.integer("id");
+    const PartSpec* spec = ctx.parts.part(track.id);
+    if (!spec)
+      p.at("id").fail("unknown part id " + std::to_string(track.id) + " (not in parts.json)");
+    if (!seen.insert(track.id).second) p.at("id").fail("duplicate part id");
+    track.type = p.string("type");
+    if (track.type != "R" && track.type != "G" && track.type != "B")
+      p.at("type").fail("expected 'R', 'G' or 'B'");
+    if (!ctx.parts.colors_bgr.count(track.type))
+      p.at("type").fail("no colour for this type in parts.json");
+    for_each_keyframe(p, [&](const JsonReader& k, double t) {
+      const double z = k.number_or("z_mm", spec->height_mm);
+      if (z < spec->height_mm - 1e-9) k.at("z_mm").fail("part below the floor");
+      track.path.keys.push_back({t,
+                                 {k.number("x_mm"), k.number("y_mm"), z, k.number_or("yaw_deg", 0)},
+                                 k.boolean_or("step", false)});
+    });
+    out.push_back(std::move(track));
+  }
+  return out;
+}
+
+std::vector<ClutterTrack> parse_clutter(const JsonReader& root) {
+  std::vector<ClutterTrack> out;
+  if (!root.has("clutter")) return out;
+  JsonReader clutter = root.at("clutter");
+  for (std::size_t i = 0; i < clutter.size(); ++i) {
+    JsonReader c = clutter.at(i);
+    ClutterTrack track;
+    track.name = c.string_or("name", "clutter" + std::to_string(i));
+    track.size_mm = read_vec3(c.at("size_mm"));
+    for (int k = 0; k < 3; ++k)
+      if (!(track.size_mm[k] > 0)) c.at("size_mm").fail("sizes must be positive");
+    track.color_bgr = c.has("color_bgr") ? read_vec3(c.at("color_bgr")) : cv::Vec3d(70, 70, 75);
+    for_each_keyframe(c, [&](const JsonReader& k, double t) {
+      track.path.keys.push_back({t,
+                                 {k.number("x_mm"), k.number("y_mm"), k.number_or("yaw_deg", 0)},
+                                 k.boolean_or("step", false)});
+    });
+    out.push_back(std::move(track));
+  }
+  return out;
+}
+
+// Realistic defaults for a Pi-class sensor under indoor light; "off" disables all.
+Photometry realistic_photometry() {
+  Photometry p;
+  p.read_noise_dn = 2.0;
+  p.shot_noise_gain = 0.35;
+  p.defocus_sigma_px = 0.6;
+  p.vignetting = 0.25;
+  p.light_gradient = 0.15;
+  p.light_angle_deg = 30;
+  p.shadow_strength = 0.3;
+  return p;
+}
+
+Photometry parse_photometry(const JsonReader& root) {
+  if (!root.has("photometry")) return realistic_photometry();
+  JsonReader r = root.at("photometry");
+  if (r.json().is_string()) {
+    const std::string preset = r.as_string();
+    if (preset == "off") return Photometry{};
+    if (preset == "realistic") return realistic_photometry();
+    r.fail("expected 'off', 'realistic' or an object");
+  }
+  const std::string preset = r.string_or("preset", "realistic");
+  if (preset != "off" && preset != "realistic")
+    r.at("preset").fail("expected 'off' or 'realistic'");
+  Photometry d = preset == "off" ? Photometry{} : realistic_photometry();
+  Photometry p;
+  p.exposure = positive(r, "exposure", d.exposure);
+  p.gamma = positive(r, "gamma", d.gamma);
+  p.read_noise_dn = non_negative(r, "read_noise_dn", d.read_noise_dn);
+  p.shot_noise_gain = non_negative(r, "shot_noise_gain", d.shot_noise_gain);
+  p.defocus_sigma_px = non_negative(r, "defocus_sigma_px", d.defocus_sigma_px);
+  p.motion_blur_px = non_negative(r, "motion_blur_px", d.motion_blur_px);
+  p.motion_blur_angle_deg = r.number_or("motion_blur_angle_deg", d.motion_blur_angle_deg);
+  p.vignetting = non_negative(r, "vignetting", d.vignetting);
+  if (p.vignetting >= 1) r.at("vignetting").fail("must be below 1");
+  p.light_gradient = non_negative(r, "light_gradient", d.light_gradient);
+  if (p.light_gradient >= 1) r.at("light_gradient").fail("must be below 1");
+  p.light_angle_deg = r.number_or("light_angle_deg", d.light_angle_deg);
+  p.shadow_strength = non_negative(r, "shadow_strength", d.shadow_strength);
+  if (p.shadow_strength > 1) r.at("shadow_strength").fail("must be at most 1");
+  if (r.has("shadow_offset_mm")) {
+    JsonReader o = r.at("shadow_offset_mm");
+    if (o.size() != 2) o.fail("expected 2 numbers");
+    p.shadow_offset_mm = {o.at(0).as_number(), o.at(1).as_number()};
+  }
+  p.shadow_blur_mm = positive(r, "shadow_blur_mm", d.shadow_blur_mm);
+  p.jpeg_quality = r.integer_or("jpeg_quality", d.jpeg_quality);
+  if (p.jpeg_quality < 0 || p.jpeg_quality > 100) r.at("jpeg_quality").fail("must be 0..100");
+  return p;
+}
+
+Scenario::Impl parse_scenario(const JsonReader& root, const Context& ctx) {
+  if (root.string("schema") != "raf.sim.scenario/1")
+    root.at("schema").fail("expected 'raf.sim.scenario/1'");
+  Scenario::Impl s;
+  s.name = root.string_or("name", "");
+  s.seed = static_cast<std::uint64_t>(root.integer_or("seed", 1));
+  s.fps = positive(root, "fps", 10);
+  if (root.has("frames")) {
+    s.frames = root.integer("frames");
+    if (s.frames < 1) root.at("frames").fail("must be at least 1");
+  } else {
+    s.frames = std::max<std::int64_t>(1, std::llround(positive(root, "duration_s", 1) * s.fps));
+  }
+  s.intrinsics = parse_intrinsics(root.at("camera"), ctx);
+  s.camera = parse_camera_path(root, ctx);
+  s.parts = parse_parts(root, ctx);
+  s.clutter = parse_clutter(root);
+  s.photometry = parse_photometry(root);
+  if (root.has("image")) {
+    JsonReader img = root.at("image");
+    s.image_format = img.string_or("format", "png");
+    if (s.image_format == "jpeg") s.image_format = "jpg";
+    if (s.image_format != "png" && s.image_format != "jpg")
+      img.at("format").fail("expected 'png' or 'jpg'");
+    s.jpeg_quality = img.integer_or("jpeg_quality", 95);
+    if (s.jpeg_quality < 1 || s.jpeg_quality > 100) img.at("jpeg_quality").fail("must be 1..100");
+    s.mono = img.boolean_or("mono", false);
+  }
+  return s;
+}
+
+}  // namespace
+
+CameraPose Scenario::Impl::camera_pose(double t_s) const {
+  const auto v = camera.at(t_s);
+  return CameraPose::look_at({v[0], v[1], v[2]}, {v[3], v[4], v[5]});
+}
+
+Result<Scenario> Scenario::load(const fs::path& file) {
+  return load(file, default_config_dir(file));
+}
+
+Result<Scenario> Scenario::load(const fs::path& file, const fs::path& config_dir) {
+  auto doc = load_json_file(file);
+  if (!doc) return doc.error();
+  return from_json(*doc, file.string(), config_dir);
+}
+
+Result<Scenario> Scenario::from_json(const Json& j, const std::string& where) {
+  return from_json(j, where, default_config_dir(fs::path(where)));
+}
+
+Result<Scenario> Scenario::from_json(const Json& j, const std::string& where,
+                                     const fs::path& config_dir) {
+  auto ctx = load_context(config_dir);
+  if (!ctx) return ctx.error();
+  try {
+    Scenario s;
+    s.json_ = j;
+    s.impl_ = std::make_shared<const Impl>(parse_scenario(JsonReader(j, ""), *ctx));
+    return s;
+  } catch (const KeyError& e) {
+    return make_error(where + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
+  } catch (const Json::exception& e) {
+    return make_error(where + ": " + e.what());
+  }
+}
+
+double Scenario::fps() const {
+  return impl_->fps;
+}
+std::int64_t Scenario::frame_count() const {
+  return impl_->frames;
+}
+std::string Scenario::name() const {
+  return impl_->name;
+}
+std::uint64_t Scenario::seed() const {
+  return impl_->seed;
+}
+std::string Scenario::image_format() const {
+  return impl_->image_format;
+}
+int Scenario::jpeg_quality() const {
+  return impl_->jpeg_quality;
+}
+CameraIntrinsics Scenario::intrinsics() const {
+  return impl_->intrinsics;
+}
+
+std::int64_t Scenario::t_capture_ns(std::int64_t frame_index) const {
+  return std::llround(double(frame_index) * 1e9 / impl_->fps);
+}
+
+}  // namespace raf::sim
