@@ -1,0 +1,185 @@
+// The referee's rules engine: a pure function from (state, change) to a new
+// state and the events it caused. No sockets, files or clock reads: time
+// comes in with each change (the detections' capture stamp, the clock's
+// stamp), so tests and replays control it exactly.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "raf/field.hpp"
+#include "raf/proto/clock.hpp"
+#include "raf/proto/referee.hpp"
+#include "raf/referee/rules.hpp"
+
+namespace raf::referee {
+
+using Json = nlohmann::json;
+
+// ---- Changes: everything that can happen to a match ---------------------
+
+struct SeenPart {
+  int id = 0;
+  double x_mm = 0, y_mm = 0;  // smoothed centre in the field frame
+  bool operator==(const SeenPart&) const = default;
+};
+// One camera frame (invalid part observations already left out).
+struct DetectionsFrame {
+  std::int64_t t_ns = 0;  // capture time
+  std::vector<SeenPart> parts;
+  std::optional<double> reprojection_error_px;
+  bool operator==(const DetectionsFrame&) const = default;
+};
+struct TrialStarted {
+  std::int64_t t_ns = 0;
+  std::int64_t trial_id = 0;  // 0: the next one
+  int round = 1;
+  bool operator==(const TrialStarted&) const = default;
+};
+struct TrialStopped {
+  std::int64_t t_ns = 0;
+  bool operator==(const TrialStopped&) const = default;
+};
+struct RunStarted {
+  std::int64_t t_ns = 0;
+  std::int64_t trial_id = 0;  // 0: the current trial
+  int round = 1;
+  int run = 0;  // 0: the next one
+  std::vector<proto::DrawnPart> draw;
+  bool operator==(const RunStarted& o) const;
+};
+struct RunStopped {
+  std::int64_t t_ns = 0;
+  bool operator==(const RunStopped&) const = default;
+};
+struct RoundSet {
+  std::int64_t t_ns = 0;
+  int round = 1;
+  bool operator==(const RoundSet&) const = default;
+};
+// An operator's +1/-1, audited by its reason and who sent it.
+struct ManualScore {
+  std::int64_t t_ns = 0;
+  int delta = 0;
+  std::string reason;
+  std::string by;
+  bool operator==(const ManualScore&) const = default;
+};
+// Parts back to Unassigned and the score to 0, the run goes on.
+struct ResetRun {
+  std::int64_t t_ns = 0;
+  std::string by;
+  bool operator==(const ResetRun&) const = default;
+};
+// Time passes (machine delays end even when no frame arrives).
+struct Tick {
+  std::int64_t t_ns = 0;
+  bool operator==(const Tick&) const = default;
+};
+
+using ChangeBody = std::variant<DetectionsFrame, TrialStarted, TrialStopped, RunStarted, RunStopped,
+                                RoundSet, ManualScore, ResetRun, Tick>;
+
+struct Change {
+  std::string origin;  // "camera", "clock", "operator", "timer", "replay"
+  ChangeBody body;
+};
+
+std::string change_kind(const Change& change);  // "detections", "run_started", ...
+std::int64_t change_time_ns(const Change& change);
+
+// ---- State ----------------------------------------------------------------
+
+enum class PartStatus { Unassigned, OnField, OnProcess, Done };
+const char* to_string(PartStatus status);
+
+struct Part {
+  int id = 0;
+  int slot = 0;
+  std::string initial_type;  // what the draw gave
+  std::string type;          // current type
+  PartStatus status = PartStatus::Unassigned;
+  std::optional<double> x_mm, y_mm;
+  std::string zone;         // zone the centre is in now ("" when none)
+  std::string placed_zone;  // zone where it was last counted as placed
+  // Dwell tracking: where the part came to rest, and since when.
+  double rest_x_mm = 0, rest_y_mm = 0;
+  std::int64_t rest_since_ns = 0;
+  bool resting = false;
+  std::string machine;  // while OnProcess
+  std::int64_t ready_at_ns = 0;
+  std::vector<std::string> scored_stages;  // "A", "B", "out": one point each, at most once
+  std::optional<double> arrival_s;
+  int points = 0;
+  bool operator==(const Part&) const = default;
+};
+
+struct RunRecord {
+  std::int64_t trial_id = 0;
+  int round = 1;
+  int run = 0;
+  int score = 0;
+  int delivered = 0;
+  double time_s = 0;
+  std::int64_t started_ns = 0;
+  std::int64_t stopped_ns = 0;
+  bool operator==(const RunRecord&) const = default;
+};
+// Higher score, then more parts delivered, then the shorter time.
+bool better_run(const RunRecord& a, const RunRecord& b);
+
+struct State {
+  int round = 1;
+  std::int64_t trial_id = 0;
+  bool trial_active = false;
+  std::int64_t trial_started_ns = 0;
+  int run = 0;
+  bool run_active = false;
+  std::int64_t run_started_ns = 0;
+  std::int64_t run_stopped_ns = 0;
+  std::int64_t last_run_start_ns = 0;  // in this trial, for the start spacing
+  std::int64_t now_ns = 0;             // latest time seen (never goes back)
+  int manual_adjustment = 0;
+  std::vector<Part> parts;
+  std::optional<RunRecord> last_run;  // the last finished run
+  std::vector<RunRecord> best_runs;   // best per round, sorted by round
+  std::optional<double> reprojection_error_px;
+  std::optional<std::int64_t> last_t_capture_ns;
+  std::uint64_t journal_seq = 0;  // set by the journal, not by apply()
+  bool operator==(const State&) const = default;
+
+  int score() const;
+  int delivered() const;
+  double run_time_s() const;
+  const Part* part(int id) const;
+};
+
+// ---- Apply ----------------------------------------------------------------
+
+struct Context {
+  const Field& field;
+  const Rules& rules;
+};
+
+struct Applied {
+  State state;
+  std::vector<proto::RefereeEvent> events;  // seq and stamp_ns left for the publisher
+  bool changed = false;                     // state differs from the input
+  std::optional<std::string> rejected;      // why a command was refused (state unchanged)
+};
+
+Applied apply(const State& state, const Change& change, const Context& context);
+
+// The wire form of the state (seq and stamp_ns left for the publisher).
+proto::RefereeState to_proto(const State& state);
+
+// JSON forms for the journal (type-tagged changes; whole state).
+Json change_to_json(const Change& change);
+Result<Change> change_from_json(const Json& j);
+Json state_to_json(const State& state);
+Result<State> state_from_json(const Json& j);
+
+}  // namespace raf::referee

@@ -1,0 +1,68 @@
+// The referee's journal in SQLite (WAL, synchronous=FULL): every change that
+// changed the state is appended, with its events, in one transaction, BEFORE
+// the resulting state is published. A snapshot of the whole state is stored
+// with every change that caused events and every `snapshot_every` changes,
+// so recovery loads the last snapshot and replays the few changes after it.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "raf/referee/engine.hpp"
+
+struct sqlite3;
+
+namespace raf::referee {
+
+struct RunRow {
+  RunRecord run;
+  bool best_of_trial = false;
+};
+
+struct TrialRow {
+  std::int64_t trial_id = 0;
+  int round = 1;
+  std::int64_t started_ns = 0;
+  std::int64_t stopped_ns = 0;  // 0 while it runs (or if the referee died before the stop)
+  std::vector<RunRow> runs;
+};
+
+class Journal {
+ public:
+  static Result<std::unique_ptr<Journal>> open(const std::filesystem::path& file,
+                                               int snapshot_every = 50);
+  ~Journal();
+  Journal(const Journal&) = delete;
+  Journal& operator=(const Journal&) = delete;
+
+  // Appends the change, the state after it and its events; returns the
+  // change's journal sequence number. Durable when it returns.
+  Result<std::uint64_t> append(const Change& change, const State& after,
+                               const std::vector<proto::RefereeEvent>& events);
+
+  struct Recovered {
+    State state;
+    std::uint64_t last_seq = 0;
+    int replayed = 0;  // changes applied on top of the snapshot
+  };
+  // The state after the last journalled change (a fresh State when empty).
+  Result<Recovered> recover(const Context& context) const;
+
+  Result<std::vector<TrialRow>> history() const;
+  std::uint64_t last_seq() const { return last_seq_; }
+
+ private:
+  Journal(sqlite3* db, int snapshot_every) : db_(db), snapshot_every_(snapshot_every) {}
+  Status exec(const std::string& sql) const;
+  Status record_run(const RunRecord& run);
+  Status record_trial(const State& after, const Change& change);
+
+  sqlite3* db_ = nullptr;
+  int snapshot_every_ = 50;
+  std::uint64_t last_seq_ = 0;
+  int since_snapshot_ = 0;
+};
+
+}  // namespace raf::referee

@@ -1,0 +1,91 @@
+// JSON forms of changes (type-tagged) and of the whole state, for the journal.
+#include "raf/proto/codec.hpp"
+#include "raf/referee/engine.hpp"
+
+namespace raf::referee {
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SeenPart, id, x_mm, y_mm)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(DetectionsFrame, t_ns, parts, reprojection_error_px)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrialStarted, t_ns, trial_id, round)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrialStopped, t_ns)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStarted, t_ns, trial_id, round, run, draw)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStopped, t_ns)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RoundSet, t_ns, round)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ManualScore, t_ns, delta, reason, by)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ResetRun, t_ns, by)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Tick, t_ns)
+
+NLOHMANN_JSON_SERIALIZE_ENUM(PartStatus, {{PartStatus::Unassigned, "Unassigned"},
+                                          {PartStatus::OnField, "OnField"},
+                                          {PartStatus::OnProcess, "OnProcess"},
+                                          {PartStatus::Done, "Done"}})
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Part, id, slot, initial_type, type, status, x_mm,
+                                                y_mm, zone, placed_zone, rest_x_mm, rest_y_mm,
+                                                rest_since_ns, resting, machine, ready_at_ns,
+                                                scored_stages, arrival_s, points)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunRecord, trial_id, round, run, score, delivered,
+                                                time_s, started_ns, stopped_ns)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(State, round, trial_id, trial_active,
+                                                trial_started_ns, run, run_active, run_started_ns,
+                                                run_stopped_ns, last_run_start_ns, now_ns,
+                                                manual_adjustment, parts, last_run, best_runs,
+                                                reprojection_error_px, last_t_capture_ns,
+                                                journal_seq)
+
+namespace {
+
+// The kind names, in the order of ChangeBody's alternatives.
+constexpr const char* kKinds[] = {"detections",   "trial_started", "trial_stopped",
+                                  "run_started",  "run_stopped",   "round_set",
+                                  "manual_score", "reset_run",     "tick"};
+
+template <std::size_t I = 0>
+Result<ChangeBody> body_from_json(const std::string& kind, const Json& j) {
+  if constexpr (I < std::variant_size_v<ChangeBody>) {
+    if (kind == kKinds[I]) return ChangeBody{j.get<std::variant_alternative_t<I, ChangeBody>>()};
+    return body_from_json<I + 1>(kind, j);
+  } else {
+    return make_error("unknown change kind '" + kind + "'");
+  }
+}
+
+}  // namespace
+
+std::string change_kind(const Change& change) {
+  return kKinds[change.body.index()];
+}
+
+Json change_to_json(const Change& change) {
+  Json j = std::visit([](const auto& c) { return Json(c); }, change.body);
+  j["kind"] = change_kind(change);
+  j["origin"] = change.origin;
+  return j;
+}
+
+Result<Change> change_from_json(const Json& j) {
+  try {
+    Change change;
+    change.origin = j.value("origin", "");
+    auto body = body_from_json(j.at("kind").get<std::string>(), j);
+    if (!body) return body.error();
+    change.body = std::move(*body);
+    return change;
+  } catch (const Json::exception& e) {
+    return make_error(std::string("change: ") + e.what());
+  }
+}
+
+Json state_to_json(const State& state) {
+  return Json(state);
+}
+
+Result<State> state_from_json(const Json& j) {
+  try {
+    return j.get<State>();
+  } catch (const Json::exception& e) {
+    return make_error(std::string("state: ") + e.what());
+  }
+}
+
+}  // namespace raf::referee

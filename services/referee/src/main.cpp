@@ -1,0 +1,252 @@
+// raf-referee: the match service, its history, and offline re-scoring.
+//   raf-referee [--config DIR] [--journal FILE] [--curve-key FILE --allow FILE...]
+//   raf-referee history [--journal FILE] [--json]
+//   raf-referee --replay FILE.jsonl --round N --parts ID:TYPE,... [--machine-delay-s S]
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <fstream>
+#include <iostream>
+
+#include "raf/command_server.hpp"
+#include "raf/json_file.hpp"
+#include "raf/referee/journal.hpp"
+#include "raf/referee/replay.hpp"
+#include "raf/runtime.hpp"
+#include "service.hpp"
+
+namespace {
+
+using namespace raf;
+using namespace raf::referee;
+
+struct Flags {
+  CommonOptions common;
+  std::string journal;
+  std::string detections, clock, pub, cmd;
+  std::string curve_key;
+  std::vector<std::string> allow;
+  std::optional<double> machine_delay_s, dwell_s;
+  std::string replay;
+  int round = 0;
+  std::string parts;
+  bool history_json = false;
+};
+
+struct Loaded {
+  Field field;
+  Rules rules;
+  Json services;  // the "referee" and "zmq" objects of services.json
+};
+
+Result<Loaded> load_config(const Flags& flags) {
+  const auto dir = find_config_dir(flags.common.config_dir);
+  auto field = load_field(dir / "field.json");
+  if (!field) return field.error();
+  auto rules = load_rules(dir / "rules.json");
+  if (!rules) return rules.error();
+  auto services = load_json_file(dir / "services.json");
+  if (!services) return services.error();
+  if (flags.machine_delay_s) rules->machine_processing_delay_s = *flags.machine_delay_s;
+  if (flags.dwell_s) rules->placement_dwell_s = *flags.dwell_s;
+  return Loaded{std::move(*field), std::move(*rules), std::move(*services)};
+}
+
+std::string pick(const std::string& flag, const Json& section, const char* key,
+                 const std::string& fallback) {
+  if (!flag.empty()) return flag;
+  if (section.is_object() && section.contains(key) && section[key].is_string()) {
+    return section[key].get<std::string>();
+  }
+  return fallback;
+}
+
+Result<std::optional<CurveServerOptions>> curve_options(const Flags& flags, const Json& referee) {
+  const auto key_file = pick(flags.curve_key, referee, "curve_server_key", "");
+  if (key_file.empty()) return std::optional<CurveServerOptions>{};
+  auto keys = load_key_pair(key_file);
+  if (!keys) return keys.error();
+  CurveServerOptions curve{*keys, {}};
+  auto allow = flags.allow;
+  if (allow.empty() && referee.contains("curve_allow") && referee["curve_allow"].is_string()) {
+    allow.push_back(referee["curve_allow"].get<std::string>());
+  }
+  for (const auto& file : allow) {
+    auto listed = load_public_keys(file);
+    if (!listed) return listed.error();
+    curve.allowed_clients.insert(curve.allowed_clients.end(), listed->begin(), listed->end());
+  }
+  if (curve.allowed_clients.empty()) {
+    spdlog::warn("CurveZMQ on with an empty allow-list: every command will be refused");
+  }
+  return std::optional<CurveServerOptions>{curve};
+}
+
+int run_replay(const Flags& flags, const Loaded& cfg) {
+  if (flags.round < 1 || flags.round > 3) {
+    spdlog::error("--replay needs --round 1, 2 or 3");
+    return 2;
+  }
+  auto draw = parse_parts_spec(flags.parts);
+  if (!draw) {
+    spdlog::error("{}", draw.error().message);
+    return 2;
+  }
+  std::istream* in = &std::cin;
+  std::ifstream file;
+  if (flags.replay != "-") {
+    file.open(flags.replay);
+    if (!file) {
+      spdlog::error("{}: cannot open", flags.replay);
+      return 1;
+    }
+    in = &file;
+  }
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(*in, line);) lines.push_back(line);
+  auto result = replay(lines, flags.round, *draw, Context{cfg.field, cfg.rules});
+  for (const auto& e : result.errors) spdlog::warn("{}: {}", flags.replay, e);
+  if (result.frames == 0) {
+    spdlog::error("{}: no valid detections line", flags.replay);
+    return 1;
+  }
+  std::cout << replay_report(result).dump() << "\n";
+  return 0;
+}
+
+std::string fmt_seconds(double s) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.1f", s);
+  return buf;
+}
+
+int run_history(const std::string& journal_file, bool as_json) {
+  if (!std::filesystem::exists(journal_file)) {
+    spdlog::error("{}: no journal (the referee has not run with it yet)", journal_file);
+    return 1;
+  }
+  auto journal = Journal::open(journal_file);
+  if (!journal) {
+    spdlog::error("{}", journal.error().message);
+    return 1;
+  }
+  auto trials = (*journal)->history();
+  if (!trials) {
+    spdlog::error("{}", trials.error().message);
+    return 1;
+  }
+  std::map<int, RunRecord> best_per_round;
+  for (const auto& t : *trials) {
+    for (const auto& r : t.runs) {
+      auto it = best_per_round.find(r.run.round);
+      if (it == best_per_round.end() || better_run(r.run, it->second)) {
+        best_per_round[r.run.round] = r.run;
+      }
+    }
+  }
+  if (as_json) {
+    Json out = {{"trials", Json::array()}, {"best_per_round", Json::array()}};
+    for (const auto& t : *trials) {
+      Json runs = Json::array();
+      for (const auto& r : t.runs) {
+        runs.push_back({{"round", r.run.round},
+                        {"run", r.run.run},
+                        {"score", r.run.score},
+                        {"delivered", r.run.delivered},
+                        {"time_s", r.run.time_s},
+                        {"best", r.best_of_trial}});
+      }
+      out["trials"].push_back({{"trial_id", t.trial_id}, {"round", t.round}, {"runs", runs}});
+    }
+    for (const auto& [round, r] : best_per_round) {
+      out["best_per_round"].push_back({{"round", round},
+                                       {"trial_id", r.trial_id},
+                                       {"run", r.run},
+                                       {"score", r.score},
+                                       {"delivered", r.delivered},
+                                       {"time_s", r.time_s}});
+    }
+    std::cout << out.dump(2) << "\n";
+    return 0;
+  }
+  for (const auto& t : *trials) {
+    std::cout << "trial " << t.trial_id << " (round " << t.round << ")"
+              << (t.stopped_ns == 0 ? " running or interrupted" : "") << "\n";
+    if (t.runs.empty()) std::cout << "  no finished run\n";
+    for (const auto& r : t.runs) {
+      std::cout << "  run " << r.run.run << " round " << r.run.round << ": score " << r.run.score
+                << ", delivered " << r.run.delivered << ", " << fmt_seconds(r.run.time_s) << " s"
+                << (r.best_of_trial ? "  <- best" : "") << "\n";
+    }
+  }
+  std::cout << "best run per round:\n";
+  if (best_per_round.empty()) std::cout << "  none yet\n";
+  for (const auto& [round, r] : best_per_round) {
+    std::cout << "  round " << round << ": trial " << r.trial_id << " run " << r.run << ", score "
+              << r.score << ", delivered " << r.delivered << ", " << fmt_seconds(r.time_s)
+              << " s\n";
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"raf-referee: scores the Robot@Factory 4.0 match from the camera's detections"};
+  Flags flags;
+  add_common_options(app, flags.common);
+  app.add_option("--journal", flags.journal,
+                 "SQLite journal (default: services.json referee.journal)");
+  app.add_option("--detections", flags.detections, "Detections endpoint to connect to");
+  app.add_option("--clock", flags.clock, "clock.run endpoint to connect to");
+  app.add_option("--pub", flags.pub, "Endpoint to publish referee.state and referee.event on");
+  app.add_option("--cmd", flags.cmd, "Command (ROUTER) endpoint to bind");
+  app.add_option("--curve-key", flags.curve_key,
+                 "Server key pair file (raf-ctl keygen): turns CurveZMQ on for commands");
+  app.add_option("--allow", flags.allow, "File of allowed client public keys (repeatable)");
+  app.add_option("--machine-delay-s", flags.machine_delay_s,
+                 "Machine processing delay (default: rules.json)");
+  app.add_option("--dwell-s", flags.dwell_s, "Placement dwell (default: rules.json)");
+  app.add_option("--replay", flags.replay,
+                 "Re-score recorded detections (JSON lines, '-' for stdin) and exit");
+  app.add_option("--round", flags.round, "Round of the replayed run (1-3)");
+  app.add_option("--parts", flags.parts, "Draw of the replayed run, e.g. 40:B,41:G,42:G,43:R");
+  auto* history = app.add_subcommand("history", "List past trials and runs with their scores");
+  history->add_flag("--json", flags.history_json, "As JSON");
+  app.fallthrough();
+  CLI11_PARSE(app, argc, argv);
+  // Logs on stderr: stdout carries the replay's JSON and the history.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("referee"));
+  if (!setup_logging(flags.common.log_level)) {
+    std::cerr << "bad --log-level " << flags.common.log_level << "\n";
+    return 2;
+  }
+  auto cfg = load_config(flags);
+  if (!cfg) {
+    spdlog::error("{}", cfg.error().message);
+    return 1;
+  }
+  const Json referee = cfg->services.value("referee", Json::object());
+  const std::string journal = pick(flags.journal, referee, "journal", "var/referee.sqlite");
+  if (!flags.replay.empty()) return run_replay(flags, *cfg);
+  if (*history) return run_history(journal, flags.history_json);
+
+  ServiceOptions options;
+  options.journal = journal;
+  options.detections_connect =
+      pick(flags.detections, referee, "detections_connect", options.detections_connect);
+  options.clock_connect = pick(flags.clock, referee, "clock_connect", options.clock_connect);
+  options.pub_bind = pick(flags.pub, referee, "pub_bind", options.pub_bind);
+  options.cmd_bind = pick(flags.cmd, referee, "cmd_bind", options.cmd_bind);
+  options.state_republish_s = std::clamp(referee.value("state_republish_s", 1.0), 0.1, 1.0);
+  options.zmq = ZmqSettings::from_json(cfg->services.value("zmq", Json::object()));
+  auto curve = curve_options(flags, referee);
+  if (!curve) {
+    spdlog::error("{}", curve.error().message);
+    return 1;
+  }
+  options.curve = *curve;
+  install_shutdown_handlers();
+  return run_service(options, cfg->field, cfg->rules);
+}
