@@ -108,7 +108,10 @@ TEST(DisplayState, RunMessagesCarryTheDrawOnRunStart) {
   EXPECT_TRUE(proto::decode<proto::ClockRun>(bytes)) << bytes;
   auto tick = make_run_message(clock, started.state, std::nullopt, 5 * kS);
   EXPECT_EQ(tick.event, "tick");
-  EXPECT_TRUE(tick.draw.empty());
+  EXPECT_EQ(tick.draw.size(), 4u);  // late joiners learn the draw from ticks
+  auto stopped = clock.apply(started.state, StopRun{}, 6 * kS);
+  EXPECT_TRUE(make_run_message(clock, stopped.state, std::nullopt, 7 * kS).draw.empty());
+  EXPECT_TRUE(make_run_message(clock, stopped.state, stopped.events.at(0), 7 * kS).draw.empty());
   EXPECT_DOUBLE_EQ(tick.run_time_s, 2);
 }
 

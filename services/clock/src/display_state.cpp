@@ -83,7 +83,10 @@ proto::ClockRun make_run_message(const Clock& clock, const ClockState& s,
   m.trial_elapsed_s = clock.trial_elapsed_s(s, at);
   m.run_time_s = clock.run_time_s(s, at);
   if (event) m.reason = event->reason;
-  if (event && event->kind == EventKind::RunStarted)
+  // The draw goes with run_started, and with every tick during a run so that
+  // a subscriber that joins late learns it within a second.
+  const bool carries_draw = event ? event->kind == EventKind::RunStarted : s.run_active;
+  if (carries_draw)
     for (const auto& p : s.draw) m.draw.push_back({p.slot, p.id, std::string(1, p.type)});
   return m;
 }

@@ -26,7 +26,8 @@ proto::ClockState make_display_state(const Clock& clock, const ClockState& s,
 // whole) when it would reach proto::kClockDatagramMaxBytes.
 Result<std::string> encode_datagram(const proto::ClockState& state);
 
-// A clock.run message for one event (or a "tick" when event is nullopt).
+// A clock.run message for one event (or a "tick" when event is nullopt); the
+// draw rides on run_started and on ticks while a run is active.
 proto::ClockRun make_run_message(const Clock& clock, const ClockState& s,
                                  const std::optional<ClockEvent>& event, std::int64_t now_mono_ns);
 

@@ -1,0 +1,35 @@
+// raf-clock: trial and run time, the part draw, the robots' UDP protocol and
+// the display broadcast. Thin: flags, config, construct, run, stop on a signal.
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <iostream>
+
+#include "clock_service.hpp"
+#include "raf/runtime.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"RaF clock: trial and run time, part draw, robot UDP protocol, display broadcast"};
+  raf::CommonOptions common;
+  raf::add_common_options(app, common);
+  raf::clock::ServiceOptions options;
+  std::uint64_t seed = 0;
+  auto* seed_opt =
+      app.add_option("--seed", seed, "Draw seed (default: services.json clock.draw_seed)");
+  app.add_option("--journal", options.journal,
+                 "Journal file (default: services.json clock.journal)");
+  CLI11_PARSE(app, argc, argv);
+  if (!raf::setup_logging(common.log_level)) {
+    std::cerr << "unknown log level '" << common.log_level << "'\n";
+    return 2;
+  }
+  if (*seed_opt) options.seed = seed;
+  options.config_dir = raf::find_config_dir(common.config_dir);
+  raf::install_shutdown_handlers();
+  auto service = raf::clock::ClockService::create(options);
+  if (!service) {
+    spdlog::critical("raf-clock: {}", service.error().message);
+    return 1;
+  }
+  return (*service)->run();
+}

@@ -1,0 +1,391 @@
+#include "clock_service.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <set>
+
+#include "raf/clock/display_state.hpp"
+#include "raf/field.hpp"
+#include "raf/runtime.hpp"
+
+namespace raf::clock {
+
+namespace {
+
+constexpr std::int64_t kMsNs = 1'000'000;
+constexpr std::int64_t kTickPeriodNs = 1'000'000'000;  // clock.run "tick": late joiners
+
+Result<Json> load(const std::filesystem::path& file) {
+  return load_json_file(file);
+}
+
+std::filesystem::path resolve(const std::filesystem::path& config_dir, const std::string& p) {
+  std::filesystem::path path(p);
+  return path.is_absolute() ? path : config_dir / path;
+}
+
+// What a display shows apart from the moving times: a change of it is sent at once.
+std::string content_key(proto::ClockState d) {
+  d.seq = 0;
+  d.stamp_ns = 0;
+  d.trial_left_s = 0;
+  d.run_time_s = 0;
+  return proto::encode(d);
+}
+
+Result<std::optional<CurveServerOptions>> load_curve(const std::filesystem::path& config_dir,
+                                                     const ServiceConfig& s) {
+  if (s.curve_server_keys.empty()) return std::optional<CurveServerOptions>{};
+  auto keys = load_key_pair(resolve(config_dir, s.curve_server_keys));
+  if (!keys) return keys.error();
+  CurveServerOptions curve{*keys, {}};
+  if (!s.curve_allowed_clients.empty()) {
+    auto allowed = load_public_keys(resolve(config_dir, s.curve_allowed_clients));
+    if (!allowed) return allowed.error();
+    curve.allowed_clients = *allowed;
+  }
+  return std::optional<CurveServerOptions>{curve};
+}
+
+// The command's arguments, refusing keys it does not take (a typo must not
+// look like a success).
+std::optional<std::string> unknown_argument(const proto::CommandRequest& r,
+                                            const std::set<std::string>& known) {
+  if (!r.args.is_object()) return "args must be an object";
+  for (const auto& [key, value] : r.args.items())
+    if (!known.count(key)) return "unknown argument '" + key + "' for " + r.command;
+  return std::nullopt;
+}
+
+}  // namespace
+
+Result<std::unique_ptr<ClockService>> ClockService::create(const ServiceOptions& options) {
+  const auto& dir = options.config_dir;
+  auto rules_json = load(dir / "rules.json");
+  if (!rules_json) return rules_json.error();
+  auto rules = parse_rules(*rules_json, (dir / "rules.json").string());
+  if (!rules) return rules.error();
+  auto services_json = load(dir / "services.json");
+  if (!services_json) return services_json.error();
+  auto service = parse_services(*services_json, (dir / "services.json").string());
+  if (!service) return service.error();
+  auto field = load_field(dir / "field.json");
+  if (!field) return field.error();
+
+  ClockConfig cfg = *rules;
+  cfg.draw_seed = options.seed.value_or(service->draw_seed);
+  if (!options.journal.empty()) service->journal = options.journal;
+  std::unique_ptr<ClockService> svc(
+      new ClockService(cfg, *service, layout_from_field(*field), options));
+  svc->zmq_ = ZmqSettings::from_json(services_json->value("zmq", Json::object()));
+  if (auto st = svc->resume_from_journal(); !st) return st.error();
+  if (auto st = svc->open_sockets(); !st) return st.error();
+  return svc;
+}
+
+ClockService::ClockService(ClockConfig rules, ServiceConfig service, SlotLayout layout,
+                           const ServiceOptions& options)
+    : clock_(std::move(rules)),
+      service_(std::move(service)),
+      layout_(std::move(layout)),
+      options_(options),
+      boot_id_(current_boot_id()),
+      ctx_(1) {}
+
+TimeAnchor ClockService::anchor_now() const {
+  return {wall_ns(), mono_ns(), boot_id_};
+}
+
+Status ClockService::resume_from_journal() {
+  auto journal = Journal::open(service_.journal);
+  if (!journal) return journal.error();
+  journal_.emplace(std::move(*journal));
+  auto last = journal_->last();
+  if (!last) return last.error();
+  if (!last->has_value()) {
+    spdlog::info("journal {}: empty, a fresh clock", service_.journal);
+    return Ok{};
+  }
+  const auto& entry = **last;
+  Recovered r = recover(entry.after, entry.at, anchor_now());
+  state_ = r.state;
+  const auto now = mono_ns();
+  spdlog::warn(
+      "resumed from journal {} (row {}, after '{}'): trial {} {}, round {}, run {} {}, "
+      "trial left {:.1f} s, run time {:.1f} s; {}",
+      service_.journal, entry.seq, entry.change, state_.trial_id,
+      state_.trial_active ? "running" : "stopped", state_.round, state_.run,
+      state_.run_active ? "running" : "stopped", clock_.trial_left_s(state_, now),
+      clock_.run_time_s(state_, now), r.note);
+  return Ok{};
+}
+
+Status ClockService::open_sockets() {
+  try {
+    pub_.emplace(make_socket(ctx_, zmq::socket_type::pub, zmq_));
+    pub_->bind(service_.pub_bind);
+    referee_sub_.emplace(make_socket(ctx_, zmq::socket_type::sub, zmq_));
+    referee_sub_->set(zmq::sockopt::subscribe, proto::RefereeState::kTopic);
+    referee_sub_->connect(service_.referee_connect);
+  } catch (const zmq::error_t& e) {
+    return make_error("clock ZeroMQ sockets (" + service_.pub_bind + ", " +
+                      service_.referee_connect + "): " + e.what());
+  }
+  auto curve = load_curve(options_.config_dir, service_);
+  if (!curve) return curve.error();
+  CommandServerOptions cmd{service_.cmd_bind, zmq_, *curve};
+  auto server = CommandServer::create(ctx_, cmd);
+  if (!server) return server.error();
+  commands_ = std::move(*server);
+
+  auto robot = UdpSocket::bind(service_.robot_udp_bind, clock_.config().robot.port);
+  if (!robot) return make_error("robot protocol socket: " + robot.error().message);
+  robot_udp_.emplace(std::move(*robot));
+  auto display = UdpSocket::bind("0.0.0.0", 0);
+  if (!display) return make_error("display socket: " + display.error().message);
+  display_udp_.emplace(std::move(*display));
+  if (service_.broadcast.mode == BroadcastMode::Broadcast) {
+    if (auto st = display_udp_->enable_broadcast(); !st) return st.error();
+  }
+  std::string dests;
+  for (const auto& d : service_.broadcast.destinations())
+    dests += " " + d.address + ":" + std::to_string(d.port);
+  spdlog::info(
+      "raf-clock: commands on {}, clock.run on {}, referee from {}, robots on udp {}:{}, "
+      "display {} to{} at {} Hz, seed {}",
+      commands_->endpoint(), service_.pub_bind, service_.referee_connect, service_.robot_udp_bind,
+      robot_udp_->local_port(), to_string(service_.broadcast.mode), dests,
+      service_.broadcast.rate_hz, clock_.config().draw_seed);
+  return Ok{};
+}
+
+int ClockService::run() {
+  while (!shutdown_requested()) {
+    apply_change(Tick{});
+    poll_once();
+    broadcast_if_due();
+    if (mono_ns() >= next_tick_mono_) publish_tick();
+  }
+  spdlog::info("raf-clock: stopping ({} robot requests, {} errors, {} datagrams)",
+               counters_.robot_requests, counters_.robot_errors, counters_.datagrams_sent);
+  return 0;
+}
+
+void ClockService::poll_once() {
+  const std::int64_t until_broadcast = std::max<std::int64_t>(0, next_broadcast_mono_ - mono_ns());
+  const auto timeout = std::chrono::milliseconds(std::clamp<std::int64_t>(
+      until_broadcast / kMsNs, 0, 100));  // <= 100 ms: a stop is seen quickly
+  zmq::pollitem_t items[] = {{commands_->socket().handle(), 0, ZMQ_POLLIN, 0},
+                             {referee_sub_->handle(), 0, ZMQ_POLLIN, 0},
+                             {nullptr, robot_udp_->fd(), ZMQ_POLLIN, 0}};
+  try {
+    zmq::poll(items, 3, timeout);
+  } catch (const zmq::error_t& e) {
+    if (e.num() != EINTR) spdlog::error("poll: {}", e.what());
+    return;
+  }
+  if (items[0].revents & ZMQ_POLLIN)
+    commands_->serve(std::chrono::milliseconds(0),
+                     [this](const proto::CommandRequest& r) { return handle_command(r); });
+  if (items[1].revents & ZMQ_POLLIN) read_referee();
+  if (items[2].revents & ZMQ_POLLIN) read_robots();
+}
+
+void ClockService::read_referee() {
+  for (int i = 0; i < 100; ++i) {
+    auto got = recv_topic_message(*referee_sub_, std::chrono::milliseconds(0));
+    if (got.status == RecvStatus::Timeout) return;
+    if (got.status == RecvStatus::BadFrames) {
+      if (counters_.referee_bad_messages++ == 0)
+        spdlog::warn("referee: a message with {} frames dropped (counted)", got.frames);
+      continue;
+    }
+    auto d = proto::decode<proto::RefereeState>(got.message.body);
+    if (!d) {
+      if (counters_.referee_bad_messages++ == 0)
+        spdlog::warn("referee: undecodable state dropped (counted): {}", d.error->message());
+      continue;
+    }
+    ++counters_.referee_states;
+    referee_ = std::move(*d.value);
+    referee_seen_mono_ = mono_ns();
+  }
+}
+
+RobotView ClockService::robot_view(std::int64_t now) const {
+  RobotView v;
+  v.run_active = state_.run_active;
+  v.seconds_left = clock_.trial_left_s(state_, now);
+  const bool live = referee_ && referee_matches(state_, *referee_);
+  v.board = make_board(Clock::incoming_letters(state_), live ? &referee_->parts : nullptr, layout_,
+                       clock_.config().robot.empty_slot);
+  return v;
+}
+
+void ClockService::read_robots() {
+  // A bounded batch, so that a flood cannot starve the other sockets.
+  for (int i = 0; i < 64; ++i) {
+    auto dg = robot_udp_->receive(std::chrono::milliseconds(0), 2048);
+    if (!dg) return;
+    ++counters_.robot_requests;
+    auto answer =
+        answer_robot(dg->data, robot_view(mono_ns()), clock_.config().robot, dg->truncated);
+    if (answer.is_error()) {
+      ++counters_.robot_errors;
+      spdlog::debug("robot {}:{}: {} request ({} bytes) -> {}", dg->from.address, dg->from.port,
+                    to_string(answer.kind), dg->data.size(), answer.text);
+    }
+    if (auto st = robot_udp_->send_to(dg->from, answer.text); !st)
+      spdlog::debug("robot answer: {}", st.error().message);
+  }
+}
+
+std::optional<std::string> ClockService::apply_change(const Change& change) {
+  const std::int64_t now = mono_ns();
+  Outcome out = clock_.apply(state_, change, now);
+  if (out.error) return out.error;
+  if (!out.changed()) return std::nullopt;
+  // Journal first: what was published must survive a kill -9.
+  if (auto st = journal_->append(change_name(change), state_, out.state, anchor_now()); !st) {
+    spdlog::error("{}: {}", change_name(change), st.error().message);
+    return "journal write failed, change not applied: " + st.error().message;
+  }
+  state_ = out.state;
+  for (const auto& e : out.events) publish_event(e);
+  next_broadcast_mono_ = 0;  // a change goes to the displays at once
+  return std::nullopt;
+}
+
+void ClockService::publish_event(const ClockEvent& event) {
+  proto::ClockRun m = make_run_message(clock_, state_, event, mono_ns());
+  m.seq = ++run_seq_;
+  m.stamp_ns = wall_ns();
+  send_topic_message(*pub_, proto::ClockRun::kTopic, proto::encode(m));
+  spdlog::info("clock.run {}: trial {} round {} run {} ({}){}", m.event, m.trial_id, m.round, m.run,
+               event.reason, m.draw.empty() ? "" : " draw " + Clock::incoming_letters(state_));
+}
+
+void ClockService::publish_tick() {
+  const std::int64_t now = mono_ns();
+  proto::ClockRun m = make_run_message(clock_, state_, std::nullopt, now);
+  m.seq = ++run_seq_;
+  m.stamp_ns = wall_ns();
+  send_topic_message(*pub_, proto::ClockRun::kTopic, proto::encode(m));
+  next_tick_mono_ = now + kTickPeriodNs;
+}
+
+void ClockService::broadcast_if_due() {
+  const std::int64_t now = mono_ns();
+  const auto display = make_display_state(clock_, state_, referee_, now);
+  const std::string key = content_key(display);
+  if (now < next_broadcast_mono_ && key == last_display_key_) return;
+  last_display_key_ = key;
+  broadcast(display);
+  const auto period = static_cast<std::int64_t>(1e9 / service_.broadcast.rate_hz);
+  next_broadcast_mono_ = now + period;
+}
+
+void ClockService::broadcast(const proto::ClockState& display) {
+  proto::ClockState d = display;
+  d.seq = ++display_seq_;
+  d.stamp_ns = wall_ns();
+  auto bytes = encode_datagram(d);
+  if (!bytes) {
+    spdlog::error("display datagram not sent: {}", bytes.error().message);
+    return;
+  }
+  for (const auto& to : service_.broadcast.destinations()) {
+    if (auto st = display_udp_->send_to({to.address, to.port}, *bytes); !st) {
+      ++counters_.datagram_send_errors;
+      if (!send_error_logged_)
+        spdlog::warn("display datagram: {} (logged once)", st.error().message);
+      send_error_logged_ = true;
+    } else {
+      ++counters_.datagrams_sent;
+    }
+  }
+}
+
+Json ClockService::status_json(std::int64_t now) const {
+  Json draw = Json::array();
+  for (const auto& p : state_.draw)
+    draw.push_back({{"slot", p.slot}, {"id", p.id}, {"type", std::string(1, p.type)}});
+  const double spacing = clock_.config().spacing_s(state_.round);
+  double wait = 0;
+  if (spacing > 0 && state_.last_run_start_ns && state_.trial_active)
+    wait = std::max(0.0, spacing - static_cast<double>(now - *state_.last_run_start_ns) / 1e9);
+  Json referee = {{"seen", referee_.has_value()}};
+  if (referee_) {
+    referee["age_s"] = static_cast<double>(now - referee_seen_mono_) / 1e9;
+    referee["describes_this_run"] = referee_matches(state_, *referee_);
+    referee["score"] = referee_->score;
+  }
+  const Board board = robot_view(now).board;
+  return {{"trial_id", state_.trial_id},
+          {"round", state_.round},
+          {"run", state_.run},
+          {"trial_active", state_.trial_active},
+          {"trial_expired", state_.trial_expired},
+          {"run_active", state_.run_active},
+          {"trial_elapsed_s", clock_.trial_elapsed_s(state_, now)},
+          {"trial_left_s", clock_.trial_left_s(state_, now)},
+          {"run_time_s", clock_.run_time_s(state_, now)},
+          {"next_run_start_wait_s", wait},
+          {"incoming", Clock::incoming_letters(state_)},
+          {"draw", draw},
+          {"board",
+           {{"IWP", board.incoming},
+            {"OWP", board.outgoing},
+            {"MAP", board.machine_a},
+            {"MBP", board.machine_b}}},
+          {"draw_seed", clock_.config().draw_seed},
+          {"referee", referee},
+          {"robot", {{"requests", counters_.robot_requests}, {"errors", counters_.robot_errors}}},
+          {"display",
+           {{"seq", display_seq_},
+            {"sent", counters_.datagrams_sent},
+            {"send_errors", counters_.datagram_send_errors}}},
+          {"journal", service_.journal}};
+}
+
+proto::CommandReply ClockService::handle_command(const proto::CommandRequest& r) {
+  static const std::set<std::string> kNone;
+  std::optional<Change> change;
+  std::set<std::string> known = kNone;
+  if (r.command == "start_trial") {
+    change = StartTrial{};
+  } else if (r.command == "stop_trial") {
+    change = StopTrial{};
+  } else if (r.command == "start_run") {
+    change = StartRun{};
+  } else if (r.command == "stop_run") {
+    change = StopRun{};
+  } else if (r.command == "next_round") {
+    change = NextRound{};
+  } else if (r.command == "set_round") {
+    known = {"round"};
+    if (!r.args.is_object() || !r.args.contains("round") || !r.args["round"].is_number_integer())
+      return make_error_reply(r.id, "set_round needs args.round, an integer (1..3)");
+    change = SetRound{r.args["round"].get<int>()};
+  } else if (r.command != "status") {
+    return make_error_reply(r.id, "unknown command '" + r.command +
+                                      "' (known: start_trial, stop_trial, start_run, stop_run, "
+                                      "set_round, next_round, status)");
+  }
+  if (auto bad = unknown_argument(r, known)) return make_error_reply(r.id, *bad);
+  if (change) {
+    if (auto why = apply_change(*change)) {
+      spdlog::info("command {} refused: {}", r.command, *why);
+      auto reply = make_error_reply(r.id, *why);
+      reply.result = status_json(mono_ns());
+      return reply;
+    }
+    spdlog::info("command {} done", r.command);
+  }
+  auto reply = make_reply(r);
+  reply.result = status_json(mono_ns());
+  return reply;
+}
+
+}  // namespace raf::clock

@@ -1,0 +1,92 @@
+// raf-clock's wiring: one thread owns the clock state and polls the command
+// socket, the referee's state, and the robots' UDP socket; it journals every
+// change before publishing it, and broadcasts the display datagram.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <zmq.hpp>
+
+#include "raf/clock/clock.hpp"
+#include "raf/clock/config.hpp"
+#include "raf/clock/journal.hpp"
+#include "raf/clock/robot_protocol.hpp"
+#include "raf/command_server.hpp"
+#include "raf/proto/clock.hpp"
+#include "raf/proto/referee.hpp"
+#include "raf/udp.hpp"
+#include "raf/zmq_util.hpp"
+
+namespace raf::clock {
+
+struct ServiceOptions {
+  std::filesystem::path config_dir;
+  std::optional<std::uint64_t> seed;  // --seed: overrides services.json clock.draw_seed
+  std::string journal;                // --journal: overrides clock.journal
+};
+
+struct Counters {
+  std::uint64_t robot_requests = 0;
+  std::uint64_t robot_errors = 0;  // unknown, empty or oversized requests
+  std::uint64_t datagrams_sent = 0;
+  std::uint64_t datagram_send_errors = 0;
+  std::uint64_t referee_states = 0;
+  std::uint64_t referee_bad_messages = 0;
+};
+
+class ClockService {
+ public:
+  static Result<std::unique_ptr<ClockService>> create(const ServiceOptions& options);
+  // Runs until shutdown_requested(); the exit code.
+  int run();
+
+ private:
+  ClockService(ClockConfig rules, ServiceConfig service, SlotLayout layout,
+               const ServiceOptions& options);
+  Status open_sockets();
+  Status resume_from_journal();
+
+  void poll_once();
+  void read_referee();
+  void read_robots();
+  proto::CommandReply handle_command(const proto::CommandRequest& request);
+  std::optional<std::string> apply_change(const Change& change);
+  void publish_event(const ClockEvent& event);
+  void publish_tick();
+  void broadcast_if_due();
+  void broadcast(const proto::ClockState& display);
+  RobotView robot_view(std::int64_t now) const;
+  Json status_json(std::int64_t now) const;
+  TimeAnchor anchor_now() const;
+
+  Clock clock_;
+  ServiceConfig service_;
+  SlotLayout layout_;
+  ServiceOptions options_;
+  std::string boot_id_;
+
+  ClockState state_;
+  std::optional<proto::RefereeState> referee_;
+  std::int64_t referee_seen_mono_ = 0;
+  std::optional<Journal> journal_;
+
+  zmq::context_t ctx_;
+  ZmqSettings zmq_;
+  std::unique_ptr<CommandServer> commands_;
+  std::optional<zmq::socket_t> pub_;
+  std::optional<zmq::socket_t> referee_sub_;
+  std::optional<UdpSocket> robot_udp_;
+  std::optional<UdpSocket> display_udp_;
+
+  std::uint64_t run_seq_ = 0;
+  std::uint64_t display_seq_ = 0;
+  std::string last_display_key_;
+  std::int64_t next_broadcast_mono_ = 0;
+  std::int64_t next_tick_mono_ = 0;
+  Counters counters_;
+  bool send_error_logged_ = false;
+};
+
+}  // namespace raf::clock
