@@ -1,0 +1,107 @@
+// raf-web: the browser view of the match. Subscribes to the referee, the
+// clock and the camera, serves the pages, an event stream (/events) and the
+// operator's commands (POST /api/command, with the operator token).
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <thread>
+
+#include "raf/field.hpp"
+#include "raf/json_file.hpp"
+#include "raf/runtime.hpp"
+#include "raf/web/commands.hpp"
+#include "raf/web/field_view.hpp"
+#include "raf/web/gateway.hpp"
+
+namespace {
+
+struct Flags {
+  raf::CommonOptions common;
+  std::string token_file;
+  std::string www_dir;
+  int port = -1;  // -1: from the config
+  std::string bind;
+};
+
+// A relative token file is looked up from the working directory, like the
+// services' journals.
+raf::Result<std::string> read_token(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return raf::make_error("token file '" + path + "': cannot open");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  auto token = raf::web::token_from_file_text(ss.str());
+  if (auto* err = std::get_if<raf::web::HttpError>(&token))
+    return raf::make_error("token file '" + path + "': " + err->message);
+  return std::get<std::string>(token);
+}
+
+raf::Result<raf::web::GatewayOptions> load_options(const Flags& flags) {
+  auto dir = raf::find_config_dir(flags.common.config_dir);
+  auto services = raf::load_json_file(dir / "services.json");
+  if (!services) return services.error();
+  auto rules = raf::load_json_file(dir / "rules.json");
+  auto config = raf::web::parse_web_config(*services, rules ? &*rules : nullptr);
+  if (!config)
+    return raf::make_error((dir / "services.json").string() + ": " + config.error().message);
+  auto field = raf::load_field(dir / "field.json");
+  if (!field) return field.error();
+  auto parts = raf::load_parts(dir / "parts.json");
+  if (!parts) return parts.error();
+
+  raf::web::GatewayOptions o;
+  o.config = *config;
+  if (flags.port >= 0) o.config.http_port = flags.port;
+  if (!flags.bind.empty()) o.config.http_bind = flags.bind;
+  o.zmq = raf::ZmqSettings::from_json(services->value("zmq", raf::Json::object()));
+  o.www_dir = raf::web::find_www_dir(flags.www_dir.empty() ? o.config.www_dir : flags.www_dir);
+  o.field = raf::web::field_view(*field, *parts);
+  std::string token_file = flags.token_file.empty() ? o.config.token_file : flags.token_file;
+  if (!token_file.empty()) {
+    auto token = read_token(token_file);
+    if (!token) return token.error();
+    o.token = *token;
+  }
+  return o;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"raf-web: the clock, the field and the score in a browser (HTTP + SSE)"};
+  Flags flags;
+  raf::add_common_options(app, flags.common);
+  app.add_option("--token-file", flags.token_file,
+                 "File holding the operator token (default: web.token_file); without a token "
+                 "the pages are read-only and every command is refused");
+  app.add_option("--www", flags.www_dir,
+                 "Folder of the static pages (default: found like --config)");
+  app.add_option("--port", flags.port, "HTTP port (default: web.http_port; 0 picks a free one)");
+  app.add_option("--bind", flags.bind, "HTTP address (default: web.http_bind)");
+  CLI11_PARSE(app, argc, argv);
+  if (!raf::setup_logging(flags.common.log_level)) {
+    std::cerr << "unknown log level '" << flags.common.log_level << "'\n";
+    return 2;
+  }
+  raf::install_shutdown_handlers();
+
+  auto options = load_options(flags);
+  if (!options) {
+    spdlog::error("{}", options.error().message);
+    return 1;
+  }
+  raf::web::Gateway gateway(std::move(*options));
+  if (auto started = gateway.start(); !started) {
+    spdlog::error("{}", started.error().message);
+    return 1;
+  }
+  // The test harness and scripts read the real port from this line.
+  std::cout << "raf-web listening on port " << gateway.http_port() << std::endl;
+  while (!raf::shutdown_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  spdlog::info("raf-web: stopping");
+  gateway.stop();
+  return 0;
+}

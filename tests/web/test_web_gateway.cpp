@@ -1,0 +1,372 @@
+// raf-web as a process on loopback: real proto messages in over ZeroMQ and
+// UDP, HTTP and SSE out, commands forwarded to a real ROUTER only with the token.
+#include "web_fixture.hpp"
+
+namespace raf::test {
+namespace {
+
+proto::RefereeState referee_state(std::uint64_t seq, int score, double part41_x) {
+  proto::RefereeState s;
+  s.seq = seq;
+  s.stamp_ns = 1;
+  s.round = 2;
+  s.trial_id = 7;
+  s.trial_active = true;
+  s.run = 1;
+  s.run_active = true;
+  s.run_time_s = 12.5;
+  s.score = score;
+  proto::PartState p;
+  p.id = 41;
+  p.initial_type = p.type = "G";
+  p.state = "OnField";
+  p.color = "Green";
+  p.x_mm = part41_x;
+  p.y_mm = 150;
+  s.parts.push_back(p);
+  return s;
+}
+
+proto::Detections detections(std::uint64_t seq, double part_x, double reproj_px) {
+  proto::Detections d;
+  d.seq = seq;
+  d.stamp_ns = 1;
+  d.t_capture_ns = 1000 + static_cast<std::int64_t>(seq);
+  d.camera_id = "cam0";
+  d.frame = static_cast<std::int64_t>(seq);
+  d.pose_valid = true;
+  proto::CameraPose pose;
+  // Rotation of pi about x: the camera looks straight down (-z in the field).
+  pose.rvec = {3.14159265358979, 0, 0};
+  pose.position_mm = {-850, 600, 900};
+  pose.reprojection_error_px = reproj_px;
+  pose.markers_used = 12;
+  d.camera_pose = pose;
+  proto::PartObservation p;
+  p.id = 41;
+  p.x = part_x;
+  p.y = 150;
+  p.z = 65;
+  p.state = "moving";
+  d.parts.push_back(p);
+  return d;
+}
+
+TEST_F(WebGatewayTest, StreamStartsWithASnapshotThenCarriesEveryUpdate) {
+  start_gateway();
+  EventStreamReader stream(http_port_);
+  ASSERT_TRUE(wait_for([&] { return !stream.events().empty(); }, 3s));
+  EXPECT_EQ(stream.events().front().event, "snapshot");
+
+  ASSERT_TRUE(publish_until(*referee_pub_, "referee.state", proto::encode(referee_state(1, 3, 100)),
+                            [](const Json& s) { return s["referee"].is_object(); }));
+  EXPECT_TRUE(wait_for(
+      [&] {
+        return stream.find("referee", [](const Json& j) { return j["score"] == 3; }).has_value();
+      },
+      2s));
+
+  // A later state replaces the score, a part moves.
+  raf::send_topic_message(*referee_pub_, "referee.state", proto::encode(referee_state(2, 4, 420)));
+  auto moved = [&] {
+    return stream.find("referee", [](const Json& j) {
+      return j["score"] == 4 && std::abs(j["parts"][0]["x_mm"].get<double>() - 420) < 1e-9;
+    });
+  };
+  ASSERT_TRUE(wait_for([&] { return moved().has_value(); }, 2s));
+
+  proto::RefereeEvent ev;
+  ev.seq = 3;
+  ev.type = "manual_score";
+  ev.points = 1;
+  ev.reason = "robot pushed by hand";
+  raf::send_topic_message(*referee_pub_, "referee.event", proto::encode(ev));
+  EXPECT_TRUE(wait_for(
+      [&] {
+        return stream
+            .find("event", [](const Json& j) { return j["reason"] == "robot pushed by hand"; })
+            .has_value();
+      },
+      2s));
+
+  // Keep-alive comments (every 0.3 s here) and the status heartbeat (0.2 s).
+  EXPECT_TRUE(
+      wait_for([&] { return stream.text().find(": keep-alive") != std::string::npos; }, 2s));
+  EXPECT_TRUE(
+      stream.find("status", [](const Json& j) { return j["sources"]["referee"]["messages"] >= 3; })
+          .has_value());
+}
+
+TEST_F(WebGatewayTest, ClockFromTheRunTopicAndTheDatagram) {
+  start_gateway();
+  proto::ClockRun run;
+  run.seq = 1;
+  run.event = "run_started";
+  run.trial_id = 7;
+  run.round = 3;
+  run.run = 2;
+  run.trial_elapsed_s = 100;
+  run.draw = {{1, 40, "B"}, {2, 41, "G"}, {3, 42, "G"}, {4, 43, "R"}};
+  ASSERT_TRUE(publish_until(*clock_pub_, "clock.run", proto::encode(run),
+                            [](const Json& s) { return s["clock"].is_object(); }));
+  Json clock = get_json("/api/snapshot")["clock"];
+  EXPECT_EQ(clock["run_active"], true);
+  EXPECT_EQ(clock["round"], 3);
+  EXPECT_EQ(clock["incoming"], "BGGR");
+  // Only clock.run heard: time left from rules.json's 600 s trial.
+  EXPECT_NEAR(clock["trial_left_s"].get<double>(), 500.0, 1e-9);
+
+  proto::ClockState st;
+  st.seq = 1;
+  st.round = 3;
+  st.run = 2;
+  st.trial_active = st.run_active = true;
+  st.trial_left_s = 432.1;
+  st.run_time_s = 33.3;
+  st.score = 5;
+  st.parts = {{40, "White", "Done", 21.5}};
+  ASSERT_TRUE(wait_for(
+      [&] {
+        send_datagram(proto::encode(st));
+        std::this_thread::sleep_for(30ms);
+        return get_json("/api/snapshot")["clock"]["source"] == "udp";
+      },
+      3s));
+  clock = get_json("/api/snapshot")["clock"];
+  EXPECT_NEAR(clock["trial_left_s"].get<double>(), 432.1, 1e-9);
+  EXPECT_EQ(clock["score"], 5);
+  EXPECT_EQ(clock["parts"][0]["arrival_s"], 21.5);
+  // The draw from clock.run is kept next to the datagram's figures.
+  EXPECT_EQ(clock["incoming"], "BGGR");  // an empty datagram field keeps the draw's letters
+  EXPECT_EQ(clock["draw"].size(), 4u);
+}
+
+TEST_F(WebGatewayTest, CameraPoseAndReprojectionErrorReachTheSnapshot) {
+  start_gateway();
+  ASSERT_TRUE(publish_until(*camera_pub_, "detections", proto::encode(detections(1, -300, 0.42)),
+                            [](const Json& s) { return s["camera"].is_object(); }));
+  Json cam = get_json("/api/snapshot")["camera"];
+  EXPECT_NEAR(cam["reprojection_error_px"].get<double>(), 0.42, 1e-12);
+  EXPECT_EQ(cam["markers_used"], 12);
+  EXPECT_NEAR(cam["position_mm"][0].get<double>(), -850, 1e-9);
+  // Looking straight down.
+  EXPECT_NEAR(cam["view_dir"][2].get<double>(), -1.0, 1e-6);
+  EXPECT_NEAR(cam["parts"][0]["x"].get<double>(), -300, 1e-9);
+}
+
+TEST_F(WebGatewayTest, LateJoinerGetsTheWholeStateFirst) {
+  start_gateway();
+  ASSERT_TRUE(publish_until(*referee_pub_, "referee.state", proto::encode(referee_state(1, 6, 10)),
+                            [](const Json& s) { return s["referee"].is_object(); }));
+  EventStreamReader late(http_port_);
+  ASSERT_TRUE(wait_for([&] { return !late.events().empty(); }, 3s));
+  auto first = late.events().front();
+  ASSERT_EQ(first.event, "snapshot");
+  Json snap = Json::parse(first.data);
+  EXPECT_EQ(snap["referee"]["score"], 6);
+  EXPECT_EQ(snap["commands_enabled"], true);
+}
+
+TEST_F(WebGatewayTest, BadMessagesAreCountedAndChangeNothing) {
+  start_gateway();
+  ASSERT_TRUE(publish_until(*referee_pub_, "referee.state", proto::encode(referee_state(1, 2, 10)),
+                            [](const Json& s) { return s["referee"].is_object(); }));
+  raf::send_topic_message(*referee_pub_, "referee.state", "{not json");
+  Json wrong = proto::to_json_doc(referee_state(2, 99, 10));
+  wrong["schema"] = "raf.clock.run/1";
+  raf::send_topic_message(*referee_pub_, "referee.state", wrong.dump());
+  Json missing = proto::to_json_doc(referee_state(3, 98, 10));
+  missing.erase("score");
+  missing["parts"][0]["x_mm"] = "left";
+  raf::send_topic_message(*referee_pub_, "referee.state", missing.dump());
+  send_datagram(std::string(3000, 'x'));
+  send_datagram("{\"schema\": \"raf.clock.state/1\"}");
+  ASSERT_TRUE(wait_for(
+      [&] {
+        Json h = get_json("/api/health");
+        return h["sources"]["referee"]["bad"] == 3 && h["sources"]["clock_udp"]["bad"] == 2;
+      },
+      3s))
+      << get_json("/api/health").dump();
+  Json snap = get_json("/api/snapshot");
+  EXPECT_EQ(snap["referee"]["score"], 2);
+  EXPECT_TRUE(snap["clock"].is_null());
+  EXPECT_FALSE(
+      get_json("/api/health")["sources"]["referee"]["last_error"].get<std::string>().empty());
+}
+
+// What the ROUTER peer got within `timeout`, if anything.
+std::optional<proto::CommandRequest> received(zmq::socket_t& router,
+                                              std::chrono::milliseconds timeout,
+                                              RouterRequest* from = nullptr) {
+  auto req = recv_router_request(router, timeout);
+  if (!req) return std::nullopt;
+  if (from) *from = *req;
+  auto decoded = proto::decode<proto::CommandRequest>(req->body);
+  if (!decoded) return std::nullopt;
+  return *decoded.value;
+}
+
+TEST_F(WebGatewayTest, CommandsAreForwardedOnlyWithTheOperatorToken) {
+  start_gateway();
+  const std::string score =
+      R"({"command": "score", "args": {"delta": 1, "reason": "missed placement"}})";
+
+  auto none = post_command(score, std::nullopt);
+  ASSERT_TRUE(none);
+  EXPECT_EQ(none->status, 403);
+  EXPECT_NE(none->body.find("operator token"), std::string::npos);
+  auto wrong = post_command(score, std::string("test-operator-token-1235"));
+  ASSERT_TRUE(wrong);
+  EXPECT_EQ(wrong->status, 403);
+  EXPECT_FALSE(received(*referee_cmd_, 300ms)) << "a command without the token was forwarded";
+  EXPECT_EQ(client().Get("/api/auth")->status, 403);
+
+  // With the token: the ROUTER gets the request, and its reply comes back.
+  std::optional<httplib::Result> answer;
+  std::thread poster([&] { answer = post_command(score, std::string(kToken)); });
+  RouterRequest from;
+  auto got = received(*referee_cmd_, 3s, &from);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->command, "score");
+  EXPECT_EQ(got->args["delta"], 1);
+  EXPECT_EQ(got->args["reason"], "missed placement");
+  proto::CommandReply reply;
+  reply.seq = 1;
+  reply.stamp_ns = 1;
+  reply.id = got->id;
+  reply.ok = true;
+  reply.result = {{"score", 4}};
+  ASSERT_TRUE(send_router_reply(*referee_cmd_, from, proto::encode(reply)));
+  poster.join();
+  ASSERT_TRUE(answer && *answer);
+  EXPECT_EQ((*answer)->status, 200);
+  Json body = Json::parse((*answer)->body);
+  EXPECT_EQ(body["ok"], true);
+  EXPECT_EQ(body["reply"]["result"]["score"], 4);
+  EXPECT_FALSE(received(*clock_cmd_, 100ms)) << "a referee command went to the clock";
+
+  httplib::Headers auth{{"X-Raf-Token", kToken}};
+  EXPECT_EQ(client().Get("/api/auth", auth)->status, 200);
+}
+
+TEST_F(WebGatewayTest, RunControlGoesToTheClockAndARefusalIsReported) {
+  start_gateway();
+  std::optional<httplib::Result> answer;
+  std::thread poster(
+      [&] { answer = post_command(R"({"command": "start_run"})", std::string(kToken)); });
+  RouterRequest from;
+  auto got = received(*clock_cmd_, 3s, &from);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->command, "start_run");
+  proto::CommandReply reply;
+  reply.seq = 1;
+  reply.stamp_ns = 1;
+  reply.id = got->id;
+  reply.ok = false;
+  reply.error = "no trial running";
+  ASSERT_TRUE(send_router_reply(*clock_cmd_, from, proto::encode(reply)));
+  poster.join();
+  ASSERT_TRUE(answer && *answer);
+  EXPECT_EQ((*answer)->status, 409);
+  EXPECT_NE((*answer)->body.find("no trial running"), std::string::npos);
+
+  // Nobody answers: a clear timeout, not a hang.
+  auto silent = post_command(R"({"command": "stop_run"})", std::string(kToken));
+  ASSERT_TRUE(silent);
+  EXPECT_EQ(silent->status, 504);
+  EXPECT_NE(silent->body.find("no reply"), std::string::npos);
+}
+
+TEST_F(WebGatewayTest, MalformedAndOversizedRequestsGetClearErrorsAndForwardNothing) {
+  start_gateway();
+  const std::optional<std::string> token = std::string(kToken);
+  struct Case {
+    std::string body;
+    int status;
+    std::string says;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"{\"command\": ", 400, "not valid JSON"},
+           {"[1, 2]", 400, "expected a JSON object"},
+           {R"({"command": "self_destruct"})", 400, "unknown command"},
+           {R"({"command": "score", "args": {"delta": 1}})", 400, "args.reason"},
+           {R"({"command": "score", "args": {"delta": 0, "reason": "x"}})", 400, "args.delta"},
+           {R"({"command": "score", "args": {"delta": 1, "reason": "x", "as": "root"}})", 400,
+            "args.as"},
+           {R"({"command": "set_round", "args": {"round": 9}})", 400, "args.round"},
+           {R"({"command": "status"})", 400, "needs a target"},
+           {R"({"command": "start_run", "args": []})", 400, "args"},
+       }) {
+    auto res = post_command(c.body, token);
+    ASSERT_TRUE(res) << c.body;
+    EXPECT_EQ(res->status, c.status) << c.body;
+    EXPECT_NE(res->body.find(c.says), std::string::npos) << c.body << " -> " << res->body;
+  }
+  auto type = post_command(R"({"command": "start_run"})", token, "text/plain");
+  ASSERT_TRUE(type);
+  EXPECT_EQ(type->status, 415);
+  auto big = post_command("{\"command\": \"score\", \"args\": {\"delta\": 1, \"reason\": \"" +
+                              std::string(20000, 'a') + "\"}}",
+                          token);
+  ASSERT_TRUE(big);
+  EXPECT_EQ(big->status, 413);
+  EXPECT_NE(big->body.find("larger than 16384 bytes"), std::string::npos);
+  EXPECT_FALSE(received(*referee_cmd_, 200ms));
+  EXPECT_FALSE(received(*clock_cmd_, 50ms));
+  auto unknown = client().Get("/api/bogus");
+  ASSERT_TRUE(unknown);
+  EXPECT_EQ(unknown->status, 404);
+  // Still serving after all that.
+  EXPECT_EQ(get_json("/api/health")["ok"], true);
+}
+
+TEST_F(WebGatewayTest, WithoutAConfiguredTokenEveryCommandIsRefused) {
+  start_gateway({.with_token = false});
+  auto res = post_command(R"({"command": "start_run"})", std::string(""));
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 403);
+  EXPECT_NE(res->body.find("no operator token is configured"), std::string::npos);
+  EXPECT_FALSE(received(*clock_cmd_, 300ms));
+  EXPECT_EQ(get_json("/api/snapshot")["commands_enabled"], false);
+}
+
+TEST_F(WebGatewayTest, FieldIsServedToScaleFromTheConfig) {
+  start_gateway();
+  Json f = get_json("/api/field");
+  auto field = load_json_file(RAF_SOURCE_DIR "/config/field.json");
+  ASSERT_TRUE(field.ok());
+  EXPECT_EQ(f["size_mm"], (*field)["size_mm"]);
+  EXPECT_EQ(f["zones"].size(), (*field)["zones"].size());
+  EXPECT_EQ(f["markers"].size(), (*field)["markers"].size());
+  for (const auto& m : f["markers"]) {
+    if (m["id"] == 13) {  // the floor marker at the origin: a 60 mm square
+      EXPECT_NEAR(m["corners_xy_mm"][0][0].get<double>(), -30, 1e-6);
+      EXPECT_NEAR(m["corners_xy_mm"][2][0].get<double>(), 30, 1e-6);
+    }
+    if (m["id"] == 54) {  // a wall marker facing -x: a 40 mm segment along y, seen from above
+      EXPECT_NEAR(m["corners_xy_mm"][0][0].get<double>(), m["corners_xy_mm"][1][0].get<double>(),
+                  1e-6);
+      EXPECT_NEAR(
+          std::abs(m["corners_xy_mm"][0][1].get<double>() - m["corners_xy_mm"][1][1].get<double>()),
+          40, 1e-6);
+    }
+  }
+  auto page = client().Get("/referee.html");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+  EXPECT_NE(page->body.find("referee.js"), std::string::npos);
+}
+
+TEST_F(WebGatewayTest, StopsWithinOneSecondWithAnOpenStream) {
+  start_gateway();
+  EventStreamReader stream(http_port_);
+  ASSERT_TRUE(wait_for([&] { return !stream.events().empty(); }, 3s));
+  auto took = web_->stop(3s);
+  ASSERT_TRUE(took) << "raf-web had to be killed";
+  EXPECT_LT(took->count(), 1000);
+  EXPECT_TRUE(WIFEXITED(web_->exit_status()) && WEXITSTATUS(web_->exit_status()) == 0);
+}
+
+}  // namespace
+}  // namespace raf::test
