@@ -1,7 +1,10 @@
 #include "raf/command_server.hpp"
 
+#include <pthread.h>
 #include <sys/stat.h>
+
 #include <zmq.h>
+#include <csignal>
 
 #include <array>
 #include <fstream>
@@ -202,26 +205,36 @@ void CommandServer::run_zap(std::vector<std::string> allowed_binary_keys) {
   zap.set(zmq::sockopt::linger, 0);
   zap.bind(kZapEndpoint);
   zap_thread_ =
-      std::thread([this, zap = std::move(zap), keys = std::move(allowed_binary_keys)]() mutable {
-        while (!stop_zap_.load()) {
-          zmq::pollitem_t item{zap.handle(), 0, ZMQ_POLLIN, 0};
-          if (zmq::poll(&item, 1, std::chrono::milliseconds(100)) <= 0) continue;
-          std::vector<std::string> frames;
-          do {
-            zmq::message_t msg;
-            if (!zap.recv(msg, zmq::recv_flags::dontwait)) break;
-            frames.emplace_back(msg.to_string());
-          } while (zap.get(zmq::sockopt::rcvmore));
-          // version, request id, domain, address, identity, mechanism, credentials...
-          const std::string request_id = frames.size() > 1 ? frames[1] : "";
-          bool allowed = false;
-          if (frames.size() >= 7 && frames[0] == "1.0" && frames[5] == "CURVE") {
-            for (const auto& key : keys) allowed = allowed || key == frames[6];
-          }
-          if (!allowed) denied_.fetch_add(1);
-          send_zap_reply(zap, request_id, allowed);
-        }
-      });
+      std::thread(&CommandServer::zap_loop, this, std::move(zap), std::move(allowed_binary_keys));
+}
+
+void CommandServer::zap_loop(zmq::socket_t zap, std::vector<std::string> keys) {
+  // Stop signals belong to the service's main loop, not to this thread.
+  sigset_t all;
+  sigfillset(&all);
+  pthread_sigmask(SIG_BLOCK, &all, nullptr);
+  while (!stop_zap_.load()) {
+    zmq::pollitem_t item{zap.handle(), 0, ZMQ_POLLIN, 0};
+    try {
+      if (zmq::poll(&item, 1, std::chrono::milliseconds(100)) <= 0) continue;
+    } catch (const zmq::error_t&) {
+      continue;
+    }
+    std::vector<std::string> frames;
+    do {
+      zmq::message_t msg;
+      if (!zap.recv(msg, zmq::recv_flags::dontwait)) break;
+      frames.emplace_back(msg.to_string());
+    } while (zap.get(zmq::sockopt::rcvmore));
+    // version, request id, domain, address, identity, mechanism, credentials...
+    const std::string request_id = frames.size() > 1 ? frames[1] : "";
+    bool allowed = false;
+    if (frames.size() >= 7 && frames[0] == "1.0" && frames[5] == "CURVE") {
+      for (const auto& key : keys) allowed = allowed || key == frames[6];
+    }
+    if (!allowed) denied_.fetch_add(1);
+    send_zap_reply(zap, request_id, allowed);
+  }
 }
 
 std::string CommandServer::endpoint() const {
@@ -258,11 +271,15 @@ std::string CommandServer::answer(const std::string& body, const Handler& handle
 int CommandServer::serve(std::chrono::milliseconds timeout, const Handler& handler) {
   int answered = 0;
   auto wait = timeout;
-  while (auto request = recv_router_request(socket_, wait)) {
-    const auto reply = answer(request->body, handler);
-    if (!send_router_reply(socket_, *request, reply)) ++stats_.failed_replies;
-    ++answered;
-    wait = std::chrono::milliseconds(0);
+  try {
+    while (auto request = recv_router_request(socket_, wait)) {
+      const auto reply = answer(request->body, handler);
+      if (!send_router_reply(socket_, *request, reply)) ++stats_.failed_replies;
+      ++answered;
+      wait = std::chrono::milliseconds(0);
+    }
+  } catch (const zmq::error_t&) {
+    // EINTR from a stop signal; the caller's loop decides whether to go on.
   }
   return answered;
 }

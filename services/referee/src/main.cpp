@@ -212,9 +212,9 @@ int main(int argc, char** argv) {
                  "Re-score recorded detections (JSON lines, '-' for stdin) and exit");
   app.add_option("--round", flags.round, "Round of the replayed run (1-3)");
   app.add_option("--parts", flags.parts, "Draw of the replayed run, e.g. 40:B,41:G,42:G,43:R");
+  app.fallthrough();  // before the subcommand, which inherits it: "history --journal F"
   auto* history = app.add_subcommand("history", "List past trials and runs with their scores");
   history->add_flag("--json", flags.history_json, "As JSON");
-  app.fallthrough();
   CLI11_PARSE(app, argc, argv);
   // Logs on stderr: stdout carries the replay's JSON and the history.
   spdlog::set_default_logger(spdlog::stderr_color_mt("referee"));

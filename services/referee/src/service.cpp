@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <cerrno>
 #include <map>
 
 #include "raf/proto/clock.hpp"
@@ -81,7 +82,12 @@ class Service {
     publish_state();
     auto last_publish = mono_ns();
     while (!shutdown_requested()) {
-      poll_once(50ms);
+      try {
+        poll_once(50ms);
+      } catch (const zmq::error_t& e) {
+        // EINTR from a stop signal ends a wait early; anything else is logged.
+        if (e.num() != EINTR) spdlog::warn("zmq: {}", e.what());
+      }
       tick_machines();
       if (mono_ns() - last_publish >= static_cast<std::int64_t>(options_.state_republish_s * 1e9)) {
         publish_state();  // for late joiners

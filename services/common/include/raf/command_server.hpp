@@ -102,6 +102,7 @@ class CommandServer {
  private:
   CommandServer(zmq::context_t& ctx, const CommandServerOptions& options);
   void run_zap(std::vector<std::string> allowed_binary_keys);
+  void zap_loop(zmq::socket_t zap, std::vector<std::string> keys);
 
   zmq::context_t& ctx_;
   zmq::socket_t socket_;
