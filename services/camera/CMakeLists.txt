@@ -1,0 +1,45 @@
+# raf-camera and raf-calibrate.
+# raf_camera: the pure pipeline (detection, PnP, part poses, smoothing,
+# calibration maths); it takes images and returns messages, no I/O.
+# raf_camera_io: frame sources (files, video, V4L2, GStreamer, Aravis, the
+# simulator) and intrinsics files; everything that touches a device or a disk.
+add_library(raf_camera
+  src/dictionary.cpp
+  src/marker_detector.cpp
+  src/extrinsics.cpp
+  src/part_pose.cpp
+  src/smoothing.cpp
+  src/pipeline.cpp
+  src/calibration.cpp
+  src/settings.cpp)
+target_include_directories(raf_camera PUBLIC include)
+target_link_libraries(raf_camera PUBLIC raf_common raf_proto ${OpenCV_LIBS} PRIVATE raf_warnings)
+target_include_directories(raf_camera SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+# The simulator is optional at build time: the sim:SCENARIO source is compiled
+# in when the raf_sim target exists (it is defined after this folder, so the
+# test is a generator expression, evaluated once every folder is read).
+add_library(raf_camera_io
+  src/intrinsics_io.cpp
+  src/image_files.cpp
+  src/frame_sources.cpp
+  src/sim_source.cpp
+  src/aravis_source.cpp)
+target_include_directories(raf_camera_io PUBLIC include)
+target_include_directories(raf_camera_io PRIVATE ${RAF_SOURCE_DIR}/services/sim/include)
+target_link_libraries(raf_camera_io PUBLIC raf_camera raf_common PRIVATE raf_warnings raf_runtime
+                      $<TARGET_NAME_IF_EXISTS:raf_sim>)
+target_compile_definitions(raf_camera_io PRIVATE $<$<TARGET_EXISTS:raf_sim>:RAF_HAVE_SIM=1>)
+if(ARAVIS_FOUND)
+  target_link_libraries(raf_camera_io PRIVATE PkgConfig::ARAVIS)
+  target_compile_definitions(raf_camera_io PRIVATE RAF_HAVE_ARAVIS=1)
+endif()
+
+add_executable(raf-camera src/camera_main.cpp)
+target_link_libraries(raf-camera PRIVATE raf_camera_io raf_camera raf_proto raf_runtime raf_net
+                      raf_warnings)
+
+add_executable(raf-calibrate src/calibrate_main.cpp)
+target_link_libraries(raf-calibrate PRIVATE raf_camera_io raf_camera raf_runtime raf_warnings)
+
+install(TARGETS raf-camera raf-calibrate)

@@ -1,0 +1,30 @@
+// Frame sources by spec: images:DIR, video:FILE, sim:SCENARIO,
+// v4l2:/dev/videoN, gst:PIPELINE, aravis:NAME.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "raf/camera/frame_source.hpp"
+#include "raf/field.hpp"
+#include "raf/result.hpp"
+
+namespace raf::camera {
+
+struct SourceOptions {
+  double fps = 30;         // images: capture times when there is no timestamps.txt
+  bool realtime = false;   // sim: pace frames at the scenario's rate
+  bool loop = false;       // images, video, sim: start again at the end
+  std::string config_dir;  // sim: where field.json and parts.json are
+};
+
+Result<std::unique_ptr<FrameSource>> make_source(const std::string& spec,
+                                                 const SourceOptions& options);
+
+// Aravis: a GigE Vision / USB3 Vision camera by name (empty: the first one).
+std::unique_ptr<FrameSource> make_aravis_source(const std::string& name);
+// The simulator; nullptr with an error when raf_sim is not built in.
+Result<std::unique_ptr<FrameSource>> make_sim_source(const std::string& scenario,
+                                                     const SourceOptions& options);
+
+}  // namespace raf::camera

@@ -1,0 +1,256 @@
+// raf-camera: frames in, raf.detections/1 out. Offline (--jsonl) it runs the
+// pipeline over a finite source and writes JSON lines; live it publishes on
+// ZeroMQ and reports the source's health on "camera.status".
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <fstream>
+#include <iostream>
+#include <thread>
+
+#include "raf/camera/intrinsics_io.hpp"
+#include "raf/camera/pipeline.hpp"
+#include "raf/camera/settings.hpp"
+#include "raf/camera/sources.hpp"
+#include "raf/proto/detections.hpp"
+#include "raf/runtime.hpp"
+#include "raf/zmq_util.hpp"
+
+namespace {
+
+using namespace raf::camera;
+
+struct Options {
+  std::string source;
+  std::string intrinsics;
+  std::string jsonl;
+  std::string pub;
+  bool no_smoothing = false;
+  bool realtime = false;
+  bool loop = false;
+  double fps = 30;
+  std::int64_t max_frames = -1;
+};
+
+bool same_intrinsics(const Intrinsics& a, const Intrinsics& b) {
+  return a.image_size == b.image_size && cv::norm(a.camera_matrix, b.camera_matrix) < 1e-9 &&
+         a.dist_coeffs.total() == b.dist_coeffs.total() &&
+         cv::norm(a.dist_coeffs, b.dist_coeffs) < 1e-12;
+}
+
+// The simulator knows its own camera; other sources take --intrinsics.
+void adopt_source_intrinsics(const FrameSource& source, CameraPipeline& pipeline) {
+  if (auto k = source.intrinsics(); k && !same_intrinsics(*k, pipeline.intrinsics()))
+    pipeline.set_intrinsics(*k);
+}
+
+class Service {
+ public:
+  Service(Options options, std::unique_ptr<FrameSource> source,
+          std::unique_ptr<CameraPipeline> pipeline, std::string camera_id)
+      : options_(std::move(options)),
+        source_(std::move(source)),
+        pipeline_(std::move(pipeline)),
+        camera_id_(std::move(camera_id)) {}
+
+  // Offline: every frame of a finite source as one JSON line.
+  int run_offline() {
+    if (auto err = source_->open(); !err.empty()) {
+      std::cerr << err << "\n";
+      return 1;
+    }
+    std::ofstream file;
+    if (options_.jsonl != "-") {
+      file.open(options_.jsonl);
+      if (!file) {
+        std::cerr << options_.jsonl << ": cannot write\n";
+        return 1;
+      }
+    }
+    std::ostream& out = options_.jsonl == "-" ? std::cout : file;
+    Frame frame;
+    for (std::int64_t n = 0; !raf::shutdown_requested() && n != options_.max_frames;) {
+      const ReadStatus status = source_->read(frame, 100);
+      if (status == ReadStatus::End) break;
+      if (status == ReadStatus::Timeout) continue;
+      if (status == ReadStatus::Skipped) {
+        std::cerr << "error: " << source_->error() << "\n";
+        continue;
+      }
+      if (status == ReadStatus::Failed) {
+        std::cerr << "error: " << source_->error() << "\n";
+        return 1;
+      }
+      adopt_source_intrinsics(*source_, *pipeline_);
+      auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns);
+      if (!frame.name.empty()) det.source_name = frame.name;
+      out << raf::proto::to_json_doc(det).dump() << "\n";
+      out.flush();
+      ++n;
+    }
+    return 0;
+  }
+
+  int run_live(zmq::socket_t& pub) {
+    std::int64_t backoff_ms = 100;
+    bool open = false;
+    auto next_status = std::chrono::steady_clock::now();
+    Frame frame;
+    for (std::int64_t n = 0; !raf::shutdown_requested() && n != options_.max_frames;) {
+      if (!open) {
+        const std::string err = source_->open();
+        if (err.empty()) {
+          open = true;
+          backoff_ms = 100;
+          spdlog::info("source {} open", source_->describe());
+          publish_status(pub, true, "source open");
+        } else {
+          spdlog::warn("{} (retry in {} ms)", err, backoff_ms);
+          publish_status(pub, false, err, backoff_ms);
+          sleep_ms(backoff_ms);
+          backoff_ms = std::min<std::int64_t>(backoff_ms * 2, 5000);
+          continue;
+        }
+      }
+      const ReadStatus status = source_->read(frame, 100);
+      if (status == ReadStatus::Ok) {
+        adopt_source_intrinsics(*source_, *pipeline_);
+        auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns);
+        if (!frame.name.empty()) det.source_name = frame.name;
+        raf::send_topic_message(pub, raf::proto::Detections::kTopic, raf::proto::encode(det));
+        ++frames_, ++n;
+      } else if (status == ReadStatus::Skipped) {
+        ++skipped_;
+        spdlog::warn("{}", source_->error());
+      } else if (status == ReadStatus::Failed) {
+        open = false;
+        spdlog::warn("{}", source_->error());
+        publish_status(pub, false, source_->error(), backoff_ms);
+      } else if (status == ReadStatus::End) {
+        spdlog::info("source {} ended after {} frames", source_->describe(), frames_);
+        publish_status(pub, true, "source ended");
+        break;
+      }
+      if (std::chrono::steady_clock::now() >= next_status) {
+        publish_status(pub, open, open ? "ok" : source_->error());
+        next_status = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+      }
+    }
+    return 0;
+  }
+
+ private:
+  void publish_status(zmq::socket_t& pub, bool ok, const std::string& message,
+                      std::optional<std::int64_t> retry_in_ms = std::nullopt) {
+    raf::proto::CameraStatus st;
+    st.seq = ++status_seq_;
+    st.stamp_ns = raf::wall_ns();
+    st.camera_id = camera_id_;
+    st.source = source_->describe();
+    st.ok = ok;
+    st.message = message;
+    st.frames = frames_;
+    st.dropped = std::max(skipped_, source_->dropped());
+    if (!ok) st.retry_in_ms = retry_in_ms;
+    raf::send_topic_message(pub, raf::proto::CameraStatus::kTopic, raf::proto::encode(st));
+  }
+
+  static void sleep_ms(std::int64_t ms) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+    while (!raf::shutdown_requested() && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(std::min<std::int64_t>(ms, 50)));
+  }
+
+  Options options_;
+  std::unique_ptr<FrameSource> source_;
+  std::unique_ptr<CameraPipeline> pipeline_;
+  std::string camera_id_;
+  std::int64_t frames_ = 0, skipped_ = 0;
+  std::uint64_t status_seq_ = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"RaF camera: ArUco markers, camera pose on the field, parts in field mm"};
+  raf::CommonOptions common;
+  raf::add_common_options(app, common);
+  Options o;
+  app.add_option("--source", o.source,
+                 "images:DIR, video:FILE, sim:SCENARIO, v4l2:/dev/videoN, gst:PIPELINE or "
+                 "aravis:NAME (default: sim on the shipped paper-static scenario)");
+  app.add_option("--intrinsics", o.intrinsics, "OpenCV YAML from raf-calibrate (not for sim:)");
+  app.add_option("--jsonl", o.jsonl, "Offline: one JSON line per frame to FILE or - (stdout)");
+  app.add_option("--pub", o.pub, "ZeroMQ PUB endpoint (default: services.json camera.pub_bind)");
+  app.add_flag("--no-smoothing", o.no_smoothing, "Report each frame's raw measurement");
+  app.add_flag("--realtime", o.realtime, "sim: pace frames at the scenario's frame rate");
+  app.add_flag("--loop", o.loop, "images, video, sim: start again at the end");
+  app.add_option("--fps", o.fps, "images: frame rate for capture times without timestamps.txt")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-frames", o.max_frames, "Stop after this many frames");
+  CLI11_PARSE(app, argc, argv);
+  if (!raf::setup_logging(common.log_level)) {
+    std::cerr << "unknown log level '" << common.log_level << "'\n";
+    return 2;
+  }
+  raf::install_shutdown_handlers();
+  const auto config = raf::find_config_dir(common.config_dir);
+  auto field = raf::load_field(config / "field.json");
+  auto parts = raf::load_parts(config / "parts.json");
+  auto services = raf::load_json_file(config / "services.json");
+  if (!field || !parts || !services) {
+    std::cerr << (!field   ? field.error()
+                  : !parts ? parts.error()
+                           : services.error())
+                     .message
+              << "\n";
+    return 1;
+  }
+  auto settings = load_camera_settings(*services, (config / "services.json").string());
+  if (!settings) {
+    std::cerr << settings.error().message << "\n";
+    return 1;
+  }
+  if (o.source.empty()) o.source = "sim:" + (config / "scenarios" / "paper-static.json").string();
+  settings->pipeline.smoothing_enabled = !o.no_smoothing;
+
+  Intrinsics intrinsics;
+  if (!o.intrinsics.empty()) {
+    auto k = load_intrinsics(o.intrinsics);
+    if (!k) {
+      std::cerr << k.error().message << "\n";
+      return 1;
+    }
+    intrinsics = *k;
+  } else if (o.source.rfind("sim:", 0) != 0) {
+    std::cerr << "--intrinsics FILE is required for source " << o.source << "\n";
+    return 2;
+  }
+  SourceOptions so{o.fps, o.realtime, o.loop, common.config_dir};
+  auto source = make_source(o.source, so);
+  if (!source) {
+    std::cerr << source.error().message << "\n";
+    return 2;
+  }
+  const std::string camera_id = settings->pipeline.camera_id;
+  auto pipeline = CameraPipeline::create(*field, *parts, intrinsics, settings->pipeline);
+  if (!pipeline) {
+    std::cerr << pipeline.error().message << "\n";
+    return 1;
+  }
+  Service service(o, std::move(*source), std::move(*pipeline), camera_id);
+  if (!o.jsonl.empty()) return service.run_offline();
+
+  zmq::context_t ctx;
+  auto zs = raf::ZmqSettings::from_json(services->value("zmq", raf::Json::object()));
+  auto pub = raf::make_socket(ctx, zmq::socket_type::pub, zs);
+  const std::string endpoint = o.pub.empty() ? settings->pub_bind : o.pub;
+  try {
+    pub.bind(endpoint);
+  } catch (const zmq::error_t& e) {
+    std::cerr << "cannot bind " << endpoint << ": " << e.what() << "\n";
+    return 1;
+  }
+  spdlog::info("publishing detections on {}", endpoint);
+  return service.run_live(pub);
+}

@@ -1,0 +1,109 @@
+// sim:SCENARIO — frames rendered by raf-sim, as fast as possible or paced at
+// the scenario's frame rate (--realtime), optionally looping.
+#include <chrono>
+#include <thread>
+
+#include "raf/camera/sources.hpp"
+
+#ifdef RAF_HAVE_SIM
+#include "raf/runtime.hpp"
+#include "raf/sim/field_sim.hpp"
+#endif
+
+namespace raf::camera {
+
+#ifdef RAF_HAVE_SIM
+
+namespace {
+
+Intrinsics to_intrinsics(const sim::CameraIntrinsics& c) {
+  Intrinsics k;
+  k.camera_matrix = c.camera_matrix().clone();
+  k.dist_coeffs = c.dist_coeffs().clone();
+  k.image_size = {c.width, c.height};
+  return k;
+}
+
+class SimSource : public FrameSource {
+ public:
+  SimSource(std::filesystem::path scenario, SourceOptions options)
+      : scenario_path_(std::move(scenario)), options_(options) {}
+  std::string describe() const override { return "sim:" + scenario_path_.string(); }
+
+  std::string open() override {
+    auto scenario = sim::Scenario::load(scenario_path_);
+    if (!scenario) return scenario.error().message;
+    const auto dir = find_config_dir(options_.config_dir);
+    auto field = load_field(dir / "field.json");
+    if (!field) return field.error().message;
+    auto parts = load_parts(dir / "parts.json");
+    if (!parts) return parts.error().message;
+    scenario_ = std::move(*scenario);
+    renderer_ = std::make_unique<sim::FieldRenderer>(std::move(*field), std::move(*parts));
+    next_ = 0;
+    start_ = std::chrono::steady_clock::now();
+    // The intrinsics are the scenario's; render frame 0 once to learn them.
+    intrinsics_ = to_intrinsics(renderer_->render(*scenario_, 0, true).truth.intrinsics);
+    return "";
+  }
+
+  ReadStatus read(Frame& frame, int timeout_ms) override {
+    if (!scenario_) {
+      error_ = describe() + ": not open";
+      return ReadStatus::Failed;
+    }
+    if (next_ >= scenario_->frame_count()) {
+      if (!options_.loop) return ReadStatus::End;
+      next_ = 0, ++loops_;
+      start_ = std::chrono::steady_clock::now();
+    }
+    if (options_.realtime) {
+      const auto due =
+          start_ + std::chrono::nanoseconds(std::int64_t(next_ * 1e9 / scenario_->fps()));
+      if (due - std::chrono::steady_clock::now() > std::chrono::milliseconds(timeout_ms)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(timeout_ms));
+        return ReadStatus::Timeout;
+      }
+      std::this_thread::sleep_until(due);
+    }
+    sim::SimFrame rendered = renderer_->render(*scenario_, next_);
+    frame = Frame{};
+    frame.image = std::move(rendered.image);
+    frame.frame = next_ + loops_ * scenario_->frame_count();
+    const double period_ns = 1e9 / scenario_->fps();
+    frame.t_capture_ns = rendered.truth.t_capture_ns +
+                         std::int64_t(double(loops_ * scenario_->frame_count()) * period_ns);
+    intrinsics_ = to_intrinsics(rendered.truth.intrinsics);
+    ++next_;
+    return ReadStatus::Ok;
+  }
+
+  std::optional<Intrinsics> intrinsics() const override { return intrinsics_; }
+
+ private:
+  std::filesystem::path scenario_path_;
+  SourceOptions options_;
+  std::optional<sim::Scenario> scenario_;
+  std::unique_ptr<sim::FieldRenderer> renderer_;
+  std::optional<Intrinsics> intrinsics_;
+  std::int64_t next_ = 0, loops_ = 0;
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace
+
+Result<std::unique_ptr<FrameSource>> make_sim_source(const std::string& scenario,
+                                                     const SourceOptions& options) {
+  if (scenario.empty()) return make_error("sim: expected sim:SCENARIO_FILE");
+  return std::unique_ptr<FrameSource>(new SimSource(scenario, options));
+}
+
+#else
+
+Result<std::unique_ptr<FrameSource>> make_sim_source(const std::string&, const SourceOptions&) {
+  return make_error("sim: this build has no simulator (raf_sim was not built)");
+}
+
+#endif
+
+}  // namespace raf::camera

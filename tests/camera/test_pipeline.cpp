@@ -1,0 +1,152 @@
+// The pipeline on frames drawn here (see synthetic_scene.hpp): camera pose
+// from the field markers, parts on their plane, outliers, a knocked camera.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "raf/camera/part_pose.hpp"
+#include "raf/camera/pipeline.hpp"
+#include "synthetic_scene.hpp"
+
+namespace raf::camera {
+namespace {
+
+class PipelineTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto f = load_field(std::string(RAF_SOURCE_DIR) + "/config/field.json");
+    auto p = load_parts(std::string(RAF_SOURCE_DIR) + "/config/parts.json");
+    ASSERT_TRUE(f.ok() && p.ok());
+    field = *f;
+    parts = *p;
+  }
+  std::unique_ptr<CameraPipeline> make(const Intrinsics& k, bool smoothing = false) {
+    PipelineSettings s;
+    s.smoothing_enabled = smoothing;
+    auto pipeline = CameraPipeline::create(field, parts, k, s);
+    EXPECT_TRUE(pipeline.ok());
+    return std::move(*pipeline);
+  }
+  static void expect_pose(const proto::Detections& d, const test::SyntheticCamera& cam, double mm) {
+    ASSERT_TRUE(d.pose_valid);
+    cv::Matx33d r;
+    cv::Rodrigues(cam.rvec, r);
+    const cv::Vec3d eye = -(r.t() * cam.tvec);
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(d.camera_pose->position_mm[i], eye[i], mm) << i;
+    EXPECT_LT(d.camera_pose->reprojection_error_px, 1.0);
+  }
+  static void expect_parts(const proto::Detections& d,
+                           const std::vector<test::SyntheticPart>& truth, double mm, double deg) {
+    ASSERT_EQ(d.parts.size(), truth.size());
+    for (const auto& t : truth) {
+      auto it = std::find_if(d.parts.begin(), d.parts.end(), [&](auto& p) { return p.id == t.id; });
+      ASSERT_NE(it, d.parts.end()) << t.id;
+      EXPECT_NEAR(it->x, t.x, mm) << t.id;
+      EXPECT_NEAR(it->y, t.y, mm) << t.id;
+      EXPECT_NEAR(it->z, 65, 1e-9);
+      EXPECT_NEAR(std::remainder(it->yaw_deg - t.yaw_deg, 360.0), 0, deg) << t.id;
+    }
+  }
+
+  Field field;
+  PartsConfig parts;
+  const std::vector<test::SyntheticPart> truth = {{40, -350, -250, 65, 0},
+                                                  {41, 120, -250, 65, 30},
+                                                  {42, 350, 250, 65, -75},
+                                                  {43, -580, 250, 65, 179}};
+  const Intrinsics k = test::pinhole(1640, 1232, 1357.1);
+};
+
+TEST_F(PipelineTest, DiagonalViewPlacesEveryPartAndIgnoresUnknownIds) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const cv::Mat image = test::render(field, truth, parts.marker_size_mm, cam, {90, 91});
+  auto pipeline = make(k);
+  const auto d = pipeline->process(image, 0, 0);
+  expect_pose(d, cam, 3.0);
+  EXPECT_GE(d.camera_pose->markers_used, 20);
+  EXPECT_EQ(d.camera_pose->markers_rejected, 0);
+  expect_parts(d, truth, 1.5, 3.0);
+  for (const auto& m : d.markers) EXPECT_TRUE(m.id != 90 && m.id != 91) << m.id;
+  for (const auto& p : d.parts) EXPECT_EQ(p.state, "raw");
+}
+
+TEST_F(PipelineTest, OverheadView) {
+  const auto cam = test::look_at(k, {0, 0, 1900}, {0, 0, 0});
+  auto pipeline = make(k);
+  const auto d = pipeline->process(test::render(field, truth, parts.marker_size_mm, cam), 0, 0);
+  expect_pose(d, cam, 3.0);
+  expect_parts(d, truth, 1.5, 3.0);
+}
+
+TEST_F(PipelineTest, KnockedCameraRecoversInTheNextFrame) {
+  const auto before = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const auto after = test::look_at(k, {-150, -1350, 1500}, {80, 60, 0});
+  auto pipeline = make(k);
+  const auto d0 = pipeline->process(test::render(field, truth, parts.marker_size_mm, before), 0, 0);
+  expect_pose(d0, before, 3.0);
+  const auto d1 =
+      pipeline->process(test::render(field, truth, parts.marker_size_mm, after), 1, 33'000'000);
+  expect_pose(d1, after, 3.0);
+  expect_parts(d1, truth, 1.5, 3.0);
+}
+
+TEST_F(PipelineTest, MisplacedFieldMarkerIsRejected) {
+  // Marker 16 at (0, 0) in the config, drawn 60 mm away: the pose must not follow it.
+  Field moved = field;
+  for (auto& m : moved.markers)
+    if (m.id == 16) m.center_mm.x() += 60;
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  auto pipeline = make(k);
+  const auto d = pipeline->process(test::render(moved, truth, parts.marker_size_mm, cam), 0, 0);
+  expect_pose(d, cam, 3.0);
+  EXPECT_EQ(d.camera_pose->markers_rejected, 1);
+  expect_parts(d, truth, 1.5, 3.0);
+}
+
+TEST_F(PipelineTest, TooFewFieldMarkersMarksThePoseInvalid) {
+  Field few = field;
+  few.markers.resize(3);  // only three field markers printed
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  auto pipeline = make(k);
+  const auto d = pipeline->process(test::render(few, truth, parts.marker_size_mm, cam), 0, 0);
+  EXPECT_FALSE(d.pose_valid);
+  EXPECT_FALSE(d.camera_pose.has_value());
+  EXPECT_TRUE(d.parts.empty());
+  EXPECT_GE(d.markers.size(), 6u);  // the markers are still reported
+}
+
+TEST_F(PipelineTest, TrackingSkipsFullSearchesAndKeepsTheResults) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const cv::Mat image = test::render(field, truth, parts.marker_size_mm, cam);
+  auto pipeline = make(k);
+  for (int i = 0; i < 6; ++i) {
+    const auto d = pipeline->process(image, i, i * 33'000'000LL);
+    expect_pose(d, cam, 3.0);
+    expect_parts(d, truth, 1.5, 3.0);
+  }
+  EXPECT_EQ(pipeline->detector().full_searches(), 1);
+}
+
+TEST_F(PipelineTest, PlanarPoseFromExactCornersIsExact) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const test::SyntheticPart p{40, 123.4, -56.7, 65, 33};
+  std::vector<cv::Point3d> obj;
+  for (auto& c : test::part_corners(p, 40)) obj.emplace_back(c[0], c[1], c[2]);
+  std::vector<cv::Point2d> img;
+  cv::projectPoints(obj, cam.rvec, cam.tvec, k.camera_matrix, k.dist_coeffs, img);
+  std::array<cv::Point2f, 4> corners;
+  for (int i = 0; i < 4; ++i) corners[i] = img[i];
+  auto pose = part_pose_on_plane(corners, k, cam.rvec, cam.tvec, 65, 40);
+  ASSERT_TRUE(pose);
+  EXPECT_NEAR(pose->x_mm, 123.4, 1e-3);
+  EXPECT_NEAR(pose->y_mm, -56.7, 1e-3);
+  EXPECT_NEAR(pose->yaw_deg, 33, 1e-3);
+  EXPECT_LT(pose->fit_error_mm, 1e-3);
+  // The wrong height moves the answer along the ray: the known height matters.
+  auto wrong = part_pose_on_plane(corners, k, cam.rvec, cam.tvec, 0, 40);
+  ASSERT_TRUE(wrong);
+  EXPECT_GT(std::hypot(wrong->x_mm - 123.4, wrong->y_mm + 56.7), 30);
+}
+
+}  // namespace
+}  // namespace raf::camera
