@@ -1,3 +1,6 @@
 raf_test(test_clock_logic SOURCES test_clock_logic.cpp test_clock_protocol.cpp
          test_clock_display.cpp test_clock_journal.cpp
          LIBS raf_clock raf_clock_journal raf_common LABELS unit)
+raf_test(test_clock_integration SOURCES test_clock_integration.cpp
+         LIBS raf_net raf_proto raf_common LABELS integration TIMEOUT 120)
+add_dependencies(test_clock_integration raf-clock raf-clock-display)

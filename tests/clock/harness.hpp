@@ -1,0 +1,297 @@
+// Test harness for the clock's integration tests: free ports, a private copy
+// of the shipped config with loopback endpoints, child processes that are
+// always stopped (even when an assertion fails), a command client, socat as
+// the foreign robot client, and a UDP relay that loses datagrams on purpose.
+#pragma once
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "raf/command_server.hpp"
+#include "raf/json_file.hpp"
+#include "raf/udp.hpp"
+
+namespace clock_test {
+
+namespace fs = std::filesystem;
+using raf::Json;
+using Clock = std::chrono::steady_clock;
+
+inline double seconds_since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// A port the kernel just handed out (TCP or UDP), released for the child to bind.
+inline std::uint16_t free_port(int type = SOCK_STREAM) {
+  int fd = ::socket(AF_INET, type, 0);
+  sockaddr_in sa{};
+  sa.sin_family = AF_INET;
+  sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(fd, reinterpret_cast<sockaddr*>(&sa), sizeof sa);
+  socklen_t len = sizeof sa;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&sa), &len);
+  ::close(fd);
+  return ntohs(sa.sin_port);
+}
+
+inline std::string bin(const std::string& name) {
+  return std::string(RAF_BINARY_DIR) + "/services/clock/" + name;
+}
+
+// A temporary folder with the shipped config, patched to loopback ports.
+struct TestRig {
+  fs::path dir;
+  std::uint16_t robot_port = free_port(SOCK_DGRAM);
+  std::uint16_t display_port = free_port(SOCK_DGRAM);
+  std::uint16_t pub_port = free_port();
+  std::uint16_t cmd_port = free_port();
+  std::uint16_t referee_port = free_port();
+
+  explicit TestRig(const std::string& name) {
+    dir = fs::temp_directory_path() / ("raf_clock_it_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    fs::copy(fs::path(RAF_SOURCE_DIR) / "config", dir / "config", fs::copy_options::recursive);
+    patch(display_port);
+  }
+  ~TestRig() { fs::remove_all(dir); }
+
+  fs::path config() const { return dir / "config"; }
+  fs::path journal() const { return dir / "clock.sqlite"; }
+  std::string cmd_endpoint() const { return "tcp://127.0.0.1:" + std::to_string(cmd_port); }
+  std::string pub_endpoint() const { return "tcp://127.0.0.1:" + std::to_string(pub_port); }
+  std::string referee_endpoint() const { return "tcp://127.0.0.1:" + std::to_string(referee_port); }
+
+  // Points the display datagrams at `to_port` (e.g. a relay) by unicast.
+  void patch(std::uint16_t to_port) {
+    Json services = raf::load_json_file(config() / "services.json").value();
+    Json& c = services["clock"];
+    c["pub_bind"] = pub_endpoint();
+    c["cmd_bind"] = cmd_endpoint();
+    c["referee_connect"] = referee_endpoint();
+    c["journal"] = journal().string();
+    c["robot_udp_bind"] = "127.0.0.1";
+    c["broadcast"] = {{"mode", "unicast"},
+                      {"address", "127.0.0.1"},
+                      {"port", to_port},
+                      {"targets", {{{"address", "127.0.0.1"}, {"port", to_port}}}},
+                      {"rate_hz", 10}};
+    std::ofstream(config() / "services.json") << services.dump(1);
+    Json rules = raf::load_json_file(config() / "rules.json").value();
+    rules["robot_protocol"]["port"] = robot_port;
+    std::ofstream(config() / "rules.json") << rules.dump(1);
+  }
+};
+
+// A child process, output to a log file; SIGKILLed in the destructor if still alive.
+class Process {
+ public:
+  Process(std::vector<std::string> argv, const fs::path& log) : log_(log) {
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      ::dup2(fd, 1);
+      ::dup2(fd, 2);
+      std::vector<char*> args;
+      for (auto& a : argv) args.push_back(a.data());
+      args.push_back(nullptr);
+      ::execv(args[0], args.data());
+      ::_exit(127);
+    }
+  }
+  ~Process() { kill(SIGKILL); }
+  Process(const Process&) = delete;
+  Process& operator=(const Process&) = delete;
+
+  // Sends a signal and reaps the child; the exit code (or -signal).
+  int kill(int sig) {
+    if (pid_ <= 0) return exit_;
+    ::kill(pid_, sig);
+    int status = 0;
+    ::waitpid(pid_, &status, 0);
+    pid_ = -1;
+    exit_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+    return exit_;
+  }
+  // SIGTERM, and how long it took to exit.
+  double stop_seconds() {
+    auto t = Clock::now();
+    kill(SIGTERM);
+    return seconds_since(t);
+  }
+  bool alive() const { return pid_ > 0 && ::waitpid(pid_, nullptr, WNOHANG) == 0; }
+  std::string log() const {
+    std::ifstream in(log_);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int exit_ = 0;
+  fs::path log_;
+};
+
+// A child whose stdout the test reads line by line (for the display's --plain).
+class PipedProcess {
+ public:
+  explicit PipedProcess(std::vector<std::string> argv) {
+    int fds[2];
+    if (::pipe(fds) != 0) return;
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      ::dup2(fds[1], 1);
+      ::close(fds[0]);
+      std::vector<char*> args;
+      for (auto& a : argv) args.push_back(a.data());
+      args.push_back(nullptr);
+      ::execv(args[0], args.data());
+      ::_exit(127);
+    }
+    ::close(fds[1]);
+    fd_ = fds[0];
+  }
+  ~PipedProcess() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+    if (fd_ >= 0) ::close(fd_);
+  }
+  // The next line, or nullopt after `timeout_s`.
+  std::optional<std::string> line(double timeout_s) {
+    auto start = Clock::now();
+    for (;;) {
+      auto nl = buf_.find('\n');
+      if (nl != std::string::npos) {
+        std::string l = buf_.substr(0, nl);
+        buf_.erase(0, nl + 1);
+        return l;
+      }
+      double left = timeout_s - seconds_since(start);
+      if (left <= 0) return std::nullopt;
+      pollfd p{fd_, POLLIN, 0};
+      if (::poll(&p, 1, static_cast<int>(left * 1000) + 1) <= 0) continue;
+      char tmp[4096];
+      ssize_t n = ::read(fd_, tmp, sizeof tmp);
+      if (n <= 0) return std::nullopt;
+      buf_.append(tmp, static_cast<std::size_t>(n));
+    }
+  }
+  // The next block of "key: value" lines up to "---".
+  std::optional<std::vector<std::string>> block(double timeout_s) {
+    std::vector<std::string> out;
+    auto start = Clock::now();
+    while (auto l = line(timeout_s - seconds_since(start))) {
+      if (*l == "---") return out;
+      out.push_back(*l);
+    }
+    return std::nullopt;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int fd_ = -1;
+  std::string buf_;
+};
+
+// The value of "key: value" in a block of lines ("" when absent).
+inline std::string field(const std::vector<std::string>& lines, const std::string& key) {
+  for (const auto& l : lines)
+    if (l.rfind(key + ": ", 0) == 0) return l.substr(key.size() + 2);
+  return "";
+}
+
+// Runs a shell command and returns its stdout.
+inline std::string shell(const std::string& cmd) {
+  std::string out;
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (!p) return out;
+  char buf[4096];
+  std::size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+  ::pclose(p);
+  return out;
+}
+
+// socat, a foreign client: one datagram to the robot port, the answer back.
+inline std::string socat_ask(std::uint16_t port, const std::string& request) {
+  return shell("printf '%s' '" + request +
+               "' | socat -t 0.4 -T 2 - UDP:127.0.0.1:" + std::to_string(port) + " 2>&1");
+}
+
+inline raf::Result<raf::proto::CommandReply> command(const std::string& endpoint,
+                                                     const std::string& name,
+                                                     const Json& args = Json::object()) {
+  static int n = 0;
+  raf::proto::CommandRequest r;
+  r.seq = static_cast<std::uint64_t>(++n);
+  r.stamp_ns = 1;
+  r.id = "t" + std::to_string(n);
+  r.command = name;
+  r.args = args;
+  return raf::send_command(endpoint, r, std::chrono::milliseconds(3000));
+}
+
+// Waits until `pred` holds or `timeout_s` passes.
+inline bool eventually(const std::function<bool()>& pred, double timeout_s) {
+  auto start = Clock::now();
+  while (seconds_since(start) < timeout_s) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return pred();
+}
+
+// Forwards UDP datagrams from `listen_port` to `to_port`, losing a share at random.
+class LossyRelay {
+ public:
+  LossyRelay(std::uint16_t listen_port, std::uint16_t to_port, double loss, unsigned seed)
+      : in_(raf::UdpSocket::bind("127.0.0.1", listen_port).value()),
+        out_(raf::UdpSocket::bind("127.0.0.1", 0).value()),
+        thread_([this, to_port, loss, seed] {
+          std::mt19937 rng(seed);
+          std::uniform_real_distribution<double> u(0, 1);
+          while (!stop_) {
+            auto d = in_.receive(std::chrono::milliseconds(50));
+            if (!d) continue;
+            ++seen_;
+            if (u(rng) < loss) continue;
+            ++passed_;
+            (void)out_.send_to({"127.0.0.1", to_port}, d->data);
+          }
+        }) {}
+  ~LossyRelay() {
+    stop_ = true;
+    thread_.join();
+  }
+  int seen() const { return seen_; }
+  int passed() const { return passed_; }
+
+ private:
+  raf::UdpSocket in_, out_;
+  std::atomic<bool> stop_{false};
+  std::atomic<int> seen_{0}, passed_{0};
+  std::thread thread_;
+};
+
+}  // namespace clock_test
