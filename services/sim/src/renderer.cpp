@@ -234,22 +234,32 @@ bool inside_image(const std::array<cv::Point2d, 4>& corners, const CameraIntrins
 }
 
 // A marker is visible when it faces the camera, its corners are in the image,
-// and a 5 x 5 grid over it (slightly inside its edges) is unoccluded.
+// and a 5 x 5 grid over it (slightly inside its edges) and a ring half a cell
+// outside it (its quiet zone, which the detector needs) are unoccluded.
 bool marker_seen(const Scene& scene, const std::array<cv::Vec3d, 4>& c3, const cv::Vec3d& normal,
                  const cv::Vec3d& eye, const CameraPose& pose, const RayGrid& grid,
-                 const std::array<cv::Point2d, 4>& c2) {
+                 const std::array<cv::Point2d, 4>& c2, int cells) {
   const cv::Vec3d centre = (c3[0] + c3[1] + c3[2] + c3[3]) * 0.25;
   if ((eye - centre).dot(normal) <= 0) return false;
   if (!inside_image(c2, grid.intrinsics)) return false;
+  auto at = [&](double u, double v) {  // u along the top edge, v down the left one
+    const cv::Vec3d top = c3[0] + u * (c3[1] - c3[0]);
+    const cv::Vec3d bottom = c3[3] + u * (c3[2] - c3[3]);
+    return cv::Vec3d(top + v * (bottom - top) + normal * 0.01);
+  };
   constexpr double kInset = 0.03;
   for (int i = 0; i <= 4; ++i)
     for (int j = 0; j <= 4; ++j) {
       const double u = kInset + (1 - 2 * kInset) * i / 4.0, v = kInset + (1 - 2 * kInset) * j / 4.0;
-      const cv::Vec3d top = c3[0] + u * (c3[1] - c3[0]);
-      const cv::Vec3d bottom = c3[3] + u * (c3[2] - c3[3]);
-      const cv::Vec3d p = top + v * (bottom - top) + normal * 0.01;
-      if (!point_seen(scene, eye, p, pose, grid)) return false;
+      if (!point_seen(scene, eye, at(u, v), pose, grid)) return false;
     }
+  const double ring = 0.5 / cells;
+  for (int i = 0; i <= 6; ++i) {
+    const double u = -ring + (1 + 2 * ring) * i / 6.0;
+    for (const auto& [a, b] :
+         {std::pair(u, -ring), std::pair(u, 1 + ring), std::pair(-ring, u), std::pair(1 + ring, u)})
+      if (!point_seen(scene, eye, at(a, b), pose, grid)) return false;
+  }
   return true;
 }
 
@@ -271,6 +281,7 @@ FrameTruth compute_truth(const Scene& scene, const Scenario::Impl& s, const Fiel
   t.camera = pose;
   const cv::Vec3d eye = pose.position_mm();
   const double time = s.time_s(frame);
+  const int cells = scene.field_decals().empty() ? 7 : scene.field_decals().front().cells;
   for (const PartTrack& track : s.parts) {
     const auto v = track.path.at(time);
     PartTruth p;
@@ -282,7 +293,7 @@ FrameTruth compute_truth(const Scene& scene, const Scenario::Impl& s, const Fiel
     p.yaw_deg = v[3];
     const auto c3 = part_corners(p, parts.marker_size_mm);
     p.corners_px = project4(s.intrinsics, pose, c3);
-    p.visible = marker_seen(scene, c3, {0, 0, 1}, eye, pose, grid, p.corners_px);
+    p.visible = marker_seen(scene, c3, {0, 0, 1}, eye, pose, grid, p.corners_px, cells);
     t.parts.push_back(p);
   }
   for (const FieldMarker& m : field.markers) {
@@ -296,7 +307,8 @@ FrameTruth compute_truth(const Scene& scene, const Scenario::Impl& s, const Fiel
                             corners[std::size_t(i)].z()};
     const Vec3 n = m.normal();
     mt.corners_px = project4(s.intrinsics, pose, c3);
-    mt.visible = marker_seen(scene, c3, {n.x(), n.y(), n.z()}, eye, pose, grid, mt.corners_px);
+    mt.visible =
+        marker_seen(scene, c3, {n.x(), n.y(), n.z()}, eye, pose, grid, mt.corners_px, cells);
     t.markers.push_back(mt);
   }
   return t;

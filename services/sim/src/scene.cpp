@@ -211,14 +211,14 @@ void Scene::set_dynamic(const Scenario::Impl& scenario, double t_s, bool with_sh
     const auto& c = parts_.colors_bgr.at(track.type);
     ScenePart sp;
     sp.id = track.id;
-    // One cell of white around the marker (its quiet zone), inside the top.
+    // The marker's quiet zone: a white square as wide as the body's short
+    // side; the rest of the top has the body's colour.
     int cells = 7;
     sp.decal.black = marker_cells(field_.dictionary, track.id, &cells);
     sp.decal.cells = cells;
     sp.decal.half = marker_half;
     sp.decal.marker_id = track.id;
-    sp.label_half = std::min(marker_half * (cells + 2.0) / cells,
-                             std::min(parts_.body_mm[0], parts_.body_mm[1]) / 2);
+    sp.label_half = std::min(parts_.body_mm[0], parts_.body_mm[1]) / 2;
     scene_parts_.push_back(sp);
 
     SceneBox body;
@@ -316,7 +316,8 @@ Sample Scene::shade_floor(const cv::Vec3d& p) const {
   return {kFloor * light, make_key(kSurfFloor, 0, -1)};
 }
 
-Sample Scene::shade_box(const SceneBox& b, int box_index, int face, const cv::Vec3d& p) const {
+Sample Scene::shade_box(const Ray& ray, const SceneBox& b, int box_index, int face,
+                        const cv::Vec3d& p) const {
   const float shade = face_shade(face_normal(b, face));
   const std::uint64_t surface = kSurfBox0 + std::uint64_t(box_index) * 8 + std::uint64_t(face);
   if (b.kind == BoxKind::PartBody && face == 5 && b.part >= 0) {
@@ -337,7 +338,13 @@ Sample Scene::shade_box(const SceneBox& b, int box_index, int face, const cv::Ve
   const auto& on_face = b.face_decals[std::size_t(face)];
   for (std::size_t k = 0; k < on_face.size(); ++k) {
     const Decal& d = decals_[std::size_t(on_face[k])];
-    const cv::Vec3d q = p - d.center;
+    // Where the ray meets the marker's own plane: the field's tables may put
+    // a marker a fraction of a millimetre off its wall's face, and the ground
+    // truth follows the marker.
+    const double dn = ray.d.dot(d.n);
+    const cv::Vec3d q = std::abs(dn) > 1e-12
+                            ? ray.o + ((d.center - ray.o).dot(d.n) / dn) * ray.d - d.center
+                            : p - d.center;
     const int cell = d.cell_at(q.dot(d.u), q.dot(d.v));
     if (cell < 0) continue;
     return {(d.black[std::size_t(cell)] ? kInk : b.color) * shade, make_key(surface, k + 1, cell)};
@@ -356,7 +363,7 @@ Sample Scene::shade(const Ray& ray, const Hit& hit) const {
     const cv::Vec3f c = (cell >= 0 && d.black[std::size_t(cell)]) ? kInk : kFloor;
     return {c * face_shade(d.n), make_key(1000000 + std::uint64_t(hit.decal), 0, cell)};
   }
-  return shade_box(boxes_[std::size_t(hit.box)], hit.box, hit.face, p);
+  return shade_box(ray, boxes_[std::size_t(hit.box)], hit.box, hit.face, p);
 }
 
 Sample Scene::trace(const Ray& ray, bool with_dynamic) const {

@@ -97,7 +97,8 @@ class Scene {
  private:
   Sample shade(const Ray& ray, const Hit& hit) const;
   Sample shade_floor(const cv::Vec3d& p) const;
-  Sample shade_box(const SceneBox& box, int box_index, int face, const cv::Vec3d& p) const;
+  Sample shade_box(const Ray& ray, const SceneBox& box, int box_index, int face,
+                   const cv::Vec3d& p) const;
   float shadow_factor(const cv::Vec3d& p) const;
 
   Field field_;

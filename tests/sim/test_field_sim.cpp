@@ -1,0 +1,469 @@
+// raf-sim's field renderer against its own ground truth: cv::aruco must find
+// every visible marker where the truth says, to a fraction of a pixel.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <opencv2/aruco.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <sstream>
+
+#include "raf/json_file.hpp"
+#include "raf/sim/field_sim.hpp"
+
+namespace fs = std::filesystem;
+using raf::sim::FieldRenderer;
+using raf::sim::Scenario;
+using raf::sim::SimFrame;
+
+namespace {
+
+const fs::path kConfig = fs::path(RAF_SOURCE_DIR) / "config";
+
+bool well_seen(const std::array<cv::Point2d, 4>& c, double min_side_px = 25);
+
+FieldRenderer make_renderer() {
+  auto field = raf::load_field(kConfig / "field.json");
+  auto parts = raf::load_parts(kConfig / "parts.json");
+  EXPECT_TRUE(field.ok() && parts.ok());
+  return FieldRenderer(*field, *parts);
+}
+
+Scenario scenario_from(const nlohmann::json& j) {
+  auto s = Scenario::from_json(j, "test", kConfig);
+  EXPECT_TRUE(s.ok()) << (s.ok() ? "" : s.error().message);
+  return *s;
+}
+
+nlohmann::json paper_parts() {
+  return nlohmann::json::parse(R"([
+    {"id": 40, "type": "R", "x_mm": -388, "y_mm": -150, "yaw_deg": 90},
+    {"id": 41, "type": "G", "x_mm": 307, "y_mm": 150, "yaw_deg": -90},
+    {"id": 42, "type": "B", "x_mm": 245, "y_mm": -535, "yaw_deg": 0},
+    {"id": 43, "type": "B", "x_mm": 695, "y_mm": -535, "yaw_deg": -35}])");
+}
+
+struct Accuracy {
+  int expected = 0;  // visible in the truth
+  int found = 0;     // of those, detected
+  int spurious = 0;  // detected with an id or at a place the truth does not have
+  double mean_px = 0, max_px = 0;
+  // The same over the markers seen well (sides >= 25 px, not grazing).
+  int well_expected = 0, well_found = 0;
+  double well_mean_px = 0, well_max_px = 0;
+  std::vector<int> missed;
+  std::vector<int> detected;
+};
+
+// Detects markers and compares each detected corner with the ground truth.
+Accuracy check_detection(const SimFrame& frame) {
+  std::map<int, std::array<cv::Point2d, 4>> truth, all;
+  for (const auto& m : frame.truth.markers) {
+    all[m.id] = m.corners_px;
+    if (m.visible) truth[m.id] = m.corners_px;
+  }
+  for (const auto& p : frame.truth.parts) {
+    all[p.id] = p.corners_px;
+    if (p.visible) truth[p.id] = p.corners_px;
+  }
+  auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_5X5_100);
+  auto params = cv::aruco::DetectorParameters::create();
+  params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
+  std::vector<std::vector<cv::Point2f>> corners;
+  std::vector<int> ids;
+  cv::aruco::detectMarkers(frame.image, dict, corners, ids, params);
+  Accuracy a;
+  a.expected = int(truth.size());
+  for (const auto& [id, c] : truth) a.well_expected += well_seen(c);
+  double sum = 0, well_sum = 0;
+  int n = 0, well_n = 0;
+  std::map<int, bool> seen;
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    auto it = truth.find(ids[i]);
+    if (it == truth.end()) {
+      // Found although the truth calls it hidden (e.g. part of its quiet zone
+      // covered): fine if it is where that marker is, wrong otherwise.
+      const auto any = all.find(ids[i]);
+      if (any == all.end() || cv::norm(cv::Point2d(corners[i][0]) - any->second[0]) > 30) {
+        ++a.spurious;
+        if (std::getenv("RAF_SIM_VERBOSE"))
+          std::cout << "unexpected " << ids[i] << " at " << corners[i][0] << "\n";
+      }
+      continue;
+    }
+    seen[ids[i]] = true;
+    const bool well = well_seen(it->second);
+    a.well_found += well;
+    if (std::getenv("RAF_SIM_VERBOSE")) {
+      std::cout << "marker " << ids[i] << (well ? " well" : " poor") << " side "
+                << cv::norm(it->second[0] - it->second[1]) << ":";
+      for (int k = 0; k < 4; ++k)
+        std::cout << " " << cv::Point2d(corners[i][std::size_t(k)]) - it->second[std::size_t(k)];
+      std::cout << "\n";
+    }
+    for (int k = 0; k < 4; ++k) {
+      const double e =
+          cv::norm(cv::Point2d(corners[i][std::size_t(k)]) - it->second[std::size_t(k)]);
+      sum += e;
+      ++n;
+      a.max_px = std::max(a.max_px, e);
+      if (well) {
+        well_sum += e;
+        ++well_n;
+        a.well_max_px = std::max(a.well_max_px, e);
+      }
+    }
+  }
+  a.found = int(seen.size());
+  a.detected = ids;
+  for (const auto& [id, c] : truth)
+    if (!seen.count(id)) a.missed.push_back(id);
+  a.well_mean_px = well_n ? well_sum / well_n : 0;
+  a.mean_px = n ? sum / n : 0;
+  return a;
+}
+
+// A marker seen well enough to measure its corners: sides of at least 25 px
+// and not foreshortened below half (grazing wall markers are left out).
+bool well_seen(const std::array<cv::Point2d, 4>& c, double min_side_px) {
+  double lo = 1e9, hi = 0;
+  for (int i = 0; i < 4; ++i) {
+    const double side = cv::norm(c[std::size_t(i)] - c[std::size_t((i + 1) % 4)]);
+    lo = std::min(lo, side);
+    hi = std::max(hi, side);
+  }
+  return lo >= min_side_px && lo / hi >= 0.5;
+}
+
+double bilinear(const cv::Mat& g, cv::Point2d p) {
+  const int x = int(std::floor(p.x)), y = int(std::floor(p.y));
+  if (x < 0 || y < 0 || x + 1 >= g.cols || y + 1 >= g.rows) return -1;
+  const double fx = p.x - x, fy = p.y - y;
+  return (g.at<float>(y, x) * (1 - fx) + g.at<float>(y, x + 1) * fx) * (1 - fy) +
+         (g.at<float>(y + 1, x) * (1 - fx) + g.at<float>(y + 1, x + 1) * fx) * fy;
+}
+
+// Corners measured from the image without the detector: points where each
+// black border edge crosses half-way between black and its white quiet zone,
+// undistorted, fitted with a straight line per edge, adjacent lines intersected
+// and projected back through the lens.
+std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
+                                                           const std::array<cv::Point2d, 4>& c,
+                                                           const raf::sim::CameraIntrinsics& in) {
+  const cv::Point2d centre = (c[0] + c[1] + c[2] + c[3]) * 0.25;
+  std::array<cv::Vec4f, 4> lines;
+  for (int e = 0; e < 4; ++e) {
+    const cv::Point2d a = c[std::size_t(e)], b = c[std::size_t((e + 1) % 4)];
+    const cv::Point2d dir = (b - a) / cv::norm(b - a);
+    cv::Point2d n(-dir.y, dir.x);
+    if (n.dot((a + b) * 0.5 - centre) < 0) n = -n;
+    std::vector<cv::Point2f> edge;
+    for (int k = 0; k < 12; ++k) {
+      const cv::Point2d p = a + (0.2 + 0.6 * k / 11.0) * (b - a);
+      // The edge's offset from the area under the profile (exact for
+      // box-filtered pixels, unlike a half-level crossing).
+      const double black = bilinear(grey, p - 2.5 * n), white = bilinear(grey, p + 2.5 * n);
+      if (black < 0 || white < 0 || white - black < 60) return std::nullopt;
+      double dark = 0;
+      constexpr double kStep = 0.01;
+      for (double s = -2 + kStep / 2; s < 2; s += kStep)
+        dark += std::clamp((white - bilinear(grey, p + s * n)) / (white - black), 0.0, 1.0) * kStep;
+      edge.push_back(cv::Point2f(p + (dark - 2) * n));
+    }
+    if (edge.size() < 8) return std::nullopt;
+    std::vector<cv::Point2f> undistorted;
+    cv::undistortPoints(
+        edge, undistorted, in.camera_matrix(), in.dist_coeffs(), cv::noArray(), cv::noArray(),
+        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
+    cv::fitLine(undistorted, lines[std::size_t(e)], cv::DIST_L2, 0, 1e-9, 1e-9);
+  }
+  std::vector<cv::Point3d> corners3;
+  for (int e = 0; e < 4; ++e) {
+    const cv::Vec4f& l1 = lines[std::size_t((e + 3) % 4)];
+    const cv::Vec4f& l2 = lines[std::size_t(e)];
+    // p1 + s d1 = p2 + t d2
+    const double det = double(l1[0]) * -l2[1] + double(l2[0]) * l1[1];
+    const double dx = l2[2] - l1[2], dy = l2[3] - l1[3];
+    const double s = (dx * -l2[1] + l2[0] * dy) / det;
+    corners3.emplace_back(l1[2] + s * l1[0], l1[3] + s * l1[1], 1.0);
+  }
+  std::vector<cv::Point2d> px;
+  cv::projectPoints(corners3, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), in.camera_matrix(),
+                    in.dist_coeffs(), px);
+  return std::array<cv::Point2d, 4>{px[0], px[1], px[2], px[3]};
+}
+
+struct EdgeFit {
+  int measured = 0;
+  double mean_px = 0, max_px = 0;
+};
+
+EdgeFit check_edge_fit(const SimFrame& frame) {
+  cv::Mat grey;
+  cv::cvtColor(frame.image, grey, cv::COLOR_BGR2GRAY);
+  grey.convertTo(grey, CV_32F);
+  EdgeFit r;
+  double sum = 0;
+  auto measure = [&](int id, const std::array<cv::Point2d, 4>& truth) {
+    if (!well_seen(truth, 30)) return;
+    auto fit = edge_fit_corners(grey, truth, frame.truth.intrinsics);
+    if (!fit) return;
+    ++r.measured;
+    for (int k = 0; k < 4; ++k) {
+      const double e = cv::norm((*fit)[std::size_t(k)] - truth[std::size_t(k)]);
+      if (std::getenv("RAF_SIM_VERBOSE") && e > 0.1)
+        std::cout << "edge fit " << id << " corner " << k << " "
+                  << (*fit)[std::size_t(k)] - truth[std::size_t(k)] << " side "
+                  << cv::norm(truth[0] - truth[1]) << "\n";
+      sum += e;
+      r.max_px = std::max(r.max_px, e);
+    }
+  };
+  for (const auto& m : frame.truth.markers)
+    if (m.visible) measure(m.id, m.corners_px);
+  for (const auto& p : frame.truth.parts)
+    if (p.visible) measure(p.id, p.corners_px);
+  r.mean_px = r.measured ? sum / (4 * r.measured) : 0;
+  return r;
+}
+
+std::string describe(const Accuracy& a) {
+  std::ostringstream s;
+  s << a.found << "/" << a.expected << " visible markers found, " << a.spurious
+    << " unexpected, corner error mean " << a.mean_px << " px, max " << a.max_px << " px; "
+    << a.well_found << "/" << a.well_expected << " well seen, mean " << a.well_mean_px
+    << " px, max " << a.well_max_px << " px";
+  if (!a.missed.empty()) {
+    s << ", missed:";
+    for (int id : a.missed) s << " " << id;
+  }
+  return s.str();
+}
+
+// The two checks of a noiseless frame against its ground truth:
+// - geometry: corners measured from the edges (no detector) within 0.2 px of
+//   the truth, 0.05 px on average, on markers of 30 px and more;
+// - cv::aruco (DICT_5X5_100, CORNER_REFINE_SUBPIX) finds every marker seen
+//   well and nothing that is not there, its corners within 0.4 px of the
+//   truth on average: its cornerSubPix step has a bias of about 0.2 px towards
+//   the inside of the black square (also on a marker warped with
+//   cv::warpPerspective), and single corners stray further on small or
+//   oblique markers, so the maximum is reported, not bounded.
+void expect_truth_matches_image(const SimFrame& frame, const std::string& what, int min_markers) {
+  const EdgeFit e = check_edge_fit(frame);
+  std::cout << "[ " << what << " ] edge fit on " << e.measured << " markers: mean " << e.mean_px
+            << " px, max " << e.max_px << " px\n";
+  EXPECT_GE(e.measured, min_markers / 2);
+  EXPECT_LT(e.mean_px, 0.05);
+  EXPECT_LT(e.max_px, 0.2);
+  const Accuracy a = check_detection(frame);
+  std::cout << "[ " << what << " ] aruco: " << describe(a) << "\n";
+  EXPECT_GE(a.expected, min_markers);
+  EXPECT_EQ(a.well_found, a.well_expected) << describe(a);
+  EXPECT_GE(a.found, a.expected - 2) << describe(a);  // grazing wall markers may be missed
+  EXPECT_EQ(a.spurious, 0) << describe(a);
+  EXPECT_LT(a.well_mean_px, 0.4) << describe(a);
+}
+
+nlohmann::json base_scenario() {
+  return {{"schema", "raf.sim.scenario/1"},
+          {"seed", 7},
+          {"fps", 10},
+          {"frames", 2},
+          {"photometry", "off"},
+          {"parts", paper_parts()}};
+}
+
+}  // namespace
+
+TEST(SimField, PinholeCameraTruthMatchesTheImage) {
+  auto j = base_scenario();
+  j["camera"] = {{"width_px", 1640},
+                 {"height_px", 1232},
+                 {"fx", 1357.1},
+                 {"fy", 1357.1},
+                 {"cx", 820},
+                 {"cy", 616},
+                 {"eye_mm", {-300, -900, 1300}},
+                 {"target_mm", {0, 0, 0}}};
+  const SimFrame frame = make_renderer().render(scenario_from(j), 0, true);
+  expect_truth_matches_image(frame, "pinhole", 30);
+}
+
+TEST(SimField, DistortedPaperCameraTruthMatchesTheImage) {
+  auto s = Scenario::load(kConfig / "scenarios" / "paper-static-binned.json", kConfig);
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  const SimFrame frame = make_renderer().render(*s, 0, true);
+  ASSERT_NE(frame.truth.intrinsics.dist[0], 0.0);
+  expect_truth_matches_image(frame, "distorted", 25);
+  int parts_visible = 0;
+  for (const auto& p : frame.truth.parts) parts_visible += p.visible;
+  EXPECT_GE(parts_visible, 3);
+}
+
+TEST(SimField, RobotHidesThePartItStandsOn) {
+  auto j = base_scenario();
+  j["camera"] = {
+      {"profile", "pi-v2-binned"}, {"eye_mm", {0, -700, 1500}}, {"target_mm", {0, 0, 0}}};
+  j["clutter"] = {
+      {{"name", "robot"}, {"size_mm", {200, 200, 160}}, {"x_mm", -388}, {"y_mm", -150}}};
+  const SimFrame frame = make_renderer().render(scenario_from(j), 0, true);
+  std::map<int, bool> visible;
+  for (const auto& p : frame.truth.parts) visible[p.id] = p.visible;
+  EXPECT_FALSE(visible[40]);
+  EXPECT_TRUE(visible[41]);
+  const Accuracy a = check_detection(frame);
+  EXPECT_EQ(std::count(a.detected.begin(), a.detected.end(), 40), 0) << describe(a);
+  EXPECT_EQ(std::count(a.detected.begin(), a.detected.end(), 41), 1) << describe(a);
+  EXPECT_EQ(a.spurious, 0) << describe(a);
+  EXPECT_EQ(a.well_found, a.well_expected) << describe(a);
+}
+
+TEST(SimField, SameSeedSameBytesOtherSeedOtherBytes) {
+  auto s = Scenario::load(kConfig / "scenarios" / "paper-static-binned.json", kConfig);
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  const cv::Mat a = make_renderer().render(*s, 1, false).image;
+  const cv::Mat b = make_renderer().render(*s, 1, false).image;
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
+  auto j = s->json();
+  j["seed"] = 41;
+  const cv::Mat c = make_renderer().render(scenario_from(j), 1, false).image;
+  EXPECT_GT(cv::norm(a, c, cv::NORM_L1), 0.0);
+  // Noise differs from frame to frame of one scenario.
+  const cv::Mat d = make_renderer().render(*s, 2, false).image;
+  EXPECT_GT(cv::norm(a, d, cv::NORM_L1), 0.0);
+}
+
+TEST(SimField, BadScenariosAreRefusedNamingTheKey) {
+  auto good = base_scenario();
+  good["camera"] = {
+      {"profile", "pi-v2-binned"}, {"eye_mm", {0, -700, 1500}}, {"target_mm", {0, 0, 0}}};
+  ASSERT_TRUE(Scenario::from_json(good, "s.json", kConfig).ok());
+  auto expect_error = [&](nlohmann::json j, const std::string& needle) {
+    auto r = Scenario::from_json(j, "s.json", kConfig);
+    ASSERT_FALSE(r.ok()) << "accepted, expected an error with " << needle;
+    EXPECT_NE(r.error().message.find(needle), std::string::npos) << r.error().message;
+  };
+  auto j = good;
+  j["parts"][1]["id"] = 99;
+  expect_error(j, "parts[1].id: unknown part id 99");
+  j = good;
+  j["camera"]["eye_mm"] = {0, 0, -10};
+  expect_error(j, "camera.eye_mm: camera at or below the floor");
+  j = good;
+  j["camera"]["eye_mm"] = {-470, 575, 65};
+  expect_error(j, "camera.eye_mm: camera inside wall 'incoming_wall'");
+  j = good;
+  j.erase("camera");
+  expect_error(j, "camera: missing");
+  j = good;
+  j["camera"]["profile"] = "no-such-camera";
+  expect_error(j, "camera.profile");
+  j = good;
+  j["parts"][0]["type"] = "X";
+  expect_error(j, "parts[0].type");
+  j = good;
+  j["parts"][0] = {
+      {"id", 40},
+      {"type", "R"},
+      {"path", {{{"t_s", 1}, {"x_mm", 0}, {"y_mm", 0}}, {{"t_s", 0.5}, {"x_mm", 0}, {"y_mm", 0}}}}};
+  expect_error(j, "parts[0].path[1].t_s");
+  j = good;
+  j["photometry"] = {{"vignetting", "lots"}};
+  expect_error(j, "photometry.vignetting");
+  // A malformed file: the parser's message with the file's name.
+  const fs::path bad = fs::temp_directory_path() / "raf_sim_bad_scenario.json";
+  std::ofstream(bad) << "{\"schema\": \"raf.sim.scenario/1\", \"fps\": 10,";
+  auto r = Scenario::load(bad, kConfig);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("not valid JSON"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find(bad.string()), std::string::npos) << r.error().message;
+  fs::remove(bad);
+}
+
+TEST(SimField, GroundTruthRoundTripsThroughJson) {
+  auto s = Scenario::load(kConfig / "scenarios" / "paper-static-binned.json", kConfig);
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  const auto truth = make_renderer().render(*s, 3, true).truth;
+  const auto j = raf::sim::to_json(truth);
+  auto back = raf::sim::frame_truth_from_json(nlohmann::json::parse(j.dump()));
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(raf::sim::to_json(*back), j);
+  EXPECT_EQ(back->frame, 3);
+  EXPECT_EQ(back->t_capture_ns, 300000000);
+  ASSERT_EQ(back->parts.size(), 4u);
+  EXPECT_EQ(back->parts[0].id, 40);
+  EXPECT_DOUBLE_EQ(back->parts[0].x_mm, -388);
+  auto broken = j;
+  broken["parts"][0].erase("corners_px");
+  auto r = raf::sim::frame_truth_from_json(broken);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("parts[0].corners_px"), std::string::npos) << r.error().message;
+}
+
+TEST(SimField, CameraPoseAndProjectionAgree) {
+  const auto pose = raf::sim::CameraPose::look_at({-850, 600, 900}, {0, 0, 0});
+  const cv::Vec3d eye = pose.position_mm();
+  EXPECT_NEAR(eye[0], -850, 1e-9);
+  EXPECT_NEAR(eye[2], 900, 1e-9);
+  raf::sim::CameraIntrinsics in;
+  const auto px = raf::sim::project_points(in, pose, {{0, 0, 0}, {0, 0, 100}});
+  EXPECT_NEAR(px[0].x, in.cx, 1e-6);  // the target is at the principal point
+  EXPECT_NEAR(px[0].y, in.cy, 1e-6);
+  EXPECT_LT(px[1].y, px[0].y);  // up in the field is up in the image
+}
+
+TEST(SimField, CommandLineWritesFramesTruthAndTimestamps) {
+  const fs::path out = fs::temp_directory_path() / "raf_sim_cli_test";
+  fs::remove_all(out);
+  auto j = base_scenario();
+  j["camera"] = {{"width_px", 320},
+                 {"height_px", 240},
+                 {"fx", 300},
+                 {"fy", 300},
+                 {"cx", 160},
+                 {"cy", 120},
+                 {"eye_mm", {0, -900, 1200}},
+                 {"target_mm", {0, 0, 0}}};
+  j["frames"] = 3;
+  j["photometry"] = "realistic";
+  const fs::path scenario = fs::temp_directory_path() / "raf_sim_cli_scenario.json";
+  std::ofstream(scenario) << j.dump();
+  const std::string cmd = std::string(RAF_BINARY_DIR) + "/services/sim/raf-sim --config " +
+                          kConfig.string() + " --scenario " + scenario.string() + " --out " +
+                          out.string() + " 2>/dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::ifstream stamps(out / "timestamps.txt");
+  std::string name;
+  long long t = 0;
+  std::vector<long long> times;
+  while (stamps >> name >> t) {
+    times.push_back(t);
+    EXPECT_FALSE(cv::imread((out / name).string()).empty()) << name;
+  }
+  EXPECT_EQ(times, (std::vector<long long>{0, 100000000, 200000000}));
+  auto truth = raf::load_json_file(out / "frame_000002.json");
+  ASSERT_TRUE(truth.ok());
+  auto parsed = raf::sim::frame_truth_from_json(*truth);
+  ASSERT_TRUE(parsed.ok()) << parsed.error().message;
+  EXPECT_EQ(parsed->frame, 2);
+  // A refused scenario: exit code 1 and the key on stderr.
+  j["parts"][0]["id"] = 99;
+  std::ofstream(scenario) << j.dump();
+  const std::string bad = std::string(RAF_BINARY_DIR) + "/services/sim/raf-sim --config " +
+                          kConfig.string() + " --scenario " + scenario.string() + " --out " +
+                          out.string() + " > " + (out / "err.txt").string() + " 2>&1";
+  EXPECT_NE(std::system(bad.c_str()), 0);
+  std::ifstream err(out / "err.txt");
+  std::stringstream text;
+  text << err.rdbuf();
+  EXPECT_NE(text.str().find("parts[0].id"), std::string::npos) << text.str();
+  fs::remove_all(out);
+  fs::remove(scenario);
+}
