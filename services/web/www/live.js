@@ -105,9 +105,11 @@ export function sourceAge(state, name) {
   return s.age_s;
 }
 
+// Fresh: the gateway heard the source recently, and we heard the gateway.
 export function sourceFresh(state, name) {
   const age = sourceAge(state, name);
-  return age !== null && age < STALE_SOURCE_S;
+  const heard = performance.now() - (state.received.status || state.received.snapshot || 0);
+  return age !== null && age < STALE_SOURCE_S && heard < WATCHDOG_MS;
 }
 
 // The clock extrapolated from its last message: the gateway relays the

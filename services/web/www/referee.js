@@ -34,8 +34,9 @@ function drawField(f, camera) {
   if (camera && camera.position_mm) {
     const [cx, cy] = camera.position_mm;
     const lim = 3000;
-    x0 = Math.min(x0, Math.max(-lim, cx - 80)); x1 = Math.max(x1, Math.min(lim, cx + 80));
-    y0 = Math.min(y0, Math.max(-lim, cy - 80)); y1 = Math.max(y1, Math.min(lim, cy + 80));
+    const r = 160; // room for the camera's symbol and its label
+    x0 = Math.min(x0, Math.max(-lim, cx - r)); x1 = Math.max(x1, Math.min(lim, cx + r));
+    y0 = Math.min(y0, Math.max(-lim, cy - r)); y1 = Math.max(y1, Math.min(lim, cy + r));
   }
   root.setAttribute('viewBox', `${x0} ${-y1} ${x1 - x0} ${y1 - y0}`);
   root.replaceChildren();
@@ -48,10 +49,6 @@ function drawField(f, camera) {
     const [cx, cy] = wall.center_mm;
     const [sx, sy] = wall.size_mm;
     root.append(svg('rect', { x: cx - sx / 2, y: -(cy + sy / 2), width: sx, height: sy, class: 'f-wall' }));
-  }
-  for (const mach of f.machines) {
-    const dx = mach.type === 'A' ? -130 : 30;
-    root.append(svg('text', { x: mach.wall_x_mm + dx, y: -mach.y_mm + 75, class: 'f-label' }, `${mach.name}`));
   }
   for (const mk of f.markers) {
     const pts = mk.corners_xy_mm.map(([x, y]) => `${x},${-y}`).join(' ');
@@ -122,7 +119,7 @@ function drawCamera(state) {
     g.append(svg('line', { x1: x, y1: -y, x2: x + (dx / n) * 220, y2: -(y + (dy / n) * 220) }));
   }
   g.append(svg('circle', { cx: x, cy: -y, r: 28 }));
-  if (err !== null && err !== undefined) g.append(svg('text', { x: x + 36, y: -y - 30 }, `${err.toFixed(2)} px`));
+  if (err !== null && err !== undefined) g.append(svg('text', { x: x - 60, y: -y - 44 }, `${err.toFixed(2)} px`));
   layer.replaceChildren(g);
 }
 
