@@ -31,9 +31,9 @@ class SimSource : public FrameSource {
   std::string describe() const override { return "sim:" + scenario_path_.string(); }
 
   std::string open() override {
-    auto scenario = sim::Scenario::load(scenario_path_);
-    if (!scenario) return scenario.error().message;
     const auto dir = find_config_dir(options_.config_dir);
+    auto scenario = sim::Scenario::load(scenario_path_, dir);
+    if (!scenario) return scenario.error().message;
     auto field = load_field(dir / "field.json");
     if (!field) return field.error().message;
     auto parts = load_parts(dir / "parts.json");
@@ -42,8 +42,7 @@ class SimSource : public FrameSource {
     renderer_ = std::make_unique<sim::FieldRenderer>(std::move(*field), std::move(*parts));
     next_ = 0;
     start_ = std::chrono::steady_clock::now();
-    // The intrinsics are the scenario's; render frame 0 once to learn them.
-    intrinsics_ = to_intrinsics(renderer_->render(*scenario_, 0, true).truth.intrinsics);
+    intrinsics_ = to_intrinsics(scenario_->intrinsics());
     return "";
   }
 
