@@ -135,8 +135,9 @@ Result<std::vector<std::string>> load_public_keys(const std::filesystem::path& f
   std::istringstream lines(*text);
   std::string line;
   for (int number = 1; std::getline(lines, line); ++number) {
-    line = trim(line.substr(0, line.find('#')));
-    if (line.empty()) continue;
+    // Only whole-line comments: '#' is a Z85 character.
+    line = trim(line);
+    if (line.empty() || line.front() == '#') continue;
     if (!is_z85_key(line)) {
       return make_error(file.string() + ":" + std::to_string(number) +
                         ": not a 40-character Z85 public key");

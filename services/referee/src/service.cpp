@@ -122,7 +122,10 @@ class Service {
       clock_ = make_socket(zctx_, zmq::socket_type::sub, options_.zmq);
       clock_.set(zmq::sockopt::subscribe, proto::ClockRun::kTopic);
       clock_.connect(options_.clock_connect);
-      pub_ = make_socket(zctx_, zmq::socket_type::pub, options_.zmq);
+      // XPUB: each new subscription arrives as a message, and is answered
+      // with the full state at once (late joiners need not wait a second).
+      pub_ = make_socket(zctx_, zmq::socket_type::xpub, options_.zmq);
+      pub_.set(zmq::sockopt::xpub_verbose, 1);
       pub_.bind(options_.pub_bind);
     } catch (const zmq::error_t& e) {
       spdlog::error("referee sockets: {}", e.what());
@@ -144,8 +147,10 @@ class Service {
   void poll_once(std::chrono::milliseconds timeout) {
     zmq::pollitem_t items[] = {{det_.handle(), 0, ZMQ_POLLIN, 0},
                                {clock_.handle(), 0, ZMQ_POLLIN, 0},
-                               {commands_->socket().handle(), 0, ZMQ_POLLIN, 0}};
-    if (zmq::poll(items, 3, timeout) <= 0) return;
+                               {commands_->socket().handle(), 0, ZMQ_POLLIN, 0},
+                               {pub_.handle(), 0, ZMQ_POLLIN, 0}};
+    if (zmq::poll(items, 4, timeout) <= 0) return;
+    if (items[3].revents & ZMQ_POLLIN) on_subscriptions();
     // Bounded batches so that no input starves the others.
     if (items[0].revents & ZMQ_POLLIN) drain(det_, 64, [this](auto& m) { on_detections(m); });
     if (items[1].revents & ZMQ_POLLIN) drain(clock_, 64, [this](auto& m) { on_clock(m); });
@@ -165,6 +170,18 @@ class Service {
       }
       fn(got.message);
     }
+  }
+
+  void on_subscriptions() {
+    bool joined = false;
+    for (int i = 0; i < 64; ++i) {
+      zmq::message_t msg;
+      if (!pub_.recv(msg, zmq::recv_flags::dontwait)) break;
+      // 1 + topic prefix: a subscribe (0: an unsubscribe).
+      const auto* data = static_cast<const unsigned char*>(msg.data());
+      joined = joined || (msg.size() >= 1 && data[0] == 1);
+    }
+    if (joined) publish_state();
   }
 
   void on_detections(const TopicMessage& m) {

@@ -16,7 +16,7 @@
 //
 // Key files: a key pair is JSON {"public": Z85, "secret": Z85} (what
 // `raf-ctl keygen` writes); a public key file or an allow-list is text with
-// one Z85 key per line ('#' starts a comment; a key pair file is accepted as
+// one Z85 key per line (a line starting with '#' is a comment; a key pair file is accepted as
 // an allow-list entry too, its public key is used).
 #pragma once
 

@@ -1,0 +1,387 @@
+// raf-referee as a real process on loopback: detections and clock.run fed by
+// the test's own publishers, referee.state read back by a subscriber,
+// commands through the command socket and through raf-ctl; kill -9 and a
+// restart on the same journal; CurveZMQ with an allow-list.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <functional>
+
+#include "process.hpp"
+#include "raf/command_server.hpp"
+#include "raf/proto/all.hpp"
+#include "raf/referee/replay.hpp"
+#include "raf/runtime.hpp"
+#include "scenario.hpp"
+
+namespace {
+
+using namespace std::chrono_literals;
+using raf::proto::Json;
+using raf::test::Process;
+using raf::test::Script;
+
+constexpr double kDelay = 2.0;
+
+struct Received {
+  std::vector<raf::proto::RefereeState> states;
+  std::vector<raf::proto::RefereeEvent> events;
+};
+
+// The referee and everything around it: publishers it subscribes to, a
+// subscriber to what it publishes, free ports, a temporary journal.
+class Rig {
+ public:
+  explicit Rig(std::vector<std::string> extra_args = {})
+      : dir_("referee-live"), extra_(std::move(extra_args)) {
+    det_ep_ = raf::test::loopback(raf::test::free_port());
+    clock_ep_ = raf::test::loopback(raf::test::free_port());
+    pub_ep_ = raf::test::loopback(raf::test::free_port());
+    cmd_ep_ = raf::test::loopback(raf::test::free_port());
+    det_ = xpub(det_ep_);
+    clock_ = xpub(clock_ep_);
+    sub_ = subscriber();
+  }
+
+  void start() {
+    std::vector<std::string> argv = {raf::test::binary("services/referee/raf-referee"),
+                                     "--journal",
+                                     (dir_.path() / "referee.sqlite").string(),
+                                     "--detections",
+                                     det_ep_,
+                                     "--clock",
+                                     clock_ep_,
+                                     "--pub",
+                                     pub_ep_,
+                                     "--cmd",
+                                     cmd_ep_,
+                                     "--machine-delay-s",
+                                     std::to_string(kDelay),
+                                     "--log-level",
+                                     "warn"};
+    argv.insert(argv.end(), extra_.begin(), extra_.end());
+    referee_ = std::make_unique<Process>(argv, dir_.path() / "referee.log");
+  }
+  void kill9() { referee_->kill(SIGKILL); }
+  int stop() { return referee_->kill(SIGTERM); }
+  bool running() { return referee_ && referee_->running(); }
+
+  // Waits until the referee's SUB has subscribed to our publisher.
+  bool wait_subscribed(zmq::socket_t& pub, std::chrono::milliseconds timeout = 5s) {
+    zmq::pollitem_t item{pub.handle(), 0, ZMQ_POLLIN, 0};
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (zmq::poll(&item, 1, 50ms) <= 0) continue;
+      zmq::message_t m;
+      if (pub.recv(m, zmq::recv_flags::dontwait) && m.size() > 0 &&
+          static_cast<const char*>(m.data())[0] == 1) {
+        return true;
+      }
+    }
+    return false;
+  }
+  bool wait_ready() {
+    return wait_subscribed(det_) && wait_subscribed(clock_) &&
+           wait_state([](const auto&) { return true; }, 5s).has_value();
+  }
+
+  void publish_detections(const raf::proto::Detections& d) {
+    raf::send_topic_message(det_, raf::proto::Detections::kTopic, raf::proto::encode(d));
+  }
+  void publish_raw(zmq::socket_t& pub, const std::vector<std::string>& frames) {
+    for (std::size_t i = 0; i < frames.size(); ++i) {
+      pub.send(zmq::buffer(frames[i]),
+               i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
+    }
+  }
+  void publish_clock(const std::string& event, std::int64_t stamp_ns, int run = 0,
+                     const std::string& parts = "") {
+    raf::proto::ClockRun m;
+    m.seq = ++clock_seq_;
+    m.stamp_ns = stamp_ns;
+    m.event = event;
+    m.trial_id = 1;
+    m.round = 3;
+    m.run = run;
+    if (!parts.empty()) m.draw = *raf::referee::parse_parts_spec(parts);
+    raf::send_topic_message(clock_, raf::proto::ClockRun::kTopic, raf::proto::encode(m));
+  }
+
+  // Reads referee messages until a state matches; every message read is kept.
+  std::optional<raf::proto::RefereeState> wait_state(
+      const std::function<bool(const raf::proto::RefereeState&)>& match,
+      std::chrono::milliseconds timeout = 5s) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+      auto got = raf::recv_topic_message(sub_, 50ms);
+      if (got.status != raf::RecvStatus::Ok) continue;
+      if (got.message.topic == raf::proto::RefereeEvent::kTopic) {
+        auto e = raf::proto::decode<raf::proto::RefereeEvent>(got.message.body);
+        EXPECT_TRUE(e) << got.message.body;
+        if (e) received_.events.push_back(*e.value);
+        continue;
+      }
+      auto s = raf::proto::decode<raf::proto::RefereeState>(got.message.body);
+      EXPECT_TRUE(s) << got.message.body;
+      if (!s) continue;
+      received_.states.push_back(*s.value);
+      if (match(*s.value)) return *s.value;
+    }
+    return std::nullopt;
+  }
+
+  raf::Result<raf::proto::CommandReply> command(
+      const std::string& name, const Json& args = {},
+      const std::optional<raf::CurveClientOptions>& curve = {}) {
+    raf::proto::CommandRequest r;
+    r.id = "t-" + std::to_string(++cmd_seq_);
+    r.command = name;
+    r.args = args.is_object() ? args : Json::object();
+    return raf::send_command(cmd_ep_, r, 2000ms, curve);
+  }
+
+  zmq::socket_t& det() { return det_; }
+  zmq::socket_t& clock() { return clock_; }
+  zmq::socket_t subscriber() {
+    auto s = raf::make_socket(ctx_, zmq::socket_type::sub, raf::ZmqSettings{});
+    s.set(zmq::sockopt::subscribe, "referee.");
+    s.connect(pub_ep_);
+    return s;
+  }
+  const std::string& cmd_ep() const { return cmd_ep_; }
+  const std::filesystem::path& dir() const { return dir_.path(); }
+  Received& received() { return received_; }
+  std::string log() const {
+    std::ifstream in(dir_.path() / "referee.log");
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+
+ private:
+  zmq::socket_t xpub(const std::string& ep) {
+    auto s = raf::make_socket(ctx_, zmq::socket_type::xpub, raf::ZmqSettings{});
+    s.set(zmq::sockopt::xpub_verbose, 1);
+    s.bind(ep);
+    return s;
+  }
+
+  raf::test::TempDir dir_;
+  std::vector<std::string> extra_;
+  std::string det_ep_, clock_ep_, pub_ep_, cmd_ep_;
+  zmq::context_t ctx_;
+  zmq::socket_t det_, clock_, sub_;
+  std::unique_ptr<Process> referee_;
+  Received received_;
+  std::uint64_t clock_seq_ = 0;
+  int cmd_seq_ = 0;
+};
+
+// The parts as a comparable summary: id, type, state, points, arrival, zone.
+std::string parts_summary(const raf::proto::RefereeState& s) {
+  Json j = Json::array();
+  for (const auto& p : s.parts) {
+    j.push_back(
+        {p.id, p.type, p.state, p.points, p.arrival_s ? *p.arrival_s : -1.0, p.zone.value_or("")});
+  }
+  return j.dump();
+}
+
+std::function<bool(const raf::proto::RefereeState&)> after_frame(std::int64_t t_ns) {
+  return [t_ns](const auto& s) { return s.last_t_capture_ns.value_or(0) >= t_ns; };
+}
+
+TEST(RefereeLive, Round3FromClockAndCameraScores8AndSurvivesKill9) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  const auto t0 = raf::wall_ns();
+  rig.publish_clock("trial_started", t0);
+  rig.publish_clock("run_started", t0, 1, raf::test::kRound3Parts);
+  auto running = rig.wait_state([](const auto& s) { return s.run_active && s.parts.size() == 4; });
+  ASSERT_TRUE(running) << rig.log();
+  EXPECT_EQ(running->round, 3);
+  EXPECT_EQ(running->trial_id, 1);
+
+  Script script(t0, raf::test::kStartSlots);
+  raf::test::round3_first_half(script, kDelay);
+  const std::size_t half = script.frames().size();
+  raf::test::round3_second_half(script, kDelay);
+  const auto& frames = script.frames();
+
+  for (std::size_t i = 0; i < half; ++i) {
+    rig.publish_detections(frames[i]);
+    std::this_thread::sleep_for(1ms);
+  }
+  auto mid = rig.wait_state(after_frame(frames[half - 1].t_capture_ns));
+  ASSERT_TRUE(mid) << rig.log();
+  EXPECT_EQ(mid->score, 3);
+
+  // kill -9, restart on the same journal: nothing that was published is lost.
+  rig.kill9();
+  rig.start();
+  auto resumed = rig.wait_state([](const auto&) { return true; });
+  ASSERT_TRUE(resumed) << rig.log();
+  EXPECT_EQ(resumed->score, mid->score);
+  EXPECT_EQ(resumed->journal_seq, mid->journal_seq);
+  EXPECT_TRUE(resumed->run_active);
+  EXPECT_EQ(parts_summary(*resumed), parts_summary(*mid));
+
+  ASSERT_TRUE(rig.wait_subscribed(rig.det()));
+  for (std::size_t i = half; i < frames.size(); ++i) {
+    rig.publish_detections(frames[i]);
+    std::this_thread::sleep_for(1ms);
+  }
+  auto done = rig.wait_state(after_frame(frames.back().t_capture_ns));
+  ASSERT_TRUE(done) << rig.log();
+  EXPECT_EQ(done->score, 8);
+  EXPECT_EQ(done->delivered, 4);
+  for (const auto& p : done->parts) {
+    EXPECT_EQ(p.state, "Done") << p.id;
+    EXPECT_EQ(p.color, "White") << p.id;
+    EXPECT_TRUE(p.arrival_s.has_value()) << p.id;
+  }
+  rig.publish_clock("run_stopped", frames.back().t_capture_ns + 1, 1);
+  auto stopped = rig.wait_state([](const auto& s) { return !s.run_active; });
+  ASSERT_TRUE(stopped);
+  ASSERT_EQ(stopped->best_runs.size(), 1u);
+  EXPECT_EQ(stopped->best_runs[0].score, 8);
+
+  // Events carry increasing sequence numbers.
+  const auto& events = rig.received().events;
+  ASSERT_FALSE(events.empty());
+  for (std::size_t i = 1; i < events.size(); ++i) {
+    if (events[i].seq != 1) {  // 1: the restarted referee's first event
+      EXPECT_GT(events[i].seq, events[i - 1].seq);
+    }
+  }
+  EXPECT_EQ(rig.stop(), 0) << rig.log();  // SIGTERM: a clean exit
+
+  auto history = raf::test::run_capture(raf::test::binary("services/referee/raf-referee") +
+                                        " history --json --journal " +
+                                        (rig.dir() / "referee.sqlite").string());
+  ASSERT_EQ(history.exit_code, 0);
+  auto h = Json::parse(history.out);
+  EXPECT_EQ(h["best_per_round"][0]["score"], 8);
+}
+
+TEST(RefereeLive, ALateSubscriberGetsTheFullStateWithin1s) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  ASSERT_TRUE(rig.command("start_trial", {{"round", 3}}));
+  auto run = rig.command("start_run", {{"parts", raf::test::kRound3Parts}});
+  ASSERT_TRUE(run && run->ok) << (run ? run->error.value_or("") : run.error().message);
+  std::this_thread::sleep_for(300ms);
+
+  auto late = rig.subscriber();
+  const auto t = std::chrono::steady_clock::now();
+  std::optional<raf::proto::RefereeState> first;
+  while (!first && std::chrono::steady_clock::now() - t < 2s) {
+    auto got = raf::recv_topic_message(late, 20ms);
+    if (got.status != raf::RecvStatus::Ok || got.message.topic != "referee.state") continue;
+    auto s = raf::proto::decode<raf::proto::RefereeState>(got.message.body);
+    if (s) first = *s.value;
+  }
+  const auto waited =
+      std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t);
+  ASSERT_TRUE(first);
+  EXPECT_LT(waited.count(), 1000);
+  EXPECT_TRUE(first->run_active);
+  EXPECT_EQ(first->round, 3);
+  ASSERT_EQ(first->parts.size(), 4u);
+  EXPECT_EQ(first->parts[3].initial_type, "R");
+}
+
+TEST(RefereeLive, BadMessagesAndMalformedCommandsChangeNothing) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  ASSERT_TRUE(rig.command("start_trial", {{"round", 1}}));
+  ASSERT_TRUE(rig.command("start_run", {{"parts", "40:B,41:B,42:B,43:B"}}));
+  auto before = rig.command("status");
+  ASSERT_TRUE(before && before->ok);
+
+  rig.publish_raw(rig.det(), {"detections", "not json"});
+  rig.publish_raw(rig.det(), {"detections", R"({"schema":"raf.clock.run/1","seq":1})"});
+  rig.publish_raw(rig.det(), {"detections", "{}", "extra frame"});
+  rig.publish_raw(rig.clock(), {"clock.run", R"({"schema":"raf.clock.run/1","seq":"x"})"});
+  rig.publish_raw(rig.clock(), {"clock.run", std::string(3, '\0')});
+
+  // Malformed commands straight on the socket: each gets an error reply.
+  for (const std::string bytes : {"garbage", "{\"id\": 5}", "[]"}) {
+    zmq::context_t ctx;
+    auto dealer = raf::make_socket(ctx, zmq::socket_type::dealer, raf::ZmqSettings{});
+    dealer.connect(rig.cmd_ep());
+    dealer.send(zmq::buffer(bytes), zmq::send_flags::none);
+    zmq::pollitem_t item{dealer.handle(), 0, ZMQ_POLLIN, 0};
+    ASSERT_GT(zmq::poll(&item, 1, 2000ms), 0) << bytes;
+    zmq::message_t m;
+    ASSERT_TRUE(dealer.recv(m));
+    auto reply = raf::proto::decode<raf::proto::CommandReply>(m.to_string());
+    ASSERT_TRUE(reply) << m.to_string();
+    EXPECT_FALSE(reply.value->ok);
+    EXPECT_NE(reply.value->error.value_or("").find("malformed"), std::string::npos);
+  }
+  // Well-formed but wrong: error replies too.
+  for (const auto& [name, args] :
+       std::vector<std::pair<std::string, Json>>{{"score", {{"delta", 5}, {"reason", "x"}}},
+                                                 {"score", {{"delta", 1}}},
+                                                 {"score", {{"delta", "one"}, {"reason", "x"}}},
+                                                 {"teleport", Json::object()},
+                                                 {"start_run", {{"parts", "40:Q"}}}}) {
+    auto r = rig.command(name, args);
+    ASSERT_TRUE(r) << name;
+    EXPECT_FALSE(r->ok) << name << " " << args.dump();
+    EXPECT_TRUE(r->error.has_value());
+  }
+  std::this_thread::sleep_for(200ms);
+  auto after = rig.command("status");
+  ASSERT_TRUE(after && after->ok) << rig.log();
+  EXPECT_EQ(after->result["journal_seq"], before->result["journal_seq"]);
+  EXPECT_EQ(after->result["score"], 0);
+  EXPECT_GE(after->result["bad_messages"].size(), 3u) << after->result["bad_messages"].dump();
+  EXPECT_GE(after->result["commands"]["malformed"].get<int>(), 3);
+  EXPECT_TRUE(rig.running());
+}
+
+TEST(RefereeLive, RafCtlScoresWithAReasonAndCurveRefusesAnUnknownKey) {
+  raf::test::TempDir keys("referee-keys");
+  const auto ctl = raf::test::binary("services/ctl/raf-ctl");
+  for (const char* who : {"server", "operator", "stranger"}) {
+    auto r = raf::test::run_capture(ctl + " keygen --out " + (keys.path() / who).string());
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+  }
+  const auto k = [&](const std::string& f) { return (keys.path() / f).string(); };
+  Rig rig({"--curve-key", k("server.key"), "--allow", k("operator.pub")});
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  const std::string as_operator = ctl + " --to referee --referee " + rig.cmd_ep() + " --key " +
+                                  k("operator.key") + " --referee-key " + k("server.pub");
+  const std::string as_stranger = ctl + " --to referee --timeout-ms 700 --referee " + rig.cmd_ep() +
+                                  " --key " + k("stranger.key") + " --referee-key " +
+                                  k("server.pub");
+  ASSERT_EQ(raf::test::run_capture(as_operator + " start-trial --round 2").exit_code, 0);
+  ASSERT_EQ(
+      raf::test::run_capture(as_operator + " start-run --parts 40:B,41:G,42:B,43:B").exit_code, 0);
+  auto plus = raf::test::run_capture(as_operator + " score +1 --reason 'pushed by the judge'");
+  ASSERT_EQ(plus.exit_code, 0) << plus.out;
+  EXPECT_EQ(Json::parse(plus.out)["result"]["score"], 1);
+
+  auto refused = raf::test::run_capture(as_stranger + " score +1 --reason sneaky");
+  EXPECT_NE(refused.exit_code, 0);
+  auto plain = raf::test::run_capture(ctl + " --to referee --timeout-ms 500 --referee " +
+                                      rig.cmd_ep() + " score +1 --reason sneaky");
+  EXPECT_NE(plain.exit_code, 0);
+  auto bad = raf::test::run_capture(as_operator + " score +1");  // no reason: usage error
+  EXPECT_NE(bad.exit_code, 0);
+
+  auto minus = raf::test::run_capture(as_operator + " score -1 --reason 'correction'");
+  ASSERT_EQ(minus.exit_code, 0) << minus.out;
+  EXPECT_EQ(Json::parse(minus.out)["result"]["score"], 0);
+  auto status = raf::test::run_capture(as_operator + " status");
+  ASSERT_EQ(status.exit_code, 0) << status.out;
+  auto s = Json::parse(status.out);
+  EXPECT_EQ(s["result"]["manual_adjustment"], 0);
+  EXPECT_GE(s["result"]["commands"]["denied"].get<int>(), 1);
+}
+
+}  // namespace
