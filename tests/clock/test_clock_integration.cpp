@@ -205,6 +205,8 @@ TEST(ClockProcess, MalformedAndUnknownCommandsAreRefusedAndChangeNothing) {
   const std::vector<Case> cases = {
       {"launch_rockets", Json::object(), "unknown command 'launch_rockets'"},
       {"start_trial", {{"force", true}}, "unknown argument 'force' for start_trial"},
+      {"start_trial", {{"round", "x"}}, "start_trial: args.round must be an integer"},
+      {"start_trial", {{"round", 7}}, "round 7 does not exist"},
       {"set_round", Json::object(), "set_round needs args.round"},
       {"set_round", {{"round", "two"}}, "set_round needs args.round"},
       {"set_round", {{"round", 9}}, "round 9 does not exist"},

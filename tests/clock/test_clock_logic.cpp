@@ -42,7 +42,24 @@ ClockState trial_in_round(const Clock& clock, int round, std::int64_t now = kT0)
   return must(clock, s, StartTrial{}, now);
 }
 
+ClockState trial_after_stop(const Clock& clock) {
+  return must(clock, trial_in_round(clock, 1), StopTrial{}, kT0 + kS);
+}
+
 }  // namespace
+
+TEST(ClockRules, StartTrialMayNameTheRoundAndTheTrialNumber) {
+  const Clock clock(shipped_rules());
+  ClockState s = must(clock, ClockState{}, StartTrial{3, 17}, kT0);
+  EXPECT_EQ(s.round, 3);
+  EXPECT_EQ(s.trial_id, 17);
+  s = must(clock, s, StartRun{3}, kT0 + kS);
+  EXPECT_EQ(s.run, 1);
+  s = must(clock, s, StopTrial{}, kT0 + 2 * kS);
+  s = must(clock, s, StartTrial{}, kT0 + 3 * kS);
+  EXPECT_EQ(s.trial_id, 18);
+  EXPECT_EQ(s.round, 3);
+}
 
 TEST(ClockConfig, ShippedRulesMeanWhatTheDocsSay) {
   ClockConfig c = shipped_rules();
@@ -149,6 +166,10 @@ TEST(ClockRules, RefusedChangesSayWhyAndChangeNothing) {
       {"round during a trial", trial, SetRound{3}, "cannot change the round while trial 1"},
       {"round 4", idle, SetRound{4}, "round 4 does not exist (rounds 1..3)"},
       {"round 0", idle, SetRound{0}, "round 0 does not exist"},
+      {"trial in round 5", idle, StartTrial{5, std::nullopt}, "round 5 does not exist"},
+      {"trial id not after the last", trial_after_stop(clock), StartTrial{std::nullopt, 1},
+       "trial_id 1 is not after the last trial (1)"},
+      {"run in another round", trial, StartRun{3}, "trial 1 is in round 2, not 3"},
   };
   for (const auto& c : cases) {
     auto out = clock.apply(c.state, c.change, kT0 + 2 * kS);

@@ -81,9 +81,9 @@ Outcome Clock::apply(const ClockState& state, const Change& change, std::int64_t
     const Clock& c;
     const ClockState& s;
     std::int64_t now;
-    Outcome operator()(const StartTrial&) const { return c.start_trial(s, now); }
+    Outcome operator()(const StartTrial& t) const { return c.start_trial(s, t, now); }
     Outcome operator()(const StopTrial&) const { return c.stop_trial(s, now, "operator"); }
-    Outcome operator()(const StartRun&) const { return c.start_run(s, now); }
+    Outcome operator()(const StartRun& r) const { return c.start_run(s, r, now); }
     Outcome operator()(const StopRun&) const { return c.stop_run(s, now); }
     Outcome operator()(const SetRound& r) const { return c.set_round(s, r.round, now); }
     Outcome operator()(const NextRound&) const { return c.set_round(s, s.round + 1, now); }
@@ -149,12 +149,25 @@ std::vector<DrawnPart> Clock::draw(std::int64_t trial_id, int round, int run) co
   return out;
 }
 
-Outcome Clock::start_trial(const ClockState& s, std::int64_t now) const {
+std::optional<std::string> Clock::round_error(int round) const {
+  const int last = config_.draw.empty() ? 3 : config_.draw.rbegin()->first;
+  const int first = config_.draw.empty() ? 1 : config_.draw.begin()->first;
+  if (round >= first && round <= last) return std::nullopt;
+  return "round " + std::to_string(round) + " does not exist (rounds " + std::to_string(first) +
+         ".." + std::to_string(last) + ")";
+}
+
+Outcome Clock::start_trial(const ClockState& s, const StartTrial& c, std::int64_t now) const {
   if (s.trial_active)
     return refuse(s, "trial " + std::to_string(s.trial_id) + " is running: stop_trial first");
+  if (c.round)
+    if (auto why = round_error(*c.round)) return refuse(s, *why);
+  if (c.trial_id && *c.trial_id <= s.trial_id)
+    return refuse(s, "trial_id " + std::to_string(*c.trial_id) + " is not after the last trial (" +
+                         std::to_string(s.trial_id) + ")");
   ClockState n;
-  n.trial_id = s.trial_id + 1;
-  n.round = s.round;
+  n.trial_id = c.trial_id.value_or(s.trial_id + 1);
+  n.round = c.round.value_or(s.round);
   n.trial_active = true;
   n.trial_started_ns = now;
   return {n, {{EventKind::TrialStarted, now, "operator"}}, std::nullopt};
@@ -177,8 +190,12 @@ Outcome Clock::stop_trial(const ClockState& s, std::int64_t now, const std::stri
   return out;
 }
 
-Outcome Clock::start_run(const ClockState& s, std::int64_t now) const {
+Outcome Clock::start_run(const ClockState& s, const StartRun& c, std::int64_t now) const {
   if (!s.trial_active) return refuse(s, "no trial is running: start_trial first");
+  if (c.round && *c.round != s.round)
+    return refuse(s, "trial " + std::to_string(s.trial_id) + " is in round " +
+                         std::to_string(s.round) + ", not " + std::to_string(*c.round) +
+                         ": stop_trial, then start_trial in round " + std::to_string(*c.round));
   if (s.run_active)
     return refuse(s, "run " + std::to_string(s.run) + " is running: stop_run first");
   if (trial_elapsed_ns(s, now) >= trial_duration_ns()) return refuse(s, "the trial's time is up");
@@ -214,11 +231,7 @@ Outcome Clock::set_round(const ClockState& s, int round, std::int64_t now) const
   if (s.trial_active)
     return refuse(s, "cannot change the round while trial " + std::to_string(s.trial_id) +
                          " is running: stop_trial first");
-  const int last = config_.draw.empty() ? 3 : config_.draw.rbegin()->first;
-  const int first = config_.draw.empty() ? 1 : config_.draw.begin()->first;
-  if (round < first || round > last)
-    return refuse(s, "round " + std::to_string(round) + " does not exist (rounds " +
-                         std::to_string(first) + ".." + std::to_string(last) + ")");
+  if (auto why = round_error(round)) return refuse(s, *why);
   Outcome out{s, {{EventKind::RoundSet, now, "operator"}}, std::nullopt};
   out.state.round = round;
   return out;

@@ -58,6 +58,16 @@ std::optional<std::string> unknown_argument(const proto::CommandRequest& r,
   return std::nullopt;
 }
 
+// An optional integer argument; an error when present but not an integer.
+template <class T>
+std::optional<std::string> optional_integer(const proto::CommandRequest& r, const std::string& key,
+                                            std::optional<T>& out) {
+  if (!r.args.is_object() || !r.args.contains(key)) return std::nullopt;
+  if (!r.args[key].is_number_integer()) return r.command + ": args." + key + " must be an integer";
+  out = r.args[key].get<T>();
+  return std::nullopt;
+}
+
 }  // namespace
 
 Result<std::unique_ptr<ClockService>> ClockService::create(const ServiceOptions& options) {
@@ -354,11 +364,18 @@ proto::CommandReply ClockService::handle_command(const proto::CommandRequest& r)
   std::optional<Change> change;
   std::set<std::string> known = kNone;
   if (r.command == "start_trial") {
-    change = StartTrial{};
+    known = {"round", "trial_id"};
+    StartTrial c;
+    if (auto bad = optional_integer(r, "round", c.round)) return make_error_reply(r.id, *bad);
+    if (auto bad = optional_integer(r, "trial_id", c.trial_id)) return make_error_reply(r.id, *bad);
+    change = c;
   } else if (r.command == "stop_trial") {
     change = StopTrial{};
   } else if (r.command == "start_run") {
-    change = StartRun{};
+    known = {"round"};
+    StartRun c;
+    if (auto bad = optional_integer(r, "round", c.round)) return make_error_reply(r.id, *bad);
+    change = c;
   } else if (r.command == "stop_run") {
     change = StopRun{};
   } else if (r.command == "next_round") {

@@ -41,9 +41,14 @@ struct ClockState {
 };
 
 // Operator changes, and the Tick that ends a trial whose time is up.
-struct StartTrial {};
+struct StartTrial {
+  std::optional<int> round;              // start the trial in this round
+  std::optional<std::int64_t> trial_id;  // operator's numbering; must be after the last one
+};
 struct StopTrial {};
-struct StartRun {};
+struct StartRun {
+  std::optional<int> round;  // a check: must be the trial's round
+};
 struct StopRun {};
 struct SetRound {
   int round = 1;
@@ -95,9 +100,10 @@ class Clock {
  private:
   std::int64_t trial_duration_ns() const;
   std::int64_t trial_elapsed_ns(const ClockState& s, std::int64_t now_ns) const;
-  Outcome start_trial(const ClockState& s, std::int64_t now) const;
+  Outcome start_trial(const ClockState& s, const StartTrial& c, std::int64_t now) const;
+  std::optional<std::string> round_error(int round) const;
   Outcome stop_trial(const ClockState& s, std::int64_t now, const std::string& reason) const;
-  Outcome start_run(const ClockState& s, std::int64_t now) const;
+  Outcome start_run(const ClockState& s, const StartRun& c, std::int64_t now) const;
   Outcome stop_run(const ClockState& s, std::int64_t now) const;
   Outcome set_round(const ClockState& s, int round, std::int64_t now) const;
   Outcome tick(const ClockState& s, std::int64_t now) const;
