@@ -164,7 +164,7 @@ function describe(e) {
 
 function renderLog(state) {
   const items = state.events.slice(-100).reverse().map((e) => el('li', { class: `${e.source} ${e.type}` },
-    el('span', { class: 't', text: formatClock(e.run_time_s) }), describe(e)));
+    el('span', { class: 't', text: formatClock(e.run_time_s) }), ` ${describe(e)}`));
   $('log').replaceChildren(...items);
 }
 
