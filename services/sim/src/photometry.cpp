@@ -53,7 +53,7 @@ const cv::Mat& PhotometryPipeline::light_map(cv::Size size, const Photometry& p)
       row[x] = float(p.exposure * vignette * gradient);
     }
   }
-  cv::merge(std::vector<cv::Mat>{map, map, map}, light_);
+  light_ = map;
   light_size_ = size;
   std::copy(params, params + 4, light_params_);
   return light_;
@@ -73,24 +73,33 @@ const std::vector<float>& PhotometryPipeline::noise_pool(std::uint64_t seed) {
 void PhotometryPipeline::apply(cv::Mat& bgr8, const Photometry& p, std::uint64_t seed,
                                std::int64_t frame) {
   std::lock_guard lock(mutex_);
-  cv::Mat f;
-  bgr8.convertTo(f, CV_32F);
-  if (p.exposure != 1.0 || p.vignetting > 0 || p.light_gradient > 0)
-    cv::multiply(f, light_map(f.size(), p), f);
-  if (p.defocus_sigma_px > 0) cv::GaussianBlur(f, f, cv::Size(), p.defocus_sigma_px);
+  // Blur in 8 bits (fast fixed-point filters); the light map is smooth, so
+  // applying it after the blur instead of before changes nothing visible.
+  cv::Mat img = bgr8;
+  if (p.defocus_sigma_px > 0) cv::GaussianBlur(img, img, cv::Size(), p.defocus_sigma_px);
   if (p.motion_blur_px > 0)
-    cv::filter2D(f, f, -1, motion_kernel(p.motion_blur_px, p.motion_blur_angle_deg));
-  cv::Mat out(bgr8.size(), CV_8UC(bgr8.channels()));
+    cv::filter2D(img, img, -1, motion_kernel(p.motion_blur_px, p.motion_blur_angle_deg));
+  const bool lit = p.exposure != 1.0 || p.vignetting > 0 || p.light_gradient > 0;
+  const cv::Mat* light = lit ? &light_map(img.size(), p) : nullptr;
   const bool noisy = p.read_noise_dn > 0 || p.shot_noise_gain > 0;
   float sigma[256];
   for (int i = 0; i < 256; ++i)
     sigma[i] = float(std::sqrt(p.read_noise_dn * p.read_noise_dn + p.shot_noise_gain * i));
+  std::uint8_t gamma[256];
+  for (int i = 0; i < 256; ++i)
+    gamma[i] = p.gamma == 1.0
+                   ? std::uint8_t(i)
+                   : cv::saturate_cast<std::uint8_t>(255.0 * std::pow(i / 255.0, 1.0 / p.gamma));
   const std::vector<float>* pool = noisy ? &noise_pool(seed) : nullptr;
-  const int n = f.cols * f.channels();
+  const int channels = img.channels();
+  const int n = img.cols * channels;
   const std::uint64_t frame_key = mix64(seed) ^ mix64(std::uint64_t(frame) * 0x9e37ULL + 17);
-  cv::parallel_for_(cv::Range(0, f.rows), [&](const cv::Range& range) {
+  cv::Mat out(img.size(), img.type());
+  // One pass per row: light, noise (from the pool at a per-row offset), gamma.
+  cv::parallel_for_(cv::Range(0, img.rows), [&](const cv::Range& range) {
     for (int y = range.start; y < range.end; ++y) {
-      const float* src = f.ptr<float>(y);
+      const std::uint8_t* src = img.ptr<std::uint8_t>(y);
+      const float* gain = light ? light->ptr<float>(y) : nullptr;
       std::uint8_t* dst = out.ptr<std::uint8_t>(y);
       const float* noise = nullptr;
       if (pool) {
@@ -100,18 +109,12 @@ void PhotometryPipeline::apply(cv::Mat& bgr8, const Photometry& p, std::uint64_t
       }
       for (int x = 0; x < n; ++x) {
         float v = src[x];
+        if (gain) v *= gain[x / channels];
         if (noise) v += sigma[std::clamp(int(v), 0, 255)] * noise[x];
-        dst[x] = cv::saturate_cast<std::uint8_t>(v);
+        dst[x] = gamma[cv::saturate_cast<std::uint8_t>(v)];
       }
     }
   });
-  if (p.gamma != 1.0) {
-    cv::Mat lut(1, 256, CV_8U);
-    for (int i = 0; i < 256; ++i)
-      lut.at<std::uint8_t>(i) =
-          cv::saturate_cast<std::uint8_t>(255.0 * std::pow(i / 255.0, 1.0 / p.gamma));
-    cv::LUT(out, lut, out);
-  }
   if (p.jpeg_quality > 0) {
     std::vector<std::uint8_t> bytes;
     cv::imencode(".jpg", out, bytes, {cv::IMWRITE_JPEG_QUALITY, p.jpeg_quality});

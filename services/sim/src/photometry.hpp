@@ -21,7 +21,7 @@ class PhotometryPipeline {
   const std::vector<float>& noise_pool(std::uint64_t seed);
 
   std::mutex mutex_;
-  cv::Mat light_;  // CV_32FC3 gain per pixel
+  cv::Mat light_;  // CV_32F gain per pixel
   cv::Size light_size_;
   double light_params_[4] = {-1, -1, -1, -1};
   std::vector<float> pool_;

@@ -42,9 +42,26 @@ cv::Vec2f bilerp(const cv::Vec2f& a, const cv::Vec2f& b, const cv::Vec2f& c, con
   return (a * (1 - u) + b * u) * (1 - v) + (c * (1 - u) + d * u) * v;
 }
 
+// Image bounds of every box and floor marker for one frame (empty: not in view).
+struct Bounds {
+  std::vector<cv::Rect> boxes, floor_decals, shadows;
+};
+
+// The boxes and floor markers whose bounds overlap a region.
+Cull cull_for(const Bounds& bounds, const cv::Rect& region) {
+  Cull c;
+  for (std::size_t i = 0; i < bounds.boxes.size(); ++i)
+    if ((bounds.boxes[i] & region).area() > 0) c.boxes.push_back(int(i));
+  for (std::size_t i = 0; i < bounds.floor_decals.size(); ++i)
+    if ((bounds.floor_decals[i] & region).area() > 0) c.floor_decals.push_back(int(i));
+  for (std::size_t i = 0; i < bounds.shadows.size(); ++i)
+    if ((bounds.shadows[i] & region).area() > 0) c.shadows.push_back(int(i));
+  return c;
+}
+
 // Renders the pixels of `rect` into `out` (CV_8UC3).
 void render_rect(const Scene& scene, bool dynamic, const RayGrid& grid, const View& view,
-                 const cv::Rect& rect, cv::Mat& out) {
+                 const Bounds& bounds, const cv::Rect& rect, cv::Mat& out) {
   const int bands = (rect.height + kBandRows - 1) / kBandRows;
   cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range& range) {
     std::vector<Sample> corners;
@@ -52,12 +69,13 @@ void render_rect(const Scene& scene, bool dynamic, const RayGrid& grid, const Vi
       const int y0 = rect.y + band * kBandRows;
       const int y1 = std::min(rect.y + rect.height, y0 + kBandRows);
       const int w = rect.width + 1;
+      const Cull cull = cull_for(bounds, cv::Rect(rect.x - 1, y0 - 1, rect.width + 2, y1 - y0 + 2));
       corners.assign(std::size_t(y1 - y0 + 1) * std::size_t(w), Sample{});
       for (int i = y0; i <= y1; ++i)
         for (int j = 0; j < w; ++j) {
           const cv::Vec2f& xy = grid.at(i, rect.x + j);
           Sample& s = corners[std::size_t(i - y0) * std::size_t(w) + std::size_t(j)];
-          s = std::isfinite(xy[0]) ? scene.trace(view.ray(xy), dynamic) : Sample{};
+          s = std::isfinite(xy[0]) ? scene.trace(view.ray(xy), dynamic, &cull) : Sample{};
         }
       for (int y = y0; y < y1; ++y) {
         auto* dst = out.ptr<cv::Vec3b>(y);
@@ -76,7 +94,7 @@ void render_rect(const Scene& scene, bool dynamic, const RayGrid& grid, const Vi
               for (int sx = 0; sx < kSuper; ++sx) {
                 const cv::Vec2f xy =
                     bilerp(pa, pb, pc, pd, (sx + 0.5f) / kSuper, (sy + 0.5f) / kSuper);
-                sum += scene.trace(view.ray(xy), dynamic).bgr;
+                sum += scene.trace(view.ray(xy), dynamic, &cull).bgr;
               }
             sum *= 1.0f / (kSuper * kSuper);
           }
@@ -162,6 +180,31 @@ std::vector<cv::Vec3d> shadow_outline(const FloorShadow& s) {
   return pts;
 }
 
+std::vector<cv::Vec3d> decal_outline(const Decal& d) {
+  std::vector<cv::Vec3d> pts;
+  constexpr int kSteps = 4;
+  for (int k = 0; k <= kSteps; ++k) {
+    const double u = (2.0 * k / kSteps - 1) * d.half;
+    for (const cv::Vec2d& l :
+         {cv::Vec2d(u, -d.half), cv::Vec2d(u, d.half), cv::Vec2d(-d.half, u), cv::Vec2d(d.half, u)})
+      pts.push_back(d.center + l[0] * d.u + l[1] * d.v);
+  }
+  return pts;
+}
+
+Bounds scene_bounds(const Scene& scene, const CameraPose& pose, const RayGrid& grid) {
+  Bounds b;
+  for (const SceneBox& box : scene.boxes())
+    b.boxes.push_back(image_bounds(box_outline(box), pose, grid).value_or(cv::Rect()));
+  for (int index : scene.floor_decals())
+    b.floor_decals.push_back(
+        image_bounds(decal_outline(scene.field_decals()[std::size_t(index)]), pose, grid)
+            .value_or(cv::Rect()));
+  for (const FloorShadow& sh : scene.shadows())
+    b.shadows.push_back(image_bounds(shadow_outline(sh), pose, grid).value_or(cv::Rect()));
+  return b;
+}
+
 std::array<cv::Vec3d, 4> part_corners(const PartTruth& p, double marker_size) {
   const double h = marker_size / 2, yaw = p.yaw_deg * std::numbers::pi / 180.0;
   const double c = std::cos(yaw), s = std::sin(yaw);
@@ -189,6 +232,12 @@ struct FieldRenderer::State {
   cv::Mat background;
   bool have_last_pose = false;
   CameraPose last_pose;
+  // The previous frame before photometry, to redraw only what moved.
+  bool have_previous = false;
+  CameraPose previous_pose;
+  std::vector<std::vector<double>> previous_objects;
+  std::vector<cv::Rect> previous_rects;
+  cv::Mat previous;
   PhotometryPipeline photometry;
 
   State(Field f, PartsConfig p)
@@ -263,6 +312,30 @@ bool marker_seen(const Scene& scene, const std::array<cv::Vec3d, 4>& c3, const c
   return true;
 }
 
+// What determines a moving object's pixels, to tell whether it moved.
+std::vector<std::vector<double>> dynamic_signature(const Scene& scene) {
+  std::vector<std::vector<double>> out;
+  for (std::size_t i = scene.static_box_count(); i < scene.boxes().size(); ++i) {
+    const SceneBox& b = scene.boxes()[i];
+    out.push_back({double(b.kind), b.center[0], b.center[1], b.center[2], b.half[0], b.half[1],
+                   b.half[2], b.cos_yaw, b.sin_yaw, b.color[0], b.color[1], b.color[2],
+                   double(b.part >= 0 ? scene.part_id(b.part) : -1)});
+  }
+  for (const FloorShadow& sh : scene.shadows())
+    out.push_back({-1.0, sh.center[0], sh.center[1], sh.half[0], sh.half[1], sh.cos_yaw, sh.sin_yaw,
+                   sh.strength, sh.blur_mm});
+  return out;
+}
+
+// The region of the image where a moving object (box or shadow) can appear.
+std::optional<cv::Rect> object_bounds(const Scene& scene, std::size_t object,
+                                      const CameraPose& pose, const RayGrid& grid) {
+  const std::size_t boxes = scene.boxes().size() - scene.static_box_count();
+  if (object < boxes)
+    return image_bounds(box_outline(scene.boxes()[scene.static_box_count() + object]), pose, grid);
+  return image_bounds(shadow_outline(scene.shadows()[object - boxes]), pose, grid);
+}
+
 std::array<cv::Point2d, 4> project4(const CameraIntrinsics& in, const CameraPose& pose,
                                     const std::array<cv::Vec3d, 4>& c3) {
   std::vector<cv::Point3d> pts;
@@ -329,35 +402,55 @@ SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_inde
   scene.set_dynamic(s, time, !noiseless);
 
   cv::Mat image;
-  bool have_background = false;
+  const auto objects = dynamic_signature(scene);
+  const Bounds bounds = scene_bounds(scene, pose, *grid);
   {
     std::lock_guard lock(state_->mutex);
+    State& st = *state_;
     // A camera that stays put: render the static scene once and keep it.
-    if (!(state_->have_background && same_pose(state_->background_pose, pose)) &&
-        state_->have_last_pose && same_pose(state_->last_pose, pose)) {
+    if (!(st.have_background && same_pose(st.background_pose, pose)) && st.have_last_pose &&
+        same_pose(st.last_pose, pose)) {
       cv::Mat bg(s.intrinsics.height, s.intrinsics.width, CV_8UC3);
-      render_rect(state_->static_scene, false, *grid, view, cv::Rect(0, 0, bg.cols, bg.rows), bg);
-      state_->background = bg;
-      state_->background_pose = pose;
-      state_->have_background = true;
+      render_rect(st.static_scene, false, *grid, view, bounds, cv::Rect(0, 0, bg.cols, bg.rows),
+                  bg);
+      st.background = bg;
+      st.background_pose = pose;
+      st.have_background = true;
+      st.have_previous = false;
     }
-    state_->last_pose = pose;
-    state_->have_last_pose = true;
-    if (state_->have_background && same_pose(state_->background_pose, pose)) {
-      image = state_->background.clone();
-      have_background = true;
+    st.last_pose = pose;
+    st.have_last_pose = true;
+    if (st.have_background && same_pose(st.background_pose, pose)) {
+      // Redraw the regions of what moved since the previous frame (where it
+      // was and where it is), or of every moving thing on the background.
+      std::vector<cv::Rect> rects;
+      if (st.have_previous && same_pose(st.previous_pose, pose) &&
+          st.previous_objects.size() == objects.size()) {
+        image = st.previous.clone();
+        for (std::size_t i = 0; i < objects.size(); ++i) {
+          if (objects[i] == st.previous_objects[i]) continue;
+          cv::Rect r = object_bounds(scene, i, pose, *grid).value_or(cv::Rect());
+          if (i < st.previous_rects.size()) r |= st.previous_rects[i];
+          if (!r.empty()) rects.push_back(r);
+        }
+      } else {
+        image = st.background.clone();
+        for (std::size_t i = 0; i < objects.size(); ++i)
+          if (auto r = object_bounds(scene, i, pose, *grid)) rects.push_back(*r);
+      }
+      for (const cv::Rect& r : rects) render_rect(scene, true, *grid, view, bounds, r, image);
+      st.previous = image.clone();
+      st.previous_pose = pose;
+      st.previous_objects = objects;
+      st.previous_rects.clear();
+      for (std::size_t i = 0; i < objects.size(); ++i)
+        st.previous_rects.push_back(object_bounds(scene, i, pose, *grid).value_or(cv::Rect()));
+      st.have_previous = true;
     }
   }
-  if (have_background) {
-    for (std::size_t i = scene.static_box_count(); i < scene.boxes().size(); ++i)
-      if (auto rect = image_bounds(box_outline(scene.boxes()[i]), pose, *grid))
-        render_rect(scene, true, *grid, view, *rect, image);
-    for (const FloorShadow& sh : scene.shadows())
-      if (auto rect = image_bounds(shadow_outline(sh), pose, *grid))
-        render_rect(scene, true, *grid, view, *rect, image);
-  } else {
+  if (image.empty()) {
     image.create(s.intrinsics.height, s.intrinsics.width, CV_8UC3);
-    render_rect(scene, true, *grid, view, cv::Rect(0, 0, image.cols, image.rows), image);
+    render_rect(scene, true, *grid, view, bounds, cv::Rect(0, 0, image.cols, image.rows), image);
   }
 
   if (!noiseless && ph.any()) state_->photometry.apply(image, ph, s.seed, frame_index);

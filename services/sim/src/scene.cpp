@@ -257,11 +257,10 @@ void Scene::set_dynamic(const Scenario::Impl& scenario, double t_s, bool with_sh
   }
 }
 
-Hit Scene::intersect(const Ray& ray, bool with_dynamic) const {
+Hit Scene::intersect(const Ray& ray, bool with_dynamic, const Cull* cull) const {
   Hit hit;
   if (ray.d[2] < 0 && ray.o[2] > 0) hit.t = -ray.o[2] / ray.d[2];
-  const std::size_t n = with_dynamic ? boxes_.size() : static_boxes_;
-  for (std::size_t i = 0; i < n; ++i) {
+  auto try_box = [&](std::size_t i) {
     double t = 0;
     int face = 0;
     if (hit_box(boxes_[i], ray, t, face) && t < hit.t) {
@@ -269,6 +268,13 @@ Hit Scene::intersect(const Ray& ray, bool with_dynamic) const {
       hit.box = int(i);
       hit.face = face;
     }
+  };
+  if (cull) {
+    for (int i : cull->boxes)
+      if (with_dynamic || std::size_t(i) < static_boxes_) try_box(std::size_t(i));
+  } else {
+    const std::size_t n = with_dynamic ? boxes_.size() : static_boxes_;
+    for (std::size_t i = 0; i < n; ++i) try_box(i);
   }
   for (int index : loose_decals_) {
     const Decal& d = decals_[std::size_t(index)];
@@ -285,9 +291,9 @@ Hit Scene::intersect(const Ray& ray, bool with_dynamic) const {
   return hit;
 }
 
-float Scene::shadow_factor(const cv::Vec3d& p) const {
+float Scene::shadow_factor(const cv::Vec3d& p, const Cull* cull) const {
   double cover = 0;
-  for (const FloorShadow& s : shadows_) {
+  auto add = [&](const FloorShadow& s) {
     const double dx = p[0] - s.center[0], dy = p[1] - s.center[1];
     const double qx = std::abs(s.cos_yaw * dx + s.sin_yaw * dy) - s.half[0];
     const double qy = std::abs(-s.sin_yaw * dx + s.cos_yaw * dy) - s.half[1];
@@ -295,23 +301,38 @@ float Scene::shadow_factor(const cv::Vec3d& p) const {
     const double sd = outside + std::min(std::max(qx, qy), 0.0);
     const double c = std::clamp(0.5 - sd / s.blur_mm, 0.0, 1.0) * s.strength;
     cover = std::max(cover, c);
+  };
+  if (cull) {
+    for (int i : cull->shadows)
+      if (std::size_t(i) < shadows_.size()) add(shadows_[std::size_t(i)]);
+  } else {
+    for (const FloorShadow& s : shadows_) add(s);
   }
   return float(1.0 - cover);
 }
 
-Sample Scene::shade_floor(const cv::Vec3d& p) const {
+Sample Scene::shade_floor(const cv::Vec3d& p, const Cull* cull) const {
   const bool on_field =
       std::abs(p[0]) <= field_.size_mm.x() / 2 && std::abs(p[1]) <= field_.size_mm.y() / 2;
-  if (!on_field) return {kTable * shadow_factor(p), make_key(kSurfTable, 0, -1)};
-  const float light = shadows_.empty() ? 1.0f : shadow_factor(p);
-  for (std::size_t k = 0; k < floor_decals_.size(); ++k) {
+  if (!on_field) return {kTable * shadow_factor(p, cull), make_key(kSurfTable, 0, -1)};
+  const float light = shadows_.empty() ? 1.0f : shadow_factor(p, cull);
+  auto try_decal = [&](std::size_t k, Sample& out) {
     const Decal& d = decals_[std::size_t(floor_decals_[k])];
     const double ax = p[0] - d.center[0], ay = p[1] - d.center[1];
-    if (std::abs(ax) > 1.5 * d.half || std::abs(ay) > 1.5 * d.half) continue;
+    if (std::abs(ax) > 1.5 * d.half || std::abs(ay) > 1.5 * d.half) return false;
     const int cell = d.cell_at(ax * d.u[0] + ay * d.u[1], ax * d.v[0] + ay * d.v[1]);
-    if (cell < 0) continue;
+    if (cell < 0) return false;
     const cv::Vec3f& c = d.black[std::size_t(cell)] ? kInk : kFloor;
-    return {c * light, make_key(kSurfFloor, k + 1, cell)};
+    out = {c * light, make_key(kSurfFloor, k + 1, cell)};
+    return true;
+  };
+  Sample out;
+  if (cull) {
+    for (int k : cull->floor_decals)
+      if (try_decal(std::size_t(k), out)) return out;
+  } else {
+    for (std::size_t k = 0; k < floor_decals_.size(); ++k)
+      if (try_decal(k, out)) return out;
   }
   return {kFloor * light, make_key(kSurfFloor, 0, -1)};
 }
@@ -352,10 +373,10 @@ Sample Scene::shade_box(const Ray& ray, const SceneBox& b, int box_index, int fa
   return {b.color * shade, make_key(surface, 0, -1)};
 }
 
-Sample Scene::shade(const Ray& ray, const Hit& hit) const {
+Sample Scene::shade(const Ray& ray, const Hit& hit, const Cull* cull) const {
   if (!std::isfinite(hit.t)) return {kBackdrop, make_key(kSurfBackdrop, 0, -1)};
   const cv::Vec3d p = ray.o + hit.t * ray.d;
-  if (hit.box == -1) return shade_floor(p);
+  if (hit.box == -1) return shade_floor(p, cull);
   if (hit.box == -2) {
     const Decal& d = decals_[std::size_t(hit.decal)];
     const cv::Vec3d q = p - d.center;
@@ -366,8 +387,8 @@ Sample Scene::shade(const Ray& ray, const Hit& hit) const {
   return shade_box(ray, boxes_[std::size_t(hit.box)], hit.box, hit.face, p);
 }
 
-Sample Scene::trace(const Ray& ray, bool with_dynamic) const {
-  return shade(ray, intersect(ray, with_dynamic));
+Sample Scene::trace(const Ray& ray, bool with_dynamic, const Cull* cull) const {
+  return shade(ray, intersect(ray, with_dynamic, cull), cull);
 }
 
 }  // namespace raf::sim

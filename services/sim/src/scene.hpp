@@ -76,6 +76,14 @@ struct Hit {
   int decal = -1;  // standalone decal index when box == -2
 };
 
+// The boxes and floor markers a group of rays can possibly hit (those whose
+// image bounds overlap the rays' pixels); null means all of them.
+struct Cull {
+  std::vector<int> boxes;         // indices into Scene::boxes()
+  std::vector<int> floor_decals;  // indices into Scene::floor_decals()
+  std::vector<int> shadows;       // indices into Scene::shadows()
+};
+
 class Scene {
  public:
   // The static part: floor, walls and the field's markers.
@@ -85,21 +93,23 @@ class Scene {
   void set_dynamic(const Scenario::Impl& scenario, double t_s, bool with_shadows);
   void clear_dynamic();
 
-  Hit intersect(const Ray& ray, bool with_dynamic) const;
-  Sample trace(const Ray& ray, bool with_dynamic) const;
+  Hit intersect(const Ray& ray, bool with_dynamic, const Cull* cull = nullptr) const;
+  Sample trace(const Ray& ray, bool with_dynamic, const Cull* cull = nullptr) const;
+  const std::vector<int>& floor_decals() const { return floor_decals_; }
 
   const std::vector<Decal>& field_decals() const { return decals_; }
   std::size_t static_box_count() const { return static_boxes_; }
   const std::vector<SceneBox>& boxes() const { return boxes_; }
   const std::vector<FloorShadow>& shadows() const { return shadows_; }
   const PartsConfig& parts_config() const { return parts_; }
+  int part_id(int part_index) const { return scene_parts_[std::size_t(part_index)].id; }
 
  private:
-  Sample shade(const Ray& ray, const Hit& hit) const;
-  Sample shade_floor(const cv::Vec3d& p) const;
+  Sample shade(const Ray& ray, const Hit& hit, const Cull* cull) const;
+  Sample shade_floor(const cv::Vec3d& p, const Cull* cull) const;
   Sample shade_box(const Ray& ray, const SceneBox& box, int box_index, int face,
                    const cv::Vec3d& p) const;
-  float shadow_factor(const cv::Vec3d& p) const;
+  float shadow_factor(const cv::Vec3d& p, const Cull* cull) const;
 
   Field field_;
   PartsConfig parts_;
