@@ -95,8 +95,9 @@ class Rig {
     }
   }
   void publish_clock(const std::string& event, std::int64_t stamp_ns, int run = 0,
-                     const std::string& parts = "") {
+                     const std::string& parts = "", double run_time_s = 0) {
     raf::proto::ClockRun m;
+    m.run_time_s = run_time_s;
     m.seq = ++clock_seq_;
     m.stamp_ns = stamp_ns;
     m.event = event;
@@ -382,6 +383,80 @@ TEST(RefereeLive, RafCtlScoresWithAReasonAndCurveRefusesAnUnknownKey) {
   auto s = Json::parse(status.out);
   EXPECT_EQ(s["result"]["manual_adjustment"], 0);
   EXPECT_GE(s["result"]["commands"]["denied"].get<int>(), 1);
+}
+
+TEST(RefereeLive, Kill9WhileFramesFlowLosesNothingPublished) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  const auto t0 = raf::wall_ns();
+  rig.publish_clock("trial_started", t0);
+  rig.publish_clock("run_started", t0, 1, raf::test::kRound3Parts);
+  ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.run_active; }));
+  Script script(t0, raf::test::kStartSlots);
+  raf::test::round3_first_half(script, kDelay);
+  raf::test::round3_second_half(script, kDelay);
+  const auto& frames = script.frames();
+
+  // Frames keep coming; the referee is killed somewhere in the middle.
+  const std::size_t kill_at = frames.size() / 2 + 7;
+  for (std::size_t i = 0; i < kill_at; ++i) rig.publish_detections(frames[i]);
+  std::optional<raf::proto::RefereeState> last_seen;
+  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  while (std::chrono::steady_clock::now() < deadline) {
+    auto s = rig.wait_state([](const auto&) { return true; }, 100ms);
+    if (s) last_seen = s;
+    if (s && s->last_t_capture_ns.value_or(0) >= frames[kill_at / 2].t_capture_ns) break;
+  }
+  rig.kill9();  // most likely while it still works through the backlog
+  ASSERT_TRUE(last_seen);
+  while (auto s = rig.wait_state([](const auto&) { return true; }, 50ms)) last_seen = s;
+
+  rig.start();
+  auto resumed = rig.wait_state([](const auto&) { return true; });
+  ASSERT_TRUE(resumed) << rig.log();
+  // Everything published was journalled first: the restart is at or past it.
+  EXPECT_GE(resumed->journal_seq, last_seen->journal_seq);
+  EXPECT_GE(resumed->score, last_seen->score);
+  EXPECT_GE(resumed->last_t_capture_ns.value_or(0), last_seen->last_t_capture_ns.value_or(0));
+
+  // The camera goes on from where the referee is; the run ends at 8.
+  ASSERT_TRUE(rig.wait_subscribed(rig.det()));
+  for (const auto& f : frames) {
+    if (f.t_capture_ns > resumed->last_t_capture_ns.value_or(0)) {
+      rig.publish_detections(f);
+      std::this_thread::sleep_for(1ms);
+    }
+  }
+  auto done = rig.wait_state(after_frame(frames.back().t_capture_ns));
+  ASSERT_TRUE(done) << rig.log();
+  EXPECT_EQ(done->score, 8);
+}
+
+TEST(RefereeLive, ARefereeStartedMidRunLearnsTheRunFromTheClockTicks) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  const auto now = raf::wall_ns();
+  // No run_started seen: only a tick, 42 s into run 2 of trial 5.
+  raf::proto::ClockRun tick;
+  tick.seq = 1;
+  tick.stamp_ns = now;
+  tick.event = "tick";
+  tick.trial_id = 5;
+  tick.round = 2;
+  tick.run = 2;
+  tick.run_time_s = 42;
+  tick.draw = *raf::referee::parse_parts_spec("40:B,41:G,42:B,43:B");
+  raf::send_topic_message(rig.clock(), raf::proto::ClockRun::kTopic, raf::proto::encode(tick));
+  // The run as of the tick: started 42 s before it.
+  auto s = rig.wait_state([](const auto& s) { return s.run_active && s.run_time_s > 1; });
+  ASSERT_TRUE(s) << rig.log();
+  EXPECT_EQ(s->trial_id, 5);
+  EXPECT_EQ(s->run, 2);
+  EXPECT_EQ(s->round, 2);
+  EXPECT_NEAR(s->run_time_s, 42, 0.5);
+  EXPECT_EQ(s->parts.at(1).initial_type, "G");
 }
 
 }  // namespace

@@ -36,7 +36,10 @@ std::optional<ChangeBody> clock_change(const proto::ClockRun& m) {
   const auto t = m.stamp_ns;
   if (m.event == "trial_started") return TrialStarted{t, m.trial_id, m.round};
   if (m.event == "trial_stopped") return TrialStopped{t};
-  if (m.event == "run_started") return RunStarted{t, m.trial_id, m.round, m.run, m.draw};
+  // The run began run_time_s before the stamp (0 for a fresh start; more
+  // when the announcement is a late one).
+  const auto began = t - static_cast<std::int64_t>(m.run_time_s * 1e9);
+  if (m.event == "run_started") return RunStarted{began, m.trial_id, m.round, m.run, m.draw};
   if (m.event == "run_stopped") return RunStopped{t};
   if (m.event == "round_set") return RoundSet{t, m.round};
   if (m.event == "tick") return Tick{t};
@@ -199,6 +202,11 @@ class Service {
       bad_.count(std::string("clock.run ") + proto::to_string(c.error->kind), c.error->message());
       return;
     }
+    if (const auto missed = missed_run(*c.value)) {
+      spdlog::warn("clock is in trial {} run {} that this referee never saw start: following it",
+                   c.value->trial_id, c.value->run);
+      process(Change{"clock", *missed});
+    }
     auto body = clock_change(*c.value);
     if (!body) {
       bad_.count("clock.run event", "unknown event '" + c.value->event + "'");
@@ -207,6 +215,17 @@ class Service {
     if (auto why = process(Change{"clock", std::move(*body)})) {
       spdlog::debug("clock {} ignored: {}", c.value->event, *why);
     }
+  }
+
+  // The clock's ticks carry the draw during a run, so a referee that started
+  // (with an empty journal) after the run began learns the run from them. Only
+  // a run it has never seen: a finished one is never restarted.
+  std::optional<ChangeBody> missed_run(const proto::ClockRun& m) const {
+    if (m.event != "tick" || m.draw.empty() || m.run <= 0) return std::nullopt;
+    const bool seen = m.trial_id == state_.trial_id && m.run <= state_.run;
+    if (seen) return std::nullopt;
+    const auto began = m.stamp_ns - static_cast<std::int64_t>(m.run_time_s * 1e9);
+    return RunStarted{began, m.trial_id, m.round, m.run, m.draw};
   }
 
   // Processing delays end with time even when no frame comes.
