@@ -467,3 +467,54 @@ TEST(SimField, CommandLineWritesFramesTruthAndTimestamps) {
   fs::remove_all(out);
   fs::remove(scenario);
 }
+
+TEST(SimField, ShippedScenariosLoad) {
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(kConfig / "scenarios")) {
+    if (e.path().extension() != ".json") continue;
+    auto s = Scenario::load(e.path(), kConfig);
+    EXPECT_TRUE(s.ok()) << e.path() << ": " << (s.ok() ? "" : s.error().message);
+    ++n;
+  }
+  EXPECT_GE(n, 5);
+}
+
+// The round-3 run: every part ends in the outgoing warehouse, and each wait at
+// a machine input lasts longer than the processing delay of config/rules.json.
+TEST(SimField, Round3WaitsLongerThanTheDelayAndDeliversEverything) {
+  auto s = Scenario::load(kConfig / "scenarios" / "round3.json", kConfig);
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  auto rules = raf::load_json_file(kConfig / "rules.json");
+  ASSERT_TRUE(rules.ok());
+  const double delay = (*rules)["machine_processing_delay_s"].get<double>();
+  const auto& timing = s->json()["timing"];
+  EXPECT_GE(timing["machine_processing_delay_s"].get<double>(), delay);
+  auto field = raf::load_field(kConfig / "field.json");
+  ASSERT_TRUE(field.ok());
+  // Placements per part, in time order: a machine input must be left no
+  // sooner than `delay` after the part was put there.
+  std::map<int, std::vector<std::pair<double, std::string>>> placed;
+  for (const auto& p : timing["placements"])
+    placed[p["part"].get<int>()].emplace_back(p["t_s"].get<double>(),
+                                              p["placed"].get<std::string>());
+  int machine_visits = 0;
+  for (const auto& [id, list] : placed)
+    for (std::size_t i = 0; i + 1 < list.size(); ++i) {
+      const raf::Zone* z = field->zone(list[i].second);
+      ASSERT_NE(z, nullptr) << list[i].second;
+      if (z->kind != raf::ZoneKind::MachineInput) continue;
+      ++machine_visits;
+      // The part leaves when the next carry starts: its next placement minus the carry.
+      EXPECT_GT(list[i + 1].first - list[i].first, delay) << "part " << id << " at " << z->name;
+    }
+  EXPECT_EQ(machine_visits, 4);  // greens at B twice, red at A then B
+  // Ground truth of the last frame: every part in an outgoing slot, in view.
+  const auto truth = make_renderer().render(*s, s->frame_count() - 1, true).truth;
+  ASSERT_EQ(truth.parts.size(), 4u);
+  for (const auto& p : truth.parts) {
+    const raf::Zone* z = field->zone_at({p.x_mm, p.y_mm});
+    ASSERT_NE(z, nullptr) << p.id;
+    EXPECT_EQ(z->kind, raf::ZoneKind::Outgoing) << p.id;
+    EXPECT_TRUE(p.visible) << p.id;
+  }
+}
