@@ -53,6 +53,9 @@ Photometry photometry_for(const PlateCase& c) {
     p.bounce = 0.1;
     p.gain = 300;
   }
+  // Light that enters a through hole leaves through its bottom: far less of
+  // it is scattered back onto the wall than in a blind hole.
+  if (c.kind == HoleKind::Through) p.interior_fill *= 0.5;
   if (c.ring_light) {
     p.ambient = 0.3;
     p.ring = 0.7;

@@ -1,0 +1,2 @@
+add_executable(mechatag_quick_probe quick_probe.cpp)
+target_link_libraries(mechatag_quick_probe PRIVATE raf_mechatag raf_sim_plate opencv_imgcodecs)

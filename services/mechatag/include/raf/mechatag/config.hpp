@@ -1,0 +1,82 @@
+// config/mechatag.json as types: the marker (hole pair), the camera the
+// paper used (default intrinsics), and every parameter of the detector.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "raf/json_file.hpp"
+#include "raf/result.hpp"
+
+namespace raf::mechatag {
+
+struct HoleSpec {
+  std::string role;  // "small" or "large"
+  double diameter_mm = 0;
+};
+
+struct MarkerSpec {
+  std::vector<HoleSpec> holes;  // [small, large] after loading (sorted by diameter)
+  double spacing_mm = 15;
+  double depth_mm = 3;
+  const HoleSpec& small() const { return holes[0]; }
+  const HoleSpec& large() const { return holes[1]; }
+};
+
+struct CameraDefaults {
+  int width_px = 1920;
+  int height_px = 1200;
+  double focal_px = 2048;
+  double working_distance_mm = 150;
+};
+
+// The paper's closed loop (threshold .. second feedback) plus our sub-pixel
+// refinement. Areas are in full-resolution pixels even though the loop runs
+// on a reduced image (coarse_levels pyramid levels).
+struct DetectorParams {
+  // The paper's loop.
+  int threshold_start = 60;
+  int threshold_step = 15;
+  int threshold_max = 220;
+  int median_ksize = 5;
+  double canny_low = 50;
+  double canny_high = 150;
+  double min_area_px = 200;
+  double max_area_px = 200000;
+  double min_circularity = 0.80;
+  double min_convexity = 0.95;
+  double max_shape_factor_error = 0.15;
+  double roi_margin = 1.5;
+  int max_iterations = 12;
+  // Ours: speed, the marker's pair check, low contrast, sub-pixel refinement.
+  int coarse_levels = 2;               // the loop runs on a 1/2^levels image
+  double area_ratio_tolerance = 0.35;  // small/large area vs (D1/D2)^2, relative
+  double spacing_tolerance = 0.25;     // centre distance vs expected, relative
+  bool local_contrast = true;          // retry the loop on a CLAHE image
+  double clahe_clip = 3.0;
+  int clahe_tiles = 8;
+  double edge_sigma = 0.8;         // Gaussian smoothing before gradients (px)
+  double edge_band_px = 2.5;       // search band around the current ellipse
+  double min_edge_gradient = 2.0;  // grey levels per px
+  int refine_passes = 2;
+  double robust_k = 2.5;  // residuals beyond k * MAD-sigma are outliers
+  bool pose = true;       // estimate pose when intrinsics are known
+};
+
+struct MechaTagConfig {
+  MarkerSpec marker;
+  CameraDefaults camera;
+  DetectorParams detector;
+};
+
+// Parses the "marker", "camera" and "detector" objects; errors name the key.
+Result<MechaTagConfig> parse_mechatag_config(const Json& doc, const std::string& where);
+Result<MechaTagConfig> load_mechatag_config(const std::filesystem::path& file);
+
+// Applies a partial "detector" object (the configure request); unknown keys,
+// wrong types and out-of-range values are refused and nothing changes.
+Result<DetectorParams> apply_detector_overrides(const DetectorParams& base, const Json& changes);
+Json to_json(const DetectorParams& p);
+
+}  // namespace raf::mechatag

@@ -1,0 +1,77 @@
+// The MechaTag detector: the paper's closed loop (threshold, median, Canny,
+// innermost contours, convex hull, area and circularity, the first feedback,
+// the marker-dependent spatial filter, the restricted evaluation, the second
+// feedback) on a reduced image, then ours at full resolution: sub-pixel rim
+// points, a robust ellipse fit, perspective-correct centres and the 6-DoF
+// pose when the intrinsics are known, a confidence. Pure: no I/O.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "raf/mechatag/config.hpp"
+#include "raf/mechatag/ellipse.hpp"
+#include "raf/mechatag/pose.hpp"
+#include "raf/proto/mechatag.hpp"
+
+namespace raf::mechatag {
+
+struct CameraIntrinsics {
+  cv::Matx33d K = cv::Matx33d::eye();
+  std::vector<double> dist;  // OpenCV order; empty or zeros: none
+  static CameraIntrinsics from_proto(const proto::Intrinsics& i);
+  static CameraIntrinsics from_defaults(const CameraDefaults& c);  // centre of the pixel grid
+};
+
+struct StageTimes {
+  double preprocess_ms = 0;  // pyramid (+ local contrast when used)
+  double loop_ms = 0;        // the paper's closed loop
+  double subpixel_ms = 0;    // rim points and ellipse fits
+  double pose_ms = 0;        // pose and centre correction
+  double total_ms = 0;
+};
+
+struct HoleDetection {
+  std::string role;               // "small" or "large"
+  cv::Point2d center_px;          // perspective-correct when intrinsics are known
+  cv::Point2d ellipse_center_px;  // the centre of the fitted image ellipse
+  EllipseParams ellipse;
+  double area_px = 0;
+  double circularity = 0;   // 4 pi A / P^2 of the sub-pixel rim polygon
+  double eccentricity = 0;  // c / a of the fitted ellipse
+  double fit_rms_px = 0;
+  double coverage = 0;                  // share of 5-degree sectors with rim points
+  std::vector<cv::Point2d> rim_points;  // inliers, image pixels
+};
+
+struct DetectionResult {
+  bool found = false;
+  std::string failure;               // why not, when not found
+  std::vector<HoleDetection> holes;  // [small, large] when found
+  std::optional<MarkerPoseEstimate> pose;
+  std::string center_model = "ellipse";  // or "pole" (perspective-correct)
+  int iterations = 0;
+  int threshold = 0;            // of the successful iteration
+  bool local_contrast = false;  // the CLAHE image was needed
+  double confidence = 0;
+  StageTimes times;
+};
+
+class Detector {
+ public:
+  explicit Detector(MechaTagConfig config);
+  const MechaTagConfig& config() const { return config_; }
+
+  // 8-bit grey or BGR image; intrinsics enable the centre correction and pose.
+  DetectionResult detect(const cv::Mat& image,
+                         const std::optional<CameraIntrinsics>& intrinsics = std::nullopt) const;
+
+ private:
+  MechaTagConfig config_;
+};
+
+proto::MechaTagResult to_proto(const DetectionResult& r);
+
+}  // namespace raf::mechatag

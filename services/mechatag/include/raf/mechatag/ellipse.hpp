@@ -1,0 +1,51 @@
+// Conics and ellipses: a robust direct ellipse fit to sub-pixel edge points,
+// geometric (Sampson) distances, and the pole of a line (the image of a
+// circle's centre given its plane's vanishing line).
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <optional>
+#include <vector>
+
+namespace raf::mechatag {
+
+// A x^2 + B xy + C y^2 + D x + E y + F as the symmetric matrix
+// [[A, B/2, D/2], [B/2, C, E/2], [D/2, E/2, F]], scaled to unit norm.
+using ConicMat = cv::Matx33d;
+
+struct EllipseParams {
+  cv::Point2d center;
+  double a = 0, b = 0;   // semi-axes, a >= b
+  double angle_deg = 0;  // of the a axis from +x
+  double area() const { return CV_PI * a * b; }
+  double eccentricity() const;  // c / a
+  double perimeter() const;     // Ramanujan's approximation
+};
+
+std::optional<EllipseParams> ellipse_from_conic(const ConicMat& c);
+ConicMat conic_from_ellipse(const EllipseParams& e);
+
+// Approximate geometric distance of a point to the conic.
+double sampson_distance(const ConicMat& c, const cv::Point2d& p);
+
+// Direct least-squares ellipse fit (Fitzgibbon, in Halir and Flusser's
+// numerically stable form) with weights; nullopt if the points are degenerate.
+std::optional<ConicMat> fit_ellipse_direct(const std::vector<cv::Point2d>& pts,
+                                           const std::vector<double>& weights = {});
+
+struct RobustEllipseFit {
+  ConicMat conic;
+  EllipseParams ellipse;
+  std::vector<bool> inlier;
+  double rms_px = 0;  // of the inliers' distances
+  int inliers = 0;
+};
+
+// Iteratively reweighted fit: points beyond k robust sigmas get weight zero.
+std::optional<RobustEllipseFit> fit_ellipse_robust(const std::vector<cv::Point2d>& pts, double k,
+                                                   int iterations = 4);
+
+// The pole of a line with respect to a conic: C^-1 l (dehomogenised).
+std::optional<cv::Point2d> pole_of_line(const ConicMat& c, const cv::Vec3d& line);
+
+}  // namespace raf::mechatag

@@ -1,0 +1,153 @@
+#include "raf/mechatag/config.hpp"
+
+#include <algorithm>
+#include <functional>
+#include <map>
+
+namespace raf::mechatag {
+
+namespace {
+
+// One table drives parsing, overrides and printing so that a new parameter is
+// added in one place.
+struct ParamField {
+  std::function<void(DetectorParams&, const Json&)> set;
+  std::function<Json(const DetectorParams&)> get;
+  std::function<bool(const DetectorParams&)> valid;
+};
+
+template <class T>
+ParamField field(T DetectorParams::*member, std::function<bool(T)> ok) {
+  return {[member](DetectorParams& p, const Json& j) {
+            if constexpr (std::is_same_v<T, bool>) {
+              if (!j.is_boolean()) throw KeyError{"", "expected a boolean"};
+            } else if constexpr (std::is_integral_v<T>) {
+              if (!j.is_number_integer()) throw KeyError{"", "expected an integer"};
+            } else {
+              if (!j.is_number()) throw KeyError{"", "expected a number"};
+            }
+            p.*member = j.get<T>();
+          },
+          [member](const DetectorParams& p) { return Json(p.*member); },
+          [member, ok](const DetectorParams& p) { return ok(p.*member); }};
+}
+
+const std::map<std::string, ParamField>& param_fields() {
+  using P = DetectorParams;
+  auto pos = [](double v) { return v > 0; };
+  auto nonneg = [](double v) { return v >= 0; };
+  auto unit = [](double v) { return v >= 0 && v <= 1; };
+  auto level = [](int v) { return v >= 0 && v <= 255; };
+  static const std::map<std::string, ParamField> fields = {
+      {"threshold_start", field<int>(&P::threshold_start, level)},
+      {"threshold_step", field<int>(&P::threshold_step, [](int v) { return v >= 1 && v <= 255; })},
+      {"threshold_max", field<int>(&P::threshold_max, level)},
+      {"median_ksize",
+       field<int>(&P::median_ksize,
+                  [](int v) { return v == 0 || (v >= 3 && v % 2 == 1 && v <= 15); })},
+      {"canny_low", field<double>(&P::canny_low, nonneg)},
+      {"canny_high", field<double>(&P::canny_high, nonneg)},
+      {"min_area_px", field<double>(&P::min_area_px, nonneg)},
+      {"max_area_px", field<double>(&P::max_area_px, pos)},
+      {"min_circularity", field<double>(&P::min_circularity, unit)},
+      {"min_convexity", field<double>(&P::min_convexity, unit)},
+      {"max_shape_factor_error", field<double>(&P::max_shape_factor_error, pos)},
+      {"roi_margin", field<double>(&P::roi_margin, [](double v) { return v >= 1; })},
+      {"max_iterations", field<int>(&P::max_iterations, [](int v) { return v >= 1 && v <= 100; })},
+      {"coarse_levels", field<int>(&P::coarse_levels, [](int v) { return v >= 0 && v <= 4; })},
+      {"area_ratio_tolerance", field<double>(&P::area_ratio_tolerance, pos)},
+      {"spacing_tolerance", field<double>(&P::spacing_tolerance, pos)},
+      {"local_contrast", field<bool>(&P::local_contrast, [](bool) { return true; })},
+      {"clahe_clip", field<double>(&P::clahe_clip, pos)},
+      {"clahe_tiles", field<int>(&P::clahe_tiles, [](int v) { return v >= 1 && v <= 64; })},
+      {"edge_sigma", field<double>(&P::edge_sigma, [](double v) { return v >= 0 && v <= 5; })},
+      {"edge_band_px",
+       field<double>(&P::edge_band_px, [](double v) { return v >= 0.5 && v <= 20; })},
+      {"min_edge_gradient", field<double>(&P::min_edge_gradient, nonneg)},
+      {"refine_passes", field<int>(&P::refine_passes, [](int v) { return v >= 0 && v <= 10; })},
+      {"robust_k", field<double>(&P::robust_k, pos)},
+      {"pose", field<bool>(&P::pose, [](bool) { return true; })},
+  };
+  return fields;
+}
+
+Result<DetectorParams> apply_fields(DetectorParams p, const Json& changes,
+                                    const std::string& where) {
+  if (!changes.is_object()) return make_error(where + ": expected an object");
+  const auto& fields = param_fields();
+  for (const auto& [key, value] : changes.items()) {
+    const auto it = fields.find(key);
+    if (it == fields.end()) return make_error(where + "." + key + ": unknown parameter");
+    try {
+      it->second.set(p, value);
+    } catch (const KeyError& e) {
+      return make_error(where + "." + key + ": " + e.reason);
+    } catch (const Json::exception& e) {
+      return make_error(where + "." + key + ": " + e.what());
+    }
+    if (!it->second.valid(p)) return make_error(where + "." + key + ": out of range");
+  }
+  if (p.threshold_max < p.threshold_start)
+    return make_error(where + ".threshold_max: below threshold_start");
+  if (p.max_area_px <= p.min_area_px)
+    return make_error(where + ".max_area_px: not above min_area_px");
+  return p;
+}
+
+}  // namespace
+
+Result<MechaTagConfig> parse_mechatag_config(const Json& doc, const std::string& where) {
+  MechaTagConfig c;
+  try {
+    const JsonReader root(doc, "");
+    const auto marker = root.at("marker");
+    const auto holes = marker.at("holes");
+    if (holes.size() != 2) holes.fail("expected two holes");
+    for (std::size_t i = 0; i < 2; ++i) {
+      HoleSpec h{holes.at(i).string("role"), holes.at(i).number("diameter_mm")};
+      if (h.diameter_mm <= 0) holes.at(i).fail("diameter_mm must be > 0");
+      c.marker.holes.push_back(h);
+    }
+    std::sort(c.marker.holes.begin(), c.marker.holes.end(),
+              [](const HoleSpec& a, const HoleSpec& b) { return a.diameter_mm < b.diameter_mm; });
+    if (c.marker.holes[0].diameter_mm == c.marker.holes[1].diameter_mm)
+      holes.fail("the two holes must differ in diameter (their identity is the code)");
+    c.marker.spacing_mm = marker.number("spacing_mm");
+    c.marker.depth_mm = marker.number_or("depth_mm", 3.0);
+    if (c.marker.spacing_mm <= (c.marker.holes[0].diameter_mm + c.marker.holes[1].diameter_mm) / 2)
+      marker.fail("spacing_mm: the holes overlap");
+    if (root.has("camera")) {
+      const auto cam = root.at("camera");
+      c.camera.width_px = cam.integer_or("width_px", c.camera.width_px);
+      c.camera.height_px = cam.integer_or("height_px", c.camera.height_px);
+      c.camera.focal_px = cam.number_or("focal_px", c.camera.focal_px);
+      c.camera.working_distance_mm = cam.number_or("working_distance_mm", 150.0);
+    }
+  } catch (const KeyError& e) {
+    return make_error(where + ": " + e.key + ": " + e.reason);
+  }
+  if (doc.contains("detector")) {
+    auto p = apply_fields(DetectorParams{}, doc.at("detector"), where + ": detector");
+    if (!p) return p.error();
+    c.detector = *p;
+  }
+  return c;
+}
+
+Result<MechaTagConfig> load_mechatag_config(const std::filesystem::path& file) {
+  auto doc = load_json_file(file);
+  if (!doc) return doc.error();
+  return parse_mechatag_config(*doc, file.string());
+}
+
+Result<DetectorParams> apply_detector_overrides(const DetectorParams& base, const Json& changes) {
+  return apply_fields(base, changes, "config");
+}
+
+Json to_json(const DetectorParams& p) {
+  Json j = Json::object();
+  for (const auto& [key, f] : param_fields()) j[key] = f.get(p);
+  return j;
+}
+
+}  // namespace raf::mechatag

@@ -1,0 +1,462 @@
+#include "raf/mechatag/detector.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace raf::mechatag {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// One innermost contour of the loop, with the paper's features (areas in
+// full-resolution pixels).
+struct Blob {
+  std::vector<cv::Point> contour;  // coarse image
+  cv::Point2d center;              // full resolution
+  double area = 0;                 // of the convex hull
+  double circularity = 0;          // 4 pi A / P^2 of the hull
+  double convexity = 0;            // contour area / hull area
+  double shape_error = 0;          // |P^2/A / expected - 1|
+};
+
+struct Pair {
+  Blob small, large;
+  double score = 0;
+};
+
+std::vector<Blob> innermost_blobs(const cv::Mat& coarse, int threshold, double scale,
+                                  const DetectorParams& p) {
+  cv::Mat binary, edges;
+  cv::threshold(coarse, binary, threshold, 255, cv::THRESH_BINARY);
+  if (p.median_ksize >= 3) cv::medianBlur(binary, binary, p.median_ksize);
+  cv::Canny(binary, edges, p.canny_low, p.canny_high);
+  std::vector<std::vector<cv::Point>> contours;
+  std::vector<cv::Vec4i> hierarchy;
+  cv::findContours(edges, contours, hierarchy, cv::RETR_TREE, cv::CHAIN_APPROX_NONE);
+  const double min_coarse_area = p.min_area_px / (scale * scale);
+  std::vector<Blob> out;
+  for (std::size_t i = 0; i < contours.size(); ++i) {
+    // Innermost: no child of a size that could matter (specks are ignored).
+    bool has_child = false;
+    for (int c = hierarchy[i][2]; c >= 0; c = hierarchy[c][0])
+      if (std::abs(cv::contourArea(contours[c])) >= min_coarse_area) has_child = true;
+    if (has_child || contours[i].size() < 8) continue;
+    std::vector<cv::Point> hull;
+    cv::convexHull(contours[i], hull);
+    const double hull_area = cv::contourArea(hull);
+    const double perimeter = cv::arcLength(hull, true);
+    if (hull_area <= 0 || perimeter <= 0) continue;
+    Blob b;
+    b.area = hull_area * scale * scale;
+    b.circularity = 4 * CV_PI * hull_area / (perimeter * perimeter);
+    if (b.area < p.min_area_px || b.area > p.max_area_px || b.circularity < p.min_circularity)
+      continue;
+    b.convexity = std::abs(cv::contourArea(contours[i])) / hull_area;
+    b.shape_error = std::abs(perimeter * perimeter / hull_area / (4 * CV_PI) - 1);
+    const cv::Moments m = cv::moments(hull);
+    b.center = {m.m10 / m.m00 * scale, m.m01 / m.m00 * scale};
+    b.contour = std::move(contours[i]);
+    out.push_back(std::move(b));
+  }
+  return out;
+}
+
+bool passes_restricted_evaluation(const Blob& b, const DetectorParams& p) {
+  return b.circularity >= p.min_circularity && b.convexity >= p.min_convexity &&
+         b.shape_error <= p.max_shape_factor_error;
+}
+
+// The marker-dependent spatial filter around a seed taken as the large hole,
+// then the restricted evaluation of what lies inside it.
+std::optional<Pair> evaluate_around(const Blob& seed, const std::vector<Blob>& blobs,
+                                    const MarkerSpec& marker, const DetectorParams& p) {
+  if (!passes_restricted_evaluation(seed, p)) return std::nullopt;
+  const double ratio = marker.large().diameter_mm / marker.small().diameter_mm;
+  const double r_seed = std::sqrt(seed.area / CV_PI);
+  const double expected_distance = r_seed * 2 * marker.spacing_mm / marker.large().diameter_mm;
+  const double roi_radius = p.roi_margin * (expected_distance + r_seed / ratio);
+  const double expected_area = seed.area / (ratio * ratio);
+  std::optional<Pair> best;
+  for (const auto& b : blobs) {
+    if (&b == &seed) continue;
+    const double d = cv::norm(b.center - seed.center);
+    if (d > roi_radius || !passes_restricted_evaluation(b, p)) continue;
+    const double area_error = std::abs(b.area / expected_area - 1);
+    const double spacing_error = std::abs(d / expected_distance - 1);
+    if (area_error > p.area_ratio_tolerance || spacing_error > p.spacing_tolerance) continue;
+    const double score = area_error + spacing_error + b.shape_error + seed.shape_error;
+    if (!best || score < best->score) best = Pair{b, seed, score};
+  }
+  return best;
+}
+
+std::optional<Pair> find_pair(const std::vector<Blob>& blobs, const MarkerSpec& marker,
+                              const DetectorParams& p) {
+  std::vector<const Blob*> by_area;
+  for (const auto& b : blobs) by_area.push_back(&b);
+  std::sort(by_area.begin(), by_area.end(), [](auto* a, auto* b) { return a->area > b->area; });
+  // The paper takes the largest contour; a few more seeds survive a large
+  // round blob elsewhere in the scene.
+  for (std::size_t i = 0; i < by_area.size() && i < 4; ++i)
+    if (auto pair = evaluate_around(*by_area[i], blobs, marker, p)) return pair;
+  return std::nullopt;
+}
+
+struct LoopOutcome {
+  std::optional<Pair> pair;
+  int iterations = 0;
+  int threshold = 0;
+};
+
+// The closed loop: each iteration binarises at a higher threshold when the
+// previous one found no inner contour (first feedback) or no pair passed the
+// restricted evaluation (second feedback).
+LoopOutcome closed_loop(const cv::Mat& coarse, double scale, const MarkerSpec& marker,
+                        const DetectorParams& p, int budget) {
+  LoopOutcome out;
+  for (int t = p.threshold_start; t <= p.threshold_max && out.iterations < budget;
+       t += p.threshold_step) {
+    ++out.iterations;
+    const auto blobs = innermost_blobs(coarse, t, scale, p);
+    if (blobs.empty()) continue;  // first feedback
+    if (auto pair = find_pair(blobs, marker, p)) {
+      out.pair = pair;
+      out.threshold = t;
+      return out;
+    }  // else: second feedback
+  }
+  return out;
+}
+
+// --- sub-pixel rim ----------------------------------------------------------
+
+struct EdgePoint {
+  cv::Point2d p;
+  double magnitude = 0;
+  double offset = 0;  // signed distance from the current ellipse (outside > 0)
+  int sector = 0;
+};
+
+struct GradientRoi {
+  cv::Rect rect;
+  cv::Mat gx, gy, mag;  // CV_32F, of the ROI
+};
+
+GradientRoi gradients(const cv::Mat& gray, const EllipseParams& e, double band, double sigma) {
+  const double reach = e.a + band + 4;
+  cv::Rect r(cv::Point(static_cast<int>(std::floor(e.center.x - reach)),
+                       static_cast<int>(std::floor(e.center.y - reach))),
+             cv::Point(static_cast<int>(std::ceil(e.center.x + reach)) + 1,
+                       static_cast<int>(std::ceil(e.center.y + reach)) + 1));
+  r &= cv::Rect(0, 0, gray.cols, gray.rows);
+  GradientRoi g;
+  g.rect = r;
+  if (r.width < 5 || r.height < 5) return g;
+  cv::Mat f;
+  gray(r).convertTo(f, CV_32F);
+  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma, sigma, cv::BORDER_REPLICATE);
+  cv::Sobel(f, g.gx, CV_32F, 1, 0, 1, 0.5, 0, cv::BORDER_REPLICATE);
+  cv::Sobel(f, g.gy, CV_32F, 0, 1, 1, 0.5, 0, cv::BORDER_REPLICATE);
+  cv::magnitude(g.gx, g.gy, g.mag);
+  return g;
+}
+
+// Devernay's sub-pixel edge points: local maxima of the gradient magnitude
+// along the dominant axis, refined by a parabola; only those brighter outside
+// (the rim's polarity) within the band around the current ellipse.
+std::vector<EdgePoint> rim_candidates(const GradientRoi& g, const EllipseParams& e, double band,
+                                      double min_gradient) {
+  std::vector<EdgePoint> out;
+  if (g.mag.empty()) return out;
+  const ConicMat conic = conic_from_ellipse(e);
+  for (int y = 1; y < g.mag.rows - 1; ++y) {
+    for (int x = 1; x < g.mag.cols - 1; ++x) {
+      const double m = g.mag.at<float>(y, x);
+      if (m < min_gradient) continue;
+      const cv::Point2d p(x + g.rect.x, y + g.rect.y);
+      const double ex = g.gx.at<float>(y, x), ey = g.gy.at<float>(y, x);
+      if (ex * (p.x - e.center.x) + ey * (p.y - e.center.y) <= 0) continue;
+      const double dist = sampson_distance(conic, p);
+      if (std::abs(dist) > band) continue;
+      const bool horizontal = std::abs(ex) >= std::abs(ey);
+      const int dx = horizontal ? 1 : 0, dy = horizontal ? 0 : 1;
+      const double ma = g.mag.at<float>(y - dy, x - dx), mb = g.mag.at<float>(y + dy, x + dx);
+      if (!(m > ma && m >= mb)) continue;
+      const double denom = ma - 2 * m + mb;
+      const double eta = denom < 0 ? std::clamp((ma - mb) / (2 * denom), -0.5, 0.5) : 0.0;
+      EdgePoint ep;
+      ep.p = {p.x + eta * dx, p.y + eta * dy};
+      ep.magnitude = m;
+      ep.offset = sampson_distance(conic, ep.p);
+      double angle = std::atan2(ep.p.y - e.center.y, ep.p.x - e.center.x) * 180 / CV_PI;
+      if (angle < 0) angle += 360;
+      ep.sector = std::min(359, static_cast<int>(angle));
+      out.push_back(ep);
+    }
+  }
+  return out;
+}
+
+// The rim is the outermost strong edge in each direction: a through hole
+// shows its wall (a second, inner edge of the same polarity) under tilt.
+std::vector<cv::Point2d> outermost_per_sector(const std::vector<EdgePoint>& pts) {
+  std::array<double, 360> max_mag{}, max_offset;
+  max_offset.fill(-1e9);
+  for (const auto& p : pts) max_mag[p.sector] = std::max(max_mag[p.sector], p.magnitude);
+  for (const auto& p : pts)
+    if (p.magnitude >= 0.2 * max_mag[p.sector])
+      max_offset[p.sector] = std::max(max_offset[p.sector], p.offset);
+  std::vector<cv::Point2d> out;
+  for (const auto& p : pts)
+    if (p.magnitude >= 0.2 * max_mag[p.sector] && p.offset >= max_offset[p.sector] - 0.75)
+      out.push_back(p.p);
+  return out;
+}
+
+double polygon_circularity(const std::vector<cv::Point2d>& pts, const cv::Point2d& c) {
+  if (pts.size() < 8) return 0;
+  std::vector<std::pair<double, cv::Point2d>> sorted;
+  for (const auto& p : pts) sorted.push_back({std::atan2(p.y - c.y, p.x - c.x), p});
+  std::sort(sorted.begin(), sorted.end(), [](auto& a, auto& b) { return a.first < b.first; });
+  double area = 0, perimeter = 0;
+  for (std::size_t i = 0; i < sorted.size(); ++i) {
+    const auto& a = sorted[i].second;
+    const auto& b = sorted[(i + 1) % sorted.size()].second;
+    area += a.x * b.y - b.x * a.y;
+    perimeter += cv::norm(b - a);
+  }
+  area = std::abs(area) / 2;
+  return perimeter > 0 ? 4 * CV_PI * area / (perimeter * perimeter) : 0;
+}
+
+double sector_coverage(const std::vector<cv::Point2d>& pts, const cv::Point2d& c) {
+  std::array<bool, 72> seen{};
+  for (const auto& p : pts) {
+    double a = std::atan2(p.y - c.y, p.x - c.x) * 180 / CV_PI;
+    if (a < 0) a += 360;
+    seen[std::min(71, static_cast<int>(a / 5))] = true;
+  }
+  return static_cast<double>(std::count(seen.begin(), seen.end(), true)) / 72.0;
+}
+
+std::optional<HoleDetection> refine_hole(const cv::Mat& gray, const cv::Mat& coarse,
+                                         const Blob& blob, double scale, const DetectorParams& p) {
+  (void)coarse;
+  std::vector<cv::Point2f> pts;
+  for (const auto& q : blob.contour)
+    pts.emplace_back(static_cast<float>(q.x * scale), static_cast<float>(q.y * scale));
+  if (pts.size() < 5) return std::nullopt;
+  const cv::RotatedRect rr = cv::fitEllipse(pts);
+  EllipseParams e;
+  e.center = rr.center;
+  e.a = std::max(rr.size.width, rr.size.height) / 2;
+  e.b = std::min(rr.size.width, rr.size.height) / 2;
+  e.angle_deg = rr.size.width >= rr.size.height ? rr.angle : rr.angle + 90;
+  double band = std::max({p.edge_band_px, 1.5 * scale + 1, 0.15 * e.a});
+  std::optional<RobustEllipseFit> fit;
+  std::vector<cv::Point2d> rim;
+  for (int pass = 0; pass <= p.refine_passes; ++pass) {
+    const GradientRoi g = gradients(gray, e, band, p.edge_sigma);
+    rim = outermost_per_sector(rim_candidates(g, e, band, p.min_edge_gradient));
+    fit = fit_ellipse_robust(rim, p.robust_k);
+    if (!fit) return std::nullopt;
+    e = fit->ellipse;
+    band = p.edge_band_px;
+  }
+  HoleDetection h;
+  h.ellipse = e;
+  h.center_px = h.ellipse_center_px = e.center;
+  for (std::size_t i = 0; i < rim.size(); ++i)
+    if (fit->inlier[i]) h.rim_points.push_back(rim[i]);
+  h.area_px = e.area();
+  h.eccentricity = e.eccentricity();
+  h.circularity = polygon_circularity(h.rim_points, e.center);
+  h.fit_rms_px = fit->rms_px;
+  h.coverage = sector_coverage(h.rim_points, e.center);
+  return h;
+}
+
+// --- perspective ------------------------------------------------------------
+
+bool has_distortion(const CameraIntrinsics& k) {
+  return std::any_of(k.dist.begin(), k.dist.end(), [](double d) { return d != 0; });
+}
+
+std::vector<cv::Point2d> undistort(const std::vector<cv::Point2d>& pts, const CameraIntrinsics& k) {
+  if (!has_distortion(k) || pts.empty()) return pts;
+  std::vector<cv::Point2d> out;
+  cv::undistortPoints(pts, out, cv::Mat(k.K), k.dist, cv::noArray(), cv::Mat(k.K));
+  return out;
+}
+
+cv::Point2d redistort(const cv::Point2d& p, const CameraIntrinsics& k) {
+  if (!has_distortion(k)) return p;
+  const cv::Vec3d ray((p.x - k.K(0, 2)) / k.K(0, 0), (p.y - k.K(1, 2)) / k.K(1, 1), 1);
+  std::vector<cv::Point3d> obj{cv::Point3d(ray[0], ray[1], ray[2])};
+  std::vector<cv::Point2d> img;
+  cv::projectPoints(obj, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Mat(k.K), k.dist, img);
+  return img[0];
+}
+
+// The pose from both rims, then each centre as the pole of the plate's
+// vanishing line with respect to its measured rim conic.
+void correct_for_perspective(DetectionResult& r, const MarkerSpec& marker,
+                             const CameraIntrinsics& k) {
+  std::array<std::vector<cv::Point2d>, 2> pts, sparse;
+  std::array<EllipseParams, 2> ellipses;
+  std::array<ConicMat, 2> conics;
+  for (int h = 0; h < 2; ++h) {
+    pts[h] = undistort(r.holes[h].rim_points, k);
+    // The pose needs far fewer points than the conic fit; every n-th keeps it fast.
+    const std::size_t stride = std::max<std::size_t>(1, pts[h].size() / 120);
+    for (std::size_t i = 0; i < pts[h].size(); i += stride) sparse[h].push_back(pts[h][i]);
+    const auto fit = fit_ellipse_direct(pts[h]);
+    if (!fit) return;
+    const auto e = ellipse_from_conic(*fit);
+    if (!e) return;
+    conics[h] = *fit;
+    ellipses[h] = *e;
+  }
+  const auto pose = estimate_marker_pose(marker, k.K, sparse, ellipses);
+  if (!pose) return;
+  r.pose = pose;
+  const cv::Vec3d line = k.K.inv().t() * pose->normal();
+  for (int h = 0; h < 2; ++h) {
+    const auto pole = pole_of_line(conics[h], line);
+    if (pole) r.holes[h].center_px = redistort(*pole, k);
+  }
+  r.center_model = "pole";
+}
+
+double confidence_of(const DetectionResult& r, const Pair& pair) {
+  double c = 1;
+  for (const auto& h : r.holes) c *= h.coverage * std::exp(-h.fit_rms_px / 0.5);
+  c *= std::exp(-pair.score / 0.5);
+  if (r.pose) c *= std::exp(-r.pose->rms_px / 0.5);
+  return std::clamp(c, 0.0, 1.0);
+}
+
+cv::Mat to_gray8(const cv::Mat& image) {
+  cv::Mat gray;
+  if (image.channels() == 3) {
+    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  } else if (image.channels() == 4) {
+    cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
+  } else {
+    gray = image;
+  }
+  if (gray.depth() == CV_16U) gray.convertTo(gray, CV_8U, 1.0 / 256);
+  return gray;
+}
+
+}  // namespace
+
+CameraIntrinsics CameraIntrinsics::from_proto(const proto::Intrinsics& i) {
+  CameraIntrinsics k;
+  k.K = cv::Matx33d(i.fx, 0, i.cx, 0, i.fy, i.cy, 0, 0, 1);
+  k.dist = i.dist;
+  return k;
+}
+
+CameraIntrinsics CameraIntrinsics::from_defaults(const CameraDefaults& c) {
+  CameraIntrinsics k;
+  k.K = cv::Matx33d(c.focal_px, 0, (c.width_px - 1) / 2.0, 0, c.focal_px, (c.height_px - 1) / 2.0,
+                    0, 0, 1);
+  return k;
+}
+
+Detector::Detector(MechaTagConfig config) : config_(std::move(config)) {}
+
+DetectionResult Detector::detect(const cv::Mat& image,
+                                 const std::optional<CameraIntrinsics>& intrinsics) const {
+  const auto t0 = Clock::now();
+  DetectionResult r;
+  const DetectorParams& p = config_.detector;
+  if (image.empty() || (image.depth() != CV_8U && image.depth() != CV_16U)) {
+    r.failure = "not an 8- or 16-bit image";
+    return r;
+  }
+  const cv::Mat gray = to_gray8(image);
+  cv::Mat coarse = gray;
+  for (int l = 0; l < p.coarse_levels; ++l) cv::pyrDown(coarse, coarse);
+  const double scale = static_cast<double>(gray.cols) / coarse.cols;
+  r.times.preprocess_ms = ms_since(t0);
+
+  auto t = Clock::now();
+  LoopOutcome loop = closed_loop(coarse, scale, config_.marker, p, p.max_iterations);
+  r.iterations = loop.iterations;
+  if (!loop.pair && p.local_contrast) {
+    // The paper's hard case (PMMA blind holes, no light): hole and plate
+    // differ by a few grey levels; local contrast equalisation separates them.
+    const auto tc = Clock::now();
+    cv::Mat equalised;
+    cv::createCLAHE(p.clahe_clip, cv::Size(p.clahe_tiles, p.clahe_tiles))->apply(coarse, equalised);
+    r.times.preprocess_ms += ms_since(tc);
+    loop = closed_loop(equalised, scale, config_.marker, p, p.max_iterations);
+    r.iterations += loop.iterations;
+    r.local_contrast = true;
+  }
+  r.times.loop_ms = ms_since(t);
+  if (!loop.pair) {
+    r.failure = "no hole pair passed the evaluation";
+    r.times.total_ms = ms_since(t0);
+    return r;
+  }
+  r.threshold = loop.threshold;
+
+  t = Clock::now();
+  auto small = refine_hole(gray, coarse, loop.pair->small, scale, p);
+  auto large = refine_hole(gray, coarse, loop.pair->large, scale, p);
+  r.times.subpixel_ms = ms_since(t);
+  if (!small || !large) {
+    r.failure = "the sub-pixel rim fit failed";
+    r.times.total_ms = ms_since(t0);
+    return r;
+  }
+  small->role = config_.marker.small().role;
+  large->role = config_.marker.large().role;
+  r.holes = {*small, *large};
+  r.found = true;
+
+  t = Clock::now();
+  if (intrinsics && p.pose) correct_for_perspective(r, config_.marker, *intrinsics);
+  r.times.pose_ms = ms_since(t);
+  r.confidence = confidence_of(r, *loop.pair);
+  r.times.total_ms = ms_since(t0);
+  return r;
+}
+
+proto::MechaTagResult to_proto(const DetectionResult& r) {
+  proto::MechaTagResult out;
+  out.found = r.found;
+  for (const auto& h : r.holes) {
+    proto::HoleResult hr;
+    hr.role = h.role;
+    hr.center_px = {h.center_px.x, h.center_px.y};
+    hr.area_px = h.area_px;
+    hr.circularity = h.circularity;
+    hr.eccentricity = h.eccentricity;
+    out.holes.push_back(hr);
+  }
+  if (r.pose) {
+    proto::MarkerPose mp;
+    mp.rvec = {r.pose->rvec[0], r.pose->rvec[1], r.pose->rvec[2]};
+    mp.tvec_mm = {r.pose->tvec_mm[0], r.pose->tvec_mm[1], r.pose->tvec_mm[2]};
+    out.pose = mp;
+  }
+  out.iterations = r.iterations;
+  out.elapsed_ms = r.times.total_ms;
+  out.confidence = r.confidence;
+  return out;
+}
+
+}  // namespace raf::mechatag
