@@ -126,6 +126,14 @@ TEST(ClockProcess, SocatGetsTheRulesAnswers) {
   EXPECT_EQ(socat_ask(port, "CTL"), "STOP");
   EXPECT_EQ(socat_ask(port, "HELLO"), "ERR");
   EXPECT_EQ(socat_ask(port, std::string(300, 'A')), "ERR");  // oversized: an answer, no crash
+  {
+    // The largest datagram UDP can carry, larger than the clock's receive buffer.
+    auto client = raf::UdpSocket::bind("127.0.0.1", 0).value();
+    ASSERT_TRUE(client.send_to({"127.0.0.1", port}, std::string(65000, 'I')));
+    auto answer = client.receive(std::chrono::milliseconds(2000));
+    ASSERT_TRUE(answer);
+    EXPECT_EQ(answer->data, "ERR");
+  }
 
   clock.ok("start_trial");
   CommandReply run = clock.ok("start_run");
@@ -141,7 +149,7 @@ TEST(ClockProcess, SocatGetsTheRulesAnswers) {
   EXPECT_LE(left, 600);
   EXPECT_EQ(socat_ask(port, "OWP"), "XXXX");  // no referee yet: nothing delivered
   EXPECT_EQ(socat_ask(port, "xyz"), "ERR");
-  EXPECT_EQ(clock.status()["robot"]["errors"], 3);
+  EXPECT_EQ(clock.status()["robot"]["errors"], 4);
   EXPECT_TRUE(clock.proc->alive());
   EXPECT_LT(clock.proc->stop_seconds(), 1.0);
 }

@@ -1,0 +1,105 @@
+// The contract between raf-clock and raf-referee, with both real processes
+// and raf-ctl as the operator: the referee follows the clock's clock.run
+// (trial, round, run, draw), and the clock's display and robots' answers
+// carry the referee's parts.
+#include <gtest/gtest.h>
+
+#include <map>
+
+#include "harness.hpp"
+
+using namespace clock_test;
+
+namespace {
+
+std::string ctl(const TestRig& rig, const std::string& args) {
+  return shell("'" + std::string(RAF_BINARY_DIR) + "/services/ctl/raf-ctl' --config '" +
+               rig.config().string() + "' --clock " + rig.cmd_endpoint() + " " + args + " 2>&1");
+}
+
+}  // namespace
+
+TEST(ClockWithReferee, TheRefereeFollowsTheClocksRunAndTheDisplayShowsItsParts) {
+  TestRig rig("referee");
+  const std::uint16_t referee_cmd = free_port();
+  const std::uint16_t detections = free_port();
+  Json services = raf::load_json_file(rig.config() / "services.json").value();
+  services["referee"]["clock_connect"] = rig.pub_endpoint();
+  services["referee"]["pub_bind"] = rig.referee_endpoint();
+  services["referee"]["cmd_bind"] = "tcp://127.0.0.1:" + std::to_string(referee_cmd);
+  services["referee"]["detections_connect"] = "tcp://127.0.0.1:" + std::to_string(detections);
+  services["referee"]["journal"] = (rig.dir / "referee.sqlite").string();
+  std::ofstream(rig.config() / "services.json") << services.dump(1);
+
+  Process referee({std::string(RAF_BINARY_DIR) + "/services/referee/raf-referee", "--config",
+                   rig.config().string()},
+                  rig.dir / "referee.log");
+  Process clock({bin("raf-clock"), "--config", rig.config().string(), "--seed", "5"},
+                rig.dir / "clock.log");
+  ASSERT_TRUE(eventually([&] { return command(rig.cmd_endpoint(), "status").ok(); }, 10))
+      << clock.log();
+  // Both ZeroMQ links up before the run starts (PUB/SUB drops what comes before).
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+
+  const std::string started = ctl(rig, "start-trial --round 3");
+  EXPECT_NE(started.find("ok"), std::string::npos) << started;
+  const std::string run_out = ctl(rig, "start-run");
+  auto run = command(rig.cmd_endpoint(), "status");
+  ASSERT_TRUE(run && run->ok) << run_out;
+  const std::string incoming = run->result["incoming"];
+  ASSERT_EQ(incoming.size(), 4u) << run_out;
+
+  // The referee took the clock's trial, run and draw: the clock believes its state.
+  ASSERT_TRUE(eventually(
+      [&] {
+        auto st = command(rig.cmd_endpoint(), "status");
+        return st && st->result["referee"].value("describes_this_run", false);
+      },
+      5))
+      << referee.log();
+  auto referee_status = command("tcp://127.0.0.1:" + std::to_string(referee_cmd), "status");
+  ASSERT_TRUE(referee_status && referee_status->ok);
+  const Json& rs = referee_status->result;
+  EXPECT_EQ(rs["trial_id"], run->result["trial_id"]) << rs.dump();
+  EXPECT_EQ(rs["round"], 3);
+  EXPECT_EQ(rs["run"], 1);
+  EXPECT_EQ(rs["run_active"], true);
+  ASSERT_EQ(rs["parts"].size(), 4u) << rs.dump();
+  std::map<int, Json> referee_parts;
+  for (const auto& p : rs["parts"]) {
+    const int id = p["id"];
+    referee_parts[id] = p;
+    // The referee's part types are the clock's draw, slot by slot.
+    EXPECT_EQ(p["initial_type"].get<std::string>(),
+              std::string(1, incoming.at(static_cast<std::size_t>(id - 40))))
+        << p.dump();
+  }
+
+  // The display shows the referee's parts, in the colours of the drawn types.
+  const std::string out =
+      shell("'" + bin("raf-clock-display") + "' --config '" + rig.config().string() + "' --port " +
+            std::to_string(rig.display_port) + " --once --timeout 3");
+  std::vector<std::string> lines;
+  std::stringstream ss(out);
+  for (std::string l; std::getline(ss, l);) lines.push_back(l);
+  EXPECT_EQ(field(lines, "run"), "1") << out;
+  EXPECT_EQ(field(lines, "round"), "3") << out;
+  EXPECT_EQ(field(lines, "incoming"), incoming) << out;
+  const char* colours[] = {"Red", "Green", "Blue"};
+  for (int slot = 0; slot < 4; ++slot) {
+    const char t = incoming[static_cast<std::size_t>(slot)];
+    const std::string colour = colours[t == 'R' ? 0 : t == 'G' ? 1 : 2];
+    const std::string shown = field(lines, "part " + std::to_string(40 + slot));
+    EXPECT_EQ(shown.rfind(colour + " ", 0), 0u) << "part " << 40 + slot << ": " << shown;
+    const Json& rp = referee_parts[40 + slot];
+    EXPECT_EQ(shown, rp["color"].get<std::string>() + " " + rp["state"].get<std::string>() + " -");
+  }
+  EXPECT_EQ(socat_ask(rig.robot_port, "IWP"), incoming);
+  EXPECT_EQ(socat_ask(rig.robot_port, "OWP"), "XXXX");  // nothing delivered yet
+
+  const std::string stopped = ctl(rig, "stop-run");
+  EXPECT_NE(stopped.find("ok"), std::string::npos) << stopped;
+  EXPECT_EQ(socat_ask(rig.robot_port, "IWP"), "STOP");
+  EXPECT_LT(clock.stop_seconds(), 1.0);
+  EXPECT_LT(referee.stop_seconds(), 1.0);
+}
