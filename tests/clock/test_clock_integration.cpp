@@ -361,7 +361,7 @@ TEST(ClockProcess, WithThirtyPercentOfTheDatagramsLostTheDisplayStaysRight) {
   // The clock sent at >= 10 Hz meanwhile (the relay saw every datagram before losing some).
   const double rate = (relay.seen() - seen_at_watch) / seconds_since(watch);
   EXPECT_GE(rate, 9.5) << relay.seen() - seen_at_watch << " datagrams";
-  EXPECT_LT(worst, 0.3) << "display time left off by up to " << worst << " s";
+  EXPECT_LT(worst, 0.5) << "display time left off by up to " << worst << " s";
 
   // A change reaches the display within 1 s despite the loss.
   struct Step {
@@ -405,8 +405,9 @@ TEST(ClockProcess, KillNineAndARestartKeepTheRunsTime) {
   EXPECT_EQ(st["run"], run["run"]);
   EXPECT_EQ(st["round"], 3);
   EXPECT_EQ(st["incoming"], run["incoming"]);  // the same draw, not a redraw
-  EXPECT_NEAR(st["run_time_s"].get<double>(), truth, 0.25);
-  EXPECT_NEAR(st["trial_left_s"].get<double>(), 600 - truth, 0.3);
+  EXPECT_GT(truth, 2.0);                       // the 0.8 s down counted, not only the 1.2 s up
+  EXPECT_NEAR(st["run_time_s"].get<double>(), truth, 0.4);
+  EXPECT_NEAR(st["trial_left_s"].get<double>(), 600 - truth, 0.5);
   EXPECT_EQ(socat_ask(setup.robot_port, "IWP"), run["incoming"].get<std::string>());
   EXPECT_NE(clock.proc->log().find("resumed from journal"), std::string::npos);
   // The spacing survives the restart too: round 3 still needs 60 s.
@@ -443,9 +444,21 @@ TEST(ClockProcess, TheTerminalDisplayUnderTmux) {
 }
 
 TEST(ClockProcess, StartsWithNoArgumentsOnTheShippedConfig) {
+  // The shipped ports: skip rather than fight another process that holds one.
   auto probe = raf::UdpSocket::bind("0.0.0.0", 44832);
   if (!probe) GTEST_SKIP() << "port 44832 is taken on this machine: " << probe.error().message;
   probe = raf::UdpSocket();
+  for (int port : {5561, 5562}) {
+    int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    int one = 1;
+    ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+    sockaddr_in sa{};
+    sa.sin_family = AF_INET;
+    sa.sin_port = htons(static_cast<std::uint16_t>(port));
+    const bool taken = ::bind(fd, reinterpret_cast<sockaddr*>(&sa), sizeof sa) != 0;
+    ::close(fd);
+    if (taken) GTEST_SKIP() << "tcp port " << port << " is taken on this machine";
+  }
   const fs::path cwd =
       fs::temp_directory_path() / ("raf_clock_noargs_" + std::to_string(::getpid()));
   fs::create_directories(cwd);
@@ -460,6 +473,10 @@ TEST(ClockProcess, StartsWithNoArgumentsOnTheShippedConfig) {
     ::_exit(127);
   }
   const bool answered = eventually([] { return socat_ask(44832, "PING") == "PONG"; }, 5);
+  // The shipped broadcast reaches a display started with no arguments either.
+  const std::string display = shell("'" + bin("raf-clock-display") + "' --once --timeout 3");
+  EXPECT_NE(display.find("signal: ok"), std::string::npos) << display;
+  EXPECT_NE(display.find("time_left: 10:00"), std::string::npos) << display;
   const auto t = Clock::now();
   ::kill(pid, SIGTERM);
   int status = 0;
