@@ -20,14 +20,14 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Median seconds per call over `runs` runs of `reps` calls.
+// Median seconds per call over `reps * runs` calls, each timed on its own (a
+// loaded machine's hiccups and a renderer's one-off caches do not skew it).
 double time_per_call(const std::function<void()>& fn, int reps, int runs) {
   std::vector<double> t;
-  for (int r = 0; r < runs; ++r) {
+  for (int i = 0; i < reps * runs; ++i) {
     const auto start = std::chrono::steady_clock::now();
-    for (int i = 0; i < reps; ++i) fn();
-    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() /
-                reps);
+    fn();
+    t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   std::sort(t.begin(), t.end());
   return t[t.size() / 2];
@@ -86,9 +86,9 @@ int main(int argc, char** argv) {
     std::cerr << (!field ? field.error().message : parts.error().message) << "\n";
     return 1;
   }
-  const int reps = quick ? 2 : 10, runs = quick ? 1 : 3;
+  const int reps = quick ? 3 : 10, runs = quick ? 1 : 3;
   std::cout << "bench_sim: 1640x1232, " << cv::getNumThreads() << " threads, "
-            << (quick ? "quick" : "full") << " (median of " << runs << " x " << reps << ")\n";
+            << (quick ? "quick" : "full") << " (median of " << runs * reps << " frames)\n";
 
   cv::Mat frame(1232, 1640, CV_8UC3), out;
   cv::randu(frame, 0, 255);
@@ -102,25 +102,31 @@ int main(int argc, char** argv) {
 
   struct Case {
     const char* name;
-    bool photometry, moving;
+    bool photometry, moving, still_parts;
   };
-  for (const Case c : {Case{"static camera, photometry off", false, false},
-                       Case{"static camera, photometry on ", true, false},
-                       Case{"moving camera, photometry off", false, true},
-                       Case{"moving camera, photometry on ", true, true}}) {
-    auto scenario =
-        raf::sim::Scenario::from_json(bench_scenario(c.photometry, c.moving), "bench", config);
+  for (const Case c :
+       {Case{"paper-static-binned (nothing moves), photometry off", false, false, true},
+        Case{"paper-static-binned (nothing moves), photometry on ", true, false, true},
+        Case{"moving parts and robot, static camera, photometry off", false, false, false},
+        Case{"moving parts and robot, static camera, photometry on ", true, false, false},
+        Case{"moving camera, photometry off", false, true, false},
+        Case{"moving camera, photometry on ", true, true, false}}) {
+    auto scenario = c.still_parts ? raf::sim::Scenario::load(
+                                        config / "scenarios" / "paper-static-binned.json", config)
+                                  : raf::sim::Scenario::from_json(
+                                        bench_scenario(c.photometry, c.moving), "bench", config);
     if (!scenario) {
       std::cerr << scenario.error().message << "\n";
       return 1;
     }
     raf::sim::FieldRenderer renderer(*field, *parts);
     std::int64_t frame_index = 0;
-    // Two warm-up frames: the ray grid, then the cached background.
-    for (int i = 0; i < 2; ++i) (void)renderer.render(*scenario, frame_index++, !c.photometry);
+    const std::int64_t frames = scenario->frame_count();
+    // Warm-up frames: the ray grid, the cached background, the noise pool.
+    for (int i = 0; i < 3; ++i) (void)renderer.render(*scenario, frame_index++, !c.photometry);
     const int n = c.moving ? std::max(1, reps / 3) : reps;
     const double t = time_per_call(
-        [&] { (void)renderer.render(*scenario, frame_index++, !c.photometry); }, n, runs);
+        [&] { (void)renderer.render(*scenario, frame_index++ % frames, !c.photometry); }, n, runs);
     std::cout << "sim " << c.name << ": " << 1 / t << " fps, " << t / t_warp
               << " x warpPerspective, " << t / t_blur << " x GaussianBlur\n";
   }

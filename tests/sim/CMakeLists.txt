@@ -1,2 +1,6 @@
 raf_test(test_sim_field SOURCES test_field_sim.cpp LIBS raf_sim LABELS sim TIMEOUT 300)
 add_dependencies(test_sim_field raf-sim)
+# The benchmark's quick mode runs as a test so that it keeps working; its
+# figures are ratios to baselines timed in the same run, not pass/fail.
+add_test(NAME bench_sim_quick COMMAND bench_sim --quick)
+set_tests_properties(bench_sim_quick PROPERTIES LABELS "sim;bench" TIMEOUT 300)
