@@ -350,9 +350,10 @@ TEST(ClockProcess, WithThirtyPercentOfTheDatagramsLostTheDisplayStaysRight) {
   while (seconds_since(watch) < 3.0) {
     auto b = display.block(1.0);
     ASSERT_TRUE(b);
+    // Blocks before the first datagram of the run (or before any) do not count.
+    if (field(*b, "run_active") != "yes") continue;
     const double shown = std::stod(field(*b, "time_left_s"));
     const double truth = left0 - seconds_since(trial_t);
-    if (field(*b, "run_active") != "yes") continue;  // before the first datagram of the run
     ++blocks;
     EXPECT_EQ(field(*b, "signal"), "ok");
     worst = std::max(worst, std::abs(shown - truth));
