@@ -123,7 +123,8 @@ int main(int argc, char** argv) {
     std::int64_t frame_index = 0;
     const std::int64_t frames = scenario->frame_count();
     // Warm-up frames: the ray grid, the cached background, the noise pool.
-    for (int i = 0; i < 3; ++i) (void)renderer.render(*scenario, frame_index++, !c.photometry);
+    for (int i = 0; i < (c.moving ? 1 : 3); ++i)
+      (void)renderer.render(*scenario, frame_index++, !c.photometry);
     const int n = c.moving ? std::max(1, reps / 3) : reps;
     const double t = time_per_call(
         [&] { (void)renderer.render(*scenario, frame_index++ % frames, !c.photometry); }, n, runs);
