@@ -23,12 +23,10 @@ cv::Rect2d bounds(const DetectedMarker& m) {
   return {x0, y0, x1 - x0, y1 - y0};
 }
 
-// A region to search again, and the smallest marker expected in it (which
-// decides how far the region may be scaled down).
-struct Region {
-  cv::Rect rect;
-  double min_side_px;
-};
+// Tracked markers are searched at about this size: enough for 5x5 bits
+// (4.5 px per cell), small enough that the mosaic stays a few hundred
+// thousand pixels; the corners are refined on the full frame anyway.
+constexpr double kTrackedSidePx = 32.0;
 
 // Pixel centres map as x_full + 0.5 = (x_small + 0.5) / scale.
 cv::Point2f unscale(const cv::Point2f& p, double scale, cv::Point2f offset) {
@@ -51,9 +49,9 @@ MarkerDetector::MarkerDetector(cv::Ptr<cv::aruco::Dictionary> dictionary, Detect
   // A tracked region holds a marker of known size scaled to ~48 px: its
   // perimeter is a large fraction of the region's size.
   roi_params_ = cv::aruco::DetectorParameters::create();
-  roi_params_->adaptiveThreshWinSizeMin = 7;
-  roi_params_->adaptiveThreshWinSizeMax = 23;
-  roi_params_->adaptiveThreshWinSizeStep = 16;
+  roi_params_->adaptiveThreshWinSizeMin = 11;
+  roi_params_->adaptiveThreshWinSizeMax = 11;
+  roi_params_->adaptiveThreshWinSizeStep = 10;
   roi_params_->minMarkerPerimeterRate = 0.3;
   roi_params_->minDistanceToBorder = 1;
 }
@@ -120,36 +118,69 @@ std::vector<DetectedMarker> MarkerDetector::full_search(const cv::Mat& gray) {
   return found;
 }
 
+// The regions around the previous markers are scaled so that each marker
+// is ~32 px wide and packed into one mosaic, searched with a single
+// detectMarkers call: per-call overhead (allocation, thread start-up) would
+// otherwise dominate for dozens of small regions.
 std::vector<DetectedMarker> MarkerDetector::tracked_search(const cv::Mat& gray) {
   const cv::Rect image_rect(0, 0, gray.cols, gray.rows);
-  std::vector<Region> regions;
+  struct Tile {
+    cv::Rect source;  // in the frame
+    cv::Rect placed;  // in the mosaic
+    double scale;
+  };
+  std::vector<Tile> tiles;
+  const int gap = 6, row_width = 1024;
+  int x = gap, y = gap, row_height = 0;
+  double smallest = 1e9;  // the smallest marker side in the mosaic, px
   for (const auto& m : previous_) {
     const double side = side_px(m);
-    const double grow = settings_.roi_margin * side + 8;
-    cv::Rect2d b = bounds(m);
+    const double grow = settings_.roi_margin * side + 4;
+    const cv::Rect2d b = bounds(m);
     cv::Rect r(
         cv::Point(int(std::floor(b.x - grow)), int(std::floor(b.y - grow))),
         cv::Point(int(std::ceil(b.x + b.width + grow)), int(std::ceil(b.y + b.height + grow))));
     r &= image_rect;
-    if (r.area() > 0) regions.push_back({r, side});
+    if (r.area() <= 0) continue;
+    const double scale = std::min(1.0, kTrackedSidePx / std::max(1.0, side));
+    smallest = std::min(smallest, side * scale);
+    const cv::Size size(std::max(1, int(std::lround(r.width * scale))),
+                        std::max(1, int(std::lround(r.height * scale))));
+    if (x + size.width + gap > row_width && x > gap) x = gap, y += row_height + gap, row_height = 0;
+    tiles.push_back({r, cv::Rect(cv::Point(x, y), size), scale});
+    x += size.width + gap;
+    row_height = std::max(row_height, size.height);
   }
+  if (tiles.empty()) return {};
+  int width = 0;
+  for (const auto& t : tiles) width = std::max(width, t.placed.x + t.placed.width + gap);
+  cv::Mat mosaic(y + row_height + gap, width, CV_8UC1, cv::Scalar(128));
+  for (const auto& t : tiles) {
+    cv::Mat dst = mosaic(t.placed);
+    if (t.scale < 1.0)
+      cv::resize(gray(t.source), dst, t.placed.size(), 0, 0, cv::INTER_AREA);
+    else
+      gray(t.source).copyTo(dst);
+  }
+  // The perimeter gate follows the smallest marker expected (it may have
+  // shrunk a little since the last frame), not the mosaic's size.
+  auto params = cv::makePtr<cv::aruco::DetectorParameters>(*roi_params_);
+  params->minMarkerPerimeterRate = 0.6 * 4 * smallest / std::max(mosaic.cols, mosaic.rows);
   std::vector<DetectedMarker> found;
-  // Regions are not merged: on a dense field they chain into one region as
-  // large as the image. A marker seen by two regions is kept once.
-  for (const auto& region : regions) {
-    // Markers are decoded as well at ~48 px as at 200 px, and faster.
-    const double scale = std::min(1.0, 48.0 / std::max(1.0, region.min_side_px));
-    cv::Mat crop = gray(region.rect), input = crop;
-    if (scale < 1.0) cv::resize(crop, input, cv::Size(), scale, scale, cv::INTER_AREA);
-    const cv::Point2f offset(float(region.rect.x), float(region.rect.y));
-    for (auto m : detect_in(input, roi_params_)) {
-      for (auto& p : m.corners) p = unscale(p, scale, offset);
-      // Neighbouring regions may both see one marker; keep it once.
-      const bool duplicate = std::any_of(found.begin(), found.end(), [&](const DetectedMarker& f) {
-        return f.id == m.id && cv::norm(f.corners[0] - m.corners[0]) < 3;
-      });
-      if (!duplicate) found.push_back(m);
-    }
+  for (auto m : detect_in(mosaic, params)) {
+    const cv::Point2f c = (m.corners[0] + m.corners[2]) * 0.5f;
+    const auto tile = std::find_if(tiles.begin(), tiles.end(),
+                                   [&](const Tile& t) { return t.placed.contains(c); });
+    if (tile == tiles.end()) continue;
+    const cv::Point2f offset(float(tile->source.x), float(tile->source.y));
+    for (auto& p : m.corners)
+      p = unscale(p - cv::Point2f(float(tile->placed.x), float(tile->placed.y)), tile->scale,
+                  offset);
+    // Neighbouring regions may both see one marker; keep it once.
+    const bool duplicate = std::any_of(found.begin(), found.end(), [&](const DetectedMarker& f) {
+      return f.id == m.id && cv::norm(f.corners[0] - m.corners[0]) < 3;
+    });
+    if (!duplicate) found.push_back(m);
   }
   if (settings_.subpixel) refine_corners(gray, found);
   return found;

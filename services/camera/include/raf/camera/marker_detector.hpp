@@ -32,7 +32,7 @@ struct DetectorSettings {
   int full_search_every = 15;
   bool tracking = true;
   // A tracked region is the marker's box grown by this many marker sizes on each side.
-  double roi_margin = 0.6;
+  double roi_margin = 0.4;
   // Tracking is abandoned for the frame when fewer than this fraction of the
   // previous frame's markers are found again.
   double min_tracked_fraction = 0.9;

@@ -1,0 +1,5 @@
+# bench_camera: the full raf-camera pipeline against plain
+# cv::aruco::detectMarkers (default parameters) on the same simulated frames.
+add_executable(bench_camera bench_camera.cpp)
+target_link_libraries(bench_camera PRIVATE raf_camera raf_sim raf_runtime CLI11::CLI11 raf_warnings)
+target_compile_definitions(bench_camera PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}")
