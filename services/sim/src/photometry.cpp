@@ -107,11 +107,13 @@ void PhotometryPipeline::apply(cv::Mat& bgr8, const Photometry& p, std::uint64_t
             mix64(frame_key + std::uint64_t(y)) % (kPoolSize - std::size_t(n));
         noise = pool->data() + off;
       }
-      for (int x = 0; x < n; ++x) {
-        float v = src[x];
-        if (gain) v *= gain[x / channels];
-        if (noise) v += sigma[std::clamp(int(v), 0, 255)] * noise[x];
-        dst[x] = gamma[cv::saturate_cast<std::uint8_t>(v)];
+      for (int x = 0, i = 0; x < img.cols; ++x) {
+        const float g = gain ? gain[x] : 1.0f;
+        for (int c = 0; c < channels; ++c, ++i) {
+          float v = src[i] * g;
+          if (noise) v += sigma[std::min(255, std::max(0, int(v)))] * noise[i];
+          dst[i] = gamma[cv::saturate_cast<std::uint8_t>(v)];
+        }
       }
     }
   });
