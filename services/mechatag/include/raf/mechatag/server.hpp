@@ -1,0 +1,90 @@
+// raf-mechatag's server: a ROUTER socket for many DEALER clients; detection
+// runs on worker threads so that the ROUTER thread never waits for it. Each
+// reply carries the request id and is sent when ready; a bounded queue
+// answers "busy" when full, a passed deadline is answered "expired".
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+#include <zmq.hpp>
+
+#include "raf/mechatag/detector.hpp"
+#include "raf/mechatag/grabber.hpp"
+#include "raf/zmq_util.hpp"
+
+namespace raf::mechatag {
+
+struct ServerOptions {
+  std::string bind = "tcp://*:5571";
+  std::size_t queue_capacity = 8;
+  int workers = 1;
+  std::size_t max_message_bytes = 8 * 1024 * 1024;
+  std::size_t max_pixels = 4096 * 4096;
+  ZmqSettings zmq;
+};
+
+struct ServerCounters {
+  std::atomic<std::uint64_t> requests{0}, ok{0}, errors{0}, busy{0}, expired{0};
+};
+
+class MechaTagServer {
+ public:
+  MechaTagServer(ServerOptions options, MechaTagConfig config,
+                 std::unique_ptr<FrameGrabber> camera);
+  ~MechaTagServer();
+  MechaTagServer(const MechaTagServer&) = delete;
+  MechaTagServer& operator=(const MechaTagServer&) = delete;
+
+  Status start();  // binds, then runs the ROUTER thread and the workers
+  void stop();     // joins every thread (within ~100 ms)
+  std::string endpoint() const { return endpoint_; }  // as bound (tcp://...:port)
+  const ServerCounters& counters() const { return counters_; }
+
+ private:
+  struct Job {
+    RouterRequest from;
+    proto::MechaTagRequest request;
+  };
+  void router_loop();
+  void worker_loop(int index);
+  void handle(const RouterRequest& from);
+  void reply_now(const RouterRequest& to, const proto::MechaTagReply& reply);
+  proto::MechaTagReply run_job(const Job& job);
+  proto::MechaTagReply status_reply(const std::string& id);
+  proto::MechaTagReply configure_reply(const proto::MechaTagRequest& req);
+  std::shared_ptr<const Detector> detector() const;
+
+  ServerOptions options_;
+  std::unique_ptr<FrameGrabber> camera_;
+  std::mutex camera_mutex_;
+  mutable std::mutex detector_mutex_;
+  std::shared_ptr<const Detector> detector_;
+  MechaTagConfig config_;
+
+  zmq::context_t ctx_{1};
+  std::unique_ptr<zmq::socket_t> router_;
+  std::unique_ptr<zmq::socket_t> replies_in_;
+  std::string endpoint_;
+  std::string inproc_;
+
+  std::mutex queue_mutex_;
+  std::condition_variable queue_cv_;
+  std::deque<Job> queue_;
+  std::atomic<bool> stopping_{false};
+  std::atomic<std::uint64_t> seq_{0};
+  std::atomic<int> in_progress_{0};
+  std::thread router_thread_;
+  std::vector<std::thread> workers_;
+  ServerCounters counters_;
+};
+
+proto::MechaTagReply make_reply(const std::string& request_id, const std::string& status,
+                                std::uint64_t seq);
+
+}  // namespace raf::mechatag

@@ -1,0 +1,277 @@
+#include "raf/mechatag/server.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include "raf/mechatag/codec.hpp"
+#include "raf/runtime.hpp"
+
+namespace raf::mechatag {
+
+namespace {
+
+// The request id of a message that did not decode, when it has a readable one.
+std::string salvage_request_id(const std::string& body, std::size_t max_bytes) {
+  if (body.size() > max_bytes) return "";
+  const auto j = Json::parse(body, nullptr, false);
+  if (j.is_object() && j.contains("request_id") && j["request_id"].is_string())
+    return j["request_id"].get<std::string>();
+  return "";
+}
+
+bool deadline_passed(const proto::MechaTagRequest& r) {
+  return r.deadline_ns && *r.deadline_ns < wall_ns();
+}
+
+}  // namespace
+
+proto::MechaTagReply make_reply(const std::string& request_id, const std::string& status,
+                                std::uint64_t seq) {
+  proto::MechaTagReply r;
+  r.seq = seq;
+  r.stamp_ns = wall_ns();
+  r.request_id = request_id;
+  r.status = status;
+  return r;
+}
+
+MechaTagServer::MechaTagServer(ServerOptions options, MechaTagConfig config,
+                               std::unique_ptr<FrameGrabber> camera)
+    : options_(std::move(options)),
+      camera_(std::move(camera)),
+      detector_(std::make_shared<const Detector>(config)),
+      config_(std::move(config)) {}
+
+MechaTagServer::~MechaTagServer() {
+  stop();
+}
+
+Status MechaTagServer::start() {
+  try {
+    ZmqSettings z = options_.zmq;
+    // ZeroMQ drops larger messages silently; up to twice the limit we can
+    // still read them and answer "oversized".
+    z.max_message_bytes = static_cast<std::int64_t>(2 * options_.max_message_bytes);
+    router_ = std::make_unique<zmq::socket_t>(make_socket(ctx_, zmq::socket_type::router, z));
+    router_->set(zmq::sockopt::router_mandatory, 0);
+    router_->bind(options_.bind);
+    endpoint_ = router_->get(zmq::sockopt::last_endpoint);
+    inproc_ = "inproc://mechatag-replies-" + std::to_string(reinterpret_cast<std::uintptr_t>(this));
+    replies_in_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pull);
+    replies_in_->set(zmq::sockopt::linger, 0);
+    replies_in_->bind(inproc_);
+  } catch (const zmq::error_t& e) {
+    return make_error("mechatag: cannot bind " + options_.bind + ": " + e.what());
+  }
+  stopping_ = false;
+  router_thread_ = std::thread([this] { router_loop(); });
+  for (int i = 0; i < std::max(1, options_.workers); ++i)
+    workers_.emplace_back([this, i] { worker_loop(i); });
+  spdlog::info("raf-mechatag: ROUTER on {}, {} worker(s), queue {}, camera {}", endpoint_,
+               workers_.size(), options_.queue_capacity, camera_ ? camera_->describe() : "none");
+  return Ok{};
+}
+
+void MechaTagServer::stop() {
+  if (stopping_.exchange(true)) return;
+  queue_cv_.notify_all();
+  for (auto& w : workers_)
+    if (w.joinable()) w.join();
+  workers_.clear();
+  if (router_thread_.joinable()) router_thread_.join();
+  replies_in_.reset();
+  router_.reset();
+}
+
+std::shared_ptr<const Detector> MechaTagServer::detector() const {
+  std::lock_guard lock(detector_mutex_);
+  return detector_;
+}
+
+void MechaTagServer::reply_now(const RouterRequest& to, const proto::MechaTagReply& reply) {
+  if (reply.status == "ok") ++counters_.ok;
+  if (reply.status == "error") ++counters_.errors;
+  if (reply.status == "busy") ++counters_.busy;
+  if (reply.status == "expired") ++counters_.expired;
+  send_router_reply(*router_, to, proto::encode(reply));
+}
+
+void MechaTagServer::router_loop() {
+  while (!stopping_) {
+    zmq::pollitem_t items[] = {{static_cast<void*>(*router_), 0, ZMQ_POLLIN, 0},
+                               {static_cast<void*>(*replies_in_), 0, ZMQ_POLLIN, 0}};
+    try {
+      zmq::poll(items, 2, std::chrono::milliseconds(50));
+    } catch (const zmq::error_t&) {
+      continue;  // EINTR from a signal
+    }
+    // Finished jobs first: a reply waiting costs the client more than a new request.
+    while (true) {
+      std::vector<zmq::message_t> frames;
+      zmq::message_t m;
+      while (replies_in_->recv(m, zmq::recv_flags::dontwait)) {
+        const bool more = m.more();
+        frames.push_back(std::move(m));
+        if (!more) break;
+      }
+      if (frames.size() != 3) break;
+      RouterRequest to;
+      to.routing_id = frames[0].to_string();
+      to.has_delimiter = frames[1].to_string() == "1";
+      send_router_reply(*router_, to, frames[2].to_string());
+    }
+    while (auto req = recv_router_request(*router_, std::chrono::milliseconds(0))) handle(*req);
+  }
+}
+
+void MechaTagServer::handle(const RouterRequest& from) {
+  ++counters_.requests;
+  proto::DecodeError err;
+  const auto decoded = proto::decode<proto::MechaTagRequest>(from.body, options_.max_message_bytes);
+  if (!decoded) {
+    auto r = make_reply(salvage_request_id(from.body, options_.max_message_bytes), "error", ++seq_);
+    r.error = decoded.error ? decoded.error->message() : "undecodable request";
+    spdlog::debug("raf-mechatag: bad request: {}", *r.error);
+    reply_now(from, r);
+    return;
+  }
+  const auto& req = *decoded.value;
+  if (req.op == "status") return reply_now(from, status_reply(req.request_id));
+  if (req.op == "configure") return reply_now(from, configure_reply(req));
+  if (req.op == "detect_image" && !req.image) {
+    auto r = make_reply(req.request_id, "error", ++seq_);
+    r.error = "image: detect_image needs an image";
+    return reply_now(from, r);
+  }
+  if (deadline_passed(req)) return reply_now(from, make_reply(req.request_id, "expired", ++seq_));
+  {
+    std::lock_guard lock(queue_mutex_);
+    if (queue_.size() < options_.queue_capacity) {
+      queue_.push_back(Job{from, req});
+      queue_cv_.notify_one();
+      return;
+    }
+  }
+  auto r = make_reply(req.request_id, "busy", ++seq_);
+  r.error = "queue full (" + std::to_string(options_.queue_capacity) + " requests waiting)";
+  reply_now(from, r);
+}
+
+proto::MechaTagReply MechaTagServer::status_reply(const std::string& id) {
+  auto r = make_reply(id, "ok", ++seq_);
+  std::size_t depth;
+  {
+    std::lock_guard lock(queue_mutex_);
+    depth = queue_.size();
+  }
+  r.info = {{"camera", camera_ ? camera_->describe() : "none"},
+            {"queue_depth", depth},
+            {"queue_capacity", options_.queue_capacity},
+            {"in_progress", in_progress_.load()},
+            {"workers", workers_.size()},
+            {"requests", counters_.requests.load()},
+            {"ok", counters_.ok.load()},
+            {"errors", counters_.errors.load()},
+            {"busy", counters_.busy.load()},
+            {"expired", counters_.expired.load()},
+            {"detector", to_json(detector()->config().detector)}};
+  return r;
+}
+
+proto::MechaTagReply MechaTagServer::configure_reply(const proto::MechaTagRequest& req) {
+  auto current = detector();
+  auto params = apply_detector_overrides(current->config().detector, req.config);
+  if (!params) {
+    auto r = make_reply(req.request_id, "error", ++seq_);
+    r.error = params.error().message;
+    return r;
+  }
+  MechaTagConfig cfg = current->config();
+  cfg.detector = *params;
+  {
+    std::lock_guard lock(detector_mutex_);
+    detector_ = std::make_shared<const Detector>(cfg);
+  }
+  auto r = make_reply(req.request_id, "ok", ++seq_);
+  r.info = {{"detector", to_json(*params)}};
+  return r;
+}
+
+proto::MechaTagReply MechaTagServer::run_job(const Job& job) {
+  const auto& req = job.request;
+  if (deadline_passed(req)) return make_reply(req.request_id, "expired", ++seq_);
+  cv::Mat image;
+  std::optional<CameraIntrinsics> intrinsics;
+  if (req.op == "detect_image") {
+    auto img = decode_image(*req.image, options_.max_pixels);
+    if (!img) {
+      auto r = make_reply(req.request_id, "error", ++seq_);
+      r.error = img.error().message;
+      return r;
+    }
+    image = *img;
+  } else {
+    if (!camera_) {
+      auto r = make_reply(req.request_id, "error", ++seq_);
+      r.error = "detect: the service has no camera";
+      return r;
+    }
+    std::lock_guard lock(camera_mutex_);
+    auto frame = camera_->grab();
+    if (!frame) {
+      auto r = make_reply(req.request_id, "error", ++seq_);
+      r.error = frame.error().message;
+      return r;
+    }
+    image = *frame;
+    intrinsics = camera_->intrinsics();
+  }
+  if (req.intrinsics) intrinsics = CameraIntrinsics::from_proto(*req.intrinsics);
+  const auto det = detector();
+  if (!intrinsics && image.cols == det->config().camera.width_px &&
+      image.rows == det->config().camera.height_px)
+    intrinsics = CameraIntrinsics::from_defaults(det->config().camera);
+  const auto result = det->detect(image, intrinsics);
+  if (deadline_passed(req)) return make_reply(req.request_id, "expired", ++seq_);
+  auto r = make_reply(req.request_id, "ok", ++seq_);
+  r.result = to_proto(result);
+  if (!result.found) r.info = {{"failure", result.failure}};
+  return r;
+}
+
+void MechaTagServer::worker_loop(int index) {
+  zmq::socket_t out(ctx_, zmq::socket_type::push);
+  out.set(zmq::sockopt::linger, 0);
+  out.connect(inproc_);
+  spdlog::debug("raf-mechatag: worker {} up", index);
+  while (true) {
+    Job job;
+    {
+      std::unique_lock lock(queue_mutex_);
+      queue_cv_.wait_for(lock, std::chrono::milliseconds(100),
+                         [this] { return stopping_ || !queue_.empty(); });
+      if (stopping_) return;
+      if (queue_.empty()) continue;
+      job = std::move(queue_.front());
+      queue_.pop_front();
+      ++in_progress_;
+    }
+    proto::MechaTagReply reply;
+    try {
+      reply = run_job(job);
+    } catch (const std::exception& e) {
+      reply = make_reply(job.request.request_id, "error", ++seq_);
+      reply.error = std::string("internal: ") + e.what();
+    }
+    --in_progress_;
+    if (reply.status == "ok") ++counters_.ok;
+    if (reply.status == "error") ++counters_.errors;
+    if (reply.status == "expired") ++counters_.expired;
+    const std::string body = proto::encode(reply);
+    out.send(zmq::buffer(job.from.routing_id), zmq::send_flags::sndmore);
+    const char* delimiter = job.from.has_delimiter ? "1" : "0";
+    out.send(zmq::buffer(delimiter, 1), zmq::send_flags::sndmore);
+    out.send(zmq::buffer(body), zmq::send_flags::none);
+  }
+}
+
+}  // namespace raf::mechatag
