@@ -1,5 +1,6 @@
 // raf-web as a process on loopback: real proto messages in over ZeroMQ and
 // UDP, HTTP and SSE out, commands forwarded to a real ROUTER only with the token.
+#include "raf/command_server.hpp"
 #include "web_fixture.hpp"
 
 namespace raf::test {
@@ -329,6 +330,80 @@ TEST_F(WebGatewayTest, WithoutAConfiguredTokenEveryCommandIsRefused) {
   EXPECT_NE(res->body.find("no operator token is configured"), std::string::npos);
   EXPECT_FALSE(received(*clock_cmd_, 300ms));
   EXPECT_EQ(get_json("/api/snapshot")["commands_enabled"], false);
+}
+
+// A referee whose command socket only admits listed CurveZMQ keys: raf-web
+// gets through with its own key pair, and is refused without it.
+class CurveReferee {
+ public:
+  explicit CurveReferee(const fs::path& dir, bool admit_web) {
+    auto server = make_curve_keypair();
+    auto web = make_curve_keypair();
+    EXPECT_TRUE(server.ok() && web.ok());
+    server_file = dir / "referee.key";
+    web_file = dir / "web.key";
+    EXPECT_TRUE(save_key_pair(server_file, *server).ok());
+    EXPECT_TRUE(save_key_pair(web_file, *web).ok());
+    CommandServerOptions o;
+    o.bind = "tcp://127.0.0.1:0";
+    auto stranger = make_curve_keypair();
+    o.curve = CurveServerOptions{*server, {admit_web ? web->public_z85 : stranger->public_z85}};
+    auto created = CommandServer::create(ctx_, o);
+    EXPECT_TRUE(created.ok());
+    server_ = std::move(*created);
+    thread_ = std::thread([this] {
+      while (!stop_)
+        server_->serve(50ms, [this](const proto::CommandRequest& r) {
+          commands.push_back(r.command);
+          auto reply = make_reply(r);
+          reply.result = {{"score", 1}};
+          return reply;
+        });
+    });
+  }
+  ~CurveReferee() {
+    stop_ = true;
+    thread_.join();
+  }
+  std::string endpoint() const { return server_->endpoint(); }
+  fs::path server_file, web_file;
+  std::vector<std::string> commands;  // written by the server thread, read after it stops
+
+ private:
+  zmq::context_t ctx_{1};
+  std::unique_ptr<CommandServer> server_;
+  std::atomic<bool> stop_{false};
+  std::thread thread_;
+};
+
+TEST_F(WebGatewayTest, CommandsReachACurveProtectedReferee) {
+  auto dir = fs::temp_directory_path() / ("raf-web-curve-" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  {
+    auto referee = std::make_unique<CurveReferee>(dir, true);
+    start_gateway({.web_overrides = {{"referee_cmd_connect", referee->endpoint()},
+                                     {"curve_client_key", referee->web_file.string()},
+                                     {"referee_server_key", referee->server_file.string()}}});
+    auto res = post_command(R"({"command": "score", "args": {"delta": -1, "reason": "curve"}})",
+                            std::string(kToken));
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200) << res->body;
+    referee.reset();
+  }
+  {
+    web_.reset();
+    http_port_ = 0;
+    fs::remove_all(config_dir_);
+    CurveReferee referee(dir, false);
+    start_gateway({.web_overrides = {{"referee_cmd_connect", referee.endpoint()},
+                                     {"curve_client_key", referee.web_file.string()},
+                                     {"referee_server_key", referee.server_file.string()}}});
+    auto res = post_command(R"({"command": "score", "args": {"delta": -1, "reason": "curve"}})",
+                            std::string(kToken));
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 504) << "an unlisted key must not get through: " << res->body;
+  }
+  fs::remove_all(dir);
 }
 
 TEST_F(WebGatewayTest, FieldIsServedToScaleFromTheConfig) {

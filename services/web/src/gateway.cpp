@@ -317,8 +317,10 @@ void Gateway::serve_command(const httplib::Request& req, httplib::Response& res)
       routed.target == CommandTarget::Referee ? c.referee_cmd_connect : c.clock_cmd_connect;
   spdlog::info("web: {} -> {} {} {}", req.remote_addr, to_string(routed.target),
                routed.request.command, routed.request.args.dump());
-  auto reply =
-      send_command(endpoint, routed.request, std::chrono::milliseconds(c.command_timeout_ms));
+  const auto& curve =
+      routed.target == CommandTarget::Referee ? options_.referee_curve : options_.clock_curve;
+  auto reply = send_command(endpoint, routed.request,
+                            std::chrono::milliseconds(c.command_timeout_ms), curve);
   ++commands_forwarded_;
   Json body = {{"target", to_string(routed.target)}, {"command", routed.request.command}};
   if (!reply) {

@@ -39,6 +39,22 @@ raf::Result<std::string> read_token(const std::string& path) {
   return std::get<std::string>(token);
 }
 
+// Curve options for one command socket: none unless raf-web has a key pair
+// and the server's public key is known.
+raf::Result<std::optional<raf::CurveClientOptions>> curve_for(const raf::web::WebConfig& c,
+                                                              const std::string& server_key,
+                                                              const char* name) {
+  if (c.curve_client_key.empty() || server_key.empty())
+    return std::optional<raf::CurveClientOptions>{};
+  auto mine = raf::load_key_pair(c.curve_client_key);
+  if (!mine) return raf::make_error("web.curve_client_key: " + mine.error().message);
+  auto theirs = raf::load_public_keys(server_key);
+  if (!theirs) return raf::make_error(std::string(name) + " server key: " + theirs.error().message);
+  if (theirs->empty())
+    return raf::make_error(std::string(name) + " server key: " + server_key + ": no key");
+  return std::optional<raf::CurveClientOptions>{raf::CurveClientOptions{*mine, theirs->front()}};
+}
+
 raf::Result<raf::web::GatewayOptions> load_options(const Flags& flags) {
   auto dir = raf::find_config_dir(flags.common.config_dir);
   auto services = raf::load_json_file(dir / "services.json");
@@ -59,6 +75,12 @@ raf::Result<raf::web::GatewayOptions> load_options(const Flags& flags) {
   o.zmq = raf::ZmqSettings::from_json(services->value("zmq", raf::Json::object()));
   o.www_dir = raf::web::find_www_dir(flags.www_dir.empty() ? o.config.www_dir : flags.www_dir);
   o.field = raf::web::field_view(*field, *parts);
+  auto referee_curve = curve_for(o.config, o.config.referee_server_key, "referee");
+  if (!referee_curve) return referee_curve.error();
+  o.referee_curve = *referee_curve;
+  auto clock_curve = curve_for(o.config, o.config.clock_server_key, "clock");
+  if (!clock_curve) return clock_curve.error();
+  o.clock_curve = *clock_curve;
   std::string token_file = flags.token_file.empty() ? o.config.token_file : flags.token_file;
   if (!token_file.empty()) {
     auto token = read_token(token_file);

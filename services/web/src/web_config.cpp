@@ -59,6 +59,11 @@ WebConfig parse(const JsonReader& root, const Json* rules) {
   c.http_port = positive_integer(web, "http_port", c.http_port, 65535);
   read_endpoints(root, web, c);
   read_clock_udp(root, web, c);
+  c.curve_client_key = web.string_or("curve_client_key", "");
+  c.referee_server_key =
+      web.string_or("referee_server_key", optional_string(root, "referee", "curve_server_key"));
+  c.clock_server_key =
+      web.string_or("clock_server_key", optional_string(root, "clock", "curve_server_key"));
   c.token_file = web.string_or("token_file", "");
   c.www_dir = web.string_or("www_dir", "");
   c.max_body_bytes = static_cast<std::size_t>(

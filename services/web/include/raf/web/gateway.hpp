@@ -12,6 +12,7 @@
 #include <string>
 #include <thread>
 
+#include "raf/command_server.hpp"
 #include "raf/result.hpp"
 #include "raf/udp.hpp"
 #include "raf/web/live_view.hpp"
@@ -33,6 +34,8 @@ struct GatewayOptions {
   std::filesystem::path www_dir;  // static pages
   std::string token;              // operator token; empty: every command is refused
   Json field;                     // served at /api/field (see field_view)
+  // CurveZMQ for the command sockets; nullopt: plain connections.
+  std::optional<CurveClientOptions> referee_curve, clock_curve;
 };
 
 class Gateway {

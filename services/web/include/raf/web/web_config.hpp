@@ -23,6 +23,13 @@ struct WebConfig {
   int clock_udp_port = 0;           // the display datagram; 0: not used
   std::string clock_udp_group;      // multicast group to join, if the clock multicasts
 
+  // CurveZMQ for the command sockets, when the referee or clock restrict them:
+  // raf-web's key pair file and each server's public key (a public key file,
+  // or the server's key pair file, of which only the public key is read).
+  std::string curve_client_key;
+  std::string referee_server_key;  // default: referee.curve_server_key
+  std::string clock_server_key;    // default: clock.curve_server_key
+
   std::string token_file;  // operator token; empty: commands refused
   std::string www_dir;     // static pages; empty: searched
   std::size_t max_body_bytes = 16 * 1024;
