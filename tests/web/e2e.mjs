@@ -219,6 +219,7 @@ async function scoreOf(page) {
 
 async function run() {
   fs.mkdirSync(args.out, { recursive: true });
+  for (const f of fs.readdirSync(args.out)) if (/\.(log|png)$/.test(f)) fs.rmSync(path.join(args.out, f));
   const configDir = fs.mkdtempSync(path.join(os.tmpdir(), 'raf-web-e2e-config-'));
   const ports = await writeConfig(configDir);
   log('config in', configDir, JSON.stringify(ports));
