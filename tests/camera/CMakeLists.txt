@@ -5,3 +5,5 @@ raf_test(test_camera_pipeline SOURCES test_pipeline.cpp test_smoothing.cpp LIBS 
 add_dependencies(test_camera_calibration raf-calibrate)
 raf_test(test_camera_sim_accuracy SOURCES test_sim_accuracy.cpp LIBS raf_camera raf_sim raf_runtime
          LABELS accuracy TIMEOUT 300)
+raf_test(test_camera_aravis SOURCES test_aravis.cpp LIBS raf_camera_io raf_camera LABELS integration
+         TIMEOUT 120)
