@@ -1,1 +1,5 @@
 raf_test(test_mechatag_plate SOURCES test_plate.cpp LIBS raf_sim_plate LABELS unit TIMEOUT 120)
+raf_test(test_mechatag_detector SOURCES test_detector.cpp LIBS raf_mechatag raf_sim_plate
+         LABELS unit TIMEOUT 180)
+raf_test(test_mechatag_service SOURCES test_service.cpp
+         LIBS raf_mechatag_service raf_mechatag_client LABELS integration TIMEOUT 180)
