@@ -7,3 +7,6 @@ raf_test(test_camera_sim_accuracy SOURCES test_sim_accuracy.cpp LIBS raf_camera 
          LABELS accuracy TIMEOUT 300)
 raf_test(test_camera_aravis SOURCES test_aravis.cpp LIBS raf_camera_io raf_camera LABELS integration
          TIMEOUT 120)
+raf_test(test_camera_cli SOURCES test_camera_cli.cpp LIBS raf_camera_io raf_camera raf_proto raf_net
+         LABELS integration TIMEOUT 180)
+add_dependencies(test_camera_cli raf-camera)

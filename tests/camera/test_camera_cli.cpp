@@ -1,0 +1,180 @@
+// raf-camera as a process: the offline --jsonl mode on an image folder
+// (timestamps, a truncated file, an unknown id) and the live service on
+// ZeroMQ (detections per frame, camera.status when the source fails, stop
+// on SIGTERM within a second).
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <zmq.hpp>
+
+#include "process.hpp"
+#include "raf/proto/detections.hpp"
+#include "raf/zmq_util.hpp"
+#include "synthetic_scene.hpp"
+#include "test_data.hpp"
+
+namespace raf::camera {
+namespace {
+
+namespace fs = std::filesystem;
+
+class CameraCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir = fs::temp_directory_path() / ("raf-camera-cli-" + std::to_string(getpid()));
+    frames = dir / "frames";
+    fs::create_directories(frames);
+    field = *load_field(std::string(RAF_SOURCE_DIR) + "/config/field.json");
+    parts = *load_parts(std::string(RAF_SOURCE_DIR) + "/config/parts.json");
+    const Intrinsics k = test::pinhole(1640, 1232, 1357.1);
+    const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+    const cv::Mat image = test::render(field, truth, parts.marker_size_mm, cam, {90});
+    cv::imwrite((frames / "f000.png").string(), image);
+    cv::imwrite((frames / "f001.png").string(), image);
+    // f002.png: cut in half, as by a crashed writer.
+    std::vector<unsigned char> png;
+    cv::imencode(".png", image, png);
+    std::ofstream((frames / "f002.png").string(), std::ios::binary)
+        .write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size() / 2));
+    cv::imwrite((frames / "f003.png").string(), image);
+    std::ofstream(frames / "timestamps.txt") << "f000.png 1000\nf001.png 34000\nf002.png 67000\n"
+                                                "f003.png 100000\n";
+    intrinsics = dir / "k.yml";
+    std::ofstream(intrinsics)
+        << "%YAML:1.0\n---\nimage_width: 1640\nimage_height: 1232\n"
+           "camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+           "   data: [ 1357.1, 0., 819.5, 0., 1357.1, 615.5, 0., 0., 1. ]\n"
+           "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n"
+           "   dt: d\n   data: [ 0., 0., 0., 0., 0. ]\n";
+  }
+  void TearDown() override { fs::remove_all(dir); }
+
+  fs::path dir, frames, intrinsics;
+  Field field;
+  PartsConfig parts;
+  const std::vector<test::SyntheticPart> truth = {{40, -350, -250, 65, 0}, {41, 120, -250, 65, 30}};
+};
+
+TEST_F(CameraCli, OfflineJsonlOneLinePerFrameAndATruncatedFileIsNamed) {
+  test::Process p({test::binary("raf-camera").string(), "--source", "images:" + frames.string(),
+                   "--intrinsics", intrinsics.string(), "--no-smoothing", "--jsonl", "-"},
+                  dir / "out", dir / "err");
+  ASSERT_EQ(p.wait(std::chrono::seconds(60)), 0) << p.err();
+  EXPECT_NE(p.err().find("f002.png"), std::string::npos) << p.err();
+  EXPECT_NE(p.err().find("truncated"), std::string::npos) << p.err();
+  std::istringstream lines(p.out());
+  std::string line;
+  std::vector<proto::Detections> out;
+  while (std::getline(lines, line)) {
+    auto d = proto::decode<proto::Detections>(line);  // validated against the schema
+    ASSERT_TRUE(d) << d.error->message();
+    out.push_back(*d.value);
+    auto j = nlohmann::json::parse(line);
+    for (const auto& part : j["parts"])
+      for (const char* key : {"id", "x", "y", "z", "yaw_deg", "state"})
+        EXPECT_TRUE(part.contains(key));
+  }
+  ASSERT_EQ(out.size(), 3u);  // f000, f001, f003
+  EXPECT_EQ(out[0].source_name, "f000.png");
+  EXPECT_EQ(out[2].source_name, "f003.png");
+  EXPECT_EQ(out[1].t_capture_ns, 34000);
+  EXPECT_EQ(out[2].t_capture_ns, 100000);
+  for (const auto& d : out) {
+    EXPECT_TRUE(d.pose_valid);
+    ASSERT_EQ(d.parts.size(), 2u);
+    for (const auto& part : d.parts) {
+      const auto& t = part.id == 40 ? truth[0] : truth[1];
+      EXPECT_NEAR(part.x, t.x, 1.5);
+      EXPECT_NEAR(part.y, t.y, 1.5);
+      EXPECT_EQ(part.state, "raw");
+    }
+    for (const auto& m : d.markers) EXPECT_NE(m.id, 90);  // unknown id ignored
+  }
+}
+
+TEST_F(CameraCli, OfflineWithoutTimestampsUsesFps) {
+  fs::remove(frames / "timestamps.txt");
+  fs::remove(frames / "f002.png");
+  test::Process p(
+      {test::binary("raf-camera").string(), "--source", "images:" + frames.string(), "--intrinsics",
+       intrinsics.string(), "--fps", "10", "--jsonl", (dir / "out.jsonl").string()},
+      dir / "out", dir / "err");
+  ASSERT_EQ(p.wait(std::chrono::seconds(60)), 0) << p.err();
+  std::ifstream in(dir / "out.jsonl");
+  std::string line;
+  std::vector<std::int64_t> stamps;
+  std::vector<std::string> states;
+  while (std::getline(in, line)) {
+    auto d = proto::decode<proto::Detections>(line);
+    ASSERT_TRUE(d);
+    stamps.push_back(d.value->t_capture_ns);
+    states.push_back(d.value->parts.at(0).state);
+  }
+  EXPECT_EQ(stamps, (std::vector<std::int64_t>{0, 100'000'000, 200'000'000}));
+  EXPECT_EQ(states[0], "new");  // smoothing on by default
+  EXPECT_EQ(states[1], "stationary");
+}
+
+TEST_F(CameraCli, LivePublishesDetectionsAndStopsOnSigterm) {
+  const std::string endpoint = "tcp://127.0.0.1:" + std::to_string(26000 + getpid() % 2000);
+  zmq::context_t ctx;
+  auto sub = make_socket(ctx, zmq::socket_type::sub, ZmqSettings{});
+  sub.set(zmq::sockopt::subscribe, "");
+  sub.connect(endpoint);
+  test::Process p({test::binary("raf-camera").string(), "--source", "images:" + frames.string(),
+                   "--intrinsics", intrinsics.string(), "--loop", "--pub", endpoint},
+                  dir / "out", dir / "err");
+  int detections = 0, statuses = 0;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while ((detections < 3 || statuses < 1) && std::chrono::steady_clock::now() < until) {
+    auto r = recv_topic_message(sub, std::chrono::milliseconds(100));
+    if (r.status != RecvStatus::Ok) continue;
+    if (r.message.topic == "detections") {
+      auto d = proto::decode<proto::Detections>(r.message.body);
+      ASSERT_TRUE(d) << d.error->message();
+      EXPECT_TRUE(d.value->pose_valid);
+      ++detections;
+    } else if (r.message.topic == "camera.status") {
+      ASSERT_TRUE(proto::decode<proto::CameraStatus>(r.message.body));
+      ++statuses;
+    }
+  }
+  EXPECT_GE(detections, 3);
+  EXPECT_GE(statuses, 1);
+  const auto t0 = std::chrono::steady_clock::now();
+  p.signal(SIGTERM);
+  EXPECT_EQ(p.wait(std::chrono::milliseconds(1500)), 0) << p.err();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(1500));
+}
+
+TEST_F(CameraCli, LiveReportsAFailingSourceWithRetry) {
+  const std::string endpoint = "tcp://127.0.0.1:" + std::to_string(28000 + getpid() % 2000);
+  zmq::context_t ctx;
+  auto sub = make_socket(ctx, zmq::socket_type::sub, ZmqSettings{});
+  sub.set(zmq::sockopt::subscribe, "camera.status");
+  sub.connect(endpoint);
+  test::Process p({test::binary("raf-camera").string(), "--source",
+                   "video:" + (dir / "no-such-video.mp4").string(), "--intrinsics",
+                   intrinsics.string(), "--pub", endpoint},
+                  dir / "out", dir / "err");
+  std::vector<proto::CameraStatus> seen;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (seen.size() < 2 && std::chrono::steady_clock::now() < until) {
+    auto r = recv_topic_message(sub, std::chrono::milliseconds(100));
+    if (r.status != RecvStatus::Ok) continue;
+    auto s = proto::decode<proto::CameraStatus>(r.message.body);
+    ASSERT_TRUE(s);
+    seen.push_back(*s.value);
+  }
+  ASSERT_GE(seen.size(), 2u);
+  EXPECT_FALSE(seen[0].ok);
+  EXPECT_NE(seen[0].message.find("no-such-video.mp4"), std::string::npos) << seen[0].message;
+  ASSERT_TRUE(seen[1].retry_in_ms.has_value());
+  EXPECT_GT(*seen[1].retry_in_ms, *seen[0].retry_in_ms);  // back-off grows
+  EXPECT_EQ(p.wait(std::chrono::milliseconds(0)), -1);    // still alive
+  EXPECT_EQ(p.stop(), 0);
+}
+
+}  // namespace
+}  // namespace raf::camera
