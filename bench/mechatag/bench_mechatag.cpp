@@ -1,0 +1,263 @@
+// bench_mechatag: the paper's 8 cases over its sweeps on simulator plates:
+// recognition rate, centre error against ground truth, RMSE, circularity,
+// eccentricity, pose error and time, for our detector, cv::HoughCircles and
+// cv::SimpleBlobDetector on the same images. Writes a Markdown report.
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <fstream>
+#include <iostream>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <thread>
+
+#include "raf/mechatag/detector.hpp"
+#include "raf/sim/plate.hpp"
+
+namespace {
+
+using namespace raf;
+using Clock = std::chrono::steady_clock;
+
+struct Found {
+  bool ok = false;
+  std::array<cv::Point2d, 2> center;
+  std::array<std::vector<cv::Point2d>, 2> rim;  // sampled detected contour
+  std::array<double, 2> circ{}, ecc{};
+};
+
+struct Stats {
+  int images = 0, recognised = 0;
+  std::vector<double> err, err_noisy, rmse, circ, ecc, ms, pose_t, pose_r;
+};
+
+double median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+double mean(const std::vector<double>& v) {
+  double s = 0;
+  for (double x : v) s += x;
+  return v.empty() ? NAN : s / v.size();
+}
+
+std::vector<cv::Point2d> circle_points(cv::Point2d c, double a, double b, double angle_deg) {
+  std::vector<cv::Point2d> out;
+  const double t = angle_deg * CV_PI / 180;
+  for (int k = 0; k < 64; ++k) {
+    const double s = 2 * CV_PI * k / 64;
+    out.push_back({c.x + a * std::cos(s) * std::cos(t) - b * std::sin(s) * std::sin(t),
+                   c.y + a * std::cos(s) * std::sin(t) + b * std::sin(s) * std::cos(t)});
+  }
+  return out;
+}
+
+// Two circles (small, large) nearest to the truth, by radius order.
+Found pair_from_circles(std::vector<std::pair<cv::Point2d, double>> c, const sim::PlateTruth& t) {
+  Found f;
+  if (c.size() < 2) return f;
+  for (int h = 0; h < 2; ++h) {
+    auto best = std::min_element(c.begin(), c.end(), [&](auto& a, auto& b) {
+      return cv::norm(a.first - t.holes[h].center_px) < cv::norm(b.first - t.holes[h].center_px);
+    });
+    f.center[h] = best->first;
+    f.rim[h] = circle_points(best->first, best->second, best->second, 0);
+    f.circ[h] = 1;
+    f.ecc[h] = 0;
+    if (h == 1 && best->second <= cv::norm(f.rim[0][0] - f.center[0])) return f;  // wrong identity
+  }
+  f.ok = true;
+  return f;
+}
+
+Found run_hough(const cv::Mat& img, const sim::PlateTruth& t) {
+  cv::Mat blurred;
+  cv::GaussianBlur(img, blurred, cv::Size(5, 5), 1.2);
+  std::vector<cv::Vec3f> circles;
+  cv::HoughCircles(blurred, circles, cv::HOUGH_GRADIENT, 1, 60, 100, 25, 25, 110);
+  std::vector<std::pair<cv::Point2d, double>> c;
+  for (const auto& v : circles) c.push_back({{v[0], v[1]}, v[2]});
+  return pair_from_circles(c, t);
+}
+
+Found run_blob(const cv::Mat& img, const sim::PlateTruth& t) {
+  cv::SimpleBlobDetector::Params p;
+  p.filterByColor = true;
+  p.blobColor = 0;
+  p.filterByArea = true;
+  p.minArea = 1000;
+  p.maxArea = 60000;
+  p.filterByCircularity = true;
+  p.minCircularity = 0.8f;
+  std::vector<cv::KeyPoint> kps;
+  cv::SimpleBlobDetector::create(p)->detect(img, kps);
+  std::vector<std::pair<cv::Point2d, double>> c;
+  for (const auto& k : kps) c.push_back({k.pt, k.size / 2});
+  return pair_from_circles(c, t);
+}
+
+Found run_ours(const mechatag::Detector& d, const cv::Mat& img, const mechatag::CameraIntrinsics& k,
+               std::optional<mechatag::MarkerPoseEstimate>* pose) {
+  const auto r = d.detect(img, k);
+  Found f;
+  if (!r.found) return f;
+  for (int h = 0; h < 2; ++h) {
+    const auto& e = r.holes[h].ellipse;
+    f.center[h] = r.holes[h].center_px;
+    f.rim[h] = circle_points(e.center, e.a, e.b, e.angle_deg);
+    f.circ[h] = r.holes[h].circularity;
+    f.ecc[h] = r.holes[h].eccentricity;
+  }
+  f.ok = true;
+  *pose = r.pose;
+  return f;
+}
+
+void score(Stats& s, const Found& f, const sim::PlateTruth& t, bool noisy) {
+  if (!noisy) ++s.images;
+  if (!f.ok) return;
+  double ss = 0;
+  int n = 0;
+  bool recognised = true;
+  for (int h = 0; h < 2; ++h) {
+    const double e = cv::norm(f.center[h] - t.holes[h].center_px);
+    recognised = recognised && e < 2.0;
+    (noisy ? s.err_noisy : s.err).push_back(e);
+    ss += e * e, ++n;
+    for (const auto& p : f.rim[h]) {
+      const cv::Vec3d x(p.x, p.y, 1), g = t.holes[h].rim_conic * x;
+      const double d = x.dot(g) / (2 * std::hypot(g[0], g[1]));
+      ss += d * d, ++n;
+    }
+    if (!noisy) s.circ.push_back(f.circ[h]), s.ecc.push_back(f.ecc[h]);
+  }
+  if (!noisy) {
+    s.recognised += recognised;
+    s.rmse.push_back(std::sqrt(ss / n));
+  }
+}
+
+std::string fmt(double v, int prec = 3) {
+  if (std::isnan(v)) return "-";
+  std::ostringstream o;
+  o.setf(std::ios::fixed);
+  o.precision(prec);
+  o << v;
+  return o.str();
+}
+
+std::string cpu_model() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app("bench_mechatag: the paper's Table 3 on simulator plates, ours vs OpenCV");
+  bool quick = false;
+  std::string report, config_file = std::string(RAF_SOURCE_DIR) + "/config/mechatag.json";
+  app.add_flag("--quick", quick, "A few poses per case (for the test suite)");
+  app.add_option("--report", report, "Write the Markdown report here");
+  app.add_option("--mechatag-config", config_file, "config/mechatag.json")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  auto doc = load_json_file(config_file);
+  if (!doc) return std::cerr << doc.error().message << "\n", 2;
+  const auto config = mechatag::parse_mechatag_config(*doc, config_file);
+  if (!config) return std::cerr << config.error().message << "\n", 2;
+  const mechatag::Detector detector(*config);
+  const auto geometry = *sim::PlateGeometry::from_config(*doc);
+  const auto camera = sim::PlateCamera::from_config(*doc);
+  mechatag::CameraIntrinsics k;
+  k.K = camera.K();
+  auto sweep = sim::paper_sweep(config->camera.working_distance_mm);
+  if (quick) {
+    std::vector<sim::SweepPoint> few;
+    for (const auto& p : sweep)
+      if ((p.sweep == "distance" && (p.value == 100 || p.value == 150)) ||
+          (p.sweep == "x" && p.value == 10) || (p.sweep == "z" && p.value == -15))
+        few.push_back(p);
+    sweep = few;
+  }
+  std::vector<std::string> names;
+  std::map<std::string, std::array<Stats, 3>> stats;  // ours, hough, blob
+  std::vector<double> ours_ms, hough_ms;
+  std::uint64_t seed = 1;
+  for (const auto& c : sim::PlateCase::all()) {
+    names.push_back(c.name());
+    auto& st = stats[c.name()];
+    for (const auto& p : sweep) {
+      for (bool noisy : {false, true}) {
+        const sim::RenderOptions o{quick ? 4 : 8, noisy ? 1.5 : 0.0, noisy ? 0.02 : 0.0, seed++};
+        const auto img = sim::render_plate(geometry, c, camera, p.pose, o);
+        std::optional<mechatag::MarkerPoseEstimate> pose;
+        auto t0 = Clock::now();
+        const Found ours = run_ours(detector, img.image, k, &pose);
+        const double ms_ours = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        t0 = Clock::now();
+        const Found hough = run_hough(img.image, img.truth);
+        const double ms_hough =
+            std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        const Found blob = run_blob(img.image, img.truth);
+        score(st[0], ours, img.truth, noisy);
+        score(st[1], hough, img.truth, noisy);
+        score(st[2], blob, img.truth, noisy);
+        ours_ms.push_back(ms_ours);
+        hough_ms.push_back(ms_hough);
+        if (!noisy && pose && (p.sweep != "distance" || p.value == 100)) {
+          st[0].pose_t.push_back(cv::norm(pose->tvec_mm - p.pose.t_mm));
+          cv::Vec3d r;
+          cv::Rodrigues(pose->R().t() * p.pose.R, r);
+          st[0].pose_r.push_back(cv::norm(r) * 180 / CV_PI);
+        }
+      }
+    }
+    std::cerr << c.name() << " done\n";
+  }
+  std::ostringstream md;
+  std::time_t now = std::time(nullptr);
+  char date[64];
+  std::strftime(date, sizeof date, "%Y-%m-%d %H:%M UTC", std::gmtime(&now));
+  md << "# MechaTag benchmark (simulator plates)\n\n"
+     << "Command: `bench_mechatag" << (quick ? " --quick" : "")
+     << (report.empty() ? "" : " --report " + report)
+     << "`  \nMachine: " << std::thread::hardware_concurrency() << " cores (nproc), " << cpu_model()
+     << "  \nDate: " << date << "  \nImages: " << sweep.size()
+     << " poses per case (the paper's sweeps), 1920x1200, f = 2048 px, each noiseless and with "
+        "noise "
+        "(read 1.5 + shot 0.02 grey levels^2 per level).\n\n"
+     << "Recognised: both holes found, identified (small/large) and within 2 px of the truth. "
+        "Centre error: against the image of each circle's centre (not the ellipse centre). RMSE: "
+        "over both centres and 64 points of each detected rim against the true rim ellipse (the "
+        "paper's features: contours and centres), px.\n\n"
+     << "| case | method | RR % | centre err px (noiseless) | centre err px (noise) | RMSE px | "
+        "f_circ | e | pose mm / deg (150 mm) |\n"
+     << "|---|---|---|---|---|---|---|---|---|\n";
+  const char* method[] = {"ours", "HoughCircles", "SimpleBlobDetector"};
+  for (const auto& n : names)
+    for (int m = 0; m < 3; ++m) {
+      const Stats& s = stats[n][m];
+      md << "| " << n << " | " << method[m] << " | "
+         << fmt(100.0 * s.recognised / std::max(1, s.images), 1) << " | " << fmt(mean(s.err))
+         << " | " << fmt(mean(s.err_noisy)) << " | " << fmt(mean(s.rmse)) << " | "
+         << fmt(mean(s.circ)) << " | " << fmt(mean(s.ecc)) << " | "
+         << (m == 0 ? fmt(mean(s.pose_t)) + " / " + fmt(mean(s.pose_r), 2) : "-") << " |\n";
+    }
+  const double ours_med = median(ours_ms), hough_med = median(hough_ms);
+  md << "\nTime per 1920x1200 image (median over all images, same run): ours " << fmt(ours_med, 2)
+     << " ms, HoughCircles " << fmt(hough_med, 2) << " ms: ours is " << fmt(hough_med / ours_med, 1)
+     << "x faster.\n";
+  std::cout << md.str();
+  if (!report.empty()) std::ofstream(report) << md.str();
+  // Exit status for the --quick test: every case recognised in every image.
+  for (const auto& n : names)
+    if (stats[n][0].recognised < stats[n][0].images) return 1;
+  return hough_med / ours_med >= 1.0 ? 0 : 1;
+}
