@@ -48,7 +48,10 @@ bool write_frame(const fs::path& out_dir, const std::string& stem, const std::st
                  int jpeg_quality, const raf::sim::SimFrame& frame) {
   const fs::path image = out_dir / (stem + "." + ext);
   std::vector<int> params;
-  if (ext == "jpg") params = {cv::IMWRITE_JPEG_QUALITY, jpeg_quality};
+  // Fast PNG compression: the files are scratch data and zlib's default
+  // level costs more than rendering a frame.
+  params = ext == "jpg" ? std::vector<int>{cv::IMWRITE_JPEG_QUALITY, jpeg_quality}
+                        : std::vector<int>{cv::IMWRITE_PNG_COMPRESSION, 1};
   if (!cv::imwrite(image.string(), frame.image, params)) return false;
   std::ofstream truth(out_dir / (stem + ".json"));
   truth << raf::sim::to_json(frame.truth).dump(1) << "\n";
