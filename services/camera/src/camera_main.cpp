@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <thread>
@@ -169,6 +170,17 @@ class Service {
   std::uint64_t status_seq_ = 0;
 };
 
+// A frame may take longer than a second (an 8 MP simulator render, a
+// blocking device read): once a stop is requested the process gets 800 ms
+// to finish cleanly, then exits anyway (sockets have linger 0).
+void stop_within_a_second() {
+  std::thread([] {
+    while (!raf::shutdown_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));
+    std::_Exit(0);
+  }).detach();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -178,7 +190,7 @@ int main(int argc, char** argv) {
   Options o;
   app.add_option("--source", o.source,
                  "images:DIR, video:FILE, sim:SCENARIO, v4l2:/dev/videoN, gst:PIPELINE or "
-                 "aravis:NAME (default: sim on the shipped paper-static scenario)");
+                 "aravis:NAME (default: sim on the shipped paper-static-binned scenario)");
   app.add_option("--intrinsics", o.intrinsics, "OpenCV YAML from raf-calibrate (not for sim:)");
   app.add_option("--jsonl", o.jsonl, "Offline: one JSON line per frame to FILE or - (stdout)");
   app.add_option("--pub", o.pub, "ZeroMQ PUB endpoint (default: services.json camera.pub_bind)");
@@ -194,6 +206,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   raf::install_shutdown_handlers();
+  stop_within_a_second();
   const auto config = raf::find_config_dir(common.config_dir);
   auto field = raf::load_field(config / "field.json");
   auto parts = raf::load_parts(config / "parts.json");
@@ -211,7 +224,8 @@ int main(int argc, char** argv) {
     std::cerr << settings.error().message << "\n";
     return 1;
   }
-  if (o.source.empty()) o.source = "sim:" + (config / "scenarios" / "paper-static.json").string();
+  if (o.source.empty())
+    o.source = "sim:" + (config / "scenarios" / "paper-static-binned.json").string();
   settings->pipeline.smoothing_enabled = !o.no_smoothing;
 
   Intrinsics intrinsics;
