@@ -51,7 +51,7 @@ services:
   mechatag:
     <<: *raf
     profiles: ["workstation"]
-    command: ["raf-mechatag", "serve"]
+    command: ["raf-mechatag"]
 
 volumes:
   raf-data:

@@ -283,6 +283,20 @@ TEST(ClockDraw, ARestartRedrawsAndTheDrawIsInTheState) {
   EXPECT_GE(draws.size(), 3u);  // eight restarts, not the same draw every time
 }
 
+TEST(ClockDraw, AFixedDrawGivesEveryRunThoseTypesInSlotOrder) {
+  ClockConfig cfg = shipped_rules(1);
+  cfg.fixed_draw = "BGGR";
+  const Clock clock(cfg);
+  ClockState s = trial_in_round(clock, 3);
+  for (int i = 0; i < 3; ++i) {
+    const std::int64_t t = kT0 + (1 + 61 * i) * kS;
+    s = must(clock, s, StartRun{}, t);
+    EXPECT_EQ(Clock::incoming_letters(s), "BGGR");
+    EXPECT_EQ(s.draw.at(3).id, 43);
+    s = must(clock, s, StopRun{}, t + kS);
+  }
+}
+
 TEST(ClockState, JsonRoundTrips) {
   const Clock clock(shipped_rules());
   ClockState s = trial_in_round(clock, 3);

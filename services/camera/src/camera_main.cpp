@@ -28,6 +28,7 @@ struct Options {
   std::string pub;
   bool no_smoothing = false;
   bool realtime = false;
+  double speed = 0;
   bool loop = false;
   double fps = 30;
   std::int64_t max_frames = -1;
@@ -196,6 +197,10 @@ int main(int argc, char** argv) {
   app.add_option("--pub", o.pub, "ZeroMQ PUB endpoint (default: services.json camera.pub_bind)");
   app.add_flag("--no-smoothing", o.no_smoothing, "Report each frame's raw measurement");
   app.add_flag("--realtime", o.realtime, "sim: pace frames at the scenario's frame rate");
+  app.add_option("--speed", o.speed,
+                 "sim: pace at N times the scenario's rate, stamping frames with wall-clock "
+                 "capture times and skipping those the renderer cannot make in time")
+      ->check(CLI::PositiveNumber);
   app.add_flag("--loop", o.loop, "images, video, sim: start again at the end");
   app.add_option("--fps", o.fps, "images: frame rate for capture times without timestamps.txt")
       ->check(CLI::PositiveNumber);
@@ -240,7 +245,7 @@ int main(int argc, char** argv) {
     std::cerr << "--intrinsics FILE is required for source " << o.source << "\n";
     return 2;
   }
-  SourceOptions so{o.fps, o.realtime, o.loop, common.config_dir};
+  SourceOptions so{o.fps, o.realtime, o.speed, o.loop, common.config_dir};
   auto source = make_source(o.source, so);
   if (!source) {
     std::cerr << source.error().message << "\n";

@@ -1,5 +1,12 @@
 // sim:SCENARIO — frames rendered by raf-sim, as fast as possible or paced at
-// the scenario's frame rate (--realtime), optionally looping.
+// the scenario's frame rate (--realtime) or a multiple of it (--speed N),
+// optionally looping.
+//
+// As fast as possible, a frame's capture time is the scenario's own time (from
+// 0), which is what offline evaluation wants. Paced, the source behaves like a
+// live camera: a frame's capture time is the wall-clock instant it is due, and
+// a frame the renderer could not produce in time is skipped (a camera does not
+// wait for a slow consumer), so a run at speed N takes its duration / N.
 #include <chrono>
 #include <thread>
 
@@ -41,7 +48,7 @@ class SimSource : public FrameSource {
     scenario_ = std::move(*scenario);
     renderer_ = std::make_unique<sim::FieldRenderer>(std::move(*field), std::move(*parts));
     next_ = 0;
-    start_ = std::chrono::steady_clock::now();
+    restart_clock();
     intrinsics_ = to_intrinsics(scenario_->intrinsics());
     return "";
   }
@@ -54,24 +61,34 @@ class SimSource : public FrameSource {
     if (next_ >= scenario_->frame_count()) {
       if (!options_.loop) return ReadStatus::End;
       next_ = 0, ++loops_;
-      start_ = std::chrono::steady_clock::now();
+      restart_clock();
     }
-    if (options_.realtime) {
-      const auto due =
-          start_ + std::chrono::nanoseconds(std::int64_t(next_ * 1e9 / scenario_->fps()));
+    const double speed = pace();
+    std::int64_t wall_capture_ns = 0;
+    if (speed > 0) {
+      const double rate = scenario_->fps() * speed;
+      // Skip what is already late: the frame due now is the one to show.
+      const auto late = std::chrono::steady_clock::now() - start_;
+      next_ = std::max(next_, std::int64_t(std::chrono::duration<double>(late).count() * rate));
+      if (next_ >= scenario_->frame_count()) return read(frame, timeout_ms);  // end or loop
+      const auto offset = std::chrono::nanoseconds(std::int64_t(double(next_) * 1e9 / rate));
+      const auto due = start_ + offset;
       if (due - std::chrono::steady_clock::now() > std::chrono::milliseconds(timeout_ms)) {
         std::this_thread::sleep_for(std::chrono::milliseconds(timeout_ms));
         return ReadStatus::Timeout;
       }
       std::this_thread::sleep_until(due);
+      wall_capture_ns = start_wall_ns_ + offset.count();
     }
     sim::SimFrame rendered = renderer_->render(*scenario_, next_);
     frame = Frame{};
     frame.image = std::move(rendered.image);
     frame.frame = next_ + loops_ * scenario_->frame_count();
     const double period_ns = 1e9 / scenario_->fps();
-    frame.t_capture_ns = rendered.truth.t_capture_ns +
-                         std::int64_t(double(loops_ * scenario_->frame_count()) * period_ns);
+    frame.t_capture_ns =
+        speed > 0 ? wall_capture_ns
+                  : rendered.truth.t_capture_ns +
+                        std::int64_t(double(loops_ * scenario_->frame_count()) * period_ns);
     intrinsics_ = to_intrinsics(rendered.truth.intrinsics);
     ++next_;
     return ReadStatus::Ok;
@@ -80,6 +97,14 @@ class SimSource : public FrameSource {
   std::optional<Intrinsics> intrinsics() const override { return intrinsics_; }
 
  private:
+  double pace() const {
+    return options_.speed > 0 ? options_.speed : (options_.realtime ? 1.0 : 0.0);
+  }
+  void restart_clock() {
+    start_ = std::chrono::steady_clock::now();
+    start_wall_ns_ = wall_ns();
+  }
+
   std::filesystem::path scenario_path_;
   SourceOptions options_;
   std::optional<sim::Scenario> scenario_;
@@ -87,6 +112,7 @@ class SimSource : public FrameSource {
   std::optional<Intrinsics> intrinsics_;
   std::int64_t next_ = 0, loops_ = 0;
   std::chrono::steady_clock::time_point start_;
+  std::int64_t start_wall_ns_ = 0;
 };
 
 }  // namespace

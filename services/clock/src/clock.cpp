@@ -124,6 +124,13 @@ std::string Clock::incoming_letters(const ClockState& s) {
 }
 
 std::vector<DrawnPart> Clock::draw(std::int64_t trial_id, int round, int run) const {
+  if (!config_.fixed_draw.empty()) {
+    std::vector<DrawnPart> out;
+    for (std::size_t i = 0; i < config_.incoming_part_ids.size() && i < config_.fixed_draw.size();
+         ++i)
+      out.push_back({static_cast<int>(i) + 1, config_.incoming_part_ids[i], config_.fixed_draw[i]});
+    return out;
+  }
   auto rule_it = config_.draw.find(round);
   DrawRule rule = rule_it != config_.draw.end() ? rule_it->second : DrawRule{{'B'}, {}};
   if (rule.allowed.empty()) rule.allowed = {'B'};

@@ -16,6 +16,9 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 0;
   auto* seed_opt =
       app.add_option("--seed", seed, "Draw seed (default: services.json clock.draw_seed)");
+  app.add_option("--fixed-draw", options.fixed_draw,
+                 "Rehearsal: every run gets these part types, slot 1 first (e.g. BGGR) instead of "
+                 "the random draw");
   app.add_option("--journal", options.journal,
                  "Journal file (default: services.json clock.journal)");
   CLI11_PARSE(app, argc, argv);

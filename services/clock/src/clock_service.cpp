@@ -85,6 +85,14 @@ Result<std::unique_ptr<ClockService>> ClockService::create(const ServiceOptions&
 
   ClockConfig cfg = *rules;
   cfg.draw_seed = options.seed.value_or(service->draw_seed);
+  if (!options.fixed_draw.empty()) {
+    const auto& ids = cfg.incoming_part_ids;
+    if (options.fixed_draw.size() != ids.size() ||
+        options.fixed_draw.find_first_not_of("RGB") != std::string::npos)
+      return make_error("--fixed-draw: expected " + std::to_string(ids.size()) +
+                        " letters of R, G, B (slot 1 first), got '" + options.fixed_draw + "'");
+    cfg.fixed_draw = options.fixed_draw;
+  }
   if (!options.journal.empty()) service->journal = options.journal;
   std::unique_ptr<ClockService> svc(
       new ClockService(cfg, *service, layout_from_field(*field), options));

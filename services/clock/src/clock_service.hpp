@@ -24,6 +24,7 @@ namespace raf::clock {
 struct ServiceOptions {
   std::filesystem::path config_dir;
   std::optional<std::uint64_t> seed;  // --seed: overrides services.json clock.draw_seed
+  std::string fixed_draw;             // --fixed-draw: the same types every run (rehearsals)
   std::string journal;                // --journal: overrides clock.journal
 };
 

@@ -13,7 +13,8 @@ namespace raf::camera {
 
 struct SourceOptions {
   double fps = 30;         // images: capture times when there is no timestamps.txt
-  bool realtime = false;   // sim: pace frames at the scenario's rate
+  bool realtime = false;   // sim: pace frames at the scenario's rate (same as speed 1)
+  double speed = 0;        // sim: pace at this many times the scenario's rate (0: off)
   bool loop = false;       // images, video, sim: start again at the end
   std::string config_dir;  // sim: where field.json and parts.json are
 };

@@ -33,6 +33,9 @@ struct ClockConfig {
   std::map<int, DrawRule> draw;                        // round -> rule
   std::vector<int> incoming_part_ids{40, 41, 42, 43};  // part id of slot 1..4
   std::uint64_t draw_seed = 0;
+  // Rehearsals and the demo: every run gets these types (e.g. "BGGR", slot 1
+  // first) instead of a random draw. Empty: the random draw of the rules.
+  std::string fixed_draw;
   RobotProtocolConfig robot;
 
   double spacing_s(int round) const;

@@ -1,0 +1,438 @@
+#!/usr/bin/env python3
+"""The demo: the whole stack on a simulated Robot@Factory round-3 run.
+
+Separate processes over real ZeroMQ and UDP on loopback: raf-camera reading
+raf-sim frames of the paper's round-3 run, raf-referee, raf-clock, the clock's
+terminal display, and recorders. It shows progress and ends with the final
+score, each part's arrival time, and a folder with the detections log, the
+referee journal, annotated frames and a report (position errors against the
+simulator's ground truth, frame-to-score latency, each service's CPU time and
+peak memory). Any process that fails ends the demo with a clear message and a
+non-zero exit.
+
+--speed N plays the world N times faster: the camera paces the scenario at N
+times its frame rate and the referee's machine delay and placement dwell are
+divided by N, so every stamp stays an honest wall-clock stamp. Times in the
+report are converted back to the scenario's (match) seconds.
+"""
+import argparse
+import json
+import os
+import pathlib
+import shutil
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def log(msg):
+    print(msg, flush=True)
+
+
+def free_tcp_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class DemoFailed(Exception):
+    pass
+
+
+class Process:
+    def __init__(self, name, argv, log_path, expect_exit=False):
+        self.name, self.argv, self.expect_exit = name, argv, expect_exit
+        self.log_path = log_path
+        self.log_file = open(log_path, "wb")
+        self.popen = subprocess.Popen(argv, stdout=self.log_file, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, cwd=ROOT)
+        self.rusage = None
+        self.returncode = None
+
+    def poll(self):
+        """Reaps the process if it ended (keeping its rusage); returns its exit code or None."""
+        if self.returncode is not None:
+            return self.returncode
+        pid, status, rusage = os.wait4(self.popen.pid, os.WNOHANG)
+        if pid == 0:
+            return None
+        self.rusage = rusage
+        self.returncode = os.waitstatus_to_exitcode(status)
+        self.popen.returncode = self.returncode
+        self.log_file.close()
+        return self.returncode
+
+    def stop(self, timeout=3.0):
+        if self.poll() is not None:
+            return
+        self.popen.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.poll() is not None:
+                return
+            time.sleep(0.05)
+        self.popen.kill()
+        while self.poll() is None:
+            time.sleep(0.05)
+
+    def tail(self, n=15):
+        try:
+            return "\n".join(pathlib.Path(self.log_path).read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return ""
+
+
+class Stack:
+    def __init__(self, out):
+        self.out = out
+        self.procs = {}
+
+    def start(self, name, argv, expect_exit=False):
+        proc = Process(name, [str(a) for a in argv], self.out / "logs" / f"{name}.log", expect_exit)
+        self.procs[name] = proc
+        return proc
+
+    def check(self):
+        for p in self.procs.values():
+            code = p.poll()
+            if code is not None and (not p.expect_exit or code != 0):
+                raise DemoFailed(f"{p.name} exited with code {code}:\n{p.tail()}")
+
+    def stop_all(self):
+        for p in reversed(list(self.procs.values())):
+            p.stop()
+
+
+def build_dir():
+    return pathlib.Path(os.environ.get("BUILD_DIR", ROOT / "build")).resolve()
+
+
+def binary(name):
+    found = list((build_dir() / "services").glob(f"*/{name}"))
+    if not found:
+        raise DemoFailed(f"{name} is not built in {build_dir()} (run scripts/build)")
+    return found[0]
+
+
+def make_config(out, ports, speed):
+    """A copy of config/ on free loopback ports, so the demo never collides with a running stack."""
+    cfg = out / "config"
+    shutil.copytree(ROOT / "config", cfg)
+    services = json.loads((cfg / "services.json").read_text())
+    services["camera"]["pub_bind"] = f"tcp://127.0.0.1:{ports['camera']}"
+    ref = services["referee"]
+    ref["detections_connect"] = f"tcp://127.0.0.1:{ports['camera']}"
+    ref["clock_connect"] = f"tcp://127.0.0.1:{ports['clock_pub']}"
+    ref["pub_bind"] = f"tcp://127.0.0.1:{ports['referee_pub']}"
+    ref["cmd_bind"] = f"tcp://127.0.0.1:{ports['referee_cmd']}"
+    ref["journal"] = str(out / "referee.sqlite")
+    clk = services["clock"]
+    clk["referee_connect"] = f"tcp://127.0.0.1:{ports['referee_pub']}"
+    clk["pub_bind"] = f"tcp://127.0.0.1:{ports['clock_pub']}"
+    clk["cmd_bind"] = f"tcp://127.0.0.1:{ports['clock_cmd']}"
+    clk["journal"] = str(out / "clock.sqlite")
+    clk["broadcast"] = {"mode": "unicast", "address": "127.0.0.1", "port": ports["display"],
+                        "targets": [f"127.0.0.1:{ports['display']}"], "rate_hz": 10}
+    clk["robot_udp_bind"] = "127.0.0.1"
+    (cfg / "services.json").write_text(json.dumps(services, indent=2))
+    rules = json.loads((cfg / "rules.json").read_text())
+    rules["robot_protocol"]["port"] = ports["robot"]
+    (cfg / "rules.json").write_text(json.dumps(rules, indent=2))
+    return cfg
+
+
+def read_jsonl(path):
+    out = []
+    try:
+        with open(path) as f:
+            for line in f:
+                line = line.strip()
+                if line:
+                    try:
+                        out.append(json.loads(line))
+                    except json.JSONDecodeError:
+                        pass
+    except FileNotFoundError:
+        pass
+    return out
+
+
+def last_referee_state(tap_path):
+    states = [r["msg"] for r in read_jsonl(tap_path) if r.get("topic") == "referee.state"]
+    return states[-1] if states else None
+
+
+def ctl(cfg, ports, *args):
+    argv = [binary("raf-ctl"), "--config", cfg, "--clock", f"tcp://127.0.0.1:{ports['clock_cmd']}",
+            "--referee", f"tcp://127.0.0.1:{ports['referee_cmd']}", *args]
+    r = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=10)
+    if r.returncode != 0:
+        raise DemoFailed(f"raf-ctl {' '.join(args)} failed: {r.stdout}{r.stderr}")
+    return r.stdout
+
+
+def wait_for(cond, timeout, what, stack):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        stack.check()
+        if cond():
+            return
+        time.sleep(0.1)
+    raise DemoFailed(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def parts_line(state):
+    return "  ".join(f"{p['id']}:{p['color'][0]}/{p['state']}" for p in state.get("parts", []))
+
+
+def percentile(values, q):
+    if not values:
+        return None
+    values = sorted(values)
+    k = min(len(values) - 1, max(0, int(round(q / 100.0 * (len(values) - 1)))))
+    return values[k]
+
+
+def latency_ms(referee_tap):
+    """Capture stamp of a frame -> the referee's publication of the state it caused (first state per frame)."""
+    seen, lat = set(), []
+    for r in read_jsonl(referee_tap):
+        if r.get("topic") != "referee.state":
+            continue
+        m = r["msg"]
+        t = m.get("last_t_capture_ns")
+        if t and t not in seen:
+            seen.add(t)
+            lat.append((m["stamp_ns"] - t) / 1e6)
+    return lat
+
+
+def write_intrinsics_yaml(path, intr):
+    k = [intr["fx"], 0, intr["cx"], 0, intr["fy"], intr["cy"], 0, 0, 1]
+    d = intr.get("dist", [0, 0, 0, 0, 0])
+    path.write_text(
+        "%YAML:1.0\n---\n"
+        f"image_width: {intr['width_px']}\nimage_height: {intr['height_px']}\n"
+        "camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+        f"   data: [ {', '.join(repr(float(v)) for v in k)} ]\n"
+        "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
+        f"   data: [ {', '.join(repr(float(v)) for v in d)} ]\n")
+
+
+def position_errors(out, scenario, detections_tap, cfg, frame_step):
+    """Renders every frame_step-th frame with its ground truth, compares the camera's part positions
+    for the same frames, and annotates those frames."""
+    dets = {}
+    for r in read_jsonl(detections_tap):
+        if r.get("topic") == "detections":
+            dets[r["msg"]["frame"]] = r["msg"]
+    if not dets:
+        return {"frames": 0}
+    frames_dir = out / "frames"
+    frames_dir.mkdir(exist_ok=True)
+    last = max(dets)
+    wanted = [f for f in range(0, last + 1, frame_step) if f in dets]
+    for f in wanted:
+        subprocess.run([str(binary("raf-sim")), "--config", str(cfg), "--scenario", str(scenario),
+                        "--out", str(frames_dir), "--first", str(f), "--frames", "1"],
+                       check=True, capture_output=True, timeout=120)
+    errs_x, errs_y, seen, visible = [], [], 0, 0
+    annotated_lines = []
+    intrinsics = None
+    for f in wanted:
+        truth_files = sorted(frames_dir.glob(f"*{f:06d}.json"))
+        if not truth_files:
+            continue
+        truth = json.loads(truth_files[0].read_text())
+        intrinsics = truth.get("intrinsics", intrinsics)
+        measured = {p["id"]: p for p in dets[f]["parts"] if p.get("state") != "invalid"}
+        for p in truth.get("parts", []):
+            if not p.get("visible"):
+                continue
+            visible += 1
+            if p["id"] in measured:
+                seen += 1
+                errs_x.append(abs(measured[p["id"]]["x"] - p["x_mm"]))
+                errs_y.append(abs(measured[p["id"]]["y"] - p["y_mm"]))
+        image = truth_files[0].with_suffix(".png").name
+        annotated_lines.append(json.dumps(dict(dets[f], source_name=image)))
+    result = {"frames": len(wanted), "visible_parts": visible, "detected_parts": seen,
+              "mean_abs_x_mm": statistics.fmean(errs_x) if errs_x else None,
+              "mean_abs_y_mm": statistics.fmean(errs_y) if errs_y else None,
+              "max_abs_x_mm": max(errs_x) if errs_x else None,
+              "max_abs_y_mm": max(errs_y) if errs_y else None}
+    if intrinsics and annotated_lines:
+        (out / "annotated.jsonl").write_text("\n".join(annotated_lines) + "\n")
+        write_intrinsics_yaml(out / "intrinsics.yml", intrinsics)
+        subprocess.run([str(binary("raf-annotate")), "--config", str(cfg), "--frames", str(frames_dir),
+                        "--detections", str(out / "annotated.jsonl"), "--intrinsics",
+                        str(out / "intrinsics.yml"), "--out", str(out / "annotated")],
+                       capture_output=True, timeout=300)
+    return result
+
+
+def usage_of(proc):
+    if proc.rusage is None:
+        return None
+    return {"cpu_s": round(proc.rusage.ru_utime + proc.rusage.ru_stime, 2),
+            "peak_rss_mb": round(proc.rusage.ru_maxrss / 1024.0, 1)}
+
+
+def run(args):
+    out = pathlib.Path(args.out or ROOT / "out" / time.strftime("demo-%Y%m%d-%H%M%S")).resolve()
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    scenario = pathlib.Path(args.scenario).resolve()
+    sc = json.loads(scenario.read_text())
+    timing = sc.get("timing", {})
+    speed = args.speed
+    ports = {k: free_tcp_port() for k in ("camera", "referee_pub", "referee_cmd", "clock_pub", "clock_cmd")}
+    ports.update(display=free_udp_port(), robot=free_udp_port())
+    cfg = make_config(out, ports, speed)
+    rules = json.loads((cfg / "rules.json").read_text())
+    machine_delay = timing.get("machine_processing_delay_s", rules["machine_processing_delay_s"])
+    dwell = rules["placement_dwell_s"]
+    draw = "".join(p["type"] for p in sorted(sc["parts"], key=lambda p: p.get("slot", p["id"])))
+    log(f"demo: {sc.get('name', scenario.stem)}: {sc.get('description', '')}")
+    log(f"demo: output in {out}; speed x{speed:g}; draw {draw}")
+
+    stack = Stack(out)
+    try:
+        stack.start("referee", [binary("raf-referee"), "--config", cfg,
+                                "--machine-delay-s", machine_delay / speed, "--dwell-s", dwell / speed])
+        stack.start("clock", [binary("raf-clock"), "--config", cfg, "--fixed-draw", draw])
+        stack.start("tap-referee", [binary("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['referee_pub']}",
+                                    "--topic", "referee.", "--out", out / "referee.jsonl"])
+        stack.start("tap-clock", [binary("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['clock_pub']}",
+                                  "--topic", "clock.run", "--out", out / "clock.jsonl"])
+        stack.start("tap-detections", [binary("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['camera']}",
+                                       "--topic", "detections", "--out", out / "detections.jsonl"])
+        stack.start("display", [binary("raf-clock-display"), "--config", cfg, "--port", ports["display"],
+                                "--bind", "127.0.0.1", "--plain", "--no-color"])
+        wait_for(lambda: last_referee_state(out / "referee.jsonl") is not None, 15, "the referee's first state",
+                 stack)
+        ctl(cfg, ports, "start-trial", "--round", "3")
+        ctl(cfg, ports, "start-run")
+        wait_for(lambda: (last_referee_state(out / "referee.jsonl") or {}).get("run_active"), 10,
+                 "the referee to follow the run start", stack)
+        camera = stack.start("camera", [binary("raf-camera"), "--config", cfg, "--source", f"sim:{scenario}",
+                                        "--speed", speed], expect_exit=True)
+        t0 = time.monotonic()
+        last_print = 0.0
+        while camera.poll() is None:
+            stack.check()
+            if time.monotonic() - last_print >= args.progress_s:
+                last_print = time.monotonic()
+                st = last_referee_state(out / "referee.jsonl") or {}
+                frames = sum(1 for _ in open(out / "detections.jsonl")) if (out / "detections.jsonl").exists() else 0
+                match_s = (time.monotonic() - t0) * speed
+                log(f"  match {match_s:6.1f} s / {sc.get('duration_s', 0):.0f} s  frames {frames:5d}  "
+                    f"score {st.get('score', 0)}  {parts_line(st)}")
+            time.sleep(0.1)
+        stack.check()
+        time.sleep(1.5)  # the last frames reach the referee
+        ctl(cfg, ports, "stop-run")
+        time.sleep(1.0)
+        final = last_referee_state(out / "referee.jsonl")
+        history = subprocess.run([str(binary("raf-referee")), "--config", str(cfg), "history"],
+                                 capture_output=True, text=True, timeout=10).stdout
+    finally:
+        stack.stop_all()
+
+    if final is None:
+        raise DemoFailed("no referee state was recorded")
+    log("")
+    log(f"FINAL SCORE: {final['score']}  (expected {timing.get('expected_points', '?')})")
+    for p in final["parts"]:
+        arrival = p.get("arrival_s")
+        shown = f"arrived at {arrival * speed:6.1f} s" if arrival is not None else "not delivered"
+        log(f"  part {p['id']}: started {p['initial_type']} now {p['type']} {p['state']:<10} {p['points']} pt  {shown}")
+
+    errors = position_errors(out, scenario, out / "detections.jsonl", cfg, args.truth_every)
+    lat = latency_ms(out / "referee.jsonl")
+    report = {
+        "scenario": str(scenario), "speed": speed, "score": final["score"],
+        "expected_score": timing.get("expected_points"),
+        "parts": [{"id": p["id"], "initial_type": p["initial_type"], "type": p["type"], "state": p["state"],
+                   "points": p["points"],
+                   "arrival_match_s": None if p.get("arrival_s") is None else round(p["arrival_s"] * speed, 2)}
+                  for p in final["parts"]],
+        "position_error": errors,
+        "latency_ms": {"frames": len(lat), "median": statistics.median(lat) if lat else None,
+                       "p99": percentile(lat, 99)},
+        "processes": {name: usage_of(p) for name, p in stack.procs.items()},
+        "history": history,
+    }
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    write_report_md(out, report)
+    log("")
+    log((out / "report.md").read_text())
+    expected = timing.get("expected_points")
+    if expected is not None and final["score"] != expected:
+        raise DemoFailed(f"the run scored {final['score']}, the scenario expects {expected}")
+    return 0
+
+
+def fmt(v, unit=""):
+    return "n/a" if v is None else (f"{v:.2f}{unit}" if isinstance(v, float) else f"{v}{unit}")
+
+
+def write_report_md(out, r):
+    e, lat = r["position_error"], r["latency_ms"]
+    lines = [
+        f"# Demo report: {pathlib.Path(r['scenario']).name} at speed x{r['speed']:g}", "",
+        f"Final score **{r['score']}** (the scenario expects {r['expected_score']}).", "",
+        "| part | started | now | state | points | arrival (match s) |", "|---|---|---|---|---|---|"]
+    for p in r["parts"]:
+        lines.append(f"| {p['id']} | {p['initial_type']} | {p['type']} | {p['state']} | {p['points']} | "
+                     f"{fmt(p['arrival_match_s'])} |")
+    lines += ["", "## Part positions against the simulator's ground truth",
+              f"{e.get('frames', 0)} frames compared; {e.get('detected_parts', 0)} of {e.get('visible_parts', 0)} "
+              f"visible parts detected.", "",
+              f"- mean |error| x: {fmt(e.get('mean_abs_x_mm'), ' mm')}, y: {fmt(e.get('mean_abs_y_mm'), ' mm')}",
+              f"- max |error| x: {fmt(e.get('max_abs_x_mm'), ' mm')}, y: {fmt(e.get('max_abs_y_mm'), ' mm')}",
+              "", "## Frame-to-score latency",
+              f"From a frame's capture stamp to the referee's publication of the state it caused, over "
+              f"{lat['frames']} frames: median {fmt(lat['median'], ' ms')}, p99 {fmt(lat['p99'], ' ms')}.",
+              "", "## Processes (CPU time and peak memory over the run)", "",
+              "| process | CPU s | peak RSS MB |", "|---|---|---|"]
+    for name, u in r["processes"].items():
+        if u:
+            lines.append(f"| {name} | {u['cpu_s']} | {u['peak_rss_mb']} |")
+    lines += ["", "Files: `detections.jsonl`, `referee.jsonl`, `clock.jsonl`, `referee.sqlite` (the journal), "
+              "`annotated/` (frames with markers, zones and part positions), `logs/`."]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default=str(ROOT / "config" / "scenarios" / "round3.json"))
+    ap.add_argument("--speed", type=float, default=4.0, help="play the match this many times faster (default 4)")
+    ap.add_argument("--out", help="output folder (default out/demo-DATE)")
+    ap.add_argument("--truth-every", type=int, default=100, help="compare every Nth frame with ground truth")
+    ap.add_argument("--progress-s", type=float, default=2.0, help="seconds between progress lines")
+    args = ap.parse_args()
+    if args.speed <= 0:
+        ap.error("--speed must be positive")
+    try:
+        return run(args)
+    except DemoFailed as e:
+        print(f"demo FAILED: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("demo interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
