@@ -59,6 +59,7 @@ class Process:
                                       stdin=subprocess.DEVNULL, cwd=ROOT)
         self.rusage = None
         self.returncode = None
+        self.peak_rss_kb = 0
 
     def poll(self):
         """Reaps the process if it ended (keeping its rusage); returns its exit code or None."""
@@ -73,7 +74,20 @@ class Process:
         self.log_file.close()
         return self.returncode
 
+    def sample_memory(self):
+        """Peak resident memory of the running program (VmHWM: ru_maxrss would count the
+        Python parent's image that the child had between fork and exec)."""
+        if self.returncode is not None:
+            return
+        try:
+            for line in open(f"/proc/{self.popen.pid}/status"):
+                if line.startswith("VmHWM:"):
+                    self.peak_rss_kb = max(self.peak_rss_kb, int(line.split()[1]))
+        except (OSError, ValueError):
+            pass
+
     def stop(self, timeout=3.0):
+        self.sample_memory()
         if self.poll() is not None:
             return
         self.popen.send_signal(signal.SIGTERM)
@@ -105,6 +119,7 @@ class Stack:
 
     def check(self):
         for p in self.procs.values():
+            p.sample_memory()
             code = p.poll()
             if code is not None and (not p.expect_exit or code != 0):
                 raise DemoFailed(f"{p.name} exited with code {code}:\n{p.tail()}")
@@ -143,7 +158,7 @@ def make_config(out, ports, speed):
     clk["cmd_bind"] = f"tcp://127.0.0.1:{ports['clock_cmd']}"
     clk["journal"] = str(out / "clock.sqlite")
     clk["broadcast"] = {"mode": "unicast", "address": "127.0.0.1", "port": ports["display"],
-                        "targets": [f"127.0.0.1:{ports['display']}"], "rate_hz": 10}
+                        "targets": [{"address": "127.0.0.1", "port": ports["display"]}], "rate_hz": 10}
     clk["robot_udp_bind"] = "127.0.0.1"
     (cfg / "services.json").write_text(json.dumps(services, indent=2))
     rules = json.loads((cfg / "rules.json").read_text())
@@ -277,7 +292,7 @@ def position_errors(out, scenario, detections_tap, cfg, frame_step):
         write_intrinsics_yaml(out / "intrinsics.yml", intrinsics)
         subprocess.run([str(binary("raf-annotate")), "--config", str(cfg), "--frames", str(frames_dir),
                         "--detections", str(out / "annotated.jsonl"), "--intrinsics",
-                        str(out / "intrinsics.yml"), "--out", str(out / "annotated")],
+                        str(out / "intrinsics.yml"), "--out", str(out / "annotated"), "--format", "png"],
                        capture_output=True, timeout=300)
     return result
 
@@ -286,7 +301,7 @@ def usage_of(proc):
     if proc.rusage is None:
         return None
     return {"cpu_s": round(proc.rusage.ru_utime + proc.rusage.ru_stime, 2),
-            "peak_rss_mb": round(proc.rusage.ru_maxrss / 1024.0, 1)}
+            "peak_rss_mb": round(proc.peak_rss_kb / 1024.0, 1)}
 
 
 def run(args):

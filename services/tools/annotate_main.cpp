@@ -96,6 +96,7 @@ int main(int argc, char** argv) {
   raf::add_common_options(app, common);
   std::string frames_dir, detections_file, intrinsics_file, out_dir;
   int every = 1;
+  std::string format = "jpg";
   app.add_option("--frames", frames_dir, "Folder with the frames (the detections' source_name)")
       ->required();
   app.add_option("--detections", detections_file, "raf-camera --jsonl output")->required();
@@ -104,6 +105,9 @@ int main(int argc, char** argv) {
       ->required();
   app.add_option("--out", out_dir, "Output folder")->required();
   app.add_option("--every", every, "Annotate every Nth frame")->check(CLI::PositiveNumber);
+  app.add_option("--format", format, "Output image format")
+      ->check(CLI::IsMember({"jpg", "png"}))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (!raf::setup_logging(common.log_level)) return 2;
 
@@ -133,8 +137,11 @@ int main(int argc, char** argv) {
     draw_markers(img, *d.value);
     draw_zones_and_parts(img, *d.value, *field, *intr);
     const fs::path out =
-        fs::path(out_dir) / (fs::path(*d.value->source_name).stem().string() + ".jpg");
-    cv::imwrite(out.string(), img, {cv::IMWRITE_JPEG_QUALITY, 85});
+        fs::path(out_dir) / (fs::path(*d.value->source_name).stem().string() + "." + format);
+    if (!cv::imwrite(out.string(), img, {cv::IMWRITE_JPEG_QUALITY, 85})) {
+      std::cerr << out.string() << ": cannot write image\n";
+      return 1;
+    }
     ++written;
   }
   std::cerr << "raf-annotate: " << written << " frames written to " << out_dir << ", " << bad
