@@ -20,9 +20,11 @@ function(raf_add_all_subdirectories)
   endforeach()
 endfunction()
 
-# raf_test(NAME SOURCES... LIBS ...): a GoogleTest executable registered with ctest.
+# raf_test(NAME SOURCES... LIBS ... [LABELS ...] [TIMEOUT s] [LOCK name]): a
+# GoogleTest executable registered with ctest. LOCK names a resource (e.g. a
+# fixed port) that its tests must not share with other tests holding it.
 function(raf_test name)
-  cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(T "" "TIMEOUT;LOCK" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main raf_warnings)
   target_compile_definitions(${name} PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}"
@@ -30,7 +32,11 @@ function(raf_test name)
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
+  set(lock "")
+  if(T_LOCK)
+    set(lock RESOURCE_LOCK ${T_LOCK})
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                        PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}"
-                                  ENVIRONMENT "RAF_CONFIG_DIR=${RAF_SOURCE_DIR}/config")
+                                  ENVIRONMENT "RAF_CONFIG_DIR=${RAF_SOURCE_DIR}/config" ${lock})
 endfunction()

@@ -9,8 +9,16 @@ fail() { echo "FAIL: $*"; exit 1; }
 
 cd "$SRC"
 if command -v docker-compose >/dev/null; then
-  pi=$(docker-compose --profile pi config --services | sort | tr '\n' ' ')
-  ws=$(docker-compose --profile workstation config --services | sort | tr '\n' ' ')
+  # docker-compose 1.29 lists every service under `config --services`; read
+  # each service's profiles from the resolved file instead.
+  services_of() {
+    docker-compose --profile "$1" config | python3 -c '
+import sys, yaml
+doc = yaml.safe_load(sys.stdin)
+print(" ".join(sorted(n for n, s in doc["services"].items() if sys.argv[1] in s.get("profiles", []))) + " ")' "$1"
+  }
+  pi=$(services_of pi)
+  ws=$(services_of workstation)
   [ "$pi" = "camera " ] || fail "pi profile runs '$pi', expected 'camera'"
   [ "$ws" = "clock mechatag referee web " ] || fail "workstation profile runs '$ws'"
   docker-compose --profile pi --profile workstation config -q || fail "compose config"

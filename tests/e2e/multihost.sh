@@ -62,8 +62,8 @@ ctl start-trial --round 3
 ctl start-run
 
 # The display host hears the broadcast: the run is on before the camera starts.
-for _ in $(seq 50); do grep -q "run_active: true" "$WORK/display.log" 2>/dev/null && break; sleep 0.1; done
-grep -q "run_active: true" "$WORK/display.log" || { echo "FAIL: the display host never saw the run start"; tail -20 "$WORK/display.log"; exit 1; }
+for _ in $(seq 50); do grep -q "run_active: yes" "$WORK/display.log" 2>/dev/null && break; sleep 0.1; done
+grep -q "run_active: yes" "$WORK/display.log" || { echo "FAIL: the display host never saw the run start"; tail -20 "$WORK/display.log"; exit 1; }
 
 echo "multihost: camera on the pi host, speed x$SPEED"
 netns_run pi "$(bin raf-camera)" "${CFG[@]}" --source "sim:$SCENARIO" --speed "$SPEED" >"$WORK/camera.log" 2>&1 ||

@@ -18,6 +18,8 @@ netns_make_switch() {
 netns_add_host() {
   local name=$1 addr=$2 ns=${NETNS_PREFIX}-$1
   ip netns add "$ns"
+  # IPv4 only: no IPv6 autoconfiguration chatter, so a host's traffic is its programs'.
+  ip netns exec "$ns" sysctl -qw net.ipv6.conf.all.disable_ipv6=1 net.ipv6.conf.default.disable_ipv6=1
   ip link add "v${NETNS_PREFIX: -4}$name" type veth peer name eth0 netns "$ns"
   ip link set "v${NETNS_PREFIX: -4}$name" netns "$NETNS_SWITCH"
   ip -n "$NETNS_SWITCH" link set "v${NETNS_PREFIX: -4}$name" master br0 up

@@ -27,7 +27,9 @@ if(RAF_NODE AND TARGET raf-referee AND TARGET raf-clock)
                    --clock $<TARGET_FILE:raf-clock> --camera $<TARGET_FILE:raf-web-test-camera>
                    --source ${RAF_SOURCE_DIR} --node-dir ${node_dir}
                    --out ${CMAKE_BINARY_DIR}/artefacts/web-e2e)
-  set_tests_properties(web_e2e PROPERTIES LABELS "web;e2e" TIMEOUT 180 SKIP_RETURN_CODE 77)
+  # Runs alone: it starts the real clock and referee, and a browser, on a loaded machine.
+  set_tests_properties(web_e2e PROPERTIES LABELS "web;e2e" TIMEOUT 180 SKIP_RETURN_CODE 77
+                                          RUN_SERIAL TRUE)
 else()
   message(STATUS "web_e2e not registered: needs node, raf-referee and raf-clock")
 endif()
