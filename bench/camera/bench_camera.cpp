@@ -15,6 +15,7 @@
 
 #include "raf/camera/dictionary.hpp"
 #include "raf/camera/pipeline.hpp"
+#include "raf/camera/sim_intrinsics.hpp"
 #include "raf/sim/field_sim.hpp"
 
 namespace {
@@ -22,14 +23,6 @@ namespace {
 using namespace raf;
 using namespace raf::camera;
 using Clock = std::chrono::steady_clock;
-
-Intrinsics to_intrinsics(const sim::CameraIntrinsics& c) {
-  Intrinsics k;
-  k.camera_matrix = c.camera_matrix().clone();
-  k.dist_coeffs = c.dist_coeffs().clone();
-  k.image_size = {c.width, c.height};
-  return k;
-}
 
 // The markers a detector should find in a frame: visible field and part markers.
 std::set<int> expected_ids(const sim::FrameTruth& t) {

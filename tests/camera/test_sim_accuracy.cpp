@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "raf/camera/pipeline.hpp"
+#include "raf/camera/sim_intrinsics.hpp"
 #include "raf/runtime.hpp"
 #include "raf/sim/field_sim.hpp"
 
@@ -14,14 +15,6 @@ namespace raf::camera {
 namespace {
 
 namespace fs = std::filesystem;
-
-Intrinsics to_intrinsics(const sim::CameraIntrinsics& c) {
-  Intrinsics k;
-  k.camera_matrix = c.camera_matrix().clone();
-  k.dist_coeffs = c.dist_coeffs().clone();
-  k.image_size = {c.width, c.height};
-  return k;
-}
 
 struct Score {
   double sum_dx = 0, sum_dy = 0, max_err = 0;

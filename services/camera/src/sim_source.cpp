@@ -13,6 +13,7 @@
 #include "raf/camera/sources.hpp"
 
 #ifdef RAF_HAVE_SIM
+#include "raf/camera/sim_intrinsics.hpp"
 #include "raf/runtime.hpp"
 #include "raf/sim/field_sim.hpp"
 #endif
@@ -22,14 +23,6 @@ namespace raf::camera {
 #ifdef RAF_HAVE_SIM
 
 namespace {
-
-Intrinsics to_intrinsics(const sim::CameraIntrinsics& c) {
-  Intrinsics k;
-  k.camera_matrix = c.camera_matrix().clone();
-  k.dist_coeffs = c.dist_coeffs().clone();
-  k.image_size = {c.width, c.height};
-  return k;
-}
 
 class SimSource : public FrameSource {
  public:
