@@ -306,6 +306,11 @@ def usage_of(proc):
 
 def run(args):
     out = pathlib.Path(args.out or ROOT / "out" / time.strftime("demo-%Y%m%d-%H%M%S")).resolve()
+    # A run's journal and logs must not mix with an earlier run's (the referee would resume it).
+    if out.exists() and any(out.iterdir()):
+        if not args.overwrite:
+            raise DemoFailed(f"{out} is not empty (choose another --out, or --overwrite)")
+        shutil.rmtree(out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     scenario = pathlib.Path(args.scenario).resolve()
     sc = json.loads(scenario.read_text())
@@ -434,6 +439,7 @@ def main():
     ap.add_argument("--scenario", default=str(ROOT / "config" / "scenarios" / "round3.json"))
     ap.add_argument("--speed", type=float, default=4.0, help="play the match this many times faster (default 4)")
     ap.add_argument("--out", help="output folder (default out/demo-DATE)")
+    ap.add_argument("--overwrite", action="store_true", help="remove a non-empty --out folder first")
     ap.add_argument("--truth-every", type=int, default=100, help="compare every Nth frame with ground truth")
     ap.add_argument("--progress-s", type=float, default=2.0, help="seconds between progress lines")
     args = ap.parse_args()

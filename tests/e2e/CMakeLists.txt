@@ -1,7 +1,7 @@
 # End to end: the demo (the whole stack on the simulated round-3 run) and the
 # multi-host test in network namespaces. Both need the built services.
 add_test(NAME demo_round3
-         COMMAND python3 ${RAF_SOURCE_DIR}/scripts/demo.py --speed 4 --out ${CMAKE_BINARY_DIR}/artefacts/demo
+         COMMAND python3 ${RAF_SOURCE_DIR}/scripts/demo.py --speed 4 --out ${CMAKE_BINARY_DIR}/artefacts/demo --overwrite
                  --progress-s 5)
 set_tests_properties(demo_round3 PROPERTIES LABELS "e2e" TIMEOUT 600 RUN_SERIAL TRUE
                      ENVIRONMENT "BUILD_DIR=${CMAKE_BINARY_DIR}")
