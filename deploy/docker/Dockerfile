@@ -16,7 +16,7 @@ ARG RAF_EXTRA_PACKAGES=""
 RUN apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
       libopencv-contrib406 libopencv-imgcodecs406 libopencv-videoio406 libopencv-calib3d406 \
-      libzmq5 libspdlog1.10 libfmt9 libsqlite3-0 libaravis-0.8-0 libsystemd0 ca-certificates \
+      libzmq5 libspdlog1.10 libfmt9 libsqlite3-0 libaravis-0.8-0 libcamera0.0.3 libsystemd0 ca-certificates \
       ${RAF_EXTRA_PACKAGES} \
  && rm -rf /var/lib/apt/lists/*
 COPY --from=build /opt/raf /opt/raf
