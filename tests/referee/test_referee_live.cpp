@@ -94,6 +94,14 @@ class Rig {
                i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
     }
   }
+  // Starts a trial and its first run of round 3 now; returns the start stamp.
+  std::int64_t start_round3_run() {
+    const auto t0 = raf::wall_ns();
+    publish_clock("trial_started", t0);
+    publish_clock("run_started", t0, 1, raf::test::kRound3Parts);
+    return t0;
+  }
+
   void publish_clock(const std::string& event, std::int64_t stamp_ns, int run = 0,
                      const std::string& parts = "", double run_time_s = 0) {
     raf::proto::ClockRun m;
@@ -194,9 +202,7 @@ TEST(RefereeLive, Round3FromClockAndCameraScores8AndSurvivesKill9) {
   Rig rig;
   rig.start();
   ASSERT_TRUE(rig.wait_ready()) << rig.log();
-  const auto t0 = raf::wall_ns();
-  rig.publish_clock("trial_started", t0);
-  rig.publish_clock("run_started", t0, 1, raf::test::kRound3Parts);
+  const auto t0 = rig.start_round3_run();
   auto running = rig.wait_state([](const auto& s) { return s.run_active && s.parts.size() == 4; });
   ASSERT_TRUE(running) << rig.log();
   EXPECT_EQ(running->round, 3);
@@ -389,9 +395,7 @@ TEST(RefereeLive, Kill9WhileFramesFlowLosesNothingPublished) {
   Rig rig;
   rig.start();
   ASSERT_TRUE(rig.wait_ready()) << rig.log();
-  const auto t0 = raf::wall_ns();
-  rig.publish_clock("trial_started", t0);
-  rig.publish_clock("run_started", t0, 1, raf::test::kRound3Parts);
+  const auto t0 = rig.start_round3_run();
   ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.run_active; }));
   Script script(t0, raf::test::kStartSlots);
   raf::test::round3_first_half(script, kDelay);
