@@ -11,6 +11,7 @@ add_library(raf_camera
   src/smoothing.cpp
   src/pipeline.cpp
   src/calibration.cpp
+  src/view_selector.cpp
   src/settings.cpp)
 target_include_directories(raf_camera PUBLIC include)
 target_link_libraries(raf_camera PUBLIC raf_common raf_proto ${OpenCV_LIBS} PRIVATE raf_warnings)

@@ -4,11 +4,14 @@
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "process.hpp"
 #include "raf/camera/calibration.hpp"
 #include "raf/camera/image_files.hpp"
 #include "raf/camera/intrinsics_io.hpp"
+#include "raf/camera/view_selector.hpp"
 #include "test_data.hpp"
 
 namespace raf::camera {
@@ -29,6 +32,16 @@ std::vector<CalibrationView> detect_all(const fs::path& dir, const CalibrationSe
     if (v) views.push_back(*v);
   }
   return views;
+}
+
+// fx, fy within 1 % of 536, cx, cy within 3 px of (342.4, 235.5), RMS < 0.5
+// px (shared/data/opencv-samples/README.md).
+void expect_left_bounds(const nlohmann::json& j) {
+  EXPECT_NEAR(j["fx"].get<double>(), 536.0, 5.36);
+  EXPECT_NEAR(j["fy"].get<double>(), 536.0, 5.36);
+  EXPECT_NEAR(j["cx"].get<double>(), 342.4, 3.0);
+  EXPECT_NEAR(j["cy"].get<double>(), 235.5, 3.0);
+  EXPECT_LT(j["rms"].get<double>(), 0.5);
 }
 
 TEST(Calibration, ChessboardLeftImagesMatchOpenCVReference) {
@@ -106,8 +119,7 @@ TEST(Calibration, ChessboardNotFoundIsAnError) {
 }
 
 TEST(Calibrate, CommandLineWritesYamlAndJsonSummary) {
-  const fs::path dir = fs::temp_directory_path() / ("raf-calibrate-" + std::to_string(getpid()));
-  fs::create_directories(dir);
+  const test::TempDir dir("raf-calibrate");
   const fs::path out = dir / "left.yml";
   test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
                    "9x6", "--square-mm", "25", "--images",
@@ -115,9 +127,7 @@ TEST(Calibrate, CommandLineWritesYamlAndJsonSummary) {
                   dir / "stdout", dir / "stderr");
   ASSERT_EQ(p.wait(std::chrono::seconds(60)), 0) << p.err();
   auto j = nlohmann::json::parse(p.out());
-  EXPECT_NEAR(j["fx"].get<double>(), 536.0, 5.36);
-  EXPECT_NEAR(j["cy"].get<double>(), 235.5, 3.0);
-  EXPECT_LT(j["rms"].get<double>(), 0.5);
+  expect_left_bounds(j);
   EXPECT_EQ(j["views_used"], 12);
   EXPECT_EQ(j["rejected_views"][0], "left02.jpg");
   EXPECT_EQ(j["per_view_errors"].size(), 13u);
@@ -130,20 +140,167 @@ TEST(Calibrate, CommandLineWritesYamlAndJsonSummary) {
   EXPECT_NEAR(k->fx(), j["fx"].get<double>(), 1e-9);
   EXPECT_NEAR(k->rms, j["rms"].get<double>(), 1e-9);
   EXPECT_EQ(k->dist_coeffs.total(), 5u);
-  fs::remove_all(dir);
 }
 
 TEST(Calibrate, BadBoardSpecIsAUsageError) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("raf-calibrate-bad-" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  test::Process p(
-      {test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board", "9by6",
-       "--square-mm", "25", "--images", dir.string(), "--out", (dir / "x.yml").string()},
-      dir / "stdout", dir / "stderr");
+  const test::TempDir dir("raf-calibrate-bad");
+  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
+                   "9by6", "--square-mm", "25", "--images", dir.path().string(), "--out",
+                   (dir / "x.yml").string()},
+                  dir / "stdout", dir / "stderr");
   EXPECT_EQ(p.wait(std::chrono::seconds(20)), 2);
   EXPECT_NE(p.err().find("--board"), std::string::npos);
-  fs::remove_all(dir);
+}
+
+// A video of the 13 left*.jpg, each held for `hold` frames as a hand would
+// hold a board still, then moved on: MJPG in AVI, OpenCV's own writer.
+fs::path write_left_video(const test::TempDir& dir, int hold, bool with_board = true) {
+  const fs::path file = dir / (with_board ? "left.avi" : "empty.avi");
+  cv::VideoWriter writer(file.string(), cv::CAP_OPENCV_MJPEG,
+                         cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10, cv::Size(640, 480));
+  EXPECT_TRUE(writer.isOpened());
+  writer.set(cv::VIDEOWRITER_PROP_QUALITY, 100);
+  auto files = list_images(test::opencv_samples() / "chessboard");
+  for (const auto& f : *files) {
+    cv::Mat image = cv::imread(f.string(), cv::IMREAD_COLOR);
+    if (!with_board) image = cv::Mat(image.size(), image.type(), cv::Scalar(90, 100, 110));
+    for (int i = 0; i < hold; ++i) writer.write(image);
+  }
+  return file;
+}
+
+TEST(Calibrate, LiveVideoSourceTakesTheStillViewsAndMatchesTheFolder) {
+  const test::TempDir dir("raf-calibrate-video");
+  const fs::path video = write_left_video(dir, 5);
+  const fs::path out = dir / "video.yml", saved = dir / "views";
+  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
+                   "9x6", "--square-mm", "25", "--source", "video:" + video.string(), "--out",
+                   out.string(), "--save-views", saved.string()},
+                  dir / "stdout", dir / "stderr");
+  ASSERT_EQ(p.wait(std::chrono::seconds(120)), 0) << p.err();
+  auto j = nlohmann::json::parse(p.out());
+  std::printf("  %s\n", j.dump().c_str());
+  expect_left_bounds(j);
+  // At most one view per held image, never one per frame; the images that
+  // add no cells nor tilt to those before them are left out (left07, left08
+  // and left14 with the default 16x12 cells and 15 degree tilt bins), and
+  // left02 is the outlier, as from the folder.
+  const auto views = j["per_view_errors"].size();
+  EXPECT_GE(views, 8u) << p.err();
+  EXPECT_LE(views, 13u) << p.err();
+  ASSERT_EQ(j["rejected_views"].size(), 1u);
+  EXPECT_EQ(j["rejected_views"][0], "frame_000007");  // left02: frames 5-9
+  EXPECT_EQ(j["frames_read"], 65);
+  EXPECT_EQ(j["frames_with_board"], 65);
+  EXPECT_GT(j["coverage"].get<double>(), 0.5);
+  EXPECT_NE(p.err().find("view " + std::to_string(views) + "/20 taken"), std::string::npos)
+      << p.err();
+  EXPECT_NE(p.err().find("coverage"), std::string::npos);
+  EXPECT_EQ(std::size_t(std::distance(fs::directory_iterator(saved), fs::directory_iterator{})),
+            views);
+  ASSERT_TRUE(load_intrinsics(out).ok());
+}
+
+TEST(Calibrate, LiveSourceStopsAtViewsCount) {
+  const test::TempDir dir("raf-calibrate-views");
+  const fs::path video = write_left_video(dir, 4);
+  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
+                   "9x6", "--square-mm", "25", "--source", "video:" + video.string(), "--views",
+                   "6", "--out", (dir / "k.yml").string()},
+                  dir / "stdout", dir / "stderr");
+  ASSERT_EQ(p.wait(std::chrono::seconds(120)), 0) << p.err();
+  auto j = nlohmann::json::parse(p.out());
+  EXPECT_EQ(j["per_view_errors"].size(), 6u);
+  EXPECT_LT(j["frames_read"].get<int>(), 52);
+}
+
+TEST(Calibrate, LiveSourceWithoutABoardFailsClearly) {
+  const test::TempDir dir("raf-calibrate-empty");
+  const fs::path video = write_left_video(dir, 2, false);
+  const fs::path out = dir / "k.yml";
+  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
+                   "9x6", "--square-mm", "25", "--source", "video:" + video.string(), "--out",
+                   out.string()},
+                  dir / "stdout", dir / "stderr");
+  EXPECT_EQ(p.wait(std::chrono::seconds(60)), 1) << p.err();
+  EXPECT_NE(p.err().find("no chessboard 9x6 found in any of the 26 frames"), std::string::npos)
+      << p.err();
+  EXPECT_TRUE(p.out().empty());
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(Calibrate, ImagesAndSourceTogetherIsAUsageError) {
+  const test::TempDir dir("raf-calibrate-both");
+  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
+                   "9x6", "--square-mm", "25", "--images", dir.path().string(), "--source",
+                   "video:x.avi", "--out", (dir / "x.yml").string()},
+                  dir / "stdout", dir / "stderr");
+  EXPECT_NE(p.wait(std::chrono::seconds(20)), 0);
+  EXPECT_NE(p.err().find("excludes"), std::string::npos) << p.err();
+}
+
+// The selector on its own: a still board is taken once, a moving or
+// motion-blurred one never.
+class ViewSelection : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    left01 = cv::imread((test::opencv_samples() / "chessboard" / "left01.jpg").string(),
+                        cv::IMREAD_GRAYSCALE);
+    auto v = detect_calibration_view(left01, "left01", CalibrationSettings{});
+    ASSERT_TRUE(v.ok());
+    view = *v;
+  }
+  static CalibrationView shifted(CalibrationView v, float dx) {
+    for (auto& p : v.image_px) p.x += dx;
+    return v;
+  }
+  cv::Mat left01;
+  CalibrationView view;
+};
+
+TEST_F(ViewSelection, AStillBoardIsTakenOnceAfterTheStillFrames) {
+  ViewSelector selector(left01.size(), ViewSelectionSettings{});
+  std::vector<bool> accepted;
+  for (int i = 0; i < 6; ++i) accepted.push_back(selector.offer(left01, view).accepted);
+  EXPECT_EQ(accepted, (std::vector<bool>{false, false, true, false, false, false}));
+  EXPECT_EQ(selector.accepted(), 1);
+  EXPECT_GT(selector.coverage(), 0.1);
+  EXPECT_LT(selector.coverage(), 0.9);
+}
+
+TEST_F(ViewSelection, AMovingBoardIsNeverTaken) {
+  ViewSelector selector(left01.size(), ViewSelectionSettings{});
+  for (int i = 0; i < 10; ++i) {
+    const auto v = selector.offer(left01, shifted(view, 3.0f * float(i)));
+    EXPECT_FALSE(v.accepted) << i;
+    EXPECT_EQ(v.reason, "moving");
+  }
+}
+
+TEST_F(ViewSelection, AMotionBlurredBoardIsRejected) {
+  // 15 px of horizontal motion during the exposure.
+  cv::Mat blurred;
+  cv::blur(left01, blurred, cv::Size(15, 1));
+  const double sharp = board_edge_width_px(left01, view.image_px);
+  const double smeared = board_edge_width_px(blurred, view.image_px);
+  std::printf("  edge width: sharp %.2f px, motion-blurred %.2f px\n", sharp, smeared);
+  EXPECT_LT(sharp, ViewSelectionSettings{}.max_edge_width_px);
+  EXPECT_GT(smeared, ViewSelectionSettings{}.max_edge_width_px);
+  ViewSelector selector(left01.size(), ViewSelectionSettings{});
+  ViewVerdict v;
+  for (int i = 0; i < 4; ++i) v = selector.offer(blurred, view);
+  EXPECT_FALSE(v.accepted);
+  EXPECT_EQ(v.reason, "blurred");
+}
+
+TEST_F(ViewSelection, ALostBoardRestartsStillness) {
+  ViewSelector selector(left01.size(), ViewSelectionSettings{});
+  selector.offer(left01, view);
+  selector.offer(left01, view);
+  selector.board_lost();
+  EXPECT_FALSE(selector.offer(left01, view).accepted);
+  EXPECT_FALSE(selector.offer(left01, view).accepted);
+  EXPECT_TRUE(selector.offer(left01, view).accepted);
 }
 
 }  // namespace

@@ -1,11 +1,19 @@
-// Where the tests find the OpenCV sample images: ../shared beside the
-// repository (CI and the workstation), else the copy committed here.
+// Shared by the camera tests: where the OpenCV sample images and the
+// binaries are, the shipped field and parts, and a temporary folder that
+// removes itself.
 #pragma once
 
+#include <unistd.h>
+
+#include <atomic>
 #include <filesystem>
+#include <string>
+
+#include "raf/field.hpp"
 
 namespace raf::camera::test {
 
+// ../shared beside the repository (CI and the workstation), else the copy committed here.
 inline std::filesystem::path opencv_samples() {
   const std::filesystem::path shared =
       std::filesystem::path(RAF_SOURCE_DIR) / ".." / "shared" / "data" / "opencv-samples";
@@ -16,5 +24,32 @@ inline std::filesystem::path opencv_samples() {
 inline std::filesystem::path binary(const char* name) {
   return std::filesystem::path(RAF_BINARY_DIR) / "services" / "camera" / name;
 }
+
+inline std::filesystem::path config_dir() { return std::filesystem::path(RAF_SOURCE_DIR) / "config"; }
+
+inline Field shipped_field() { return load_field(config_dir() / "field.json").value(); }
+inline PartsConfig shipped_parts() { return load_parts(config_dir() / "parts.json").value(); }
+
+// A fresh folder under /tmp, unique per process and per instance.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& prefix) {
+    static std::atomic<int> count{0};
+    path_ = std::filesystem::temp_directory_path() /
+            (prefix + "-" + std::to_string(getpid()) + "-" + std::to_string(count++));
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  std::filesystem::path path_;
+};
 
 }  // namespace raf::camera::test

@@ -1,22 +1,49 @@
 // raf-calibrate: camera intrinsics from a folder of chessboard or ChArUco
-// images, written as OpenCV YAML, with a JSON summary on stdout.
+// images, or from a live source (the frame sources of raf-camera) with the
+// views chosen automatically, written as OpenCV YAML, with a JSON summary on
+// stdout.
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
 #include <regex>
 
 #include "raf/camera/calibration.hpp"
 #include "raf/camera/image_files.hpp"
 #include "raf/camera/intrinsics_io.hpp"
+#include "raf/camera/sources.hpp"
+#include "raf/camera/view_selector.hpp"
 #include "raf/runtime.hpp"
 
 namespace {
 
+namespace fs = std::filesystem;
 using raf::camera::CalibrationSettings;
 using raf::camera::CalibrationView;
+
+// What the views came from, for the summary and the final calibration.
+struct Collected {
+  std::vector<CalibrationView> views;
+  std::vector<std::string> not_found;
+  cv::Size size;
+  nlohmann::json source_summary = nlohmann::json::object();
+};
+
+struct LiveOptions {
+  std::string spec;
+  int views = 20;
+  std::int64_t max_frames = -1;
+  std::string save_views;
+  raf::camera::ViewSelectionSettings selection;
+  std::string config_dir;
+};
 
 bool parse_board(const std::string& text, CalibrationSettings& s) {
   std::smatch m;
@@ -26,8 +53,20 @@ bool parse_board(const std::string& text, CalibrationSettings& s) {
   return s.cols >= 2 && s.rows >= 2;
 }
 
-nlohmann::json summary(const raf::camera::CalibrationResult& r,
-                       const std::vector<std::string>& not_found, const std::string& out) {
+std::string board_name(const CalibrationSettings& s) {
+  return std::string(s.pattern == raf::camera::Pattern::Charuco ? "ChArUco board " : "chessboard ") +
+         std::to_string(s.cols) + "x" + std::to_string(s.rows);
+}
+
+cv::Mat to_gray(const cv::Mat& image) {
+  if (image.channels() == 1) return image;
+  cv::Mat gray;
+  cv::cvtColor(image, gray, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+  return gray;
+}
+
+nlohmann::json summary(const raf::camera::CalibrationResult& r, const Collected& c,
+                       const std::string& out) {
   const auto& k = r.intrinsics;
   nlohmann::json j = {{"rms", k.rms},
                       {"fx", k.fx()},
@@ -38,13 +77,174 @@ nlohmann::json summary(const raf::camera::CalibrationResult& r,
                       {"image_width", k.image_size.width},
                       {"image_height", k.image_size.height},
                       {"rejected_views", r.rejected},
-                      {"views_not_found", not_found},
+                      {"views_not_found", c.not_found},
                       {"out", out}};
   j["distortion_coefficients"] =
       std::vector<double>(k.dist_coeffs.begin<double>(), k.dist_coeffs.end<double>());
   for (const auto& v : r.views)
     j["per_view_errors"].push_back({{"name", v.name}, {"rms_px", v.rms_px}, {"used", v.used}});
+  j.update(c.source_summary);
   return j;
+}
+
+// --images DIR: every image of the folder is a view if the board is found.
+std::optional<Collected> collect_from_folder(const std::string& dir, const CalibrationSettings& s) {
+  auto files = raf::camera::list_images(dir);
+  if (!files) {
+    std::cerr << files.error().message << "\n";
+    return std::nullopt;
+  }
+  Collected c;
+  for (std::size_t i = 0; i < files->size() && !raf::shutdown_requested(); ++i) {
+    const auto& file = (*files)[i];
+    const std::string name = file.filename().string();
+    std::cerr << "[" << i + 1 << "/" << files->size() << "] " << name << ": ";
+    auto image = raf::camera::read_image(file, cv::IMREAD_GRAYSCALE);
+    if (!image) {
+      std::cerr << image.error().message << "\n";
+      c.not_found.push_back(name);
+      continue;
+    }
+    if (c.size.area() == 0) c.size = image->size();
+    if (image->size() != c.size) {
+      std::cerr << "size " << image->cols << "x" << image->rows << " differs from the first image ("
+                << c.size.width << "x" << c.size.height << "), skipped\n";
+      c.not_found.push_back(name);
+      continue;
+    }
+    auto view = raf::camera::detect_calibration_view(*image, name, s);
+    if (!view) {
+      std::cerr << view.error().message << "\n";
+      c.not_found.push_back(name);
+      continue;
+    }
+    std::cerr << view->image_px.size() << " corners\n";
+    c.views.push_back(std::move(*view));
+  }
+  return c;
+}
+
+// --source SPEC: frames until --views views are taken, the source ends or
+// fails, --max-frames, or Ctrl-C; the selector decides which frames count.
+class LiveCollector {
+ public:
+  LiveCollector(LiveOptions options, CalibrationSettings settings)
+      : o_(std::move(options)), s_(std::move(settings)) {}
+
+  std::optional<Collected> run() {
+    raf::camera::SourceOptions so;
+    so.config_dir = o_.config_dir;
+    auto source = raf::camera::make_source(o_.spec, so);
+    if (!source) return fail(source.error().message);
+    source_ = std::move(*source);
+    if (auto err = source_->open(); !err.empty()) return fail(err);
+    if (!o_.save_views.empty()) fs::create_directories(o_.save_views);
+    raf::camera::Frame frame;
+    while (!raf::shutdown_requested() && int(c_.views.size()) < o_.views &&
+           frames_ != o_.max_frames) {
+      const auto status = source_->read(frame, 200);
+      if (status == raf::camera::ReadStatus::End) break;
+      if (status == raf::camera::ReadStatus::Failed) {
+        std::cerr << "error: " << source_->error() << "\n";
+        break;
+      }
+      if (status == raf::camera::ReadStatus::Skipped)
+        std::cerr << "error: " << source_->error() << "\n";
+      if (status == raf::camera::ReadStatus::Ok) take(frame);
+      progress(false);
+    }
+    progress(true);
+    if (found_ == 0)
+      return fail("no " + board_name(s_) + " found in any of the " + std::to_string(frames_) +
+                  " frames of " + o_.spec);
+    c_.source_summary = {{"source", o_.spec},
+                         {"frames_read", frames_},
+                         {"frames_with_board", found_},
+                         {"coverage", selector_ ? selector_->coverage() : 0.0}};
+    return std::move(c_);
+  }
+
+ private:
+  std::optional<Collected> fail(const std::string& message) {
+    std::cerr << "error: " << message << "\n";
+    return std::nullopt;
+  }
+
+  void take(const raf::camera::Frame& frame) {
+    ++frames_;
+    const cv::Mat gray = to_gray(frame.image);
+    if (!selector_) {
+      c_.size = gray.size();
+      selector_.emplace(c_.size, o_.selection);
+    }
+    if (gray.size() != c_.size) {
+      std::cerr << "frame " << frame.frame << ": size changed, skipped\n";
+      return;
+    }
+    char name[64];
+    std::snprintf(name, sizeof name, "frame_%06lld", static_cast<long long>(frame.frame));
+    auto view = raf::camera::detect_calibration_view(
+        gray, frame.name.empty() ? std::string(name) : frame.name, s_);
+    if (!view) {
+      selector_->board_lost();
+      return;
+    }
+    ++found_;
+    const auto verdict = selector_->offer(gray, *view);
+    if (!verdict.accepted) return;
+    if (!o_.save_views.empty()) save(frame.image, int(c_.views.size()) + 1, view->name);
+    std::fprintf(stderr, "%s: view %zu/%d taken (%s, +%d cells, edge %.1f px), coverage %.0f %%\n",
+                 view->name.c_str(), c_.views.size() + 1, o_.views, verdict.reason.c_str(),
+                 verdict.new_cells, verdict.edge_width_px, 100 * selector_->coverage());
+    c_.views.push_back(std::move(*view));
+  }
+
+  void save(const cv::Mat& image, int index, const std::string& name) {
+    char file[32];
+    std::snprintf(file, sizeof file, "view_%02d_", index);
+    const fs::path path = fs::path(o_.save_views) / (file + name + ".png");
+    if (!cv::imwrite(path.string(), image)) std::cerr << path.string() << ": cannot write\n";
+  }
+
+  // A line every two seconds (and at the end), so a long run shows it is alive.
+  void progress(bool last) {
+    const auto now = std::chrono::steady_clock::now();
+    if (!last && now < next_progress_) return;
+    next_progress_ = now + std::chrono::seconds(2);
+    std::fprintf(stderr, "%lld frames, board in %lld, %zu/%d views, coverage %.0f %%\n",
+                 static_cast<long long>(frames_), static_cast<long long>(found_), c_.views.size(),
+                 o_.views, selector_ ? 100 * selector_->coverage() : 0.0);
+  }
+
+  LiveOptions o_;
+  CalibrationSettings s_;
+  std::unique_ptr<raf::camera::FrameSource> source_;
+  std::optional<raf::camera::ViewSelector> selector_;
+  Collected c_;
+  std::int64_t frames_ = 0, found_ = 0;
+  std::chrono::steady_clock::time_point next_progress_ = std::chrono::steady_clock::now();
+};
+
+int calibrate_and_report(const Collected& c, const CalibrationSettings& s, const std::string& out) {
+  std::cerr << "calibrating on " << c.views.size() << " views...\n";
+  auto result = raf::camera::calibrate(c.views, c.size, s);
+  if (!result) {
+    std::cerr << "calibration failed: " << result.error().message << "\n";
+    return 1;
+  }
+  for (const auto& name : result->rejected) {
+    for (const auto& v : result->views)
+      if (v.name == name)
+        std::cerr << "rejected " << name << ": " << v.rms_px << " px, far above the other views\n";
+  }
+  if (auto saved = raf::camera::save_intrinsics(out, *result); !saved) {
+    std::cerr << saved.error().message << "\n";
+    return 1;
+  }
+  std::cerr << "RMS " << result->intrinsics.rms << " px over " << result->views_used
+            << " views, written to " << out << "\n";
+  std::cout << summary(*result, c, out).dump() << std::endl;
+  return 0;
 }
 
 }  // namespace
@@ -55,6 +255,7 @@ int main(int argc, char** argv) {
   raf::add_common_options(app, common);
   std::string pattern, board, images, out, dictionary = "DICT_6X6_250";
   CalibrationSettings s;
+  LiveOptions live;
   app.add_option("--pattern", pattern, "chessboard or charuco")
       ->required()
       ->check(CLI::IsMember({"chessboard", "charuco"}));
@@ -67,10 +268,25 @@ int main(int argc, char** argv) {
   app.add_option("--marker-mm", s.marker_mm, "ChArUco marker size in mm")
       ->check(CLI::PositiveNumber);
   app.add_option("--dictionary", dictionary, "ChArUco dictionary, e.g. DICT_6X6_250");
-  app.add_option("--images", images, "Folder of images (png, jpg, ...)")->required();
+  auto* images_opt = app.add_option("--images", images, "Folder of images (png, jpg, ...)");
+  auto* source_opt = app.add_option(
+      "--source", live.spec,
+      "Live source as for raf-camera (video:FILE, v4l2:/dev/videoN, gst:PIPELINE, aravis:NAME, "
+      "libcamera:ID, images:DIR); views are taken automatically");
+  images_opt->excludes(source_opt);
   app.add_option("--out", out, "Output intrinsics (OpenCV YAML)")->required();
   app.add_option("--reject-factor", s.reject_factor,
                  "Reject a view whose error is above this many times the median");
+  app.add_option("--views", live.views, "--source: stop after this many views")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-frames", live.max_frames, "--source: stop after this many frames");
+  app.add_option("--save-views", live.save_views, "--source: write the views taken to DIR");
+  app.add_option("--still-frames", live.selection.still_frames,
+                 "--source: frames the board must be still before a view is taken")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-blur-px", live.selection.max_edge_width_px,
+                 "--source: widest edge (px) of a sharp board")
+      ->check(CLI::PositiveNumber);
   CLI11_PARSE(app, argc, argv);
   if (!raf::setup_logging(common.log_level)) {
     std::cerr << "unknown log level '" << common.log_level << "'\n";
@@ -89,58 +305,13 @@ int main(int argc, char** argv) {
     std::cerr << "--marker-mm: a ChArUco board needs 0 < marker < square\n";
     return 2;
   }
-
-  auto files = raf::camera::list_images(images);
-  if (!files) {
-    std::cerr << files.error().message << "\n";
-    return 1;
+  if (images.empty() == live.spec.empty()) {
+    std::cerr << "give either --images DIR or --source SPEC\n";
+    return 2;
   }
-  std::vector<CalibrationView> views;
-  std::vector<std::string> not_found;
-  cv::Size size;
-  for (std::size_t i = 0; i < files->size() && !raf::shutdown_requested(); ++i) {
-    const auto& file = (*files)[i];
-    const std::string name = file.filename().string();
-    std::cerr << "[" << i + 1 << "/" << files->size() << "] " << name << ": ";
-    auto image = raf::camera::read_image(file, cv::IMREAD_GRAYSCALE);
-    if (!image) {
-      std::cerr << image.error().message << "\n";
-      not_found.push_back(name);
-      continue;
-    }
-    if (size.area() == 0) size = image->size();
-    if (image->size() != size) {
-      std::cerr << "size " << image->cols << "x" << image->rows << " differs from the first image ("
-                << size.width << "x" << size.height << "), skipped\n";
-      not_found.push_back(name);
-      continue;
-    }
-    auto view = raf::camera::detect_calibration_view(*image, name, s);
-    if (!view) {
-      std::cerr << view.error().message << "\n";
-      not_found.push_back(name);
-      continue;
-    }
-    std::cerr << view->image_px.size() << " corners\n";
-    views.push_back(std::move(*view));
-  }
-  std::cerr << "calibrating on " << views.size() << " views...\n";
-  auto result = raf::camera::calibrate(views, size, s);
-  if (!result) {
-    std::cerr << "calibration failed: " << result.error().message << "\n";
-    return 1;
-  }
-  for (const auto& name : result->rejected) {
-    for (const auto& v : result->views)
-      if (v.name == name)
-        std::cerr << "rejected " << name << ": " << v.rms_px << " px, far above the other views\n";
-  }
-  if (auto saved = raf::camera::save_intrinsics(out, *result); !saved) {
-    std::cerr << saved.error().message << "\n";
-    return 1;
-  }
-  std::cerr << "RMS " << result->intrinsics.rms << " px over " << result->views_used
-            << " views, written to " << out << "\n";
-  std::cout << summary(*result, not_found, out).dump() << std::endl;
-  return 0;
+  live.config_dir = common.config_dir;
+  const auto collected =
+      images.empty() ? LiveCollector(live, s).run() : collect_from_folder(images, s);
+  if (!collected) return 1;
+  return calibrate_and_report(*collected, s, out);
 }
