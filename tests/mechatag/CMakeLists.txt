@@ -3,3 +3,4 @@ raf_test(test_mechatag_detector SOURCES test_detector.cpp LIBS raf_mechatag raf_
          LABELS unit TIMEOUT 180)
 raf_test(test_mechatag_service SOURCES test_service.cpp
          LIBS raf_mechatag_service raf_mechatag_client LABELS integration TIMEOUT 180)
+raf_test(test_mechatag_codec SOURCES test_codec.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)

@@ -1,6 +1,8 @@
 #include "raf/mechatag/codec.hpp"
 
 #include <array>
+#include <cstdint>
+#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -8,6 +10,46 @@ namespace raf::mechatag {
 
 namespace {
 constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+
+// Width and height from a PNG's IHDR or a JPEG's frame header, read before
+// decoding: cv::imdecode allocates what the header says (up to 2^30 pixels),
+// so a few bytes claiming 30000 x 30000 would cost a gigabyte per request.
+std::optional<cv::Size> png_size(std::string_view b) {
+  static constexpr std::string_view kSignature("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR", 16);
+  if (b.size() < 24 || b.substr(0, 16) != kSignature) return std::nullopt;
+  auto be32 = [&](std::size_t i) {
+    return (std::uint32_t(std::uint8_t(b[i])) << 24) | (std::uint32_t(std::uint8_t(b[i + 1])) << 16) |
+           (std::uint32_t(std::uint8_t(b[i + 2])) << 8) | std::uint32_t(std::uint8_t(b[i + 3]));
+  };
+  const auto w = be32(16), h = be32(20);
+  if (w == 0 || h == 0 || w > 1u << 30 || h > 1u << 30) return std::nullopt;
+  return cv::Size(static_cast<int>(w), static_cast<int>(h));
+}
+
+std::optional<cv::Size> jpeg_size(std::string_view b) {
+  auto u8 = [&](std::size_t i) { return static_cast<std::uint8_t>(b[i]); };
+  if (b.size() < 4 || u8(0) != 0xFF || u8(1) != 0xD8) return std::nullopt;
+  std::size_t i = 2;
+  while (i + 9 < b.size()) {
+    if (u8(i) != 0xFF) return std::nullopt;
+    const auto marker = u8(i + 1);
+    if (marker == 0xFF) {  // fill byte
+      ++i;
+      continue;
+    }
+    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD9)) {  // markers without a length
+      i += 2;
+      continue;
+    }
+    const std::size_t length = (std::size_t(u8(i + 2)) << 8) | u8(i + 3);
+    const bool frame_header = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 &&
+                              marker != 0xC8 && marker != 0xCC;
+    if (frame_header) return cv::Size((u8(i + 7) << 8) | u8(i + 8), (u8(i + 5) << 8) | u8(i + 6));
+    if (length < 2) return std::nullopt;
+    i += 2 + length;
+  }
+  return std::nullopt;
+}
 
 std::array<int, 256> decode_table() {
   std::array<int, 256> t{};
@@ -82,6 +124,12 @@ Result<cv::Mat> decode_image(const proto::ImagePayload& p, std::size_t max_pixel
                         std::to_string(bytes->size()));
     img = cv::Mat(p.height, p.width, CV_8U, bytes->data()).clone();
   } else if (p.encoding == "png" || p.encoding == "jpeg") {
+    const auto header = p.encoding == "png" ? png_size(*bytes) : jpeg_size(*bytes);
+    if (!header) return make_error("image: not a decodable " + p.encoding + " (no image header)");
+    if (header->width != p.width || header->height != p.height)
+      return make_error("image: declared " + std::to_string(p.width) + "x" +
+                        std::to_string(p.height) + ", the " + p.encoding + " header says " +
+                        std::to_string(header->width) + "x" + std::to_string(header->height));
     const cv::Mat buf(1, static_cast<int>(bytes->size()), CV_8U, bytes->data());
     img = cv::imdecode(buf, cv::IMREAD_GRAYSCALE);
     if (img.empty()) return make_error("image: not a decodable " + p.encoding);
