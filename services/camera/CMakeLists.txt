@@ -25,7 +25,8 @@ add_library(raf_camera_io
   src/image_files.cpp
   src/frame_sources.cpp
   src/sim_source.cpp
-  src/aravis_source.cpp)
+  src/aravis_source.cpp
+  src/libcamera_source.cpp)
 target_include_directories(raf_camera_io PUBLIC include)
 target_include_directories(raf_camera_io PRIVATE ${RAF_SOURCE_DIR}/services/sim/include)
 target_link_libraries(raf_camera_io PUBLIC raf_camera raf_common PRIVATE raf_warnings raf_runtime
@@ -34,6 +35,18 @@ target_compile_definitions(raf_camera_io PRIVATE $<$<TARGET_EXISTS:raf_sim>:RAF_
 if(ARAVIS_FOUND)
   target_link_libraries(raf_camera_io PRIVATE PkgConfig::ARAVIS)
   target_compile_definitions(raf_camera_io PRIVATE RAF_HAVE_ARAVIS=1)
+endif()
+
+# libcamera (the Raspberry Pi's camera stack; Debian 12 has 0.0.3): the
+# native libcamera: source, when pkg-config finds it.
+option(RAF_WITH_LIBCAMERA "Build the libcamera: source when libcamera is found" ON)
+if(RAF_WITH_LIBCAMERA)
+  pkg_check_modules(LIBCAMERA IMPORTED_TARGET libcamera)
+endif()
+if(LIBCAMERA_FOUND)
+  target_link_libraries(raf_camera_io PRIVATE PkgConfig::LIBCAMERA)
+  target_compile_definitions(raf_camera_io PRIVATE RAF_HAVE_LIBCAMERA=1)
+  message(STATUS "raf-camera: libcamera ${LIBCAMERA_VERSION} source")
 endif()
 
 add_executable(raf-camera src/camera_main.cpp)

@@ -6,8 +6,11 @@ add_dependencies(test_camera_calibration raf-calibrate)
 raf_test(test_camera_sim_accuracy SOURCES test_sim_accuracy.cpp LIBS raf_camera raf_sim raf_runtime
          LABELS accuracy TIMEOUT 300)
 # arv-fake-gv-camera answers on the fixed GVCP port 3956: one test at a time.
-raf_test(test_camera_aravis SOURCES test_aravis.cpp LIBS raf_camera_io raf_camera LABELS integration
-         TIMEOUT 120 LOCK gige_fake_camera)
+raf_test(test_camera_aravis SOURCES test_aravis.cpp LIBS raf_camera_io raf_camera raf_proto raf_net
+         LABELS integration TIMEOUT 120 LOCK gige_fake_camera)
+add_dependencies(test_camera_aravis raf-camera)
+raf_test(test_camera_sources SOURCES test_sources.cpp LIBS raf_camera_io raf_camera LABELS unit
+         TIMEOUT 60)
 raf_test(test_camera_cli SOURCES test_camera_cli.cpp LIBS raf_camera_io raf_camera raf_proto raf_net
          LABELS integration TIMEOUT 180)
 add_dependencies(test_camera_cli raf-camera)

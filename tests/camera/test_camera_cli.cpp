@@ -22,11 +22,8 @@ namespace fs = std::filesystem;
 class CameraCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir = fs::temp_directory_path() / ("raf-camera-cli-" + std::to_string(getpid()));
     frames = dir / "frames";
     fs::create_directories(frames);
-    field = *load_field(std::string(RAF_SOURCE_DIR) + "/config/field.json");
-    parts = *load_parts(std::string(RAF_SOURCE_DIR) + "/config/parts.json");
     const Intrinsics k = test::pinhole(1640, 1232, 1357.1);
     const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
     const cv::Mat image = test::render(field, truth, parts.marker_size_mm, cam, {90});
@@ -41,18 +38,39 @@ class CameraCli : public ::testing::Test {
     std::ofstream(frames / "timestamps.txt") << "f000.png 1000\nf001.png 34000\nf002.png 67000\n"
                                                 "f003.png 100000\n";
     intrinsics = dir / "k.yml";
-    std::ofstream(intrinsics)
-        << "%YAML:1.0\n---\nimage_width: 1640\nimage_height: 1232\n"
-           "camera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
-           "   data: [ 1357.1, 0., 819.5, 0., 1357.1, 615.5, 0., 0., 1. ]\n"
-           "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n"
-           "   dt: d\n   data: [ 0., 0., 0., 0., 0. ]\n";
+    test::write_pinhole_yaml(intrinsics, 1640, 1232, 1357.1);
   }
-  void TearDown() override { fs::remove_all(dir); }
+  // camera.status messages of a live raf-camera on `spec` (at most `count`
+  // within 10 s); the process must still be running after them.
+  std::vector<proto::CameraStatus> live_statuses(const std::string& spec, std::size_t count,
+                                                 std::string* err = nullptr) {
+    const std::string endpoint = "tcp://127.0.0.1:" + std::to_string(28000 + getpid() % 2000);
+    zmq::context_t ctx;
+    auto sub = make_socket(ctx, zmq::socket_type::sub, ZmqSettings{});
+    sub.set(zmq::sockopt::subscribe, "camera.status");
+    sub.connect(endpoint);
+    test::Process p({test::binary("raf-camera").string(), "--source", spec, "--intrinsics",
+                     intrinsics.string(), "--pub", endpoint},
+                    dir / "out", dir / "err");
+    std::vector<proto::CameraStatus> seen;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    while (seen.size() < count && std::chrono::steady_clock::now() < until) {
+      auto r = recv_topic_message(sub, std::chrono::milliseconds(100));
+      if (r.status != RecvStatus::Ok) continue;
+      auto st = proto::decode<proto::CameraStatus>(r.message.body);
+      EXPECT_TRUE(st);
+      if (st) seen.push_back(*st.value);
+    }
+    EXPECT_EQ(p.wait(std::chrono::milliseconds(0)), -1);  // still alive
+    EXPECT_EQ(p.stop(), 0);
+    if (err) *err = p.err();
+    return seen;
+  }
 
-  fs::path dir, frames, intrinsics;
-  Field field;
-  PartsConfig parts;
+  const test::TempDir dir{"raf-camera-cli"};
+  fs::path frames, intrinsics;
+  const Field field = test::shipped_field();
+  const PartsConfig parts = test::shipped_parts();
   const std::vector<test::SyntheticPart> truth = {{40, -350, -250, 65, 0}, {41, 120, -250, 65, 30}};
 };
 
@@ -149,31 +167,30 @@ TEST_F(CameraCli, LivePublishesDetectionsAndStopsOnSigterm) {
 }
 
 TEST_F(CameraCli, LiveReportsAFailingSourceWithRetry) {
-  const std::string endpoint = "tcp://127.0.0.1:" + std::to_string(28000 + getpid() % 2000);
-  zmq::context_t ctx;
-  auto sub = make_socket(ctx, zmq::socket_type::sub, ZmqSettings{});
-  sub.set(zmq::sockopt::subscribe, "camera.status");
-  sub.connect(endpoint);
-  test::Process p({test::binary("raf-camera").string(), "--source",
-                   "video:" + (dir / "no-such-video.mp4").string(), "--intrinsics",
-                   intrinsics.string(), "--pub", endpoint},
-                  dir / "out", dir / "err");
-  std::vector<proto::CameraStatus> seen;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
-  while (seen.size() < 2 && std::chrono::steady_clock::now() < until) {
-    auto r = recv_topic_message(sub, std::chrono::milliseconds(100));
-    if (r.status != RecvStatus::Ok) continue;
-    auto s = proto::decode<proto::CameraStatus>(r.message.body);
-    ASSERT_TRUE(s);
-    seen.push_back(*s.value);
-  }
+  const auto seen = live_statuses("video:" + (dir / "no-such-video.mp4").string(), 2);
   ASSERT_GE(seen.size(), 2u);
   EXPECT_FALSE(seen[0].ok);
   EXPECT_NE(seen[0].message.find("no-such-video.mp4"), std::string::npos) << seen[0].message;
   ASSERT_TRUE(seen[1].retry_in_ms.has_value());
   EXPECT_GT(*seen[1].retry_in_ms, *seen[0].retry_in_ms);  // back-off grows
-  EXPECT_EQ(p.wait(std::chrono::milliseconds(0)), -1);    // still alive
-  EXPECT_EQ(p.stop(), 0);
+}
+
+// No camera on this machine: libcamera's camera manager starts and finds
+// none; the service says so on camera.status and keeps retrying, as for a
+// camera that vanished.
+TEST_F(CameraCli, LiveLibcameraWithoutACameraReportsAndRetries) {
+  std::string err;
+  const auto seen = live_statuses("libcamera:", 2, &err);
+  ASSERT_GE(seen.size(), 2u) << err;
+  if (seen[0].message.find("no libcamera support") != std::string::npos)
+    GTEST_SKIP() << seen[0].message;
+  for (const auto& st : seen) {
+    EXPECT_FALSE(st.ok);
+    EXPECT_EQ(st.message, "libcamera (first camera): no camera found (cameras: none)");
+    EXPECT_EQ(st.source, "libcamera (first camera)");
+  }
+  ASSERT_TRUE(seen[0].retry_in_ms && seen[1].retry_in_ms);
+  EXPECT_GT(*seen[1].retry_in_ms, *seen[0].retry_in_ms);
 }
 
 }  // namespace

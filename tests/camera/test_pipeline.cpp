@@ -7,19 +7,13 @@
 #include "raf/camera/part_pose.hpp"
 #include "raf/camera/pipeline.hpp"
 #include "synthetic_scene.hpp"
+#include "test_data.hpp"
 
 namespace raf::camera {
 namespace {
 
 class PipelineTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    auto f = load_field(std::string(RAF_SOURCE_DIR) + "/config/field.json");
-    auto p = load_parts(std::string(RAF_SOURCE_DIR) + "/config/parts.json");
-    ASSERT_TRUE(f.ok() && p.ok());
-    field = *f;
-    parts = *p;
-  }
   std::unique_ptr<CameraPipeline> make(const Intrinsics& k, bool smoothing = false) {
     PipelineSettings s;
     s.smoothing_enabled = smoothing;
@@ -48,8 +42,8 @@ class PipelineTest : public ::testing::Test {
     }
   }
 
-  Field field;
-  PartsConfig parts;
+  const Field field = test::shipped_field();
+  const PartsConfig parts = test::shipped_parts();
   const std::vector<test::SyntheticPart> truth = {{40, -350, -250, 65, 0},
                                                   {41, 120, -250, 65, 30},
                                                   {42, 350, 250, 65, -75},

@@ -133,7 +133,7 @@ Result<std::unique_ptr<FrameSource>> make_source(const std::string& spec,
   const auto colon = spec.find(':');
   if (colon == std::string::npos)
     return make_error("source '" + spec +
-                      "': expected KIND:TARGET with KIND images, video, sim, v4l2, gst or aravis");
+                      "': expected KIND:TARGET with KIND images, video, sim, v4l2, gst, aravis or libcamera");
   const std::string kind = spec.substr(0, colon), target = spec.substr(colon + 1);
   if (kind == "images") return std::unique_ptr<FrameSource>(new ImageFolderSource(target, options));
   if (kind == "video" || kind == "v4l2" || kind == "gst") {
@@ -142,8 +142,9 @@ Result<std::unique_ptr<FrameSource>> make_source(const std::string& spec,
   }
   if (kind == "aravis") return make_aravis_source(target);
   if (kind == "sim") return make_sim_source(target, options);
+  if (kind == "libcamera") return make_libcamera_source(target);
   return make_error("source '" + spec + "': unknown kind '" + kind +
-                    "' (images, video, sim, v4l2, gst, aravis)");
+                    "' (images, video, sim, v4l2, gst, aravis, libcamera)");
 }
 
 }  // namespace raf::camera

@@ -1,5 +1,5 @@
 // Frame sources by spec: images:DIR, video:FILE, sim:SCENARIO,
-// v4l2:/dev/videoN, gst:PIPELINE, aravis:NAME.
+// v4l2:/dev/videoN, gst:PIPELINE, aravis:NAME, libcamera:[ID][,WxH].
 #pragma once
 
 #include <memory>
@@ -24,6 +24,9 @@ Result<std::unique_ptr<FrameSource>> make_source(const std::string& spec,
 
 // Aravis: a GigE Vision / USB3 Vision camera by name (empty: the first one).
 std::unique_ptr<FrameSource> make_aravis_source(const std::string& name);
+// libcamera: a camera by id or index (empty: the first one), optionally at
+// WIDTHxHEIGHT; without libcamera at build time a source whose open() says so.
+Result<std::unique_ptr<FrameSource>> make_libcamera_source(const std::string& target);
 // The simulator; nullptr with an error when raf_sim is not built in.
 Result<std::unique_ptr<FrameSource>> make_sim_source(const std::string& scenario,
                                                      const SourceOptions& options);
