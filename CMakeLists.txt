@@ -11,6 +11,7 @@ endif()
 
 option(RAF_WERROR "Treat warnings as errors" OFF)
 option(RAF_ASAN "Build with AddressSanitizer and UBSan" OFF)
+option(RAF_FUZZ "Build tests/fuzz as libFuzzer targets (clang; see scripts/fuzz)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -22,6 +23,12 @@ add_library(raf_warnings INTERFACE)
 target_compile_options(raf_warnings INTERFACE -Wall -Wextra -Wpedantic $<$<BOOL:${RAF_WERROR}>:-Werror>)
 if(RAF_ASAN)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(RAF_FUZZ)
+  # Coverage for every library the fuzz targets reach; they link libFuzzer.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
