@@ -69,14 +69,17 @@ nlohmann::json bench_scenario(bool photometry, bool moving_camera) {
 
 int main(int argc, char** argv) {
   bool quick = false;
+  std::string only;  // run the cases whose name contains it (for profiling)
   fs::path config = fs::path(RAF_SOURCE_DIR) / "config";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--quick"))
       quick = true;
     else if (!std::strcmp(argv[i], "--config") && i + 1 < argc)
       config = argv[++i];
+    else if (!std::strcmp(argv[i], "--only") && i + 1 < argc)
+      only = argv[++i];
     else {
-      std::cerr << "usage: bench_sim [--quick] [--config DIR]\n";
+      std::cerr << "usage: bench_sim [--quick] [--config DIR] [--only SUBSTRING]\n";
       return 2;
     }
   }
@@ -111,6 +114,7 @@ int main(int argc, char** argv) {
         Case{"moving parts and robot, static camera, photometry on ", true, false, false},
         Case{"moving camera, photometry off", false, true, false},
         Case{"moving camera, photometry on ", true, true, false}}) {
+    if (std::string(c.name).find(only) == std::string::npos) continue;
     auto scenario = c.still_parts ? raf::sim::Scenario::load(
                                         config / "scenarios" / "paper-static-binned.json", config)
                                   : raf::sim::Scenario::from_json(

@@ -340,6 +340,32 @@ TEST(SimField, SameSeedSameBytesOtherSeedOtherBytes) {
   EXPECT_GT(cv::norm(a, d, cv::NORM_L1), 0.0);
 }
 
+// A static camera redraws only what moved and blurs only there: frames drawn
+// one after the other must be the bytes of frames drawn from scratch.
+TEST(SimField, IncrementalFramesEqualFramesDrawnFromScratch) {
+  auto j = base_scenario();
+  j["camera"] = {
+      {"profile", "pi-v2-binned"}, {"eye_mm", {-850, 600, 900}}, {"target_mm", {0, 0, 0}}};
+  j["frames"] = 6;
+  j["photometry"] = "realistic";
+  j["parts"][0]["path"] = {{{"t_s", 0}, {"x_mm", -250}, {"y_mm", -150}, {"yaw_deg", 0}},
+                           {{"t_s", 0.5}, {"x_mm", -150}, {"y_mm", -100}, {"yaw_deg", 30}}};
+  j["clutter"] = {{{"name", "robot"},
+                   {"size_mm", {200, 200, 150}},
+                   {"path",
+                    {{{"t_s", 0}, {"x_mm", 0}, {"y_mm", -300}},
+                     {{"t_s", 0.5}, {"x_mm", 100}, {"y_mm", -200}, {"yaw_deg", 20}}}}}};
+  const Scenario s = scenario_from(j);
+  FieldRenderer sequence = make_renderer();
+  for (int frame = 0; frame < 6; ++frame) {
+    const bool noiseless = frame == 3;  // switching the photometry off and on again
+    const cv::Mat a = sequence.render(s, frame, noiseless).image;
+    const cv::Mat b = make_renderer().render(s, frame, noiseless).image;
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "frame " << frame;
+  }
+}
+
 TEST(SimField, BadScenariosAreRefusedNamingTheKey) {
   auto good = base_scenario();
   good["camera"] = {

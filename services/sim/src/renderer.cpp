@@ -20,6 +20,7 @@ namespace {
 // Sub-samples per side where a pixel's corners disagree (an edge crosses it).
 constexpr int kSuper = 4;
 constexpr int kBandRows = 8;
+constexpr int kTileCols = 128;
 
 struct View {
   cv::Matx33d r_t;  // camera to field rotation (R^T)
@@ -59,48 +60,222 @@ Cull cull_for(const Bounds& bounds, const cv::Rect& region) {
   return c;
 }
 
-// Renders the pixels of `rect` into `out` (CV_8UC3).
-void render_rect(const Scene& scene, bool dynamic, const RayGrid& grid, const View& view,
-                 const Bounds& bounds, const cv::Rect& rect, cv::Mat& out) {
-  const int bands = (rect.height + kBandRows - 1) / kBandRows;
-  cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range& range) {
+// The static field for one camera pose: its pixels and, per pixel corner,
+// how far its ray goes and whether it ends on the floor plane.
+struct Background {
+  cv::Mat image;                    // CV_8UC3
+  std::vector<float> depth;         // ray parameter t of the first static hit (inf: none)
+  std::vector<std::uint8_t> floor;  // 1: that hit is on the floor plane (field or table)
+};
+
+// The part of a cull whose image bounds hold pixel (x, y) (bounds are padded,
+// so nothing else can be hit inside the pixel).
+void narrow_cull(const Cull& cull, const Bounds& bounds, int x, int y, Cull& out) {
+  auto keep = [&](const std::vector<int>& from, const std::vector<cv::Rect>& rects,
+                  std::vector<int>& to) {
+    to.clear();
+    for (int i : from)
+      if (rects[std::size_t(i)].contains(cv::Point(x, y))) to.push_back(i);
+  };
+  keep(cull.boxes, bounds.boxes, out.boxes);
+  keep(cull.floor_decals, bounds.floor_decals, out.floor_decals);
+  keep(cull.shadows, bounds.shadows, out.shadows);
+}
+
+// One pixel from its four corner samples: their average when they agree
+// (same surface, same marker cell), else 4 x 4 samples inside it.
+template <class CornerFn>
+cv::Vec3b shade_pixel(const Scene& scene, bool dynamic, const RayGrid& grid, const View& view,
+                      const Cull& band_cull, const Bounds& bounds, Cull& pixel_cull, int y, int x,
+                      CornerFn&& corner) {
+  const Sample &a = corner(0, 0), &b = corner(0, 1), &c = corner(1, 0), &d = corner(1, 1);
+  cv::Vec3f sum;
+  if (a.key == b.key && a.key == c.key && a.key == d.key) {
+    sum = (a.bgr + b.bgr + c.bgr + d.bgr) * 0.25f;
+  } else {
+    narrow_cull(band_cull, bounds, x, y, pixel_cull);
+    const Cull& cull = pixel_cull;
+    const cv::Vec2f &pa = grid.at(y, x), &pb = grid.at(y, x + 1), &pc = grid.at(y + 1, x),
+                    &pd = grid.at(y + 1, x + 1);
+    for (int sy = 0; sy < kSuper; ++sy)
+      for (int sx = 0; sx < kSuper; ++sx) {
+        const cv::Vec2f xy = bilerp(pa, pb, pc, pd, (sx + 0.5f) / kSuper, (sy + 0.5f) / kSuper);
+        sum += scene.trace(view.ray(xy), dynamic, &cull).bgr;
+      }
+    sum *= 1.0f / (kSuper * kSuper);
+  }
+  return {cv::saturate_cast<std::uint8_t>(sum[0]), cv::saturate_cast<std::uint8_t>(sum[1]),
+          cv::saturate_cast<std::uint8_t>(sum[2])};
+}
+
+// Renders every pixel of the static field (no parts, robots or their
+// shadows) into `bg`, keeping each corner's depth for the composition. Tiles
+// of kBandRows x kTileCols pixels, each testing only what its bounds overlap.
+void render_background(const Scene& scene, const RayGrid& grid, const View& view,
+                       const Bounds& bounds, Background& bg) {
+  const int width = grid.intrinsics.width, height = grid.intrinsics.height;
+  bg.image.create(height, width, CV_8UC3);
+  bg.depth.assign(std::size_t(grid.rows) * std::size_t(grid.cols), 0.0f);
+  bg.floor.assign(bg.depth.size(), 0);
+  const int tiles_x = (width + kTileCols - 1) / kTileCols;
+  const int tiles = (height + kBandRows - 1) / kBandRows * tiles_x;
+  cv::parallel_for_(cv::Range(0, tiles), [&](const cv::Range& range) {
     std::vector<Sample> corners;
-    for (int band = range.start; band < range.end; ++band) {
-      const int y0 = rect.y + band * kBandRows;
-      const int y1 = std::min(rect.y + rect.height, y0 + kBandRows);
-      const int w = rect.width + 1;
-      const Cull cull = cull_for(bounds, cv::Rect(rect.x - 1, y0 - 1, rect.width + 2, y1 - y0 + 2));
+    Cull pixel_cull;
+    for (int tile = range.start; tile < range.end; ++tile) {
+      const int y0 = tile / tiles_x * kBandRows, y1 = std::min(height, y0 + kBandRows);
+      const int x0 = tile % tiles_x * kTileCols, x1 = std::min(width, x0 + kTileCols);
+      const int w = x1 - x0 + 1;
+      const Cull cull = cull_for(bounds, cv::Rect(x0 - 1, y0 - 1, x1 - x0 + 2, y1 - y0 + 2));
       corners.assign(std::size_t(y1 - y0 + 1) * std::size_t(w), Sample{});
       for (int i = y0; i <= y1; ++i)
-        for (int j = 0; j < w; ++j) {
-          const cv::Vec2f& xy = grid.at(i, rect.x + j);
-          Sample& s = corners[std::size_t(i - y0) * std::size_t(w) + std::size_t(j)];
-          s = std::isfinite(xy[0]) ? scene.trace(view.ray(xy), dynamic, &cull) : Sample{};
+        for (int j = x0; j <= x1; ++j) {
+          const cv::Vec2f& xy = grid.at(i, j);
+          const std::size_t k = std::size_t(i) * std::size_t(grid.cols) + std::size_t(j);
+          Hit hit;
+          if (std::isfinite(xy[0]))
+            corners[std::size_t(i - y0) * std::size_t(w) + std::size_t(j - x0)] =
+                scene.trace(view.ray(xy), false, &cull, &hit);
+          bg.depth[k] = float(hit.t);
+          bg.floor[k] = std::isfinite(hit.t) && hit.box == -1;
         }
       for (int y = y0; y < y1; ++y) {
-        auto* dst = out.ptr<cv::Vec3b>(y);
+        auto* dst = bg.image.ptr<cv::Vec3b>(y);
         const Sample* top = &corners[std::size_t(y - y0) * std::size_t(w)];
-        const Sample* bottom = top + w;
-        for (int x = rect.x; x < rect.x + rect.width; ++x) {
-          const int j = x - rect.x;
-          const Sample &a = top[j], &b = top[j + 1], &c = bottom[j], &d = bottom[j + 1];
-          cv::Vec3f sum;
-          if (a.key == b.key && a.key == c.key && a.key == d.key) {
-            sum = (a.bgr + b.bgr + c.bgr + d.bgr) * 0.25f;
-          } else {
-            const cv::Vec2f &pa = grid.at(y, x), &pb = grid.at(y, x + 1), &pc = grid.at(y + 1, x),
-                            &pd = grid.at(y + 1, x + 1);
-            for (int sy = 0; sy < kSuper; ++sy)
-              for (int sx = 0; sx < kSuper; ++sx) {
-                const cv::Vec2f xy =
-                    bilerp(pa, pb, pc, pd, (sx + 0.5f) / kSuper, (sy + 0.5f) / kSuper);
-                sum += scene.trace(view.ray(xy), dynamic, &cull).bgr;
-              }
-            sum *= 1.0f / (kSuper * kSuper);
+        for (int x = x0; x < x1; ++x)
+          dst[x] =
+              shade_pixel(scene, false, grid, view, cull, bounds, pixel_cull, y, x,
+                          [&](int di, int dj) -> const Sample& {
+                            return top[std::size_t(di) * std::size_t(w) + std::size_t(x - x0 + dj)];
+                          });
+      }
+    }
+  });
+}
+
+// A run of pixels to compose: rows [y0, y1), columns [x0, x1).
+struct Span {
+  int y0, y1, x0, x1;
+};
+
+// The regions as spans of whole bands, each pixel in at most one span.
+std::vector<Span> band_spans(const std::vector<cv::Rect>& rects, cv::Size size) {
+  std::vector<Span> spans;
+  const int bands = (size.height + kBandRows - 1) / kBandRows;
+  std::vector<std::pair<int, int>> runs;
+  for (int band = 0; band < bands; ++band) {
+    const int y0 = band * kBandRows, y1 = std::min(size.height, y0 + kBandRows);
+    runs.clear();
+    for (const cv::Rect& r : rects)
+      if (r.y < y1 && r.y + r.height > y0 && r.width > 0) runs.emplace_back(r.x, r.x + r.width);
+    std::sort(runs.begin(), runs.end());
+    for (std::size_t i = 0; i < runs.size();) {
+      int x0 = runs[i].first, x1 = runs[i].second;
+      for (++i; i < runs.size() && runs[i].first <= x1; ++i) x1 = std::max(x1, runs[i].second);
+      spans.push_back({y0, y1, std::max(0, x0), std::min(size.width, x1)});
+    }
+  }
+  return spans;
+}
+
+// Composes the moving things (parts, robots, their shadows) over the
+// background in `rects` of `out`. A pixel none of whose corners meets a
+// moving thing before the static field is the background's, darkened by the
+// moving shadows at its centre for the part of it on the floor; any other
+// pixel is traced in full. A pure function of the background and the scene,
+// so redrawing a region gives the same bytes as drawing the whole frame.
+void compose(const Scene& scene, const RayGrid& grid, const View& view, const Bounds& bounds,
+             const Background& bg, const std::vector<cv::Rect>& rects, cv::Mat& out) {
+  const std::vector<Span> spans = band_spans(rects, out.size());
+  cv::parallel_for_(cv::Range(0, int(spans.size())), [&](const cv::Range& range) {
+    std::vector<Sample> corners;
+    Cull pixel_cull;
+    std::vector<std::uint8_t> traced;
+    std::vector<Hit> hits;
+    for (int n = range.start; n < range.end; ++n) {
+      const Span& sp = spans[std::size_t(n)];
+      const int w = sp.x1 - sp.x0 + 1;
+      const Cull cull =
+          cull_for(bounds, cv::Rect(sp.x0 - 1, sp.y0 - 1, sp.x1 - sp.x0 + 2, sp.y1 - sp.y0 + 2));
+      // The moving boxes that may cover the span, each tested only where its
+      // image bounds are.
+      std::vector<int> movers;
+      for (int i : cull.boxes)
+        if (std::size_t(i) >= scene.static_box_count()) movers.push_back(i);
+      const bool any_box = !movers.empty();
+      const bool shadows = scene.has_dynamic_shadows(cull);
+      if (!any_box && !shadows) {
+        for (int y = sp.y0; y < sp.y1; ++y)
+          std::copy(bg.image.ptr<cv::Vec3b>(y) + sp.x0, bg.image.ptr<cv::Vec3b>(y) + sp.x1,
+                    out.ptr<cv::Vec3b>(y) + sp.x0);
+        continue;
+      }
+      // Per corner: the nearest moving box in front of the static field, if any.
+      const std::size_t count = std::size_t(sp.y1 - sp.y0 + 1) * std::size_t(w);
+      corners.assign(count, Sample{});
+      traced.assign(count, 0);
+      hits.assign(count, Hit{});
+      for (int i = sp.y0; i <= sp.y1 && any_box; ++i)
+        for (int j = sp.x0; j <= sp.x1; ++j) {
+          const cv::Vec2f& xy = grid.at(i, j);
+          if (!std::isfinite(xy[0])) continue;
+          const std::size_t g = std::size_t(i) * std::size_t(grid.cols) + std::size_t(j);
+          Hit& hit = hits[std::size_t(i - sp.y0) * std::size_t(w) + std::size_t(j - sp.x0)];
+          hit.t = double(bg.depth[g]);
+          for (int b : movers) {
+            const cv::Rect& r = bounds.boxes[std::size_t(b)];
+            if (j >= r.x && j <= r.x + r.width && i >= r.y && i <= r.y + r.height)
+              scene.hit_if_nearer(view.ray(xy), b, hit);
           }
-          dst[x] = cv::Vec3b(cv::saturate_cast<std::uint8_t>(sum[0]),
-                             cv::saturate_cast<std::uint8_t>(sum[1]),
-                             cv::saturate_cast<std::uint8_t>(sum[2]));
+        }
+      // A corner's sample: the moving box's, or the static field's under the
+      // moving shadows.
+      auto corner = [&](int i, int j) -> const Sample& {
+        const std::size_t k = std::size_t(i - sp.y0) * std::size_t(w) + std::size_t(j - sp.x0);
+        if (!traced[k]) {
+          const cv::Vec2f& xy = grid.at(i, j);
+          if (std::isfinite(xy[0])) {
+            const Ray ray = view.ray(xy);
+            corners[k] = hits[k].box >= 0
+                             ? scene.shade(ray, hits[k], &cull, true)
+                             : scene.shade(ray, scene.intersect(ray, false, &cull), &cull, true);
+          }
+          traced[k] = 1;
+        }
+        return corners[k];
+      };
+      for (int y = sp.y0; y < sp.y1; ++y) {
+        const auto* src = bg.image.ptr<cv::Vec3b>(y);
+        auto* dst = out.ptr<cv::Vec3b>(y);
+        const Hit* h0 = &hits[std::size_t(y - sp.y0) * std::size_t(w)];
+        const Hit* h1 = h0 + w;
+        for (int x = sp.x0; x < sp.x1; ++x) {
+          const int j = x - sp.x0;
+          if (h0[j].box >= 0 || h0[j + 1].box >= 0 || h1[j].box >= 0 || h1[j + 1].box >= 0) {
+            dst[x] = shade_pixel(
+                scene, true, grid, view, cull, bounds, pixel_cull, y, x,
+                [&](int di, int dj) -> const Sample& { return corner(y + di, x + dj); });
+            continue;
+          }
+          dst[x] = src[x];
+          if (!shadows) continue;
+          const std::size_t g = std::size_t(y) * std::size_t(grid.cols) + std::size_t(x);
+          const int on_floor = bg.floor[g] + bg.floor[g + 1] +
+                               bg.floor[g + std::size_t(grid.cols)] +
+                               bg.floor[g + std::size_t(grid.cols) + 1];
+          if (!on_floor) continue;
+          const cv::Vec2f xy =
+              (grid.at(y, x) + grid.at(y, x + 1) + grid.at(y + 1, x) + grid.at(y + 1, x + 1)) *
+              0.25f;
+          const Ray ray = view.ray(xy);
+          if (!(ray.d[2] < 0) || !std::isfinite(xy[0])) continue;
+          const float lit =
+              scene.dynamic_shadow_factor(ray.o - (ray.o[2] / ray.d[2]) * ray.d, cull);
+          if (lit >= 1.0f) continue;
+          const float gain = 1.0f - 0.25f * float(on_floor) * (1.0f - lit);
+          dst[x] = cv::Vec3b(cv::saturate_cast<std::uint8_t>(src[x][0] * gain),
+                             cv::saturate_cast<std::uint8_t>(src[x][1] * gain),
+                             cv::saturate_cast<std::uint8_t>(src[x][2] * gain));
         }
       }
     }
@@ -226,19 +401,20 @@ struct FieldRenderer::State {
   Scene static_scene;
   std::mutex mutex;
   std::shared_ptr<const RayGrid> grid;
-  // The background (no parts, no robots) for the last camera pose seen twice in a row.
+  // The background (no parts, no robots) for the last camera pose and lighting.
   bool have_background = false;
   CameraPose background_pose;
-  cv::Mat background;
-  bool have_last_pose = false;
-  CameraPose last_pose;
+  std::vector<double> background_lighting;
+  Background background;
   // The previous frame before photometry, to redraw only what moved.
   bool have_previous = false;
-  CameraPose previous_pose;
   std::vector<std::vector<double>> previous_objects;
   std::vector<cv::Rect> previous_rects;
   cv::Mat previous;
   PhotometryPipeline photometry;
+  // Whether the photometry's last input was `previous` (its blurred copy can
+  // then be updated in the redrawn regions only).
+  bool photometry_follows = false;
 
   State(Field f, PartsConfig p)
       : field(std::move(f)), parts(std::move(p)), static_scene(field, parts) {}
@@ -397,63 +573,65 @@ SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_inde
   const auto grid = state_->grid_for(s.intrinsics);
   const View view = make_view(pose);
   const Photometry& ph = s.photometry;
+  const bool photometry = !noiseless && ph.any();
 
   Scene scene = state_->static_scene;
   scene.set_dynamic(s, time, !noiseless);
-
-  cv::Mat image;
   const auto objects = dynamic_signature(scene);
   const Bounds bounds = scene_bounds(scene, pose, *grid);
+  // What the static field's look depends on besides the pose: the walls' shadows.
+  std::vector<double> lighting;
+  for (std::size_t i = 0; i < scene.static_shadow_count(); ++i) {
+    const FloorShadow& sh = scene.shadows()[i];
+    lighting.insert(lighting.end(),
+                    {sh.center[0], sh.center[1], sh.half[0], sh.half[1], sh.strength, sh.blur_mm});
+  }
+
+  cv::Mat image;
   {
+    // One frame at a time: the background, the previous frame and the
+    // photometry's blurred copy are shared state.
     std::lock_guard lock(state_->mutex);
     State& st = *state_;
-    // A camera that stays put: render the static scene once and keep it.
-    if (!(st.have_background && same_pose(st.background_pose, pose)) && st.have_last_pose &&
-        same_pose(st.last_pose, pose)) {
-      cv::Mat bg(s.intrinsics.height, s.intrinsics.width, CV_8UC3);
-      render_rect(st.static_scene, false, *grid, view, bounds, cv::Rect(0, 0, bg.cols, bg.rows),
-                  bg);
-      st.background = bg;
+    if (!st.have_background || !same_pose(st.background_pose, pose) ||
+        st.background_lighting != lighting) {
+      render_background(scene, *grid, view, bounds, st.background);
       st.background_pose = pose;
+      st.background_lighting = lighting;
       st.have_background = true;
       st.have_previous = false;
     }
-    st.last_pose = pose;
-    st.have_last_pose = true;
-    if (st.have_background && same_pose(st.background_pose, pose)) {
-      // Redraw the regions of what moved since the previous frame (where it
-      // was and where it is), or of every moving thing on the background.
-      std::vector<cv::Rect> rects;
-      if (st.have_previous && same_pose(st.previous_pose, pose) &&
-          st.previous_objects.size() == objects.size()) {
-        image = st.previous.clone();
-        for (std::size_t i = 0; i < objects.size(); ++i) {
-          if (objects[i] == st.previous_objects[i]) continue;
-          cv::Rect r = object_bounds(scene, i, pose, *grid).value_or(cv::Rect());
-          if (i < st.previous_rects.size()) r |= st.previous_rects[i];
-          if (!r.empty()) rects.push_back(r);
-        }
-      } else {
-        image = st.background.clone();
-        for (std::size_t i = 0; i < objects.size(); ++i)
-          if (auto r = object_bounds(scene, i, pose, *grid)) rects.push_back(*r);
+    // Redraw, in the previous clean frame, the regions of what moved since
+    // then (where it was and where it is), or every moving thing on the
+    // background.
+    std::vector<cv::Rect> rects;
+    const bool incremental = st.have_previous && st.previous_objects.size() == objects.size();
+    if (incremental) {
+      for (std::size_t i = 0; i < objects.size(); ++i) {
+        if (objects[i] == st.previous_objects[i]) continue;
+        cv::Rect r = object_bounds(scene, i, pose, *grid).value_or(cv::Rect());
+        if (i < st.previous_rects.size()) r |= st.previous_rects[i];
+        if (!r.empty()) rects.push_back(r);
       }
-      for (const cv::Rect& r : rects) render_rect(scene, true, *grid, view, bounds, r, image);
-      st.previous = image.clone();
-      st.previous_pose = pose;
-      st.previous_objects = objects;
-      st.previous_rects.clear();
+    } else {
+      st.background.image.copyTo(st.previous);
       for (std::size_t i = 0; i < objects.size(); ++i)
-        st.previous_rects.push_back(object_bounds(scene, i, pose, *grid).value_or(cv::Rect()));
-      st.have_previous = true;
+        if (auto r = object_bounds(scene, i, pose, *grid)) rects.push_back(*r);
     }
+    compose(scene, *grid, view, bounds, st.background, rects, st.previous);
+    st.previous_objects = objects;
+    st.previous_rects.clear();
+    for (std::size_t i = 0; i < objects.size(); ++i)
+      st.previous_rects.push_back(object_bounds(scene, i, pose, *grid).value_or(cv::Rect()));
+    st.have_previous = true;
+    // The photometry keeps the blurred clean frame and updates the redrawn
+    // regions only.
+    image = photometry
+                ? st.photometry.apply(st.previous, ph, s.seed, frame_index,
+                                      incremental && st.photometry_follows ? &rects : nullptr)
+                : st.previous.clone();
+    st.photometry_follows = photometry;
   }
-  if (image.empty()) {
-    image.create(s.intrinsics.height, s.intrinsics.width, CV_8UC3);
-    render_rect(scene, true, *grid, view, bounds, cv::Rect(0, 0, image.cols, image.rows), image);
-  }
-
-  if (!noiseless && ph.any()) state_->photometry.apply(image, ph, s.seed, frame_index);
   if (s.mono) cv::cvtColor(image, image, cv::COLOR_BGR2GRAY);
 
   SimFrame out;

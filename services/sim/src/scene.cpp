@@ -183,24 +183,33 @@ void Scene::clear_dynamic() {
   boxes_.resize(static_boxes_);
   scene_parts_.clear();
   shadows_.clear();
+  static_shadows_ = 0;
 }
 
 void Scene::set_dynamic(const Scenario::Impl& scenario, double t_s, bool with_shadows) {
   clear_dynamic();
   const Photometry& ph = scenario.photometry;
+  // A box's shadow: its footprint swept from where it stands to where its
+  // top's shadow falls (shadow_offset_mm per 100 mm of height), as the
+  // rectangle around both in the box's frame.
   auto add_shadow = [&](const SceneBox& b, double top_z) {
     if (!with_shadows || ph.shadow_strength <= 0) return;
     FloorShadow s;
     const double scale = top_z / 100.0;
-    s.center = {b.center[0] + ph.shadow_offset_mm[0] * scale,
-                b.center[1] + ph.shadow_offset_mm[1] * scale};
-    s.half = {b.half[0], b.half[1]};
+    const double ox = ph.shadow_offset_mm[0] * scale, oy = ph.shadow_offset_mm[1] * scale;
+    const double lx = b.cos_yaw * ox + b.sin_yaw * oy, ly = -b.sin_yaw * ox + b.cos_yaw * oy;
+    s.center = {b.center[0] + ox / 2, b.center[1] + oy / 2};
+    s.half = {b.half[0] + std::abs(lx) / 2, b.half[1] + std::abs(ly) / 2};
     s.cos_yaw = b.cos_yaw;
     s.sin_yaw = b.sin_yaw;
     s.strength = ph.shadow_strength;
     s.blur_mm = ph.shadow_blur_mm;
     shadows_.push_back(s);
   };
+  // The walls' shadows first: they never move (the background keeps them).
+  for (std::size_t i = 0; i < static_boxes_; ++i)
+    add_shadow(boxes_[i], boxes_[i].center[2] + boxes_[i].half[2]);
+  static_shadows_ = shadows_.size();
   const double marker_half = parts_.marker_size_mm / 2;
   for (const PartTrack& track : scenario.parts) {
     const auto v = track.path.at(t_s);  // x, y, z of the top, yaw
@@ -291,31 +300,60 @@ Hit Scene::intersect(const Ray& ray, bool with_dynamic, const Cull* cull) const 
   return hit;
 }
 
-float Scene::shadow_factor(const cv::Vec3d& p, const Cull* cull) const {
-  double cover = 0;
+// How much light reaches a floor point: each shadow keeps (1 - its cover) of
+// it, multiplied in index order (the same bytes whatever else a cull holds).
+float Scene::shadow_factor(const cv::Vec3d& p, const Cull* cull, bool with_dynamic) const {
+  const std::size_t end = with_dynamic ? shadows_.size() : static_shadows_;
+  return shadows_lit(p, cull, 0, end);
+}
+
+float Scene::dynamic_shadow_factor(const cv::Vec3d& p, const Cull& cull) const {
+  return shadows_lit(p, &cull, static_shadows_, shadows_.size());
+}
+
+bool Scene::has_dynamic_shadows(const Cull& cull) const {
+  for (int i : cull.shadows)
+    if (std::size_t(i) >= static_shadows_ && std::size_t(i) < shadows_.size()) return true;
+  return false;
+}
+
+float Scene::shadows_lit(const cv::Vec3d& p, const Cull* cull, std::size_t begin,
+                         std::size_t end) const {
+  double lit = 1;
   auto add = [&](const FloorShadow& s) {
     const double dx = p[0] - s.center[0], dy = p[1] - s.center[1];
     const double qx = std::abs(s.cos_yaw * dx + s.sin_yaw * dy) - s.half[0];
     const double qy = std::abs(-s.sin_yaw * dx + s.cos_yaw * dy) - s.half[1];
+    // Far outside the soft edge: no cover (and no square root).
+    if (qx >= s.blur_mm / 2 || qy >= s.blur_mm / 2) return;
     const double outside = std::hypot(std::max(qx, 0.0), std::max(qy, 0.0));
     const double sd = outside + std::min(std::max(qx, qy), 0.0);
-    const double c = std::clamp(0.5 - sd / s.blur_mm, 0.0, 1.0) * s.strength;
-    cover = std::max(cover, c);
+    lit *= 1 - std::clamp(0.5 - sd / s.blur_mm, 0.0, 1.0) * s.strength;
   };
   if (cull) {
     for (int i : cull->shadows)
-      if (std::size_t(i) < shadows_.size()) add(shadows_[std::size_t(i)]);
+      if (std::size_t(i) >= begin && std::size_t(i) < end) add(shadows_[std::size_t(i)]);
   } else {
-    for (const FloorShadow& s : shadows_) add(s);
+    for (std::size_t i = begin; i < end; ++i) add(shadows_[i]);
   }
-  return float(1.0 - cover);
+  return float(lit);
 }
 
-Sample Scene::shade_floor(const cv::Vec3d& p, const Cull* cull) const {
+void Scene::hit_if_nearer(const Ray& ray, int box, Hit& hit) const {
+  double t = 0;
+  int face = 0;
+  if (hit_box(boxes_[std::size_t(box)], ray, t, face) && t < hit.t) {
+    hit.t = t;
+    hit.box = box;
+    hit.face = face;
+  }
+}
+
+Sample Scene::shade_floor(const cv::Vec3d& p, const Cull* cull, bool with_dynamic) const {
   const bool on_field =
       std::abs(p[0]) <= field_.size_mm.x() / 2 && std::abs(p[1]) <= field_.size_mm.y() / 2;
-  if (!on_field) return {kTable * shadow_factor(p, cull), make_key(kSurfTable, 0, -1)};
-  const float light = shadows_.empty() ? 1.0f : shadow_factor(p, cull);
+  const float light = shadows_.empty() ? 1.0f : shadow_factor(p, cull, with_dynamic);
+  if (!on_field) return {kTable * light, make_key(kSurfTable, 0, -1)};
   auto try_decal = [&](std::size_t k, Sample& out) {
     const Decal& d = decals_[std::size_t(floor_decals_[k])];
     const double ax = p[0] - d.center[0], ay = p[1] - d.center[1];
@@ -373,10 +411,10 @@ Sample Scene::shade_box(const Ray& ray, const SceneBox& b, int box_index, int fa
   return {b.color * shade, make_key(surface, 0, -1)};
 }
 
-Sample Scene::shade(const Ray& ray, const Hit& hit, const Cull* cull) const {
+Sample Scene::shade(const Ray& ray, const Hit& hit, const Cull* cull, bool with_dynamic) const {
   if (!std::isfinite(hit.t)) return {kBackdrop, make_key(kSurfBackdrop, 0, -1)};
   const cv::Vec3d p = ray.o + hit.t * ray.d;
-  if (hit.box == -1) return shade_floor(p, cull);
+  if (hit.box == -1) return shade_floor(p, cull, with_dynamic);
   if (hit.box == -2) {
     const Decal& d = decals_[std::size_t(hit.decal)];
     const cv::Vec3d q = p - d.center;
@@ -387,8 +425,10 @@ Sample Scene::shade(const Ray& ray, const Hit& hit, const Cull* cull) const {
   return shade_box(ray, boxes_[std::size_t(hit.box)], hit.box, hit.face, p);
 }
 
-Sample Scene::trace(const Ray& ray, bool with_dynamic, const Cull* cull) const {
-  return shade(ray, intersect(ray, with_dynamic, cull), cull);
+Sample Scene::trace(const Ray& ray, bool with_dynamic, const Cull* cull, Hit* hit_out) const {
+  const Hit hit = intersect(ray, with_dynamic, cull);
+  if (hit_out) *hit_out = hit;
+  return shade(ray, hit, cull, with_dynamic);
 }
 
 }  // namespace raf::sim

@@ -89,27 +89,38 @@ class Scene {
   // The static part: floor, walls and the field's markers.
   Scene(const Field& field, const PartsConfig& parts);
 
-  // Adds the moving things at a time: parts and clutter (and their shadows).
+  // Adds the moving things at a time: parts and clutter (and their shadows),
+  // and the walls' shadows (with_shadows and a shadow strength).
   void set_dynamic(const Scenario::Impl& scenario, double t_s, bool with_shadows);
   void clear_dynamic();
 
   Hit intersect(const Ray& ray, bool with_dynamic, const Cull* cull = nullptr) const;
-  Sample trace(const Ray& ray, bool with_dynamic, const Cull* cull = nullptr) const;
+  // Without the dynamic things: no parts, robots or their shadows (the
+  // walls' shadows stay).
+  Sample trace(const Ray& ray, bool with_dynamic, const Cull* cull = nullptr,
+               Hit* hit = nullptr) const;
+  // Makes `hit` the box's if the ray meets it nearer.
+  void hit_if_nearer(const Ray& ray, int box, Hit& hit) const;
+  Sample shade(const Ray& ray, const Hit& hit, const Cull* cull, bool with_dynamic) const;
+  // The light the moving things' shadows of the cull leave at a floor point.
+  float dynamic_shadow_factor(const cv::Vec3d& p, const Cull& cull) const;
+  bool has_dynamic_shadows(const Cull& cull) const;
   const std::vector<int>& floor_decals() const { return floor_decals_; }
 
   const std::vector<Decal>& field_decals() const { return decals_; }
   std::size_t static_box_count() const { return static_boxes_; }
   const std::vector<SceneBox>& boxes() const { return boxes_; }
   const std::vector<FloorShadow>& shadows() const { return shadows_; }
+  std::size_t static_shadow_count() const { return static_shadows_; }
   const PartsConfig& parts_config() const { return parts_; }
   int part_id(int part_index) const { return scene_parts_[std::size_t(part_index)].id; }
 
  private:
-  Sample shade(const Ray& ray, const Hit& hit, const Cull* cull) const;
-  Sample shade_floor(const cv::Vec3d& p, const Cull* cull) const;
+  Sample shade_floor(const cv::Vec3d& p, const Cull* cull, bool with_dynamic) const;
   Sample shade_box(const Ray& ray, const SceneBox& box, int box_index, int face,
                    const cv::Vec3d& p) const;
-  float shadow_factor(const cv::Vec3d& p, const Cull* cull) const;
+  float shadow_factor(const cv::Vec3d& p, const Cull* cull, bool with_dynamic) const;
+  float shadows_lit(const cv::Vec3d& p, const Cull* cull, std::size_t begin, std::size_t end) const;
 
   Field field_;
   PartsConfig parts_;
@@ -119,7 +130,8 @@ class Scene {
   std::vector<SceneBox> boxes_;    // walls first, then the dynamic boxes
   std::size_t static_boxes_ = 0;
   std::vector<ScenePart> scene_parts_;
-  std::vector<FloorShadow> shadows_;
+  std::vector<FloorShadow> shadows_;  // the walls' first, then the moving things'
+  std::size_t static_shadows_ = 0;
   std::vector<std::vector<std::uint8_t>> part_bits_;  // by part index in parts_
 };
 
