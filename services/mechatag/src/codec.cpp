@@ -2,9 +2,9 @@
 
 #include <array>
 #include <cstdint>
-#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 namespace raf::mechatag {
 
@@ -18,7 +18,8 @@ std::optional<cv::Size> png_size(std::string_view b) {
   static constexpr std::string_view kSignature("\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR", 16);
   if (b.size() < 24 || b.substr(0, 16) != kSignature) return std::nullopt;
   auto be32 = [&](std::size_t i) {
-    return (std::uint32_t(std::uint8_t(b[i])) << 24) | (std::uint32_t(std::uint8_t(b[i + 1])) << 16) |
+    return (std::uint32_t(std::uint8_t(b[i])) << 24) |
+           (std::uint32_t(std::uint8_t(b[i + 1])) << 16) |
            (std::uint32_t(std::uint8_t(b[i + 2])) << 8) | std::uint32_t(std::uint8_t(b[i + 3]));
   };
   const auto w = be32(16), h = be32(20);
@@ -42,8 +43,8 @@ std::optional<cv::Size> jpeg_size(std::string_view b) {
       continue;
     }
     const std::size_t length = (std::size_t(u8(i + 2)) << 8) | u8(i + 3);
-    const bool frame_header = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 &&
-                              marker != 0xC8 && marker != 0xCC;
+    const bool frame_header =
+        marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
     if (frame_header) return cv::Size((u8(i + 7) << 8) | u8(i + 8), (u8(i + 5) << 8) | u8(i + 6));
     if (length < 2) return std::nullopt;
     i += 2 + length;
