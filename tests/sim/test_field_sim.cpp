@@ -26,6 +26,7 @@ namespace {
 const fs::path kConfig = fs::path(RAF_SOURCE_DIR) / "config";
 
 bool well_seen(const std::array<cv::Point2d, 4>& c, double min_side_px = 25);
+bool measurable(const std::array<cv::Point2d, 4>& c);
 
 FieldRenderer make_renderer() {
   auto field = raf::load_field(kConfig / "field.json");
@@ -48,17 +49,35 @@ nlohmann::json paper_parts() {
     {"id": 43, "type": "B", "x_mm": 695, "y_mm": -535, "yaw_deg": -35}])");
 }
 
+std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
+                                                           const std::array<cv::Point2d, 4>& c,
+                                                           const raf::sim::CameraIntrinsics& in);
+
 struct Accuracy {
-  int expected = 0;  // visible in the truth
-  int found = 0;     // of those, detected
-  int spurious = 0;  // detected with an id or at a place the truth does not have
-  double mean_px = 0, max_px = 0;
-  // The same over the markers seen well (sides >= 25 px, not grazing).
-  int well_expected = 0, well_found = 0;
-  double well_mean_px = 0, well_max_px = 0;
+  int expected = 0;                // visible in the truth
+  int found = 0;                   // of those, detected
+  int spurious = 0;                // detected with an id or at a place the truth does not have
+  double mean_px = 0, max_px = 0;  // cv::aruco's own corners
+  // The detected corners refined by fitting lines to the marker's edges,
+  // over the measurable markers (see measurable()).
+  int measurable_expected = 0, refined = 0;
+  double refined_mean_px = 0, refined_max_px = 0;
   std::vector<int> missed;
   std::vector<int> detected;
+  std::vector<std::string> worst;  // refined corners beyond 0.3 px
 };
+
+// cv::aruco as the test runs it: DICT_5X5_100, CORNER_REFINE_SUBPIX with a
+// 3 px window (OpenCV's default 5 px lets corners of small markers stray into
+// neighbouring cells), up to 100 iterations to 0.001 px.
+cv::Ptr<cv::aruco::DetectorParameters> detector_parameters() {
+  auto params = cv::aruco::DetectorParameters::create();
+  params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
+  params->cornerRefinementWinSize = 3;
+  params->cornerRefinementMaxIterations = 100;
+  params->cornerRefinementMinAccuracy = 0.001;
+  return params;
+}
 
 // Detects markers and compares each detected corner with the ground truth.
 Accuracy check_detection(const SimFrame& frame) {
@@ -72,16 +91,19 @@ Accuracy check_detection(const SimFrame& frame) {
     if (p.visible) truth[p.id] = p.corners_px;
   }
   auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_5X5_100);
-  auto params = cv::aruco::DetectorParameters::create();
-  params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_SUBPIX;
   std::vector<std::vector<cv::Point2f>> corners;
   std::vector<int> ids;
-  cv::aruco::detectMarkers(frame.image, dict, corners, ids, params);
+  cv::aruco::detectMarkers(frame.image, dict, corners, ids, detector_parameters());
+  cv::Mat grey;
+  cv::cvtColor(frame.image, grey, cv::COLOR_BGR2GRAY);
+  grey.convertTo(grey, CV_32F);
   Accuracy a;
   a.expected = int(truth.size());
-  for (const auto& [id, c] : truth) a.well_expected += well_seen(c);
-  double sum = 0, well_sum = 0;
-  int n = 0, well_n = 0;
+  for (const auto& [id, c] : truth) {
+    a.measurable_expected += measurable(c);
+  }
+  double sum = 0, refined_sum = 0;
+  int n = 0;
   std::map<int, bool> seen;
   for (std::size_t i = 0; i < ids.size(); ++i) {
     auto it = truth.find(ids[i]);
@@ -97,34 +119,51 @@ Accuracy check_detection(const SimFrame& frame) {
       continue;
     }
     seen[ids[i]] = true;
-    const bool well = well_seen(it->second);
-    a.well_found += well;
+    std::array<cv::Point2d, 4> detected;
+    for (int k = 0; k < 4; ++k) detected[std::size_t(k)] = corners[i][std::size_t(k)];
     if (std::getenv("RAF_SIM_VERBOSE")) {
-      std::cout << "marker " << ids[i] << (well ? " well" : " poor") << " side "
-                << cv::norm(it->second[0] - it->second[1]) << ":";
+      std::cout << "marker " << ids[i] << " side " << cv::norm(it->second[0] - it->second[1])
+                << ":";
       for (int k = 0; k < 4; ++k)
-        std::cout << " " << cv::Point2d(corners[i][std::size_t(k)]) - it->second[std::size_t(k)];
+        std::cout << " " << detected[std::size_t(k)] - it->second[std::size_t(k)];
       std::cout << "\n";
     }
     for (int k = 0; k < 4; ++k) {
-      const double e =
-          cv::norm(cv::Point2d(corners[i][std::size_t(k)]) - it->second[std::size_t(k)]);
+      const double e = cv::norm(detected[std::size_t(k)] - it->second[std::size_t(k)]);
       sum += e;
       ++n;
       a.max_px = std::max(a.max_px, e);
-      if (well) {
-        well_sum += e;
-        ++well_n;
-        a.well_max_px = std::max(a.well_max_px, e);
-      }
+    }
+    if (!measurable(it->second)) continue;
+    // Twice: the second fit samples the edges from better corners.
+    auto fit = edge_fit_corners(grey, detected, frame.truth.intrinsics);
+    if (fit) fit = edge_fit_corners(grey, *fit, frame.truth.intrinsics);
+    if (!fit) {
+      a.worst.push_back(std::to_string(ids[i]) + ": edges not measured");
+      continue;
+    }
+    ++a.refined;
+    for (int k = 0; k < 4; ++k) {
+      const double e = cv::norm((*fit)[std::size_t(k)] - it->second[std::size_t(k)]);
+      refined_sum += e;
+      a.refined_max_px = std::max(a.refined_max_px, e);
+      if (e > 0.3)
+        a.worst.push_back(std::to_string(ids[i]) + " corner " + std::to_string(k) + ": " +
+                          std::to_string(e) + " px");
     }
   }
   a.found = int(seen.size());
   a.detected = ids;
   for (const auto& [id, c] : truth)
-    if (!seen.count(id)) a.missed.push_back(id);
-  a.well_mean_px = well_n ? well_sum / well_n : 0;
+    if (!seen.count(id)) {
+      a.missed.push_back(id);
+      if (std::getenv("RAF_SIM_VERBOSE"))
+        std::cout << "missed " << id << " sides " << cv::norm(c[0] - c[1]) << " "
+                  << cv::norm(c[1] - c[2]) << " " << cv::norm(c[2] - c[3]) << " "
+                  << cv::norm(c[3] - c[0]) << "\n";
+    }
   a.mean_px = n ? sum / n : 0;
+  a.refined_mean_px = a.refined ? refined_sum / (4 * a.refined) : 0;
   return a;
 }
 
@@ -138,6 +177,23 @@ bool well_seen(const std::array<cv::Point2d, 4>& c, double min_side_px) {
     hi = std::max(hi, side);
   }
   return lo >= min_side_px && lo / hi >= 0.5;
+}
+
+// A marker whose edges can be measured: its cells at least 3 px across in
+// both directions of the image, i.e. the quadrilateral at least 7 x 3 px
+// high over each of its sides (area / side). The edge profile is sampled
+// 2.5 px either side of an edge, into the one-cell black border and the
+// white quiet zone; a smaller or more oblique marker (a wall marker seen
+// edge-on) blurs its border into its inner cells.
+bool measurable(const std::array<cv::Point2d, 4>& c) {
+  constexpr double kCells = 7, kMinCellPx = 3;
+  double area = 0;
+  for (int i = 0; i < 4; ++i) area += c[std::size_t(i)].cross(c[std::size_t((i + 1) % 4)]);
+  area = std::abs(area) / 2;
+  for (int i = 0; i < 4; ++i)
+    if (area / cv::norm(c[std::size_t(i)] - c[std::size_t((i + 1) % 4)]) < kCells * kMinCellPx)
+      return false;
+  return true;
 }
 
 double bilinear(const cv::Mat& g, cv::Point2d p) {
@@ -168,7 +224,12 @@ std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
       // The edge's offset from the area under the profile (exact for
       // box-filtered pixels, unlike a half-level crossing).
       const double black = bilinear(grey, p - 2.5 * n), white = bilinear(grey, p + 2.5 * n);
-      if (black < 0 || white < 0 || white - black < 60) return std::nullopt;
+      if (black < 0 || white < 0 || white - black < 60) {
+        if (std::getenv("RAF_SIM_VERBOSE"))
+          std::cout << "edge " << e << " at " << p << ": black " << black << " white " << white
+                    << "\n";
+        return std::nullopt;
+      }
       double dark = 0;
       constexpr double kStep = 0.01;
       for (double s = -2 + kStep / 2; s < 2; s += kStep)
@@ -235,9 +296,10 @@ EdgeFit check_edge_fit(const SimFrame& frame) {
 std::string describe(const Accuracy& a) {
   std::ostringstream s;
   s << a.found << "/" << a.expected << " visible markers found, " << a.spurious
-    << " unexpected, corner error mean " << a.mean_px << " px, max " << a.max_px << " px; "
-    << a.well_found << "/" << a.well_expected << " well seen, mean " << a.well_mean_px
-    << " px, max " << a.well_max_px << " px";
+    << " unexpected, cv::aruco's corners mean " << a.mean_px << " px, max " << a.max_px
+    << " px from the truth; refined by edge lines " << a.refined << "/" << a.measurable_expected
+    << " measurable, mean " << a.refined_mean_px << " px, max " << a.refined_max_px << " px";
+  for (const auto& w : a.worst) s << "; " << w;
   if (!a.missed.empty()) {
     s << ", missed:";
     for (int id : a.missed) s << " " << id;
@@ -246,14 +308,19 @@ std::string describe(const Accuracy& a) {
 }
 
 // The two checks of a noiseless frame against its ground truth:
-// - geometry: corners measured from the edges (no detector) within 0.2 px of
-//   the truth, 0.05 px on average, on markers of 30 px and more;
-// - cv::aruco (DICT_5X5_100, CORNER_REFINE_SUBPIX) finds every marker seen
-//   well and nothing that is not there, its corners within 0.4 px of the
-//   truth on average: its cornerSubPix step has a bias of about 0.2 px towards
-//   the inside of the black square (also on a marker warped with
-//   cv::warpPerspective), and single corners stray further on small or
-//   oblique markers, so the maximum is reported, not bounded.
+// - geometry: corners measured from the edges around the true corners (no
+//   detector) within 0.2 px of the truth, 0.05 px on average, on markers of
+//   30 px and more;
+// - cv::aruco (detector_parameters()) finds every measurable visible marker
+//   (see measurable(); the others, wall markers seen nearly edge-on, may be
+//   missed) and nothing that is not there, and its corners refined by lines
+//   fitted to the marker's four edges (edge_fit_corners seeded with the
+//   detected corners, twice) are each within 0.3 px of the truth.
+//   cv::aruco's own corners are reported, not bounded: cornerSubPix is
+//   exact for chessboard saddles, not for the L-shaped outer corner of a
+//   marker, and pulls it 0.2-0.35 px into the black square even on 55 px
+//   markers (also on a marker warped with cv::warpPerspective), while the
+//   rendered edges agree with the truth within 0.03-0.04 px on average.
 void expect_truth_matches_image(const SimFrame& frame, const std::string& what, int min_markers) {
   const EdgeFit e = check_edge_fit(frame);
   std::cout << "[ " << what << " ] edge fit on " << e.measured << " markers: mean " << e.mean_px
@@ -264,10 +331,10 @@ void expect_truth_matches_image(const SimFrame& frame, const std::string& what, 
   const Accuracy a = check_detection(frame);
   std::cout << "[ " << what << " ] aruco: " << describe(a) << "\n";
   EXPECT_GE(a.expected, min_markers);
-  EXPECT_EQ(a.well_found, a.well_expected) << describe(a);
-  EXPECT_GE(a.found, a.expected - 2) << describe(a);  // grazing wall markers may be missed
+  EXPECT_GE(a.measurable_expected, min_markers);
+  EXPECT_EQ(a.refined, a.measurable_expected) << describe(a);
+  EXPECT_LE(a.refined_max_px, 0.3) << describe(a);
   EXPECT_EQ(a.spurious, 0) << describe(a);
-  EXPECT_LT(a.well_mean_px, 0.4) << describe(a);
 }
 
 nlohmann::json base_scenario() {
@@ -321,7 +388,7 @@ TEST(SimField, RobotHidesThePartItStandsOn) {
   EXPECT_EQ(std::count(a.detected.begin(), a.detected.end(), 40), 0) << describe(a);
   EXPECT_EQ(std::count(a.detected.begin(), a.detected.end(), 41), 1) << describe(a);
   EXPECT_EQ(a.spurious, 0) << describe(a);
-  EXPECT_EQ(a.well_found, a.well_expected) << describe(a);
+  EXPECT_EQ(a.refined, a.measurable_expected) << describe(a);
 }
 
 TEST(SimField, SameSeedSameBytesOtherSeedOtherBytes) {
