@@ -190,8 +190,9 @@ int main(int argc, char** argv) {
   raf::add_common_options(app, common);
   Options o;
   app.add_option("--source", o.source,
-                 "images:DIR, video:FILE, sim:SCENARIO, v4l2:/dev/videoN, gst:PIPELINE or "
-                 "aravis:NAME (default: sim on the shipped paper-static-binned scenario)");
+                 "images:DIR, video:FILE, sim:SCENARIO, v4l2:/dev/videoN, gst:PIPELINE, "
+                 "aravis:NAME or libcamera:[ID][,WxH] (default: sim on the shipped "
+                 "paper-static-binned scenario)");
   app.add_option("--intrinsics", o.intrinsics, "OpenCV YAML from raf-calibrate (not for sim:)");
   app.add_option("--jsonl", o.jsonl, "Offline: one JSON line per frame to FILE or - (stdout)");
   app.add_option("--pub", o.pub, "ZeroMQ PUB endpoint (default: services.json camera.pub_bind)");
