@@ -144,29 +144,36 @@ TEST(Calibrate, CommandLineWritesYamlAndJsonSummary) {
 
 TEST(Calibrate, BadBoardSpecIsAUsageError) {
   const test::TempDir dir("raf-calibrate-bad");
-  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
-                   "9by6", "--square-mm", "25", "--images", dir.path().string(), "--out",
-                   (dir / "x.yml").string()},
-                  dir / "stdout", dir / "stderr");
+  test::Process p(
+      {test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board", "9by6",
+       "--square-mm", "25", "--images", dir.path().string(), "--out", (dir / "x.yml").string()},
+      dir / "stdout", dir / "stderr");
   EXPECT_EQ(p.wait(std::chrono::seconds(20)), 2);
   EXPECT_NE(p.err().find("--board"), std::string::npos);
 }
 
-// A video of the 13 left*.jpg, each held for `hold` frames as a hand would
-// hold a board still, then moved on: MJPG in AVI, OpenCV's own writer.
-fs::path write_left_video(const test::TempDir& dir, int hold, bool with_board = true) {
-  const fs::path file = dir / (with_board ? "left.avi" : "empty.avi");
+// A video of sample images, each held for `hold` frames as a hand would
+// hold a board still, then moved on (with_board false: a grey frame in
+// their place): MJPG in AVI, OpenCV's own writer.
+fs::path write_video(const test::TempDir& dir, const std::vector<fs::path>& images, int hold,
+                     bool with_board = true) {
+  const fs::path file = dir / (with_board ? "board.avi" : "empty.avi");
   cv::VideoWriter writer(file.string(), cv::CAP_OPENCV_MJPEG,
                          cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10, cv::Size(640, 480));
   EXPECT_TRUE(writer.isOpened());
   writer.set(cv::VIDEOWRITER_PROP_QUALITY, 100);
-  auto files = list_images(test::opencv_samples() / "chessboard");
-  for (const auto& f : *files) {
+  for (const auto& f : images) {
     cv::Mat image = cv::imread(f.string(), cv::IMREAD_COLOR);
+    EXPECT_EQ(image.size(), cv::Size(640, 480)) << f;
     if (!with_board) image = cv::Mat(image.size(), image.type(), cv::Scalar(90, 100, 110));
     for (int i = 0; i < hold; ++i) writer.write(image);
   }
   return file;
+}
+
+// The 13 left*.jpg.
+fs::path write_left_video(const test::TempDir& dir, int hold, bool with_board = true) {
+  return write_video(dir, *list_images(test::opencv_samples() / "chessboard"), hold, with_board);
 }
 
 TEST(Calibrate, LiveVideoSourceTakesTheStillViewsAndMatchesTheFolder) {
@@ -218,15 +225,41 @@ TEST(Calibrate, LiveSourceWithoutABoardFailsClearly) {
   const test::TempDir dir("raf-calibrate-empty");
   const fs::path video = write_left_video(dir, 2, false);
   const fs::path out = dir / "k.yml";
-  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
-                   "9x6", "--square-mm", "25", "--source", "video:" + video.string(), "--out",
-                   out.string()},
-                  dir / "stdout", dir / "stderr");
+  test::Process p(
+      {test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board", "9x6",
+       "--square-mm", "25", "--source", "video:" + video.string(), "--out", out.string()},
+      dir / "stdout", dir / "stderr");
   EXPECT_EQ(p.wait(std::chrono::seconds(60)), 1) << p.err();
   EXPECT_NE(p.err().find("no chessboard 9x6 found in any of the 26 frames"), std::string::npos)
       << p.err();
   EXPECT_TRUE(p.out().empty());
   EXPECT_FALSE(fs::exists(out));
+}
+
+// The four ChArUco tutorial views held still: img_02 is the board where
+// img_01 had it, at the same tilt (+0 cells, 28/-3 degrees both), so it adds
+// nothing and is not taken; three views are too few to calibrate on, and
+// the run says so.
+TEST(Calibrate, LiveVideoSourceWithACharucoBoardSkipsTheRepeatedView) {
+  const test::TempDir dir("raf-calibrate-charuco");
+  std::vector<fs::path> images;
+  for (const char* name : {"img_00.jpg", "img_01.jpg", "img_02.jpg", "img_03.jpg"})
+    images.push_back(test::opencv_samples() / "charuco" / name);
+  const fs::path video = write_video(dir, images, 4);
+  test::Process p(
+      {test::binary("raf-calibrate").string(), "--pattern", "charuco", "--board", "5x7",
+       "--square-mm", "40", "--marker-mm", "20", "--dictionary", "DICT_6X6_250", "--source",
+       "video:" + video.string(), "--out", (dir / "k.yml").string(), "--log-level", "debug"},
+      dir / "stdout", dir / "stderr");
+  EXPECT_EQ(p.wait(std::chrono::seconds(120)), 1);
+  const std::string log = p.out() + p.err();
+  // Held frames 0-3, 4-7, 8-11, 12-15: taken at the third still frame of each.
+  for (const char* taken :
+       {"frame_000002: view 1/20", "frame_000006: view 2/20", "frame_000014: view 3/20"})
+    EXPECT_NE(log.find(taken), std::string::npos) << taken << "\n" << log;
+  EXPECT_NE(log.find("frame_000010: not taken: adds nothing"), std::string::npos) << log;
+  EXPECT_NE(log.find("only 3 usable views (need 4)"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "k.yml"));
 }
 
 TEST(Calibrate, ImagesAndSourceTogetherIsAUsageError) {

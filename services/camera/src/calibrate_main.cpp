@@ -54,7 +54,8 @@ bool parse_board(const std::string& text, CalibrationSettings& s) {
 }
 
 std::string board_name(const CalibrationSettings& s) {
-  return std::string(s.pattern == raf::camera::Pattern::Charuco ? "ChArUco board " : "chessboard ") +
+  return std::string(s.pattern == raf::camera::Pattern::Charuco ? "ChArUco board "
+                                                                : "chessboard ") +
          std::to_string(s.cols) + "x" + std::to_string(s.rows);
 }
 
@@ -191,11 +192,19 @@ class LiveCollector {
     }
     ++found_;
     const auto verdict = selector_->offer(gray, *view);
-    if (!verdict.accepted) return;
+    if (!verdict.accepted) {
+      spdlog::debug("{}: not taken: {} (+{} cells, tilt {:.0f}/{:.0f} deg {}, edge {:.1f} px)",
+                    view->name, verdict.reason, verdict.new_cells, verdict.tilt_x_deg,
+                    verdict.tilt_y_deg, verdict.new_tilt ? "new" : "known", verdict.edge_width_px);
+      return;
+    }
     if (!o_.save_views.empty()) save(frame.image, int(c_.views.size()) + 1, view->name);
-    std::fprintf(stderr, "%s: view %zu/%d taken (%s, +%d cells, edge %.1f px), coverage %.0f %%\n",
+    std::fprintf(stderr,
+                 "%s: view %zu/%d taken (%s, +%d cells, tilt %.0f/%.0f deg, edge %.1f px), "
+                 "coverage %.0f %%\n",
                  view->name.c_str(), c_.views.size() + 1, o_.views, verdict.reason.c_str(),
-                 verdict.new_cells, verdict.edge_width_px, 100 * selector_->coverage());
+                 verdict.new_cells, verdict.tilt_x_deg, verdict.tilt_y_deg, verdict.edge_width_px,
+                 100 * selector_->coverage());
     c_.views.push_back(std::move(*view));
   }
 

@@ -132,8 +132,9 @@ Result<std::unique_ptr<FrameSource>> make_source(const std::string& spec,
                                                  const SourceOptions& options) {
   const auto colon = spec.find(':');
   if (colon == std::string::npos)
-    return make_error("source '" + spec +
-                      "': expected KIND:TARGET with KIND images, video, sim, v4l2, gst, aravis or libcamera");
+    return make_error(
+        "source '" + spec +
+        "': expected KIND:TARGET with KIND images, video, sim, v4l2, gst, aravis or libcamera");
   const std::string kind = spec.substr(0, colon), target = spec.substr(colon + 1);
   if (kind == "images") return std::unique_ptr<FrameSource>(new ImageFolderSource(target, options));
   if (kind == "video" || kind == "v4l2" || kind == "gst") {

@@ -11,10 +11,10 @@
 #ifdef RAF_HAVE_LIBCAMERA
 #include <sys/mman.h>
 
+#include <libcamera/libcamera.h>
 #include <condition_variable>
 #include <cstring>
 #include <deque>
-#include <libcamera/libcamera.h>
 #include <map>
 #include <mutex>
 #endif
@@ -98,8 +98,9 @@ class LibcameraSource : public FrameSource {
       error_ = describe() + ": not open";
       return ReadStatus::Failed;
     }
-    lc::Request* request = wait_completed(timeout_ms);
-    if (disconnected_) {
+    bool disconnected = false;
+    lc::Request* request = wait_completed(timeout_ms, disconnected);
+    if (disconnected) {
       error_ = describe() + ": camera " + camera_id_ + " disconnected";
       return ReadStatus::Failed;
     }
@@ -132,8 +133,8 @@ class LibcameraSource : public FrameSource {
           std::stoul(id_) < cameras.size())
         camera_ = cameras[std::stoul(id_)];
       if (!camera_)
-        return describe() + ": camera '" + id_ + "' not found (cameras: " +
-               list_cameras(*manager_) + ")";
+        return describe() + ": camera '" + id_ +
+               "' not found (cameras: " + list_cameras(*manager_) + ")";
     }
     camera_id_ = camera_->id();
     return "";
@@ -145,7 +146,8 @@ class LibcameraSource : public FrameSource {
     lc::StreamConfiguration& stream = config_->at(0);
     stream.pixelFormat = lc::formats::YUV420;
     if (size_.area() > 0)
-      stream.size = lc::Size(static_cast<unsigned>(size_.width), static_cast<unsigned>(size_.height));
+      stream.size =
+          lc::Size(static_cast<unsigned>(size_.width), static_cast<unsigned>(size_.height));
     if (config_->validate() == lc::CameraConfiguration::Invalid)
       return describe() + ": configuration " + stream.toString() + " is invalid";
     if (!is_supported(stream.pixelFormat))
@@ -197,10 +199,11 @@ class LibcameraSource : public FrameSource {
     ready_.notify_one();
   }
 
-  lc::Request* wait_completed(int timeout_ms) {
+  lc::Request* wait_completed(int timeout_ms, bool& disconnected) {
     std::unique_lock lock(mutex_);
     ready_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
                     [this] { return !done_.empty() || disconnected_; });
+    disconnected = disconnected_;
     if (done_.empty()) return nullptr;
     lc::Request* request = done_.front();
     done_.pop_front();

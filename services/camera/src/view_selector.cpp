@@ -4,6 +4,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <tuple>
 
 namespace raf::camera {
 
@@ -75,7 +76,7 @@ std::set<int> ViewSelector::cells_of(const std::vector<cv::Point2f>& corners) co
   return cells;
 }
 
-std::pair<int, int> ViewSelector::tilt_bin(const CalibrationView& view) const {
+std::pair<double, double> ViewSelector::tilt_deg(const CalibrationView& view) const {
   // The board's normal in a guessed camera (focal length about the image
   // width): good enough to tell tilts apart, which is all binning needs.
   const double f = std::max(size_.width, size_.height);
@@ -87,10 +88,8 @@ std::pair<int, int> ViewSelector::tilt_bin(const CalibrationView& view) const {
   cv::Matx33d r;
   cv::Rodrigues(rvec, r);
   const cv::Vec3d normal(r(0, 2), r(1, 2), r(2, 2));
-  const double about_x = std::atan2(normal[1], std::abs(normal[2])) * 180 / CV_PI;
-  const double about_y = std::atan2(normal[0], std::abs(normal[2])) * 180 / CV_PI;
-  return {int(std::lround(about_x / settings_.tilt_bin_deg)),
-          int(std::lround(about_y / settings_.tilt_bin_deg))};
+  return {std::atan2(normal[1], std::abs(normal[2])) * 180 / CV_PI,
+          std::atan2(normal[0], std::abs(normal[2])) * 180 / CV_PI};
 }
 
 ViewVerdict ViewSelector::offer(const cv::Mat& gray, const CalibrationView& view) {
@@ -106,7 +105,9 @@ ViewVerdict ViewSelector::offer(const cv::Mat& gray, const CalibrationView& view
   }
   const std::set<int> cells = cells_of(view.image_px);
   for (int c : cells) v.new_cells += int(!covered_.count(c));
-  const auto tilt = tilt_bin(view);
+  std::tie(v.tilt_x_deg, v.tilt_y_deg) = tilt_deg(view);
+  const std::pair<int, int> tilt{int(std::lround(v.tilt_x_deg / settings_.tilt_bin_deg)),
+                                 int(std::lround(v.tilt_y_deg / settings_.tilt_bin_deg))};
   v.new_tilt = !tilts_.count(tilt);
   if (v.new_cells < settings_.min_new_cells && !v.new_tilt) {
     v.reason = "adds nothing";

@@ -15,9 +15,9 @@
 namespace raf::camera {
 
 struct ViewSelectionSettings {
-  int still_frames = 3;            // found in this many consecutive frames...
-  double still_px = 1.0;           // ...with no corner moving more than this between two
-  double max_edge_width_px = 6.0;  // sharpness: the board's black/white edges at most this wide
+  int still_frames = 3;                // found in this many consecutive frames...
+  double still_px = 1.0;               // ...with no corner moving more than this between two
+  double max_edge_width_px = 6.0;      // sharpness: the board's black/white edges at most this wide
   int grid_cols = 16, grid_rows = 12;  // coverage cells over the image
   int min_new_cells = 4;               // a view adds this many cells...
   double tilt_bin_deg = 15;            // ...or a tilt (about x, about y) in a new bin of this size
@@ -29,6 +29,7 @@ struct ViewVerdict {
   int new_cells = 0;
   bool new_tilt = false;
   double edge_width_px = 0;
+  double tilt_x_deg = 0, tilt_y_deg = 0;  // the board's normal about x and y, roughly
 };
 
 // Edge width of the board in px: the image's contrast over its steepest
@@ -53,7 +54,8 @@ class ViewSelector {
  private:
   bool still(const std::vector<cv::Point2f>& corners);
   std::set<int> cells_of(const std::vector<cv::Point2f>& corners) const;
-  std::pair<int, int> tilt_bin(const CalibrationView& view) const;
+  // The board's tilt about x and y in degrees (a rough pose is enough).
+  std::pair<double, double> tilt_deg(const CalibrationView& view) const;
 
   cv::Size size_;
   ViewSelectionSettings settings_;
