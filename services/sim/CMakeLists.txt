@@ -1,7 +1,7 @@
 # raf-sim. The field renderer (this folder) and plate/ (MechaTag plates,
 # its own targets).
 add_library(raf_sim src/camera.cpp src/scenario.cpp src/truth_json.cpp src/scene.cpp
-                    src/raygrid.cpp src/photometry.cpp src/renderer.cpp)
+                    src/raygrid.cpp src/photometry.cpp src/renderer.cpp src/json_read.cpp)
 target_include_directories(raf_sim PUBLIC include)
 target_link_libraries(raf_sim PUBLIC raf_common ${OpenCV_LIBS} nlohmann_json::nlohmann_json
                               PRIVATE raf_warnings)

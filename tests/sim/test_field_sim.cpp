@@ -46,7 +46,7 @@ nlohmann::json paper_parts() {
     {"id": 40, "type": "R", "x_mm": -388, "y_mm": -150, "yaw_deg": 90},
     {"id": 41, "type": "G", "x_mm": 307, "y_mm": 150, "yaw_deg": -90},
     {"id": 42, "type": "B", "x_mm": 245, "y_mm": -535, "yaw_deg": 0},
-    {"id": 43, "type": "B", "x_mm": 695, "y_mm": -535, "yaw_deg": -35}])");
+    {"id": 43, "type": "B", "x_mm": 695, "y_mm": -500, "yaw_deg": -35}])");
 }
 
 std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
@@ -470,6 +470,27 @@ TEST(SimField, BadScenariosAreRefusedNamingTheKey) {
   j = good;
   j["photometry"] = {{"vignetting", "lots"}};
   expect_error(j, "photometry.vignetting");
+  j = good;
+  j["parts"][0]["path"] = {{{"t_s", 0}, {"x_mm", -388}, {"y_mm", -150}, {"type", "Q"}}};
+  expect_error(j, "parts[0].path[0].type");
+  // Standing in machine A's wall, or pushed through it on a straight path.
+  j = good;
+  j["parts"][0] = {{"id", 40}, {"type", "R"}, {"x_mm", -347.5}, {"y_mm", -100}};
+  expect_error(j, "parts[0]: part 40 stands in wall 'machine_A_wall'");
+  j = good;
+  j["parts"][0] = {{"id", 40},
+                   {"type", "R"},
+                   {"path",
+                    {{{"t_s", 0}, {"x_mm", -500}, {"y_mm", -100}},
+                     {{"t_s", 4}, {"x_mm", -200}, {"y_mm", -100}}}}};
+  expect_error(j, "parts[0].path[1]: part 40 passes through wall 'machine_A_wall' at t = 1.3");
+  // The same way carried by a robot, or lifted over the wall: accepted.
+  auto carried = j;
+  carried["parts"][0]["path"][1]["carried"] = true;
+  EXPECT_TRUE(Scenario::from_json(carried, "s.json", kConfig).ok());
+  auto lifted = j;
+  for (auto& key : lifted["parts"][0]["path"]) key["z_mm"] = 200;
+  EXPECT_TRUE(Scenario::from_json(lifted, "s.json", kConfig).ok());
   // A malformed file: the parser's message with the file's name.
   const fs::path bad = fs::temp_directory_path() / "raf_sim_bad_scenario.json";
   std::ofstream(bad) << "{\"schema\": \"raf.sim.scenario/1\", \"fps\": 10,";
@@ -478,6 +499,44 @@ TEST(SimField, BadScenariosAreRefusedNamingTheKey) {
   EXPECT_NE(r.error().message.find("not valid JSON"), std::string::npos) << r.error().message;
   EXPECT_NE(r.error().message.find(bad.string()), std::string::npos) << r.error().message;
   fs::remove(bad);
+}
+
+// A machine's work: a keyframe's "type" changes the part's colour and its
+// ground-truth type from that time on.
+TEST(SimField, PartTypeFollowsItsKeyframes) {
+  auto j = base_scenario();
+  j["camera"] = {
+      {"profile", "pi-v2-binned"}, {"eye_mm", {0, -700, 1500}}, {"target_mm", {0, 0, 0}}};
+  j["frames"] = 30;
+  j["parts"][0]["path"] = {
+      {{"t_s", 0}, {"x_mm", -388}, {"y_mm", -150}, {"yaw_deg", 90}},
+      {{"t_s", 1}, {"x_mm", -388}, {"y_mm", -150}, {"yaw_deg", 90}, {"type", "G"}},
+      {{"t_s", 2}, {"x_mm", -388}, {"y_mm", -150}, {"yaw_deg", 90}, {"type", "B"}}};
+  const Scenario s = scenario_from(j);
+  FieldRenderer r = make_renderer();
+  auto parts = raf::load_parts(kConfig / "parts.json");
+  ASSERT_TRUE(parts.ok());
+  for (const auto& [frame, type] : {std::pair(5, "R"), std::pair(15, "G"), std::pair(25, "B")}) {
+    const SimFrame f = r.render(s, frame, true);
+    ASSERT_EQ(f.truth.parts[0].id, 40);
+    EXPECT_EQ(f.truth.parts[0].type, type) << "frame " << frame;
+    // The body beside the white label: the middle of the top face's long
+    // side, between the marker's corner and the body's edge.
+    const auto& c = f.truth.parts[0].corners_px;
+    const cv::Point2d centre = (c[0] + c[1] + c[2] + c[3]) * 0.25;
+    const cv::Point2d side = (c[1] + c[2]) * 0.5;
+    const cv::Point2d probe = centre + (side - centre) * 1.9;
+    const cv::Vec3b px = f.image.at<cv::Vec3b>(cv::Point(probe));
+    const auto& want = parts->colors_bgr.at(type);
+    // Shading scales the albedo; the dominant channel is the type's.
+    int strongest = 0;
+    for (int k = 1; k < 3; ++k)
+      if (want[std::size_t(k)] > want[std::size_t(strongest)]) strongest = k;
+    for (int k = 0; k < 3; ++k)
+      if (k != strongest) {
+        EXPECT_GT(px[strongest], px[k] + 30) << "frame " << frame << " " << px;
+      }
+  }
 }
 
 TEST(SimField, GroundTruthRoundTripsThroughJson) {

@@ -1,6 +1,7 @@
 // Camera model: OpenCV pinhole with distortion; poses built from eye/target.
 #include <opencv2/calib3d.hpp>
 
+#include "json_read.hpp"
 #include "raf/json_file.hpp"
 #include "raf/sim/field_sim.hpp"
 
@@ -49,20 +50,7 @@ Result<CameraIntrinsics> camera_profile(const nlohmann::json& cameras_json,
   try {
     JsonReader profiles = JsonReader(cameras_json, "").at("profiles");
     if (!profiles.has(name)) return make_error("profiles: unknown camera profile '" + name + "'");
-    JsonReader p = profiles.at(name);
-    CameraIntrinsics c;
-    c.width = p.integer("width_px");
-    c.height = p.integer("height_px");
-    c.fx = p.number("fx");
-    c.fy = p.number("fy");
-    c.cx = p.number("cx");
-    c.cy = p.number("cy");
-    if (p.has("dist")) {
-      JsonReader d = p.at("dist");
-      if (d.size() != 5) d.fail("expected 5 numbers (k1, k2, p1, p2, k3)");
-      for (std::size_t i = 0; i < 5; ++i) c.dist[i] = d.at(i).as_number();
-    }
-    return c;
+    return read_intrinsics(profiles.at(name));
   } catch (const KeyError& e) {
     return make_error(e.key + ": " + e.reason);
   }

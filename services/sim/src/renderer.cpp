@@ -535,7 +535,7 @@ FrameTruth compute_truth(const Scene& scene, const Scenario::Impl& s, const Fiel
     const auto v = track.path.at(time);
     PartTruth p;
     p.id = track.id;
-    p.type = track.type;
+    p.type = track.type_at(time);
     p.x_mm = v[0];
     p.y_mm = v[1];
     p.z_mm = v[2];

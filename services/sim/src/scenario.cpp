@@ -1,8 +1,11 @@
 // Scenario files: parsing and validation (errors name the offending key).
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <numbers>
 #include <set>
 
+#include "json_read.hpp"
 #include "raf/json_file.hpp"
 #include "scenario_impl.hpp"
 
@@ -49,11 +52,6 @@ Result<Context> load_context(const fs::path& dir) {
   return c;
 }
 
-cv::Vec3d read_vec3(const JsonReader& r) {
-  if (r.size() != 3) r.fail("expected 3 numbers");
-  return {r.at(0).as_number(), r.at(1).as_number(), r.at(2).as_number()};
-}
-
 double positive(const JsonReader& r, const std::string& key, double fallback) {
   const double v = r.number_or(key, fallback);
   if (!(v > 0)) r.at(key).fail("must be positive");
@@ -72,18 +70,9 @@ CameraIntrinsics parse_intrinsics(const JsonReader& cam, const Context& ctx) {
     auto p = camera_profile(ctx.cameras, cam.string("profile"));
     if (!p) cam.at("profile").fail(p.error().message);
     c = *p;
+    if (cam.has("dist")) c.dist = read_dist(cam.at("dist"));
   } else {
-    c.width = cam.integer("width_px");
-    c.height = cam.integer("height_px");
-    c.fx = cam.number("fx");
-    c.fy = cam.number("fy");
-    c.cx = cam.number("cx");
-    c.cy = cam.number("cy");
-  }
-  if (cam.has("dist")) {
-    JsonReader d = cam.at("dist");
-    if (d.size() != 5) d.fail("expected 5 numbers (k1, k2, p1, p2, k3)");
-    for (std::size_t i = 0; i < 5; ++i) c.dist[i] = d.at(i).as_number();
+    c = read_intrinsics(cam);
   }
   if (c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192)
     cam.fail("image size must be 16..8192 pixels");
@@ -153,6 +142,72 @@ void for_each_keyframe(const JsonReader& obj, Fn&& fn) {
   }
 }
 
+std::string part_type(const JsonReader& r, const Context& ctx) {
+  const std::string type = r.string("type");
+  if (type != "R" && type != "G" && type != "B") r.at("type").fail("expected 'R', 'G' or 'B'");
+  if (!ctx.parts.colors_bgr.count(type)) r.at("type").fail("no colour for this type in parts.json");
+  return type;
+}
+
+// Whether a part's body (feet included) at (x, y, z of its top, yaw) cuts
+// into a wall by more than 0.5 mm (touching is fine: slots are flush with
+// walls). Separating axes of the part's rectangle and the wall's.
+bool cuts_into(const std::array<double, 4>& pose, const PartSpec& spec, const PartsConfig& parts,
+               const Box& wall) {
+  constexpr double kSlack = 0.5;
+  const double top = pose[2], bottom = pose[2] - spec.height_mm;
+  const double wall_bottom = wall.center_mm.z() - wall.size_mm.z() / 2;
+  const double wall_top = wall.center_mm.z() + wall.size_mm.z() / 2;
+  if (bottom >= wall_top - kSlack || top <= wall_bottom + kSlack) return false;
+  const double yaw = pose[3] * std::numbers::pi / 180, c = std::cos(yaw), s = std::sin(yaw);
+  const double hx = parts.body_mm[0] / 2, hy = parts.body_mm[1] / 2;
+  const double wx = wall.size_mm.x() / 2, wy = wall.size_mm.y() / 2;
+  const double dx = pose[0] - wall.center_mm.x(), dy = pose[1] - wall.center_mm.y();
+  // Axes of the wall (x, y) and of the part (c, s), (-s, c).
+  const double ext_x = std::abs(c) * hx + std::abs(s) * hy;
+  const double ext_y = std::abs(s) * hx + std::abs(c) * hy;
+  if (std::abs(dx) >= wx + ext_x - kSlack || std::abs(dy) >= wy + ext_y - kSlack) return false;
+  const double along_u = std::abs(c * dx + s * dy), along_v = std::abs(-s * dx + c * dy);
+  const double wall_u = std::abs(c) * wx + std::abs(s) * wy;
+  const double wall_v = std::abs(s) * wx + std::abs(c) * wy;
+  return along_u < hx + wall_u - kSlack && along_v < hy + wall_v - kSlack;
+}
+
+// Refuses a part that stands in a wall at a keyframe or passes through one
+// on its way to the next, unless that way is marked "carried" (a robot lifts
+// it over; the simulator draws it on its straight path).
+void check_clear_of_walls(const PartTrack& track, const std::vector<std::string>& keys,
+                          const std::vector<bool>& carried, const PartSpec& spec,
+                          const Context& ctx) {
+  auto fail_at = [&](std::size_t k, const Box& w, double t, const std::string& how,
+                     const std::string& hint) {
+    throw KeyError{keys[k], "part " + std::to_string(track.id) + " " + how + " wall '" + w.name +
+                                "' at t = " + std::to_string(t) + " s" + hint};
+  };
+  for (std::size_t k = 0; k < track.path.keys.size(); ++k) {
+    const auto& key = track.path.keys[k];
+    for (const Box& w : ctx.field.walls)
+      if (cuts_into(key.v, spec, ctx.parts, w)) fail_at(k, w, key.t_s, "stands in", "");
+    if (k == 0 || carried[k] || key.step) continue;
+    const auto& a = track.path.keys[k - 1].v;
+    const auto& b = key.v;
+    // Steps of at most 2 mm and 2 degrees: thinner than any wall.
+    const double travel = std::max({std::hypot(b[0] - a[0], b[1] - a[1]) / 2,
+                                    std::abs(b[2] - a[2]) / 2, std::abs(b[3] - a[3]) / 2});
+    const int steps = std::max(1, int(std::ceil(travel)));
+    for (int i = 1; i < steps; ++i) {
+      const double u = double(i) / steps;
+      std::array<double, 4> p{};
+      for (std::size_t j = 0; j < 4; ++j) p[j] = a[j] + u * (b[j] - a[j]);
+      const double t = track.path.keys[k - 1].t_s + u * (key.t_s - track.path.keys[k - 1].t_s);
+      for (const Box& w : ctx.field.walls)
+        if (cuts_into(p, spec, ctx.parts, w))
+          fail_at(k, w, t, "passes through",
+                  " (mark this keyframe \"carried\": true if a robot lifts it over)");
+    }
+  }
+}
+
 std::vector<PartTrack> parse_parts(const JsonReader& root, const Context& ctx) {
   std::vector<PartTrack> out;
   if (!root.has("parts")) return out;
@@ -166,18 +221,26 @@ std::vector<PartTrack> parse_parts(const JsonReader& root, const Context& ctx) {
     if (!spec)
       p.at("id").fail("unknown part id " + std::to_string(track.id) + " (not in parts.json)");
     if (!seen.insert(track.id).second) p.at("id").fail("duplicate part id");
-    track.type = p.string("type");
-    if (track.type != "R" && track.type != "G" && track.type != "B")
-      p.at("type").fail("expected 'R', 'G' or 'B'");
-    if (!ctx.parts.colors_bgr.count(track.type))
-      p.at("type").fail("no colour for this type in parts.json");
+    track.type = part_type(p, ctx);
+    std::vector<std::string> keys;  // each keyframe's key, for the wall check's messages
+    std::vector<bool> carried;
     for_each_keyframe(p, [&](const JsonReader& k, double t) {
       const double z = k.number_or("z_mm", spec->height_mm);
       if (z < spec->height_mm - 1e-9) k.at("z_mm").fail("part below the floor");
       track.path.keys.push_back({t,
                                  {k.number("x_mm"), k.number("y_mm"), z, k.number_or("yaw_deg", 0)},
                                  k.boolean_or("step", false)});
+      // Keys on the part itself (no path) describe its start.
+      if (&k.json() != &p.json() && k.has("type")) {
+        const std::string& current =
+            track.type_changes.empty() ? track.type : track.type_changes.back().second;
+        const std::string next = part_type(k, ctx);
+        if (next != current) track.type_changes.emplace_back(t, next);
+      }
+      keys.push_back(k.path());
+      carried.push_back(k.boolean_or("carried", false));
     });
+    check_clear_of_walls(track, keys, carried, *spec, ctx);
     out.push_back(std::move(track));
   }
   return out;

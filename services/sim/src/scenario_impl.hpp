@@ -41,8 +41,17 @@ struct Track {
 
 struct PartTrack {
   int id = 0;
-  std::string type;
-  Track<4> path;  // x, y, z (top of the part), yaw_deg
+  std::string type;  // at the start
+  Track<4> path;     // x, y, z (top of the part), yaw_deg
+  // Type changes: from t_s on, the part is of that type (a machine's work).
+  std::vector<std::pair<double, std::string>> type_changes;
+
+  const std::string& type_at(double t_s) const {
+    const std::string* out = &type;
+    for (const auto& [t, ty] : type_changes)
+      if (t_s >= t) out = &ty;
+    return *out;
+  }
 };
 
 // An occluder such as a robot body: a box on the floor, keyframed like a part.

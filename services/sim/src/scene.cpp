@@ -217,7 +217,7 @@ void Scene::set_dynamic(const Scenario::Impl& scenario, double t_s, bool with_sh
     const double height = spec ? spec->height_mm : v[2];
     const double yaw = v[3] * std::numbers::pi / 180.0;
     const double bottom = v[2] - height;
-    const auto& c = parts_.colors_bgr.at(track.type);
+    const auto& c = parts_.colors_bgr.at(track.type_at(t_s));
     ScenePart sp;
     sp.id = track.id;
     // The marker's quiet zone: a white square as wide as the body's short

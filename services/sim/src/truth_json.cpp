@@ -1,4 +1,5 @@
 // Ground truth of a frame as JSON (one file per frame beside the image).
+#include "json_read.hpp"
 #include "raf/json_file.hpp"
 #include "raf/sim/field_sim.hpp"
 
@@ -23,11 +24,6 @@ std::array<cv::Point2d, 4> read_corners(const JsonReader& r) {
   return out;
 }
 
-cv::Vec3d read_vec3(const JsonReader& r) {
-  if (r.size() != 3) r.fail("expected 3 numbers");
-  return {r.at(0).as_number(), r.at(1).as_number(), r.at(2).as_number()};
-}
-
 bool read_bool(const JsonReader& r, const std::string& key) {
   JsonReader v = r.at(key);
   if (!v.json().is_boolean()) v.fail("expected true or false");
@@ -40,15 +36,8 @@ FrameTruth parse_truth(const JsonReader& r) {
   t.frame = r.at("frame").json().get<std::int64_t>();
   t.t_capture_ns = r.at("t_capture_ns").json().get<std::int64_t>();
   JsonReader in = r.at("intrinsics");
-  t.intrinsics.width = in.integer("width_px");
-  t.intrinsics.height = in.integer("height_px");
-  t.intrinsics.fx = in.number("fx");
-  t.intrinsics.fy = in.number("fy");
-  t.intrinsics.cx = in.number("cx");
-  t.intrinsics.cy = in.number("cy");
-  JsonReader dist = in.at("dist");
-  if (dist.size() != 5) dist.fail("expected 5 numbers");
-  for (std::size_t i = 0; i < 5; ++i) t.intrinsics.dist[i] = dist.at(i).as_number();
+  t.intrinsics = read_intrinsics(in);
+  t.intrinsics.dist = read_dist(in.at("dist"));  // required in the truth
   JsonReader cam = r.at("camera");
   t.camera.rvec = read_vec3(cam.at("rvec"));
   t.camera.tvec_mm = read_vec3(cam.at("tvec_mm"));

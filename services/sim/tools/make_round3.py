@@ -3,7 +3,8 @@
 
 One blue, two green and one red part start in the incoming warehouse and are
 carried by a robot (a box that occludes) through machines A and B to the
-outgoing warehouse: 8 points in the end (blue 1, greens 2 + 2, red 3). Every
+outgoing warehouse: 8 points in the end (blue 1, greens 2 + 2, red 3); a part
+takes its machine's output colour once the processing delay is over. Every
 wait at a machine is longer than the processing delay; the delay, the margin
 and the robot's speed are written into the scenario so that a test can check
 the timing. Usage: make_round3.py [OUT.json]
@@ -22,6 +23,7 @@ PARK = (-620.0, -420.0)     # where the robot waits, out of the camera's way
 SLOTS_IN = {1: (-695, 535), 2: (-545, 535), 3: (-395, 535), 4: (-245, 535)}
 SLOTS_OUT = {1: (245, -535), 2: (395, -535), 3: (545, -535), 4: (695, -535)}
 A1_IN, B1_IN, B2_IN = (-392.5, 0), (303, 150), (303, 0)
+MACHINE_OUTPUT_TYPE = {"A1_in": "G", "B1_in": "B", "B2_in": "B"}
 
 
 def robot_side(place):
@@ -48,11 +50,12 @@ class Run:
 
     def add_part(self, pid, kind, slot):
         x, y = SLOTS_IN[slot]
-        self.parts[pid] = {"type": kind, "path": [(0.0, x, y, 0)]}
+        # Path entries: (t, x, y, yaw, extra keys of that keyframe).
+        self.parts[pid] = {"type": kind, "path": [(0.0, x, y, 0, {})]}
 
     def move(self, pid, dest, label):
         path = self.parts[pid]["path"]
-        _, x0, y0, yaw0 = path[-1]
+        _, x0, y0, yaw0, _ = path[-1]
         ox0, oy0 = robot_side((x0, y0))
         # Robot drives (empty) to the part.
         rt, rx, ry = self.robot[-1]
@@ -63,14 +66,20 @@ class Run:
         self.robot.append((self.t, *start))
         self.t += HANDLE_S
         self.robot.append((self.t, *start))
-        path.append((self.t, x0, y0, yaw0))
-        # Carry: part and robot move together.
+        path.append((self.t, x0, y0, yaw0, {}))
+        # Carry: part and robot move together; the robot lifts it over the
+        # walls and dividers its straight way crosses ("carried").
         x1, y1 = dest
         ox1, oy1 = robot_side(dest)
         self.t += math.dist((x0, y0), (x1, y1)) / SPEED_MM_S
-        path.append((self.t, x1, y1, yaw_at(dest)))
+        path.append((self.t, x1, y1, yaw_at(dest), {"carried": True}))
         self.robot.append((self.t, x1 + ox1, y1 + oy1))
         self.events.append({"t_s": round(self.t, 3), "part": pid, "placed": label})
+        # A machine turns the part into its next type after its delay
+        # (Raw red -> A -> Intermediate green -> B -> Final blue).
+        if label in MACHINE_OUTPUT_TYPE:
+            path.append((self.t + PROCESSING_DELAY_S, x1, y1, yaw_at(dest),
+                         {"type": MACHINE_OUTPUT_TYPE[label]}))
         self.t += HANDLE_S
         self.robot.append((self.t, x1 + ox1, y1 + oy1))
         # Back to its parking place, so that it does not hide the parts while they wait.
@@ -80,7 +89,7 @@ class Run:
         self.t = max(self.t, t)
 
     def placed_at(self, pid):
-        return self.parts[pid]["path"][-1][0]
+        return max(k[0] for k in self.parts[pid]["path"] if k[4].get("carried"))
 
 
 def main():
@@ -106,11 +115,11 @@ def main():
 
     def keys(path):
         out, last_t = [], -1.0
-        for t, x, y, yaw in path:
+        for t, x, y, yaw, extra in sorted(path, key=lambda k: k[0]):
             t = round(t, 3)
             if t <= last_t:
                 continue
-            out.append({"t_s": t, "x_mm": round(x, 2), "y_mm": round(y, 2), "yaw_deg": yaw})
+            out.append({"t_s": t, "x_mm": round(x, 2), "y_mm": round(y, 2), "yaw_deg": yaw, **extra})
             last_t = t
         return out
 
