@@ -208,6 +208,22 @@ TEST(Calibrate, LiveVideoSourceTakesTheStillViewsAndMatchesTheFolder) {
   ASSERT_TRUE(load_intrinsics(out).ok());
 }
 
+// An images: source is a live source whose frames never repeat: with
+// --still-frames 1 each image is judged on sharpness and coverage alone.
+TEST(Calibrate, ImagesSourceWithOneStillFrame) {
+  const test::TempDir dir("raf-calibrate-images");
+  test::Process p({test::binary("raf-calibrate").string(), "--pattern", "chessboard", "--board",
+                   "9x6", "--square-mm", "25", "--source",
+                   "images:" + (test::opencv_samples() / "chessboard").string(), "--still-frames",
+                   "1", "--out", (dir / "k.yml").string()},
+                  dir / "stdout", dir / "stderr");
+  ASSERT_EQ(p.wait(std::chrono::seconds(60)), 0) << p.err();
+  auto j = nlohmann::json::parse(p.out());
+  expect_left_bounds(j);
+  EXPECT_EQ(j["frames_read"], 13);
+  EXPECT_EQ(j["rejected_views"][0], "left02.jpg");  // views keep the file names
+}
+
 TEST(Calibrate, LiveSourceStopsAtViewsCount) {
   const test::TempDir dir("raf-calibrate-views");
   const fs::path video = write_left_video(dir, 4);
