@@ -45,17 +45,23 @@ nlohmann::json bench_scenario(bool photometry, bool moving_camera) {
   else
     j["camera"].update({{"eye_mm", {-850, 600, 900}}, {"target_mm", {0, 0, 0}}});
   j["parts"] = nlohmann::json::array();
+  // Each part moves away from the walls it starts beside (a scenario may not
+  // push a part through a wall).
   const int ids[4] = {40, 41, 42, 43};
   const double xs[4] = {-388, 307, 245, 695}, ys[4] = {-150, 150, -535, -535};
+  const double dx[4] = {-50, -50, -50, 30}, dy[4] = {10, 10, 60, 60};
+  const double yaw0[4] = {90, 90, 0, 0}, yaw1[4] = {60, 60, -30, -30};
   for (int i = 0; i < 4; ++i)
-    j["parts"].push_back(
-        {{"id", ids[i]},
-         {"type", i == 0   ? "R"
-                  : i == 1 ? "G"
-                           : "B"},
-         {"path",
-          {{{"t_s", 0}, {"x_mm", xs[i]}, {"y_mm", ys[i]}, {"yaw_deg", 90}},
-           {{"t_s", 100}, {"x_mm", xs[i] + 50}, {"y_mm", ys[i] + 10}, {"yaw_deg", 60}}}}});
+    j["parts"].push_back({{"id", ids[i]},
+                          {"type", i == 0   ? "R"
+                                   : i == 1 ? "G"
+                                            : "B"},
+                          {"path",
+                           {{{"t_s", 0}, {"x_mm", xs[i]}, {"y_mm", ys[i]}, {"yaw_deg", yaw0[i]}},
+                            {{"t_s", 100},
+                             {"x_mm", xs[i] + dx[i]},
+                             {"y_mm", ys[i] + dy[i]},
+                             {"yaw_deg", yaw1[i]}}}}});
   j["clutter"] = {{{"name", "robot"},
                    {"size_mm", {200, 200, 150}},
                    {"path",
@@ -103,28 +109,34 @@ int main(int argc, char** argv) {
   std::cout << "baseline warpPerspective: " << 1 / t_warp << " fps\n";
   std::cout << "baseline GaussianBlur:    " << 1 / t_blur << " fps\n";
 
+  // A case is a shipped scenario (from a frame on) or the bench's own.
   struct Case {
     const char* name;
-    bool photometry, moving, still_parts;
+    bool photometry, moving;
+    const char* shipped;  // file in config/scenarios, or null
+    std::int64_t first_frame;
   };
   for (const Case c :
-       {Case{"paper-static-binned (nothing moves), photometry off", false, false, true},
-        Case{"paper-static-binned (nothing moves), photometry on ", true, false, true},
-        Case{"moving parts and robot, static camera, photometry off", false, false, false},
-        Case{"moving parts and robot, static camera, photometry on ", true, false, false},
-        Case{"moving camera, photometry off", false, true, false},
-        Case{"moving camera, photometry on ", true, true, false}}) {
+       {Case{"paper-static-binned (nothing moves), photometry off", false, false,
+             "paper-static-binned.json", 0},
+        Case{"paper-static-binned (nothing moves), photometry on ", true, false,
+             "paper-static-binned.json", 0},
+        Case{"moving parts and robot, static camera, photometry off", false, false, nullptr, 0},
+        Case{"moving parts and robot, static camera, photometry on ", true, false, nullptr, 0},
+        Case{"round3 from t = 40 s (robot carrying), as shipped (photometry on)", true, false,
+             "round3.json", 400},
+        Case{"moving camera, photometry off", false, true, nullptr, 0},
+        Case{"moving camera, photometry on ", true, true, nullptr, 0}}) {
     if (std::string(c.name).find(only) == std::string::npos) continue;
-    auto scenario = c.still_parts ? raf::sim::Scenario::load(
-                                        config / "scenarios" / "paper-static-binned.json", config)
-                                  : raf::sim::Scenario::from_json(
-                                        bench_scenario(c.photometry, c.moving), "bench", config);
+    auto scenario = c.shipped ? raf::sim::Scenario::load(config / "scenarios" / c.shipped, config)
+                              : raf::sim::Scenario::from_json(
+                                    bench_scenario(c.photometry, c.moving), "bench", config);
     if (!scenario) {
       std::cerr << scenario.error().message << "\n";
       return 1;
     }
     raf::sim::FieldRenderer renderer(*field, *parts);
-    std::int64_t frame_index = 0;
+    std::int64_t frame_index = c.first_frame;
     const std::int64_t frames = scenario->frame_count();
     // Warm-up frames: the ray grid, the cached background, the noise pool.
     for (int i = 0; i < (c.moving ? 1 : 3); ++i)

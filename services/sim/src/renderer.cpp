@@ -438,10 +438,8 @@ namespace {
 
 // Whether a field point is seen directly: in front of the camera, inside the
 // image's field of view, and the first thing along its ray.
-bool point_seen(const Scene& scene, const cv::Vec3d& eye, const cv::Vec3d& p,
+bool point_seen(const Scene& scene, const cv::Vec3d& eye, const cv::Vec3d& p, const cv::Matx33d& r,
                 const CameraPose& pose, const RayGrid& grid) {
-  cv::Matx33d r;
-  cv::Rodrigues(pose.rvec, r);
   const cv::Vec3d c = r * p + pose.tvec_mm;
   if (c[2] < 1) return false;
   const double nx = c[0] / c[2], ny = c[1] / c[2];
@@ -472,18 +470,20 @@ bool marker_seen(const Scene& scene, const std::array<cv::Vec3d, 4>& c3, const c
     const cv::Vec3d bottom = c3[3] + u * (c3[2] - c3[3]);
     return cv::Vec3d(top + v * (bottom - top) + normal * 0.01);
   };
+  cv::Matx33d r;
+  cv::Rodrigues(pose.rvec, r);
   constexpr double kInset = 0.03;
   for (int i = 0; i <= 4; ++i)
     for (int j = 0; j <= 4; ++j) {
       const double u = kInset + (1 - 2 * kInset) * i / 4.0, v = kInset + (1 - 2 * kInset) * j / 4.0;
-      if (!point_seen(scene, eye, at(u, v), pose, grid)) return false;
+      if (!point_seen(scene, eye, at(u, v), r, pose, grid)) return false;
     }
   const double ring = 0.5 / cells;
   for (int i = 0; i <= 6; ++i) {
     const double u = -ring + (1 + 2 * ring) * i / 6.0;
     for (const auto& [a, b] :
          {std::pair(u, -ring), std::pair(u, 1 + ring), std::pair(-ring, u), std::pair(1 + ring, u)})
-      if (!point_seen(scene, eye, at(a, b), pose, grid)) return false;
+      if (!point_seen(scene, eye, at(a, b), r, pose, grid)) return false;
   }
   return true;
 }
