@@ -9,6 +9,10 @@ int main(int argc, char** argv) {
   auto cfgj = *load_json_file("/work/main/config/mechatag.json");
   auto cfg = *mechatag::parse_mechatag_config(cfgj, "x");
   if (getenv("SIGMA")) cfg.detector.edge_sigma = atof(getenv("SIGMA"));
+  if (getenv("RESTART")) cfg.detector.wall_restart_deg = atof(getenv("RESTART"));
+  if (getenv("WP")) cfg.detector.wall_passes = atoi(getenv("WP"));
+  if (getenv("GATE")) cfg.detector.wall_rms_gate_px = atof(getenv("GATE"));
+  if (getenv("BAND")) cfg.detector.wall_min_band_px = atof(getenv("BAND"));
   mechatag::Detector det(cfg);
   auto geo = *sim::PlateGeometry::from_config(cfgj);
   sim::PlateCamera cam;
@@ -49,6 +53,14 @@ int main(int argc, char** argv) {
             cv::circle(c, cv::Point((q.x - roi.x) * 5 + 2, (q.y - roi.y) * 5 + 2), 1, {0, 0, 255},
                        -1);
           cv::imwrite("/tmp/dump.png", c);
+        }
+        if (r.pose) {
+          for (int h = 0; h < 2; ++h) {
+            cv::Vec3d X = r.pose->R() * cv::Vec3d(h ? 7.5 : -7.5, 0, 0) + r.pose->tvec_mm;
+            cv::Vec3d u = cam.K() * X;
+            printf("perr%d=%.3f ", h,
+                   cv::norm(cv::Point2d(u[0] / u[2], u[1] / u[2]) - img.truth.holes[h].center_px));
+          }
         }
         if (r.pose) printf("dt=%.3fmm ", cv::norm(r.pose->tvec_mm - sp.pose.t_mm));
         if (r.pose) {

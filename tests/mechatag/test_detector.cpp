@@ -31,14 +31,22 @@ struct Case {
   double distance_mm;
 };
 
+// The targets: centre error <= 0.05 px mean on noiseless images, pose
+// within 0.1 mm and 0.5 deg at 150 mm (here: means over the subset; single
+// images a little looser). PTNI (through holes, no ring light) facing the camera is the
+// case where the hole's wall shows all round the opening and merges with the
+// rim's edge.
 TEST(Detector, NoiselessSubsetMatchesGroundTruth) {
   Fixture f;
   const mechatag::Detector detector(f.config);
   mechatag::CameraIntrinsics k;
   k.K = f.camera.K();
+  double centre_sum = 0, t_sum = 0, r_sum = 0;
+  int centres = 0, poses = 0;
   for (const Case& c :
        {Case{"PBI", {0, 0, 0}, 150}, Case{"PBNI", {10, 0, 0}, 150}, Case{"STI", {0, -10, 0}, 150},
-        Case{"SBNI", {0, 0, 15}, 180}, Case{"PTI", {5, 0, 0}, 225}}) {
+        Case{"SBNI", {0, 0, 15}, 180}, Case{"PTI", {5, 0, 0}, 225}, Case{"PTNI", {0, 0, 0}, 150},
+        Case{"PTNI", {0, 0, -10}, 165}, Case{"PTNI", {-10, 0, 0}, 150}}) {
     const auto pose = sim::PlatePose::from_angles({2, -1.5, c.distance_mm}, c.angles[0],
                                                   c.angles[1], c.angles[2]);
     const auto img =
@@ -49,14 +57,25 @@ TEST(Detector, NoiselessSubsetMatchesGroundTruth) {
     EXPECT_EQ(r.center_model, "pole");
     for (int h = 0; h < 2; ++h) {
       EXPECT_EQ(r.holes[h].role, img.truth.holes[h].role);
-      EXPECT_LT(cv::norm(r.holes[h].center_px - img.truth.holes[h].center_px), 0.1) << c.name;
+      const double e = cv::norm(r.holes[h].center_px - img.truth.holes[h].center_px);
+      EXPECT_LT(e, 0.1) << c.name;
+      centre_sum += e, ++centres;
       EXPECT_GT(r.holes[h].circularity, 0.98);
     }
     ASSERT_TRUE(r.pose.has_value());
-    EXPECT_LT(cv::norm(r.pose->tvec_mm - pose.t_mm), 0.3) << c.name;
-    EXPECT_LT(rotation_error_deg(r.pose->R(), pose.R), 1.5) << c.name;
+    const double t_err = cv::norm(r.pose->tvec_mm - pose.t_mm);
+    const double r_err = rotation_error_deg(r.pose->R(), pose.R);
+    // The pose targets hold at the working distance (150 mm); farther the
+    // rims are smaller and the tilt less certain.
+    const bool working_distance = c.distance_mm == 150;
+    EXPECT_LT(t_err, working_distance ? 0.2 : 0.3) << c.name;
+    EXPECT_LT(r_err, working_distance ? 0.8 : 1.5) << c.name;
+    if (working_distance) t_sum += t_err, r_sum += r_err, ++poses;
     EXPECT_GT(r.confidence, 0.2);
   }
+  EXPECT_LE(centre_sum / centres, 0.05);
+  EXPECT_LE(t_sum / poses, 0.1);
+  EXPECT_LE(r_sum / poses, 0.5);
 }
 
 TEST(Detector, TiltedCentreIsBetterThanEllipseCentre) {
@@ -85,7 +104,34 @@ TEST(Detector, NoisyLowContrastBlindPmma) {
   const auto r = detector.detect(img.image, k);
   ASSERT_TRUE(r.found) << r.failure;
   for (int h = 0; h < 2; ++h)
-    EXPECT_LT(cv::norm(r.holes[h].center_px - img.truth.holes[h].center_px), 0.3);
+    EXPECT_LT(cv::norm(r.holes[h].center_px - img.truth.holes[h].center_px), 0.2);
+}
+
+// Through holes facing the camera: the wall shows as a band of 0..2.5 px
+// round most of each opening and its far edge is the stronger one. Without
+// the wall-aware pose the centres are off by tenths of a pixel; with it
+// (noisy image too) they are within the targets.
+TEST(Detector, ThroughHoleWallDoesNotPullTheCentres) {
+  Fixture f;
+  mechatag::CameraIntrinsics k;
+  k.K = f.camera.K();
+  const auto pose = sim::PlatePose::from_angles({2, -1.5, 150}, 0, 0, 5);
+  const auto which = *sim::PlateCase::parse("PTNI");
+  auto worst_error = [&](const mechatag::Detector& d, const sim::RenderOptions& o) {
+    const auto img = sim::render_plate(f.geometry, which, f.camera, pose, o);
+    const auto r = d.detect(img.image, k);
+    EXPECT_TRUE(r.found) << r.failure;
+    double worst = 0;
+    for (std::size_t h = 0; h < r.holes.size(); ++h)
+      worst = std::max(worst, cv::norm(r.holes[h].center_px - img.truth.holes[h].center_px));
+    return r.found ? worst : 1e9;
+  };
+  auto unaware = f.config;
+  unaware.detector.wall_min_band_px = 0;
+  EXPECT_GT(worst_error(mechatag::Detector(unaware), {4, 0, 0, 1}), 0.2);
+  const mechatag::Detector aware(f.config);
+  EXPECT_LT(worst_error(aware, {4, 0, 0, 1}), 0.06);
+  EXPECT_LT(worst_error(aware, {4, 1.5, 0.02, 3}), 0.2);
 }
 
 TEST(Detector, NothingToFind) {

@@ -86,6 +86,65 @@ TEST(Plate, RimEllipseMatchesRenderedEdge) {
   }
 }
 
+// The image of a circle of radius r centred at (cx, 0, z) in the plate frame.
+cv::Matx33d circle_image(const PlateCamera& cam, const PlatePose& pose, double cx, double r,
+                         double z) {
+  const cv::Vec3d t = pose.t_mm + pose.R * cv::Vec3d(0, 0, z);
+  const cv::Matx33d H = cam.K() * cv::Matx33d(pose.R(0, 0), pose.R(0, 1), t[0], pose.R(1, 0),
+                                              pose.R(1, 1), t[1], pose.R(2, 0), pose.R(2, 1), t[2]);
+  const cv::Matx33d circle(1, 0, -cx, 0, 1, 0, -cx, 0, cx * cx - r * r);
+  const cv::Matx33d Hinv = H.inv();
+  return Hinv.t() * circle * Hinv;
+}
+
+double signed_distance(const cv::Matx33d& C, double x, double y) {
+  const cv::Vec3d p(x, y, 1), g = C * p;
+  return p.dot(g) / (2 * std::hypot(g[0], g[1]));  // negative inside
+}
+
+// A through hole seen at an angle: what shows through it is bounded by its
+// top rim and by its bottom rim (the top rim translated by the plate's
+// thickness along the plate's normal); between the two the wall shows, on the
+// side away from the camera; outside the top rim, the face.
+TEST(Plate, ThroughHoleShowsWallBetweenTopAndBottomRims) {
+  const auto g = geometry();
+  const PlateCamera cam;
+  const auto pose = PlatePose::from_angles({2, -1.5, 150}, 12, 0, 0);
+  const auto img = render_plate(g, *PlateCase::parse("PTNI"), cam, pose);
+  for (std::size_t h = 0; h < g.holes.size(); ++h) {
+    const double cx = g.holes[h].center_mm[0], r = g.holes[h].diameter_mm / 2;
+    const auto top = circle_image(cam, pose, cx, r, 0);
+    const auto bottom = circle_image(cam, pose, cx, r, g.depth_mm);
+    const auto& rim = img.truth.holes[h].rim;
+    int opening = 0, wall = 0, face = 0;
+    for (int y = static_cast<int>(rim.center.y - rim.a - 4); y <= rim.center.y + rim.a + 4; ++y)
+      for (int x = static_cast<int>(rim.center.x - rim.a - 4); x <= rim.center.x + rim.a + 4; ++x) {
+        const double dt = signed_distance(top, x, y), db = signed_distance(bottom, x, y);
+        const int v = img.image.at<uchar>(y, x);
+        if (dt < -1.5 && db < -1.5) {
+          EXPECT_LT(v, 20) << "opening at " << x << "," << y;
+          ++opening;
+        } else if (dt < -1.5 && db > 1.5) {
+          EXPECT_GT(v, 60) << "wall at " << x << "," << y;
+          EXPECT_LT(v, 170) << "wall at " << x << "," << y;
+          ++wall;
+        } else if (dt > 1.5 && dt < 4) {
+          EXPECT_GT(v, 170) << "face at " << x << "," << y;
+          ++face;
+        }
+      }
+    // A 12 degree tilt at 150 mm: a band of several pixels (the wall's
+    // image is ~ depth x sin(tilt) x f / z wide on the far side).
+    EXPECT_GT(wall, 200) << h;
+    EXPECT_GT(opening, 5000) << h;
+    EXPECT_GT(face, 500) << h;
+    // The ground-truth centre is the image of the top rim's centre.
+    const cv::Vec3d c = cam.K() * (pose.R * cv::Vec3d(cx, 0, 0) + pose.t_mm);
+    EXPECT_NEAR(img.truth.holes[h].center_px.x, c[0] / c[2], 1e-9);
+    EXPECT_NEAR(img.truth.holes[h].center_px.y, c[1] / c[2], 1e-9);
+  }
+}
+
 TEST(Plate, ProjectedCentreDiffersFromEllipseCentreUnderTilt) {
   const auto g = geometry();
   const PlateCamera cam;

@@ -67,6 +67,13 @@ const std::map<std::string, ParamField>& param_fields() {
       {"refine_passes", field<int>(&P::refine_passes, [](int v) { return v >= 0 && v <= 10; })},
       {"robust_k", field<double>(&P::robust_k, pos)},
       {"pose", field<bool>(&P::pose, [](bool) { return true; })},
+      {"wall_trigger_ratio", field<double>(&P::wall_trigger_ratio, pos)},
+      {"wall_min_band_px",
+       field<double>(&P::wall_min_band_px, [](double v) { return v >= 0 && v <= 50; })},
+      {"wall_passes", field<int>(&P::wall_passes, [](int v) { return v >= 0 && v <= 10; })},
+      {"wall_rms_gate_px", field<double>(&P::wall_rms_gate_px, pos)},
+      {"wall_restart_deg",
+       field<double>(&P::wall_restart_deg, [](double v) { return v >= 0 && v <= 30; })},
   };
   return fields;
 }

@@ -4,6 +4,8 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -248,19 +250,30 @@ double sector_coverage(const std::vector<cv::Point2d>& pts, const cv::Point2d& c
   return static_cast<double>(std::count(seen.begin(), seen.end(), true)) / 72.0;
 }
 
-std::optional<HoleDetection> refine_hole(const cv::Mat& gray, const cv::Mat& coarse,
-                                         const Blob& blob, double scale, const DetectorParams& p) {
-  (void)coarse;
+// A hole's sub-pixel rim: the detection and every outermost edge point
+// (before the robust fit dropped any), for the wall-aware pass.
+struct RefinedHole {
+  HoleDetection detection;
+  std::vector<cv::Point2d> edge_points;
+};
+
+EllipseParams ellipse_of_contour(const std::vector<cv::Point>& contour, double scale) {
   std::vector<cv::Point2f> pts;
-  for (const auto& q : blob.contour)
+  for (const auto& q : contour)
     pts.emplace_back(static_cast<float>(q.x * scale), static_cast<float>(q.y * scale));
-  if (pts.size() < 5) return std::nullopt;
   const cv::RotatedRect rr = cv::fitEllipse(pts);
   EllipseParams e;
   e.center = rr.center;
   e.a = std::max(rr.size.width, rr.size.height) / 2;
   e.b = std::min(rr.size.width, rr.size.height) / 2;
   e.angle_deg = rr.size.width >= rr.size.height ? rr.angle : rr.angle + 90;
+  return e;
+}
+
+std::optional<RefinedHole> refine_hole(const cv::Mat& gray, const Blob& blob, double scale,
+                                       const DetectorParams& p) {
+  if (blob.contour.size() < 5) return std::nullopt;
+  EllipseParams e = ellipse_of_contour(blob.contour, scale);
   double band = std::max({p.edge_band_px, 1.5 * scale + 1, 0.15 * e.a});
   std::optional<RobustEllipseFit> fit;
   std::vector<cv::Point2d> rim;
@@ -272,7 +285,8 @@ std::optional<HoleDetection> refine_hole(const cv::Mat& gray, const cv::Mat& coa
     e = fit->ellipse;
     band = p.edge_band_px;
   }
-  HoleDetection h;
+  RefinedHole out;
+  HoleDetection& h = out.detection;
   h.ellipse = e;
   h.center_px = h.ellipse_center_px = e.center;
   for (std::size_t i = 0; i < rim.size(); ++i)
@@ -282,7 +296,8 @@ std::optional<HoleDetection> refine_hole(const cv::Mat& gray, const cv::Mat& coa
   h.circularity = polygon_circularity(h.rim_points, e.center);
   h.fit_rms_px = fit->rms_px;
   h.coverage = sector_coverage(h.rim_points, e.center);
-  return h;
+  out.edge_points = std::move(rim);
+  return out;
 }
 
 // --- perspective ------------------------------------------------------------
@@ -307,31 +322,179 @@ cv::Point2d redistort(const cv::Point2d& p, const CameraIntrinsics& k) {
   return img[0];
 }
 
-// The pose from both rims, then each centre as the pole of the plate's
-// vanishing line with respect to its measured rim conic.
-void correct_for_perspective(DetectionResult& r, const MarkerSpec& marker,
-                             const CameraIntrinsics& k) {
-  std::array<std::vector<cv::Point2d>, 2> pts, sparse;
+std::vector<cv::Point2d> every_nth(const std::vector<cv::Point2d>& pts, std::size_t at_most) {
+  const std::size_t stride = std::max<std::size_t>(1, pts.size() / at_most);
+  std::vector<cv::Point2d> out;
+  for (std::size_t i = 0; i < pts.size(); i += stride) out.push_back(pts[i]);
+  return out;
+}
+
+// Where a tilted hole shows its wall, the top rim's edge (face to wall) lies
+// outside the wall's far edge (wall to the dark through hole, or to the cone).
+// The wall's far edge is at most the rim depth_mm below, whose image the pose
+// predicts: a rim point inside that bottom rim sees no wall (a clean edge);
+// one outside it by at least min_band was separated from the wall's edge by
+// the outermost-edge selection; in between, the two edges merge into one
+// that lies somewhere between the two rims.
+bool on_clean_rim(const ConicMat& top_rim, const ConicMat& bottom_rim, const cv::Point2d& p,
+                  double min_band) {
+  // The band's width where the point lies: from the top rim to the bottom rim
+  // along the normal (both distances signed, positive outside).
+  const double band = sampson_distance(bottom_rim, p) - sampson_distance(top_rim, p);
+  return band <= 0 || band >= min_band;
+}
+
+struct PoseStage {
+  std::array<ConicMat, 2> conics;  // measured rims (undistorted)
+  MarkerPoseEstimate pose;
+  std::array<std::vector<cv::Point2d>, 2> clean;  // undistorted, after a wall-aware pass
+};
+
+// The first pose from every rim point, as the ellipse fits kept them.
+std::optional<PoseStage> first_pose(const DetectionResult& r, const MarkerSpec& marker,
+                                    const CameraIntrinsics& k) {
+  PoseStage s;
+  std::array<std::vector<cv::Point2d>, 2> sparse;
   std::array<EllipseParams, 2> ellipses;
-  std::array<ConicMat, 2> conics;
   for (int h = 0; h < 2; ++h) {
-    pts[h] = undistort(r.holes[h].rim_points, k);
+    const auto pts = undistort(r.holes[h].rim_points, k);
     // The pose needs far fewer points than the conic fit; every n-th keeps it fast.
-    const std::size_t stride = std::max<std::size_t>(1, pts[h].size() / 120);
-    for (std::size_t i = 0; i < pts[h].size(); i += stride) sparse[h].push_back(pts[h][i]);
-    const auto fit = fit_ellipse_direct(pts[h]);
-    if (!fit) return;
+    sparse[h] = every_nth(pts, 120);
+    const auto fit = fit_ellipse_direct(pts);
+    if (!fit) return std::nullopt;
     const auto e = ellipse_from_conic(*fit);
-    if (!e) return;
-    conics[h] = *fit;
+    if (!e) return std::nullopt;
+    s.conics[h] = *fit;
     ellipses[h] = *e;
   }
   const auto pose = estimate_marker_pose(marker, k.K, sparse, ellipses);
-  if (!pose) return;
-  r.pose = pose;
-  const cv::Vec3d line = k.K.inv().t() * pose->normal();
+  if (!pose) return std::nullopt;
+  s.pose = *pose;
+  return s;
+}
+
+// The wall's far edge is the strongest edge wherever the wall shows: a pass
+// that takes every point as on the through opening (inside both rims) needs no
+// classification and brings a pose biased by the wall near the truth.
+bool opening_pass(PoseStage& s, const std::array<std::vector<cv::Point2d>, 2>& undistorted,
+                  const MarkerSpec& marker, const CameraIntrinsics& k) {
+  std::array<RimObservations, 2> obs;
   for (int h = 0; h < 2; ++h) {
-    const auto pole = pole_of_line(conics[h], line);
+    obs[h].on_opening = every_nth(undistorted[h], 120);
+    obs[h].on_rim = {};
+  }
+  const auto pose = refine_marker_pose(marker, k.K, obs, s.pose);
+  if (!pose) return false;
+  s.pose = *pose;
+  return true;
+}
+
+// One wall-aware pass: the edge points split, under the current pose, into
+// those on the top rim and those within the wall's band; the pose refined
+// from both. False: too few points on the rims (of both, or of one when
+// one_rim_enough).
+bool wall_aware_pass(PoseStage& s, const std::array<std::vector<cv::Point2d>, 2>& undistorted,
+                     const MarkerSpec& marker, const CameraIntrinsics& k, const DetectorParams& p,
+                     bool one_rim_enough) {
+  std::array<RimObservations, 2> obs;
+  std::array<std::vector<cv::Point2d>, 2> clean;
+  for (int h = 0; h < 2; ++h) {
+    const ConicMat bottom =
+        predicted_rim(marker, h, k.K, s.pose.rvec, s.pose.tvec_mm, marker.depth_mm);
+    const ConicMat top = predicted_rim(marker, h, k.K, s.pose.rvec, s.pose.tvec_mm);
+    std::vector<cv::Point2d> within;
+    for (const auto& pt : undistorted[h])
+      (on_clean_rim(top, bottom, pt, p.wall_min_band_px) ? clean[h] : within).push_back(pt);
+    if (clean[h].size() + within.size() < 24) return false;
+    obs[h] = {every_nth(clean[h], 120), every_nth(within, 60), {}};
+  }
+  // One hole may show its wall all round (a band too narrow to split
+  // anywhere): it then only bounds the pose, the other hole's rim fixes it.
+  const bool both = clean[0].size() >= 24 && clean[1].size() >= 24;
+  if (!both && !(one_rim_enough && (clean[0].size() >= 24 || clean[1].size() >= 24))) return false;
+  const auto pose = refine_marker_pose(marker, k.K, obs, s.pose);
+  if (!pose) return false;
+  s.pose = *pose;
+  s.clean = std::move(clean);
+  return true;
+}
+
+// The plate tilted by `deg` about a camera axis through the marker's origin.
+MarkerPoseEstimate tilted(const MarkerPoseEstimate& pose, const cv::Vec3d& axis, double deg) {
+  cv::Matx33d turn;
+  cv::Rodrigues(axis * (deg * CV_PI / 180), turn);
+  MarkerPoseEstimate out = pose;
+  cv::Rodrigues(turn * pose.R(), out.rvec);
+  return out;
+}
+
+// The wall-aware passes from several starts; the pose that explains its
+// points best wins. The split into rim and wall points depends on the pose, so
+// a start far off (the wall biases the first pose by degrees when the plate
+// faces the camera) can settle on a wrong split: the opening's pose is a
+// second start, and tilts of the best one more when it still fits poorly.
+std::optional<PoseStage> wall_aware_pose(const PoseStage& first,
+                                         const std::array<std::vector<cv::Point2d>, 2>& pts,
+                                         const MarkerSpec& marker, const CameraIntrinsics& k,
+                                         const DetectorParams& p) {
+  std::optional<PoseStage> best;
+  bool one_rim_enough = false;
+  auto run = [&](PoseStage s) {
+    bool refined = false;
+    for (int pass = 0;
+         pass < p.wall_passes && wall_aware_pass(s, pts, marker, k, p, one_rim_enough); ++pass)
+      refined = true;
+    if (refined && (!best || s.pose.rms_px < best->pose.rms_px)) best = std::move(s);
+  };
+  auto good_enough = [&] { return best && best->pose.rms_px <= p.wall_rms_gate_px; };
+  PoseStage opening = first;
+  const bool have_opening = opening_pass(opening, pts, marker, k);
+  // Both rims clean somewhere first; then (a hole whose band is narrow all
+  // round) one.
+  for (bool relaxed : {false, true}) {
+    one_rim_enough = relaxed;
+    run(first);
+    if (have_opening) run(opening);
+    if (good_enough()) return best;
+    const PoseStage seed = best ? *best : first;
+    for (double ring : {1.0, 2.0})
+      for (const cv::Vec3d& axis : {cv::Vec3d(1, 0, 0), cv::Vec3d(0, 1, 0)})
+        for (double sign : {-1.0, 1.0}) {
+          PoseStage s = seed;
+          s.pose = tilted(seed.pose, axis, sign * ring * p.wall_restart_deg);
+          run(s);
+          if (good_enough()) return best;
+        }
+  }
+  return best;
+}
+
+// The pose from both rims (then, for a hole with depth, wall-aware), then
+// each centre as the pole of the plate's vanishing line with respect to its
+// rim conic (measured; the pose's after the wall-aware passes, as the clean
+// arcs can be short).
+void correct_for_perspective(DetectionResult& r, const std::array<RefinedHole, 2>& holes,
+                             const MarkerSpec& marker, const CameraIntrinsics& k,
+                             const DetectorParams& p) {
+  auto stage = first_pose(r, marker, k);
+  if (!stage) return;
+  // Free ellipses fit the rims about as well as the two circles of one pose
+  // do, unless something pulls the rims: the hole's wall, when it shows.
+  const double ellipse_rms = 0.5 * (r.holes[0].fit_rms_px + r.holes[1].fit_rms_px);
+  const bool wall_suspected = stage->pose.rms_px > p.wall_trigger_ratio * ellipse_rms;
+  if (wall_suspected && p.wall_min_band_px > 0 && marker.depth_mm > 0) {
+    const std::array<std::vector<cv::Point2d>, 2> undistorted{undistort(holes[0].edge_points, k),
+                                                              undistort(holes[1].edge_points, k)};
+    if (auto wall_aware = wall_aware_pose(*stage, undistorted, marker, k, p)) {
+      stage = wall_aware;
+      for (int h = 0; h < 2; ++h)
+        stage->conics[h] = predicted_rim(marker, h, k.K, stage->pose.rvec, stage->pose.tvec_mm);
+    }
+  }
+  r.pose = stage->pose;
+  const cv::Vec3d line = k.K.inv().t() * stage->pose.normal();
+  for (int h = 0; h < 2; ++h) {
+    const auto pole = pole_of_line(stage->conics[h], line);
     if (pole) r.holes[h].center_px = redistort(*pole, k);
   }
   r.center_model = "pole";
@@ -414,21 +577,22 @@ DetectionResult Detector::detect(const cv::Mat& image,
   r.threshold = loop.threshold;
 
   t = Clock::now();
-  auto small = refine_hole(gray, coarse, loop.pair->small, scale, p);
-  auto large = refine_hole(gray, coarse, loop.pair->large, scale, p);
+  auto small = refine_hole(gray, loop.pair->small, scale, p);
+  auto large = refine_hole(gray, loop.pair->large, scale, p);
   r.times.subpixel_ms = ms_since(t);
   if (!small || !large) {
     r.failure = "the sub-pixel rim fit failed";
     r.times.total_ms = ms_since(t0);
     return r;
   }
-  small->role = config_.marker.small().role;
-  large->role = config_.marker.large().role;
-  r.holes = {*small, *large};
+  small->detection.role = config_.marker.small().role;
+  large->detection.role = config_.marker.large().role;
+  std::array<RefinedHole, 2> holes{std::move(*small), std::move(*large)};
+  r.holes = {holes[0].detection, holes[1].detection};
   r.found = true;
 
   t = Clock::now();
-  if (intrinsics && p.pose) correct_for_perspective(r, config_.marker, *intrinsics);
+  if (intrinsics && p.pose) correct_for_perspective(r, holes, config_.marker, *intrinsics, p);
   r.times.pose_ms = ms_since(t);
   r.confidence = confidence_of(r, *loop.pair);
   r.times.total_ms = ms_since(t0);

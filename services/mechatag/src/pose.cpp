@@ -23,18 +23,33 @@ cv::Vec3d rodrigues(const cv::Matx33d& R) {
 struct Problem {
   const MarkerSpec& marker;
   const cv::Matx33d& K;
-  const std::array<std::vector<cv::Point2d>, 2>& points;
+  const std::array<RimObservations, 2>& obs;
 
-  std::size_t size() const { return points[0].size() + points[1].size(); }
+  std::size_t size() const {
+    std::size_t n = 0;
+    for (const auto& o : obs) n += o.on_rim.size() + o.within_wall.size() + o.on_opening.size();
+    return n;
+  }
 
-  // Residuals for parameters [rvec, t].
+  // Residuals for parameters [rvec, t]: the distance to the top rim of a
+  // point on it; for a point within the wall's band, how far it lies outside
+  // the band (zero inside it).
   Eigen::VectorXd residuals(const Eigen::Matrix<double, 6, 1>& p) const {
     const cv::Vec3d r(p(0), p(1), p(2)), t(p(3), p(4), p(5));
     Eigen::VectorXd out(size());
     std::size_t k = 0;
     for (int h = 0; h < 2; ++h) {
-      const ConicMat c = predicted_rim(marker, h, K, r, t);
-      for (const auto& pt : points[h]) out(k++) = sampson_distance(c, pt);
+      const ConicMat top = predicted_rim(marker, h, K, r, t);
+      for (const auto& pt : obs[h].on_rim) out(k++) = sampson_distance(top, pt);
+      if (obs[h].within_wall.empty() && obs[h].on_opening.empty()) continue;
+      const ConicMat bottom = predicted_rim(marker, h, K, r, t, marker.depth_mm);
+      for (const auto& pt : obs[h].on_opening)
+        out(k++) = std::max(sampson_distance(top, pt), sampson_distance(bottom, pt));
+      for (const auto& pt : obs[h].within_wall) {
+        const double outside_top = std::max(0.0, sampson_distance(top, pt));
+        const double inside_bottom = std::min(0.0, sampson_distance(bottom, pt));
+        out(k++) = outside_top + inside_bottom;
+      }
     }
     return out;
   }
@@ -128,8 +143,9 @@ cv::Vec3d MarkerPoseEstimate::normal() const {
 }
 
 ConicMat predicted_rim(const MarkerSpec& marker, int hole, const cv::Matx33d& K,
-                       const cv::Vec3d& rvec, const cv::Vec3d& tvec) {
+                       const cv::Vec3d& rvec, const cv::Vec3d& top_tvec, double depth_mm) {
   const cv::Matx33d R = rodrigues(rvec);
+  const cv::Vec3d tvec = top_tvec + depth_mm * cv::Vec3d(R(0, 2), R(1, 2), R(2, 2));
   const cv::Matx33d H = K * cv::Matx33d(R(0, 0), R(0, 1), tvec[0], R(1, 0), R(1, 1), tvec[1],
                                         R(2, 0), R(2, 1), tvec[2]);
   const double cx = (hole == 0 ? -0.5 : 0.5) * marker.spacing_mm;
@@ -145,13 +161,26 @@ std::optional<MarkerPoseEstimate> estimate_marker_pose(
     const std::array<std::vector<cv::Point2d>, 2>& rim_points,
     const std::array<EllipseParams, 2>& ellipses) {
   if (rim_points[0].size() < 6 || rim_points[1].size() < 6) return std::nullopt;
-  const Problem problem{marker, K, rim_points};
+  const std::array<RimObservations, 2> obs{RimObservations{rim_points[0], {}, {}},
+                                           RimObservations{rim_points[1], {}, {}}};
+  const Problem problem{marker, K, obs};
   std::optional<MarkerPoseEstimate> best;
   for (const auto& guess : initial_guesses(marker, K, ellipses)) {
     auto e = levenberg_marquardt(problem, guess);
     if (e && (!best || e->rms_px < best->rms_px)) best = e;
   }
   return best;
+}
+
+std::optional<MarkerPoseEstimate> refine_marker_pose(const MarkerSpec& marker, const cv::Matx33d& K,
+                                                     const std::array<RimObservations, 2>& obs,
+                                                     const MarkerPoseEstimate& start) {
+  for (const auto& o : obs)
+    if (o.on_rim.size() + o.on_opening.size() + o.within_wall.size() < 6) return std::nullopt;
+  Eigen::Matrix<double, 6, 1> p;
+  p << start.rvec[0], start.rvec[1], start.rvec[2], start.tvec_mm[0], start.tvec_mm[1],
+      start.tvec_mm[2];
+  return levenberg_marquardt(Problem{marker, K, obs}, p);
 }
 
 }  // namespace raf::mechatag

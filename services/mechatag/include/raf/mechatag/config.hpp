@@ -62,6 +62,17 @@ struct DetectorParams {
   int refine_passes = 2;
   double robust_k = 2.5;  // residuals beyond k * MAD-sigma are outliers
   bool pose = true;       // estimate pose when intrinsics are known
+  // A tilted hole shows its wall between the top rim and the rim depth_mm
+  // below. When the first pose fits the rim points worse than
+  // wall_trigger_ratio x the free ellipses do, the wall is suspected: under
+  // the pose, points where that band is narrower than wall_min_band_px (the
+  // two edges merge) only bound the rims (0: no wall-aware pose); passes of
+  // pose + reselection, from restarts when the fit stays above the gate.
+  double wall_trigger_ratio = 1.5;
+  double wall_min_band_px = 3.5;
+  int wall_passes = 3;
+  double wall_rms_gate_px = 0.08;  // above: also start from tilted poses
+  double wall_restart_deg = 4;     // the tilt of those starts
 };
 
 struct MechaTagConfig {

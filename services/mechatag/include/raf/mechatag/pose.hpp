@@ -25,14 +25,33 @@ struct MarkerPoseEstimate {
   cv::Vec3d normal() const;  // the plate's +z in the camera frame
 };
 
-// The image of a circle of the marker (index 0 small, 1 large) under a pose.
+// The image of a circle of the marker (index 0 small, 1 large) under a pose;
+// depth_mm > 0: the same circle that far into the part (a through hole's
+// bottom rim is its top rim translated by the plate's thickness).
 ConicMat predicted_rim(const MarkerSpec& marker, int hole, const cv::Matx33d& K,
-                       const cv::Vec3d& rvec, const cv::Vec3d& tvec);
+                       const cv::Vec3d& rvec, const cv::Vec3d& tvec, double depth_mm = 0);
 
 // rim_points are undistorted pixel coordinates; ellipses are their fits.
 std::optional<MarkerPoseEstimate> estimate_marker_pose(
     const MarkerSpec& marker, const cv::Matx33d& K,
     const std::array<std::vector<cv::Point2d>, 2>& rim_points,
     const std::array<EllipseParams, 2>& ellipses);
+
+// One hole's edge points for the wall-aware pose: those on its top rim, and
+// those where the rim's edge merged with the wall's far edge, which lie
+// somewhere between the top rim and the rim depth_mm below (they only bound).
+// Points on the edge of the hole's opening (what is seen through both rims,
+// bounded by the nearer of the two) serve a first, classification-free pass.
+struct RimObservations {
+  std::vector<cv::Point2d> on_rim;
+  std::vector<cv::Point2d> within_wall;
+  std::vector<cv::Point2d> on_opening;
+};
+
+// The same minimisation started from a known pose, the within-wall points
+// penalised only when outside their band.
+std::optional<MarkerPoseEstimate> refine_marker_pose(const MarkerSpec& marker, const cv::Matx33d& K,
+                                                     const std::array<RimObservations, 2>& obs,
+                                                     const MarkerPoseEstimate& start);
 
 }  // namespace raf::mechatag
