@@ -268,7 +268,8 @@ TEST(Calibrate, LiveVideoSourceWithACharucoBoardSkipsTheRepeatedView) {
        "video:" + video.string(), "--out", (dir / "k.yml").string(), "--log-level", "debug"},
       dir / "stdout", dir / "stderr");
   EXPECT_EQ(p.wait(std::chrono::seconds(120)), 1);
-  const std::string log = p.out() + p.err();
+  EXPECT_TRUE(p.out().empty()) << p.out();  // stdout is for the JSON summary only
+  const std::string log = p.err();
   // Held frames 0-3, 4-7, 8-11, 12-15: taken at the third still frame of each.
   for (const char* taken :
        {"frame_000002: view 1/20", "frame_000006: view 2/20", "frame_000014: view 3/20"})
