@@ -26,12 +26,15 @@ services:
       context: .
       dockerfile: deploy/docker/Dockerfile.pi
     profiles: ["pi"]
-    devices:
-      - /dev/video0:/dev/video0
+    # libcamera opens the media controllers, the sensor's and the ISP's video
+    # nodes and the DMA heaps, whose numbers differ between Pi models and
+    # kernels: the camera container gets the host's /dev.
+    privileged: true
     volumes:
       - ./config:/etc/raf:ro
+      - /dev:/dev
       - /run/udev:/run/udev:ro
-    command: ["raf-camera", "--source", "${RAF_CAMERA_SOURCE:-v4l2:/dev/video0}", "--intrinsics", "/etc/raf/intrinsics.yml"]
+    command: ["raf-camera", "--source", "${RAF_CAMERA_SOURCE:-libcamera:,1640x1232}", "--intrinsics", "/etc/raf/intrinsics.yml"]
 
   referee:
     <<: *raf
