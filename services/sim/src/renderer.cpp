@@ -153,6 +153,26 @@ void render_background(const Scene& scene, const RayGrid& grid, const View& view
   });
 }
 
+// Overlapping regions (a part's body, feet and shadow) merged into their
+// bounding box where that adds little area, so that the blur does not redo
+// the same pixels.
+std::vector<cv::Rect> coalesce(std::vector<cv::Rect> rects) {
+  for (bool merged = true; merged;) {
+    merged = false;
+    for (std::size_t i = 0; i < rects.size() && !merged; ++i)
+      for (std::size_t j = i + 1; j < rects.size() && !merged; ++j) {
+        const cv::Rect both = rects[i] | rects[j];
+        const double covered =
+            double(rects[i].area()) + rects[j].area() - (rects[i] & rects[j]).area();
+        if ((rects[i] & rects[j]).empty() || both.area() > 1.25 * covered) continue;
+        rects[i] = both;
+        rects.erase(rects.begin() + std::ptrdiff_t(j));
+        merged = true;
+      }
+  }
+  return rects;
+}
+
 // A run of pixels to compose: rows [y0, y1), columns [x0, x1).
 struct Span {
   int y0, y1, x0, x1;
@@ -626,9 +646,10 @@ SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_inde
     st.have_previous = true;
     // The photometry keeps the blurred clean frame and updates the redrawn
     // regions only.
+    const std::vector<cv::Rect> changed = coalesce(rects);
     image = photometry
                 ? st.photometry.apply(st.previous, ph, s.seed, frame_index,
-                                      incremental && st.photometry_follows ? &rects : nullptr)
+                                      incremental && st.photometry_follows ? &changed : nullptr)
                 : st.previous.clone();
     st.photometry_follows = photometry;
   }
