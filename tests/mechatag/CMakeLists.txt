@@ -4,3 +4,6 @@ raf_test(test_mechatag_detector SOURCES test_detector.cpp LIBS raf_mechatag raf_
 raf_test(test_mechatag_service SOURCES test_service.cpp
          LIBS raf_mechatag_service raf_mechatag_client LABELS integration TIMEOUT 180)
 raf_test(test_mechatag_codec SOURCES test_codec.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
+raf_test(test_mechatag_shutdown SOURCES test_shutdown.cpp LIBS raf_mechatag_client
+         LABELS integration TIMEOUT 120)
+add_dependencies(test_mechatag_shutdown raf-mechatag)

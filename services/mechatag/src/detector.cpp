@@ -487,8 +487,18 @@ void correct_for_perspective(DetectionResult& r, const std::array<RefinedHole, 2
                                                               undistort(holes[1].edge_points, k)};
     if (auto wall_aware = wall_aware_pose(*stage, undistorted, marker, k, p)) {
       stage = wall_aware;
-      for (int h = 0; h < 2; ++h)
+      for (int h = 0; h < 2; ++h) {
         stage->conics[h] = predicted_rim(marker, h, k.K, stage->pose.rvec, stage->pose.tvec_mm);
+        // The reported rim is the top rim's image, not the wall-pulled fit
+        // (undistorted coordinates; the same when there is no distortion).
+        if (const auto e = ellipse_from_conic(stage->conics[h])) {
+          HoleDetection& d = r.holes[h];
+          d.ellipse = *e;
+          d.ellipse_center_px = e->center;
+          d.area_px = e->area();
+          d.eccentricity = e->eccentricity();
+        }
+      }
     }
   }
   r.pose = stage->pose;

@@ -1,6 +1,7 @@
 #include "raf/mechatag/grabber.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <filesystem>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
@@ -27,8 +28,11 @@ class SimGrabber : public FrameGrabber {
       i = next_++ % sweep_.size();
     }
     sim::RenderOptions o{4, 1.5, 0.02, 1000 + i};
-    return sim::render_plate(geometry_, case_, camera_, sweep_[i].pose, o).image;
+    auto plate = sim::render_plate(geometry_, case_, camera_, sweep_[i].pose, o, &cancelled_);
+    if (cancelled_) return make_error("sim: cancelled (the service is stopping)");
+    return plate.image;
   }
+  void cancel() override { cancelled_ = true; }
   std::optional<CameraIntrinsics> intrinsics() const override {
     CameraIntrinsics k;
     k.K = camera_.K();
@@ -42,6 +46,7 @@ class SimGrabber : public FrameGrabber {
   std::vector<sim::SweepPoint> sweep_;
   std::mutex mutex_;
   std::size_t next_ = 0;
+  std::atomic<bool> cancelled_{false};
 };
 
 class FilesGrabber : public FrameGrabber {
@@ -76,7 +81,7 @@ class AravisGrabber : public FrameGrabber {
       open_ = true;
     }
     camera::Frame frame;
-    for (int attempt = 0; attempt < 20; ++attempt) {
+    for (int attempt = 0; attempt < 20 && !cancelled_; ++attempt) {
       switch (source_->read(frame, 100)) {
         case camera::ReadStatus::Ok:
           return frame.image;
@@ -88,13 +93,16 @@ class AravisGrabber : public FrameGrabber {
           return make_error("aravis:" + name_ + ": " + source_->error());
       }
     }
+    if (cancelled_) return make_error("aravis:" + name_ + ": cancelled (the service is stopping)");
     return make_error("aravis:" + name_ + ": no frame within 2 s");
   }
+  void cancel() override { cancelled_ = true; }
 
  private:
   std::string name_;
   std::unique_ptr<camera::FrameSource> source_;
   bool open_ = false;
+  std::atomic<bool> cancelled_{false};
 };
 #endif
 

@@ -73,12 +73,17 @@ Status MechaTagServer::start() {
 
 void MechaTagServer::stop() {
   if (stopping_.exchange(true)) return;
+  if (camera_) camera_->cancel();
   queue_cv_.notify_all();
+  // The ROUTER thread answers what is queued and drains what is being
+  // detected (up to stop_grace); the workers end after their current job.
+  if (router_thread_.joinable()) router_thread_.join();
   for (auto& w : workers_)
     if (w.joinable()) w.join();
   workers_.clear();
-  if (router_thread_.joinable()) router_thread_.join();
   replies_in_.reset();
+  // The last answers are still in the socket's queue: let them go out.
+  if (router_) router_->set(zmq::sockopt::linger, 200);
   router_.reset();
 }
 
@@ -95,6 +100,38 @@ void MechaTagServer::reply_now(const RouterRequest& to, const proto::MechaTagRep
   send_router_reply(*router_, to, proto::encode(reply));
 }
 
+bool MechaTagServer::forward_replies() {
+  bool any = false;
+  while (true) {
+    std::vector<zmq::message_t> frames;
+    zmq::message_t m;
+    while (replies_in_->recv(m, zmq::recv_flags::dontwait)) {
+      const bool more = m.more();
+      frames.push_back(std::move(m));
+      if (!more) break;
+    }
+    if (frames.size() != 3) return any;
+    RouterRequest to;
+    to.routing_id = frames[0].to_string();
+    to.has_delimiter = frames[1].to_string() == "1";
+    send_router_reply(*router_, to, frames[2].to_string());
+    any = true;
+  }
+}
+
+void MechaTagServer::answer_queued_stopping() {
+  std::deque<Job> queued;
+  {
+    std::lock_guard lock(queue_mutex_);
+    queued.swap(queue_);
+  }
+  for (const auto& job : queued) {
+    auto r = make_reply(job.request.request_id, "error", ++seq_);
+    r.error = "the service is stopping";
+    reply_now(job.from, r);
+  }
+}
+
 void MechaTagServer::router_loop() {
   while (!stopping_) {
     zmq::pollitem_t items[] = {{static_cast<void*>(*router_), 0, ZMQ_POLLIN, 0},
@@ -105,22 +142,30 @@ void MechaTagServer::router_loop() {
       continue;  // EINTR from a signal
     }
     // Finished jobs first: a reply waiting costs the client more than a new request.
-    while (true) {
-      std::vector<zmq::message_t> frames;
-      zmq::message_t m;
-      while (replies_in_->recv(m, zmq::recv_flags::dontwait)) {
-        const bool more = m.more();
-        frames.push_back(std::move(m));
-        if (!more) break;
-      }
-      if (frames.size() != 3) break;
-      RouterRequest to;
-      to.routing_id = frames[0].to_string();
-      to.has_delimiter = frames[1].to_string() == "1";
-      send_router_reply(*router_, to, frames[2].to_string());
-    }
+    forward_replies();
     while (auto req = recv_router_request(*router_, std::chrono::milliseconds(0))) handle(*req);
   }
+  // Stopping: every request gets an answer or, past the grace, is dropped
+  // with the socket (the client's own timeout then applies).
+  answer_queued_stopping();
+  const auto give_up = std::chrono::steady_clock::now() + options_.stop_grace;
+  while (in_progress_ > 0 && std::chrono::steady_clock::now() < give_up) {
+    zmq::pollitem_t items[] = {{static_cast<void*>(*replies_in_), 0, ZMQ_POLLIN, 0}};
+    try {
+      zmq::poll(items, 1, std::chrono::milliseconds(10));
+    } catch (const zmq::error_t&) {
+    }
+    forward_replies();
+    while (auto req = recv_router_request(*router_, std::chrono::milliseconds(0))) {
+      auto r = make_reply("", "error", ++seq_);
+      const auto decoded =
+          proto::decode<proto::MechaTagRequest>(req->body, options_.max_message_bytes);
+      if (decoded) r.request_id = decoded.value->request_id;
+      r.error = "the service is stopping";
+      reply_now(*req, r);
+    }
+  }
+  forward_replies();
 }
 
 void MechaTagServer::handle(const RouterRequest& from) {
@@ -262,7 +307,6 @@ void MechaTagServer::worker_loop(int index) {
       reply = make_reply(job.request.request_id, "error", ++seq_);
       reply.error = std::string("internal: ") + e.what();
     }
-    --in_progress_;
     if (reply.status == "ok") ++counters_.ok;
     if (reply.status == "error") ++counters_.errors;
     if (reply.status == "expired") ++counters_.expired;
@@ -271,6 +315,7 @@ void MechaTagServer::worker_loop(int index) {
     const char* delimiter = job.from.has_delimiter ? "1" : "0";
     out.send(zmq::buffer(delimiter, 1), zmq::send_flags::sndmore);
     out.send(zmq::buffer(body), zmq::send_flags::none);
+    --in_progress_;  // after the send: the ROUTER thread drains until zero
   }
 }
 

@@ -427,7 +427,8 @@ PlateTruth plate_truth(const PlateGeometry& geometry, const PlateCase& which,
 
 PlateImage render_plate(const PlateGeometry& geometry, const PlateCase& which,
                         const PlateCamera& camera, const PlatePose& pose,
-                        const RenderOptions& options) {
+                        const RenderOptions& options, const std::atomic<bool>* cancel) {
+  auto cancelled = [cancel] { return cancel && cancel->load(std::memory_order_relaxed); };
   PlateImage out;
   out.truth = plate_truth(geometry, which, camera, pose);
   const Scene scene(geometry, which, camera, pose);
@@ -435,17 +436,18 @@ PlateImage render_plate(const PlateGeometry& geometry, const PlateCase& which,
   cv::Mat levels(camera.height, camera.width, CV_32F);
   cv::Mat ids(camera.height, camera.width, CV_32S);
   cv::parallel_for_(cv::Range(0, camera.height), [&](const cv::Range& rows) {
-    for (int y = rows.start; y < rows.end; ++y)
+    for (int y = rows.start; y < rows.end && !cancelled(); ++y)
       for (int x = 0; x < camera.width; ++x) {
         const auto hit = scene.trace(x, y);
         levels.at<float>(y, x) = static_cast<float>(gain * hit.radiance);
         ids.at<int>(y, x) = hit.id;
       }
   });
+  if (cancelled()) return out;
   const cv::Mat mask = edge_mask(ids, out.truth.holes);
   const int n = std::max(1, options.supersample);
   cv::parallel_for_(cv::Range(0, camera.height), [&](const cv::Range& rows) {
-    for (int y = rows.start; y < rows.end; ++y)
+    for (int y = rows.start; y < rows.end && !cancelled(); ++y)
       for (int x = 0; x < camera.width; ++x) {
         if (!mask.at<uchar>(y, x)) continue;
         double sum = 0;

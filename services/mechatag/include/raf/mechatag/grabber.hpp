@@ -20,6 +20,9 @@ class FrameGrabber {
   virtual std::string describe() const = 0;
   // One frame (8-bit grey or BGR); called from worker threads one at a time.
   virtual Result<cv::Mat> grab() = 0;
+  // From any thread: a grab under way (and every later one) returns an error
+  // soon; for a prompt stop.
+  virtual void cancel() {}
   // Intrinsics the source knows (the simulator's camera), if any.
   virtual std::optional<CameraIntrinsics> intrinsics() const { return std::nullopt; }
 };

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <memory>
@@ -27,6 +28,8 @@ struct ServerOptions {
   std::size_t max_message_bytes = 8 * 1024 * 1024;
   std::size_t max_pixels = 4096 * 4096;
   ZmqSettings zmq;
+  // stop(): how long requests being detected may take to be answered.
+  std::chrono::milliseconds stop_grace{500};
 };
 
 struct ServerCounters {
@@ -42,7 +45,11 @@ class MechaTagServer {
   MechaTagServer& operator=(const MechaTagServer&) = delete;
 
   Status start();  // binds, then runs the ROUTER thread and the workers
-  void stop();     // joins every thread (within ~100 ms)
+  // Stops within a second: new and queued requests are answered "error"
+  // (stopping), the camera's grab is cancelled, requests being detected are
+  // answered when done (their detection takes tens of ms) or, past
+  // ServerOptions::stop_grace, "error"; then every thread is joined.
+  void stop();
   std::string endpoint() const { return endpoint_; }  // as bound (tcp://...:port)
   const ServerCounters& counters() const { return counters_; }
 
@@ -52,6 +59,8 @@ class MechaTagServer {
     proto::MechaTagRequest request;
   };
   void router_loop();
+  bool forward_replies();  // false: none was waiting
+  void answer_queued_stopping();
   void worker_loop(int index);
   void handle(const RouterRequest& from);
   void reply_now(const RouterRequest& to, const proto::MechaTagReply& reply);

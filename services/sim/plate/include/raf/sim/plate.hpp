@@ -10,6 +10,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -116,9 +117,12 @@ struct PlateImage {
 PlateTruth plate_truth(const PlateGeometry& geometry, const PlateCase& which,
                        const PlateCamera& camera, const PlatePose& pose);
 
+// `cancel` (optional) set while rendering: stops at the next row; the image
+// is then incomplete (the caller asked to stop and discards it).
 PlateImage render_plate(const PlateGeometry& geometry, const PlateCase& which,
                         const PlateCamera& camera, const PlatePose& pose,
-                        const RenderOptions& options = {});
+                        const RenderOptions& options = {},
+                        const std::atomic<bool>* cancel = nullptr);
 
 // The paper's sweeps: distance 100..150 % of the working distance in 10 %
 // steps; rotations about x and y -10..10 deg and about z -15..15 deg in 5 deg
