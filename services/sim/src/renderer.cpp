@@ -517,19 +517,23 @@ std::vector<std::vector<double>> dynamic_signature(const Scene& scene) {
                    b.half[2], b.cos_yaw, b.sin_yaw, b.color[0], b.color[1], b.color[2],
                    double(b.part >= 0 ? scene.part_id(b.part) : -1)});
   }
-  for (const FloorShadow& sh : scene.shadows())
+  for (std::size_t i = scene.static_shadow_count(); i < scene.shadows().size(); ++i) {
+    const FloorShadow& sh = scene.shadows()[i];
     out.push_back({-1.0, sh.center[0], sh.center[1], sh.half[0], sh.half[1], sh.cos_yaw, sh.sin_yaw,
                    sh.strength, sh.blur_mm});
+  }
   return out;
 }
 
-// The region of the image where a moving object (box or shadow) can appear.
+// The region of the image where a moving object (box or moving shadow) can
+// appear; objects are numbered as dynamic_signature lists them.
 std::optional<cv::Rect> object_bounds(const Scene& scene, std::size_t object,
                                       const CameraPose& pose, const RayGrid& grid) {
   const std::size_t boxes = scene.boxes().size() - scene.static_box_count();
   if (object < boxes)
     return image_bounds(box_outline(scene.boxes()[scene.static_box_count() + object]), pose, grid);
-  return image_bounds(shadow_outline(scene.shadows()[object - boxes]), pose, grid);
+  return image_bounds(shadow_outline(scene.shadows()[scene.static_shadow_count() + object - boxes]),
+                      pose, grid);
 }
 
 std::array<cv::Point2d, 4> project4(const CameraIntrinsics& in, const CameraPose& pose,
