@@ -35,11 +35,20 @@ struct Pair {
   double score = 0;
 };
 
+// The paper's median filter on the binary image: the median of k x k values
+// that are 0 or 255 is their majority, i.e. a box mean above 127 (exactly the
+// same result as cv::medianBlur, borders replicated alike, at a fraction of
+// its cost: the median was two thirds of a detection's instructions).
+void binary_median(cv::Mat& binary, int ksize) {
+  cv::blur(binary, binary, cv::Size(ksize, ksize), cv::Point(-1, -1), cv::BORDER_REPLICATE);
+  cv::threshold(binary, binary, 127, 255, cv::THRESH_BINARY);
+}
+
 std::vector<Blob> innermost_blobs(const cv::Mat& coarse, int threshold, double scale,
                                   const DetectorParams& p) {
   cv::Mat binary, edges;
   cv::threshold(coarse, binary, threshold, 255, cv::THRESH_BINARY);
-  if (p.median_ksize >= 3) cv::medianBlur(binary, binary, p.median_ksize);
+  if (p.median_ksize >= 3) binary_median(binary, p.median_ksize);
   cv::Canny(binary, edges, p.canny_low, p.canny_high);
   std::vector<std::vector<cv::Point>> contours;
   std::vector<cv::Vec4i> hierarchy;
