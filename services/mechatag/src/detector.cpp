@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -132,9 +134,9 @@ struct LoopOutcome {
 // previous one found no inner contour (first feedback) or no pair passed the
 // restricted evaluation (second feedback).
 LoopOutcome closed_loop(const cv::Mat& coarse, double scale, const MarkerSpec& marker,
-                        const DetectorParams& p, int budget) {
+                        const DetectorParams& p, int budget, int first_threshold) {
   LoopOutcome out;
-  for (int t = p.threshold_start; t <= p.threshold_max && out.iterations < budget;
+  for (int t = first_threshold; t <= p.threshold_max && out.iterations < budget;
        t += p.threshold_step) {
     ++out.iterations;
     const auto blobs = innermost_blobs(coarse, t, scale, p);
@@ -146,6 +148,55 @@ LoopOutcome closed_loop(const cv::Mat& coarse, double scale, const MarkerSpec& m
     }  // else: second feedback
   }
   return out;
+}
+
+constexpr int kNoLoopHint = std::numeric_limits<int>::min();
+
+// The paper's loop on the image, and on its CLAHE image when that finds
+// nothing. Frames from one camera change little: the loop (plain or CLAHE)
+// and threshold that succeeded last are tried first, one iteration instead of
+// climbing from threshold_start (or running the whole plain loop in vain
+// before CLAHE); failing that, the loops run as the paper's.
+LoopOutcome run_loops(const cv::Mat& coarse, double scale, const MechaTagConfig& config,
+                      std::atomic<int>& hint_store, DetectionResult& r) {
+  const DetectorParams& p = config.detector;
+  cv::Mat equalised;
+  auto clahe = [&]() -> const cv::Mat& {
+    if (equalised.empty()) {
+      const auto tc = Clock::now();
+      cv::createCLAHE(p.clahe_clip, cv::Size(p.clahe_tiles, p.clahe_tiles))
+          ->apply(coarse, equalised);
+      r.times.preprocess_ms += ms_since(tc);
+    }
+    return equalised;
+  };
+  auto remember = [&](const LoopOutcome& o, bool local) {
+    if (o.pair) hint_store.store(local ? -o.threshold - 1 : o.threshold, std::memory_order_relaxed);
+  };
+  const int hint = hint_store.load(std::memory_order_relaxed);
+  if (hint != kNoLoopHint && (hint >= 0 || p.local_contrast)) {
+    const bool local = hint < 0;
+    const int threshold = local ? -hint - 1 : hint;
+    if (threshold >= p.threshold_start && threshold <= p.threshold_max) {
+      LoopOutcome o = closed_loop(local ? clahe() : coarse, scale, config.marker, p, 1, threshold);
+      r.iterations += o.iterations;
+      r.local_contrast = local;
+      if (o.pair) return o;
+    }
+  }
+  LoopOutcome loop =
+      closed_loop(coarse, scale, config.marker, p, p.max_iterations, p.threshold_start);
+  r.iterations += loop.iterations;
+  r.local_contrast = false;
+  if (!loop.pair && p.local_contrast) {
+    // The paper's hard case (PMMA blind holes, no light): hole and plate
+    // differ by a few grey levels; local contrast equalisation separates them.
+    loop = closed_loop(clahe(), scale, config.marker, p, p.max_iterations, p.threshold_start);
+    r.iterations += loop.iterations;
+    r.local_contrast = true;
+  }
+  remember(loop, r.local_contrast);
+  return loop;
 }
 
 // --- sub-pixel rim ----------------------------------------------------------
@@ -556,7 +607,8 @@ CameraIntrinsics CameraIntrinsics::from_defaults(const CameraDefaults& c) {
   return k;
 }
 
-Detector::Detector(MechaTagConfig config) : config_(std::move(config)) {}
+Detector::Detector(MechaTagConfig config)
+    : config_(std::move(config)), loop_hint_(std::make_shared<std::atomic<int>>(kNoLoopHint)) {}
 
 DetectionResult Detector::detect(const cv::Mat& image,
                                  const std::optional<CameraIntrinsics>& intrinsics) const {
@@ -574,19 +626,7 @@ DetectionResult Detector::detect(const cv::Mat& image,
   r.times.preprocess_ms = ms_since(t0);
 
   auto t = Clock::now();
-  LoopOutcome loop = closed_loop(coarse, scale, config_.marker, p, p.max_iterations);
-  r.iterations = loop.iterations;
-  if (!loop.pair && p.local_contrast) {
-    // The paper's hard case (PMMA blind holes, no light): hole and plate
-    // differ by a few grey levels; local contrast equalisation separates them.
-    const auto tc = Clock::now();
-    cv::Mat equalised;
-    cv::createCLAHE(p.clahe_clip, cv::Size(p.clahe_tiles, p.clahe_tiles))->apply(coarse, equalised);
-    r.times.preprocess_ms += ms_since(tc);
-    loop = closed_loop(equalised, scale, config_.marker, p, p.max_iterations);
-    r.iterations += loop.iterations;
-    r.local_contrast = true;
-  }
+  LoopOutcome loop = run_loops(coarse, scale, config_, *loop_hint_, r);
   r.times.loop_ms = ms_since(t);
   if (!loop.pair) {
     r.failure = "no hole pair passed the evaluation";

@@ -6,6 +6,8 @@
 // pose when the intrinsics are known, a confidence. Pure: no I/O.
 #pragma once
 
+#include <atomic>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
@@ -65,11 +67,16 @@ class Detector {
   const MechaTagConfig& config() const { return config_; }
 
   // 8-bit grey or BGR image; intrinsics enable the centre correction and pose.
+  // Thread-safe; remembers the loop's last successful threshold, tried first
+  // next time (it saves iterations; the rims are refined at full resolution
+  // from whichever threshold found the pair).
   DetectionResult detect(const cv::Mat& image,
                          const std::optional<CameraIntrinsics>& intrinsics = std::nullopt) const;
 
  private:
   MechaTagConfig config_;
+  // The last successful loop: its threshold, or -threshold - 1 for the CLAHE loop.
+  std::shared_ptr<std::atomic<int>> loop_hint_;
 };
 
 proto::MechaTagResult to_proto(const DetectionResult& r);
