@@ -20,6 +20,7 @@ using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
 pid_t spawn(std::vector<std::string> argv, const std::filesystem::path& log) {
+  std::fflush(nullptr);  // unflushed output would be written again by the child
   const pid_t pid = fork();
   if (pid == 0) {
     std::freopen(log.c_str(), "w", stderr);

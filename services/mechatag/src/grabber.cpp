@@ -94,6 +94,7 @@ class AravisGrabber : public FrameGrabber {
       }
     }
     if (cancelled_) return make_error("aravis:" + name_ + ": cancelled (the service is stopping)");
+    open_ = false;  // the camera may have gone: reopen on the next grab
     return make_error("aravis:" + name_ + ": no frame within 2 s");
   }
   void cancel() override { cancelled_ = true; }
