@@ -150,7 +150,7 @@ TEST_F(AravisTest, ServiceOnALossyCameraPublishesCountsDropsAndLives) {
   EXPECT_GE(detections, 5) << service.out();
   EXPECT_GT(dropped, 0) << service.out();
   EXPECT_TRUE(ok);
-  const std::string log = service.out() + service.err();  // spdlog writes to stdout
+  const std::string log = service.err();  // the log
   EXPECT_NE(log.find("incomplete frame"), std::string::npos) << log;
   EXPECT_EQ(service.wait(std::chrono::milliseconds(0)), -1);  // alive
   EXPECT_EQ(service.stop(), 0);

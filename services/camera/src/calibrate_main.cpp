@@ -193,12 +193,9 @@ class LiveCollector {
     ++found_;
     const auto verdict = selector_->offer(gray, *view);
     if (!verdict.accepted) {
-      // stderr, not spdlog (stdout): stdout carries only the JSON summary.
-      if (spdlog::default_logger()->should_log(spdlog::level::debug))
-        std::fprintf(stderr, "%s: not taken: %s (+%d cells, tilt %.0f/%.0f deg %s, edge %.1f px)\n",
-                     view->name.c_str(), verdict.reason.c_str(), verdict.new_cells,
-                     verdict.tilt_x_deg, verdict.tilt_y_deg, verdict.new_tilt ? "new" : "known",
-                     verdict.edge_width_px);
+      spdlog::debug("{}: not taken: {} (+{} cells, tilt {:.0f}/{:.0f} deg {}, edge {:.1f} px)",
+                    view->name, verdict.reason, verdict.new_cells, verdict.tilt_x_deg,
+                    verdict.tilt_y_deg, verdict.new_tilt ? "new" : "known", verdict.edge_width_px);
       return;
     }
     if (!o_.save_views.empty()) save(frame.image, int(c_.views.size()) + 1, view->name);

@@ -1,5 +1,6 @@
 #include "raf/runtime.hpp"
 
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -50,6 +51,12 @@ void add_common_options(CLI::App& app, CommonOptions& options) {
 bool setup_logging(const std::string& level) {
   auto lvl = spdlog::level::from_str(level);
   if (lvl == spdlog::level::off && level != "off") return false;
+  // Logs go to stderr: stdout carries what a program outputs (JSON lines,
+  // the terminal display), and systemd's journal takes both.
+  if (spdlog::default_logger()->name().empty()) {
+    auto logger = spdlog::get("raf");
+    spdlog::set_default_logger(logger ? logger : spdlog::stderr_color_mt("raf"));
+  }
   spdlog::set_level(lvl);
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ [%n] %v");
   return true;
