@@ -266,7 +266,8 @@ async function run() {
     // With the token: start a trial and a run through the clock.
     await page.fill('#token', TOKEN);
     await page.click('#unlock');
-    await waitFor(async () => (await page.textContent('#mode')).includes('operator'), 5000, 'operator mode');
+    // The refusal also says "operator token ... wrong": wait for the mode itself.
+    await waitFor(async () => (await page.textContent('#mode')).startsWith('operator:'), 5000, 'operator mode');
     check(!(await page.isDisabled('#start-run')), 'controls enabled with the token');
     await page.click('button[data-cmd="start_trial"]');
     await waitFor(async () => (await page.textContent('#result')).includes('start_trial: ok'), 5000, 'start_trial ok');
