@@ -337,8 +337,10 @@ std::optional<RefinedHole> refine_hole(const cv::Mat& gray, const Blob& blob, do
   double band = std::max({p.edge_band_px, 1.5 * scale + 1, 0.15 * e.a});
   std::optional<RobustEllipseFit> fit;
   std::vector<cv::Point2d> rim;
+  // One gradient image for all passes: the first band is the widest and later
+  // ellipses move by far less than it.
+  const GradientRoi g = gradients(gray, e, band, p.edge_sigma);
   for (int pass = 0; pass <= p.refine_passes; ++pass) {
-    const GradientRoi g = gradients(gray, e, band, p.edge_sigma);
     rim = outermost_per_sector(rim_candidates(g, e, band, p.min_edge_gradient));
     fit = fit_ellipse_robust(rim, p.robust_k);
     if (!fit) return std::nullopt;
