@@ -6,8 +6,8 @@
 // and change read back equal (so a resume after a crash is exact).
 #include <array>
 #include <cstdint>
-#include <stdexcept>
 
+#include "../referee/engine_env.hpp"
 #include "fuzz_input.hpp"
 #include "raf/referee/engine.hpp"
 #include "raf/runtime.hpp"
@@ -16,30 +16,13 @@ namespace {
 
 using namespace raf;
 using namespace raf::referee;
+using raf::fuzz::broken;
 
 constexpr std::int64_t kT0 = 1'765'678'000'000'000'000;
 constexpr std::int64_t kMs = 1'000'000;
 
-struct Env {
-  Field field;
-  Rules rules;
-  Env() {
-    const auto dir = raf::find_config_dir();
-    auto f = load_field(dir / "field.json");
-    auto r = load_rules(dir / "rules.json");
-    if (!f || !r) throw std::runtime_error("config does not load");
-    field = *f;
-    rules = *r;
-    rules.machine_processing_delay_s = 2.0;  // so short inputs reach the machines' outputs
-  }
-};
-
-[[noreturn]] void broken(const char* what) {
-  raf::fuzz::broken(what);
-}
-
-const Env& env() {
-  static const Env e;
+const raf::test::EngineEnv& env() {
+  static const raf::test::EngineEnv e(2.0);  // short, so short inputs reach the machines' outputs
   return e;
 }
 

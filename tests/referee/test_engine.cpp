@@ -4,6 +4,7 @@
 
 #include <functional>
 
+#include "engine_env.hpp"
 #include "raf/referee/engine.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
@@ -18,23 +19,8 @@ using raf::test::Script;
 constexpr std::int64_t kT0 = 1'765'678'000'000'000'000;
 constexpr double kDelay = 2.0;
 
-struct Env {
-  Field field;
-  Rules rules;
-  Env() {
-    const auto dir = raf::find_config_dir();
-    auto f = load_field(dir / "field.json");
-    auto r = load_rules(dir / "rules.json");
-    if (!f || !r) throw std::runtime_error("config does not load");
-    field = *f;
-    rules = *r;
-    rules.machine_processing_delay_s = kDelay;
-  }
-  Context ctx() const { return {field, rules}; }
-};
-
-const Env& env() {
-  static const Env e;
+const raf::test::EngineEnv& env() {
+  static const raf::test::EngineEnv e(kDelay);
   return e;
 }
 
