@@ -431,6 +431,48 @@ TEST(SimField, IncrementalFramesEqualFramesDrawnFromScratch) {
     ASSERT_EQ(a.size(), b.size());
     EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << "frame " << frame;
   }
+  // One renderer switching scenarios: A (defocus 1.5 px) frame 0, B (no
+  // defocus, photometry still on) frames 0 and 1, then A frame 1. A's blurred
+  // frame must not be patched from where B's frames changed.
+  auto ja = j, jb = j;
+  ja["photometry"] = {{"defocus_sigma_px", 1.5}};
+  jb["photometry"] = {{"defocus_sigma_px", 0}};
+  const Scenario a = scenario_from(ja), b = scenario_from(jb);
+  FieldRenderer switching = make_renderer();
+  const std::vector<std::pair<const Scenario*, int>> order = {{&a, 0}, {&b, 0}, {&b, 1}, {&a, 1}};
+  for (const auto& [scenario, frame] : order) {
+    const cv::Mat x = switching.render(*scenario, frame, false).image;
+    const cv::Mat y = make_renderer().render(*scenario, frame, false).image;
+    EXPECT_EQ(cv::norm(x, y, cv::NORM_INF), 0.0)
+        << (scenario == &a ? "A" : "B") << " frame " << frame << " after switching scenarios";
+  }
+}
+
+// The defocus is an 8-bit fixed-point Gaussian; over the whole allowed range
+// of sigma it must stay the Gaussian cv::GaussianBlur gives, within a level
+// (measured: the same bytes; rounding each tap and adding the loss to the
+// centre gave 2 levels at 4 px and 3 at 8 px).
+TEST(SimField, DefocusIsGaussianOverItsWholeRange) {
+  auto j = base_scenario();
+  j["camera"] = {
+      {"profile", "pi-v2-binned"}, {"eye_mm", {-850, 600, 900}}, {"target_mm", {0, 0, 0}}};
+  FieldRenderer r = make_renderer();
+  const cv::Mat clean = r.render(scenario_from(j), 0, true).image;
+  for (double sigma : {0.6, 1.5, 4.0, 8.0}) {
+    j["photometry"] = {{"preset", "off"}, {"defocus_sigma_px", sigma}};
+    const cv::Mat blurred = r.render(scenario_from(j), 0, false).image;
+    cv::Mat reference, diff;
+    cv::GaussianBlur(clean, reference, cv::Size(), sigma, sigma, cv::BORDER_REFLECT_101);
+    cv::absdiff(blurred, reference, diff);
+    const double max = cv::norm(diff, cv::NORM_INF);
+    const double mean = cv::mean(diff.reshape(1))[0];
+    std::cout << "[ defocus " << sigma << " px ] vs cv::GaussianBlur: mean " << mean
+              << " levels, max " << max << " (blur changed the frame by up to "
+              << cv::norm(blurred, clean, cv::NORM_INF) << ")\n";
+    EXPECT_GT(cv::norm(blurred, clean, cv::NORM_INF), 20.0) << "sigma " << sigma;
+    EXPECT_LE(max, 1.0) << "sigma " << sigma;
+    EXPECT_LT(mean, 0.01) << "sigma " << sigma;
+  }
 }
 
 TEST(SimField, BadScenariosAreRefusedNamingTheKey) {
@@ -470,6 +512,43 @@ TEST(SimField, BadScenariosAreRefusedNamingTheKey) {
   j = good;
   j["photometry"] = {{"vignetting", "lots"}};
   expect_error(j, "photometry.vignetting");
+  // Photometry out of its range (a huge defocus or motion blur would
+  // allocate gigabytes or overflow the kernel's size).
+  for (const auto& [key, value] :
+       std::vector<std::pair<std::string, nlohmann::json>>{{"defocus_sigma_px", 1e6},
+                                                           {"defocus_sigma_px", 1e9},
+                                                           {"defocus_sigma_px", 8.5},
+                                                           {"defocus_sigma_px", -1},
+                                                           {"motion_blur_px", 1e5},
+                                                           {"motion_blur_px", -2},
+                                                           {"read_noise_dn", -0.5},
+                                                           {"read_noise_dn", 1e4},
+                                                           {"shot_noise_gain", -1},
+                                                           {"exposure", 0},
+                                                           {"exposure", -1},
+                                                           {"exposure", 1e3},
+                                                           {"gamma", 0},
+                                                           {"gamma", 100},
+                                                           {"jpeg_quality", 101},
+                                                           {"jpeg_quality", -5},
+                                                           {"vignetting", 1},
+                                                           {"light_gradient", -0.1},
+                                                           {"shadow_strength", 1.5},
+                                                           {"shadow_blur_mm", 0},
+                                                           {"shadow_blur_mm", 1e6},
+                                                           {"shadow_offset_mm", {1e7, 0}},
+                                                           {"motion_blur_angle_deg", 1e30},
+                                                           {"light_angle_deg", -1e30}}) {
+    j = good;
+    j["photometry"] = {{key, value}};
+    expect_error(j, "s.json: photometry." + key + ": must");
+  }
+  for (const auto& [key, value] : std::vector<std::pair<std::string, nlohmann::json>>{
+           {"defocus_sigma_px", 8}, {"motion_blur_px", 50}, {"jpeg_quality", 1}}) {
+    j = good;
+    j["photometry"] = {{key, value}};
+    EXPECT_TRUE(Scenario::from_json(j, "s.json", kConfig).ok()) << key << " " << value;
+  }
   j = good;
   j["parts"][0]["path"] = {{{"t_s", 0}, {"x_mm", -388}, {"y_mm", -150}, {"type", "Q"}}};
   expect_error(j, "parts[0].path[0].type");
@@ -483,7 +562,8 @@ TEST(SimField, BadScenariosAreRefusedNamingTheKey) {
                    {"path",
                     {{{"t_s", 0}, {"x_mm", -500}, {"y_mm", -100}},
                      {{"t_s", 4}, {"x_mm", -200}, {"y_mm", -100}}}}};
-  expect_error(j, "parts[0].path[1]: part 40 passes through wall 'machine_A_wall' at t = 1.3");
+  expect_error(
+      j, "parts[0].path[1]: part 40 passes through wall 'machine_A_wall' at t = 1.33 s (mark");
   // The same way carried by a robot, or lifted over the wall: accepted.
   auto carried = j;
   carried["parts"][0]["path"][1]["carried"] = true;

@@ -32,17 +32,29 @@ cv::Mat motion_kernel(double length_px, double angle_deg) {
 // A Gaussian kernel of radius ceil(3 sigma) in 8-bit fixed point (weights sum
 // to 256). Integer arithmetic makes a region's blur the same bytes as the
 // whole frame's (OpenCV's GaussianBlur of a region differs by a level).
+// Each tap is the difference of the rounded tail sums beyond it, so the
+// kernel's cumulative profile is within half a unit of the Gaussian's
+// everywhere and the rounding is spread over the taps (rounding each tap and
+// putting what is lost on the centre piles several units there once sigma
+// reaches a few pixels). Symmetric by construction.
 std::vector<std::uint16_t> gaussian_kernel(double sigma) {
   const int radius = std::max(1, int(std::ceil(3 * sigma)));
-  std::vector<double> w(std::size_t(2 * radius + 1));
+  std::vector<double> w(std::size_t(radius + 1));  // w[i]: weight of tap +-i
   double sum = 0;
-  for (int i = -radius; i <= radius; ++i)
-    sum += w[std::size_t(i + radius)] = std::exp(-0.5 * i * i / (sigma * sigma));
-  std::vector<std::uint16_t> k(w.size());
-  int total = 0;
-  for (std::size_t i = 0; i < w.size(); ++i)
-    total += k[i] = std::uint16_t(std::lround(256 * w[i] / sum));
-  k[std::size_t(radius)] = std::uint16_t(k[std::size_t(radius)] + 256 - total);
+  for (int i = 0; i <= radius; ++i) {
+    w[std::size_t(i)] = std::exp(-0.5 * i * i / (sigma * sigma));
+    sum += (i == 0 ? 1 : 2) * w[std::size_t(i)];
+  }
+  std::vector<std::uint16_t> k(std::size_t(2 * radius + 1));
+  double tail = 0;  // weight of the taps beyond i, one side
+  int rounded_tail = 0;
+  for (int i = radius; i >= 1; --i) {
+    tail += w[std::size_t(i)] / sum;
+    const int next = int(std::lround(256 * tail));
+    k[std::size_t(radius + i)] = k[std::size_t(radius - i)] = std::uint16_t(next - rounded_tail);
+    rounded_tail = next;
+  }
+  k[std::size_t(radius)] = std::uint16_t(256 - 2 * rounded_tail);
   return k;
 }
 
@@ -256,15 +268,17 @@ const std::vector<std::int16_t>& PhotometryPipeline::noise_pool(std::uint64_t se
 
 // The clean frame after defocus. A static camera changes only a few regions
 // from frame to frame; those (grown by the kernel's radius) are blurred again
-// from the clean frame, reading its pixels around them as a full-frame blur
-// does, so the result is the same bytes as blurring the whole frame.
-// The clean frame after defocus. A static camera changes only a few regions
-// from frame to frame; those (grown by the kernel's radius) are blurred again
-// from the clean frame, with the same integer arithmetic as the whole frame.
+// from the clean frame, with the same integer arithmetic as the whole frame,
+// reading its pixels around them as a full-frame blur does. `changed` is
+// relative to the previous call's frame, so a call without defocus leaves
+// the blurred copy behind: it is dropped.
 const cv::Mat& PhotometryPipeline::blurred(const cv::Mat& clean, const Photometry& p,
                                            const std::vector<cv::Rect>* changed) {
   const double sigma = p.defocus_sigma_px;
-  if (sigma <= 0) return clean;
+  if (sigma <= 0) {
+    blurred_sigma_ = -1;
+    return clean;
+  }
   const bool valid =
       blurred_sigma_ == sigma && blurred_.size() == clean.size() && blurred_.type() == clean.type();
   const auto kernel = gaussian_kernel(sigma);

@@ -2,8 +2,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <iomanip>
 #include <numbers>
 #include <set>
+#include <sstream>
 
 #include "json_read.hpp"
 #include "raf/json_file.hpp"
@@ -61,6 +63,25 @@ double positive(const JsonReader& r, const std::string& key, double fallback) {
 double non_negative(const JsonReader& r, const std::string& key, double fallback) {
   const double v = r.number_or(key, fallback);
   if (!(v >= 0)) r.at(key).fail("must not be negative");
+  return v;
+}
+
+// A number in [lo, hi] (NaN and infinities refused too).
+double in_range(const JsonReader& r, const std::string& key, double fallback, double lo,
+                double hi) {
+  const double v = r.number_or(key, fallback);
+  if (!(v >= lo && v <= hi)) {
+    std::ostringstream range;
+    range << "must be " << lo << ".." << hi << " (got " << v << ")";
+    r.at(key).fail(range.str());
+  }
+  return v;
+}
+
+// A number in (0, hi].
+double positive_up_to(const JsonReader& r, const std::string& key, double fallback, double hi) {
+  const double v = in_range(r, key, fallback, 0, hi);
+  if (!(v > 0)) r.at(key).fail("must be positive");
   return v;
 }
 
@@ -181,8 +202,10 @@ void check_clear_of_walls(const PartTrack& track, const std::vector<std::string>
                           const Context& ctx) {
   auto fail_at = [&](std::size_t k, const Box& w, double t, const std::string& how,
                      const std::string& hint) {
-    throw KeyError{keys[k], "part " + std::to_string(track.id) + " " + how + " wall '" + w.name +
-                                "' at t = " + std::to_string(t) + " s" + hint};
+    std::ostringstream msg;
+    msg << "part " << track.id << " " << how << " wall '" << w.name << "' at t = " << std::fixed
+        << std::setprecision(2) << t << " s" << hint;
+    throw KeyError{keys[k], msg.str()};
   };
   for (std::size_t k = 0; k < track.path.keys.size(); ++k) {
     const auto& key = track.path.keys[k];
@@ -294,29 +317,36 @@ Photometry parse_photometry(const JsonReader& root) {
   if (preset != "off" && preset != "realistic")
     r.at("preset").fail("expected 'off' or 'realistic'");
   Photometry d = preset == "off" ? Photometry{} : realistic_photometry();
+  // The ranges keep the pipeline's work and memory bounded and its
+  // arithmetic exact: the defocus kernel is 8-bit fixed point (its weights
+  // about 256 / (2.5 sigma)), and a motion blur of n px filters with an
+  // n x n kernel.
   Photometry p;
-  p.exposure = positive(r, "exposure", d.exposure);
-  p.gamma = positive(r, "gamma", d.gamma);
-  p.read_noise_dn = non_negative(r, "read_noise_dn", d.read_noise_dn);
-  p.shot_noise_gain = non_negative(r, "shot_noise_gain", d.shot_noise_gain);
-  p.defocus_sigma_px = non_negative(r, "defocus_sigma_px", d.defocus_sigma_px);
-  p.motion_blur_px = non_negative(r, "motion_blur_px", d.motion_blur_px);
-  p.motion_blur_angle_deg = r.number_or("motion_blur_angle_deg", d.motion_blur_angle_deg);
+  p.exposure = positive_up_to(r, "exposure", d.exposure, 16);
+  p.gamma = in_range(r, "gamma", d.gamma, 0.1, 10);
+  p.read_noise_dn = in_range(r, "read_noise_dn", d.read_noise_dn, 0, 64);
+  p.shot_noise_gain = in_range(r, "shot_noise_gain", d.shot_noise_gain, 0, 16);
+  p.defocus_sigma_px = in_range(r, "defocus_sigma_px", d.defocus_sigma_px, 0, kMaxDefocusSigmaPx);
+  p.motion_blur_px = in_range(r, "motion_blur_px", d.motion_blur_px, 0, 50);
+  p.motion_blur_angle_deg =
+      in_range(r, "motion_blur_angle_deg", d.motion_blur_angle_deg, -360, 360);
   p.vignetting = non_negative(r, "vignetting", d.vignetting);
   if (p.vignetting >= 1) r.at("vignetting").fail("must be below 1");
   p.light_gradient = non_negative(r, "light_gradient", d.light_gradient);
   if (p.light_gradient >= 1) r.at("light_gradient").fail("must be below 1");
-  p.light_angle_deg = r.number_or("light_angle_deg", d.light_angle_deg);
-  p.shadow_strength = non_negative(r, "shadow_strength", d.shadow_strength);
-  if (p.shadow_strength > 1) r.at("shadow_strength").fail("must be at most 1");
+  p.light_angle_deg = in_range(r, "light_angle_deg", d.light_angle_deg, -360, 360);
+  p.shadow_strength = in_range(r, "shadow_strength", d.shadow_strength, 0, 1);
   if (r.has("shadow_offset_mm")) {
     JsonReader o = r.at("shadow_offset_mm");
     if (o.size() != 2) o.fail("expected 2 numbers");
     p.shadow_offset_mm = {o.at(0).as_number(), o.at(1).as_number()};
+    for (double v : p.shadow_offset_mm)
+      if (!(std::abs(v) <= 500)) o.fail("must be -500..500 each (mm per 100 mm of height)");
   }
-  p.shadow_blur_mm = positive(r, "shadow_blur_mm", d.shadow_blur_mm);
+  p.shadow_blur_mm = positive_up_to(r, "shadow_blur_mm", d.shadow_blur_mm, 200);
   p.jpeg_quality = r.integer_or("jpeg_quality", d.jpeg_quality);
-  if (p.jpeg_quality < 0 || p.jpeg_quality > 100) r.at("jpeg_quality").fail("must be 0..100");
+  if (p.jpeg_quality < 0 || p.jpeg_quality > 100)
+    r.at("jpeg_quality").fail("must be 1..100 (0: no JPEG round trip)");
   return p;
 }
 

@@ -62,6 +62,10 @@ struct ClutterTrack {
   Track<3> path;  // x, y, yaw_deg
 };
 
+// The largest defocus a scenario may ask for: its 8-bit kernel stays within
+// a level of cv::GaussianBlur's (a test checks) and its radius small.
+constexpr double kMaxDefocusSigmaPx = 8;
+
 struct Photometry {
   double exposure = 1.0;        // gain on the rendered radiance
   double gamma = 1.0;           // output = 255 * (v / 255)^(1 / gamma)
