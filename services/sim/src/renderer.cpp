@@ -131,11 +131,15 @@ void render_background(const Scene& scene, const RayGrid& grid, const View& view
       for (int i = y0; i <= y1; ++i)
         for (int j = x0; j <= x1; ++j) {
           const cv::Vec2f& xy = grid.at(i, j);
-          const std::size_t k = std::size_t(i) * std::size_t(grid.cols) + std::size_t(j);
           Hit hit;
           if (std::isfinite(xy[0]))
             corners[std::size_t(i - y0) * std::size_t(w) + std::size_t(j - x0)] =
                 scene.trace(view.ray(xy), false, &cull, &hit);
+          // A tile's last corner row and column are the next tile's first:
+          // only the tile at the image's edge stores them (no two threads
+          // write the same element).
+          if ((i == y1 && y1 < height) || (j == x1 && x1 < width)) continue;
+          const std::size_t k = std::size_t(i) * std::size_t(grid.cols) + std::size_t(j);
           bg.depth[k] = float(hit.t);
           bg.floor[k] = std::isfinite(hit.t) && hit.box == -1;
         }
