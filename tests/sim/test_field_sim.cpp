@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <fstream>
+#include <iomanip>
 #include <map>
 #include <opencv2/aruco.hpp>
 #include <opencv2/calib3d.hpp>
@@ -26,6 +27,9 @@ namespace {
 const fs::path kConfig = fs::path(RAF_SOURCE_DIR) / "config";
 
 bool well_seen(const std::array<cv::Point2d, 4>& c, double min_side_px = 25);
+// 7 cells of at least 3 px (see measurable()).
+constexpr double kMinMeasurableHeightPx = 7 * 3;
+double min_height_over_side(const std::array<cv::Point2d, 4>& c);
 bool measurable(const std::array<cv::Point2d, 4>& c);
 
 FieldRenderer make_renderer() {
@@ -58,12 +62,17 @@ struct Accuracy {
   int found = 0;                   // of those, detected
   int spurious = 0;                // detected with an id or at a place the truth does not have
   double mean_px = 0, max_px = 0;  // cv::aruco's own corners
+  std::string max_at;              // which corner is the farthest
+  double measurable_max_px = 0;    // cv::aruco's own, measurable markers only
   // The detected corners refined by fitting lines to the marker's edges,
   // over the measurable markers (see measurable()).
   int measurable_expected = 0, refined = 0;
   double refined_mean_px = 0, refined_max_px = 0;
   std::vector<int> missed;
   std::vector<int> detected;
+  // Visible but not measurable (see measurable()): may be missed, and their
+  // corners are not refined; each with why.
+  std::vector<std::string> exempt;
   std::vector<std::string> worst;  // refined corners beyond 0.3 px
 };
 
@@ -100,7 +109,14 @@ Accuracy check_detection(const SimFrame& frame) {
   Accuracy a;
   a.expected = int(truth.size());
   for (const auto& [id, c] : truth) {
-    a.measurable_expected += measurable(c);
+    if (measurable(c)) {
+      ++a.measurable_expected;
+      continue;
+    }
+    std::ostringstream why;
+    why << id << " (" << std::fixed << std::setprecision(1) << min_height_over_side(c)
+        << " px high over a side, under " << kMinMeasurableHeightPx << ")";
+    a.exempt.push_back(why.str());
   }
   double sum = 0, refined_sum = 0;
   int n = 0;
@@ -132,9 +148,16 @@ Accuracy check_detection(const SimFrame& frame) {
       const double e = cv::norm(detected[std::size_t(k)] - it->second[std::size_t(k)]);
       sum += e;
       ++n;
-      a.max_px = std::max(a.max_px, e);
+      if (e > a.max_px) {
+        a.max_px = e;
+        a.max_at = std::to_string(ids[i]) + " corner " + std::to_string(k) + ", side " +
+                   std::to_string(int(cv::norm(it->second[0] - it->second[1]))) + " px";
+      }
     }
     if (!measurable(it->second)) continue;
+    for (int k = 0; k < 4; ++k)
+      a.measurable_max_px = std::max(
+          a.measurable_max_px, cv::norm(detected[std::size_t(k)] - it->second[std::size_t(k)]));
     // Twice: the second fit samples the edges from better corners.
     auto fit = edge_fit_corners(grey, detected, frame.truth.intrinsics);
     if (fit) fit = edge_fit_corners(grey, *fit, frame.truth.intrinsics);
@@ -185,15 +208,18 @@ bool well_seen(const std::array<cv::Point2d, 4>& c, double min_side_px) {
 // 2.5 px either side of an edge, into the one-cell black border and the
 // white quiet zone; a smaller or more oblique marker (a wall marker seen
 // edge-on) blurs its border into its inner cells.
-bool measurable(const std::array<cv::Point2d, 4>& c) {
-  constexpr double kCells = 7, kMinCellPx = 3;
+double min_height_over_side(const std::array<cv::Point2d, 4>& c) {
   double area = 0;
   for (int i = 0; i < 4; ++i) area += c[std::size_t(i)].cross(c[std::size_t((i + 1) % 4)]);
   area = std::abs(area) / 2;
+  double lo = 1e9;
   for (int i = 0; i < 4; ++i)
-    if (area / cv::norm(c[std::size_t(i)] - c[std::size_t((i + 1) % 4)]) < kCells * kMinCellPx)
-      return false;
-  return true;
+    lo = std::min(lo, area / cv::norm(c[std::size_t(i)] - c[std::size_t((i + 1) % 4)]));
+  return lo;
+}
+
+bool measurable(const std::array<cv::Point2d, 4>& c) {
+  return min_height_over_side(c) >= kMinMeasurableHeightPx;
 }
 
 double bilinear(const cv::Mat& g, cv::Point2d p) {
@@ -296,7 +322,8 @@ EdgeFit check_edge_fit(const SimFrame& frame) {
 std::string describe(const Accuracy& a) {
   std::ostringstream s;
   s << a.found << "/" << a.expected << " visible markers found, " << a.spurious
-    << " unexpected, cv::aruco's corners mean " << a.mean_px << " px, max " << a.max_px
+    << " unexpected, cv::aruco's corners mean " << a.mean_px << " px, max " << a.max_px << " px ("
+    << a.max_at << "), on measurable markers max " << a.measurable_max_px
     << " px from the truth; refined by edge lines " << a.refined << "/" << a.measurable_expected
     << " measurable, mean " << a.refined_mean_px << " px, max " << a.refined_max_px << " px";
   for (const auto& w : a.worst) s << "; " << w;
@@ -304,7 +331,21 @@ std::string describe(const Accuracy& a) {
     s << ", missed:";
     for (int id : a.missed) s << " " << id;
   }
+  if (!a.exempt.empty()) {
+    s << "; exempt from detection and refinement (not measurable):";
+    for (const auto& e : a.exempt) s << " " << e;
+  }
   return s.str();
+}
+
+// Every visible marker cv::aruco missed is one of the exempt (unmeasurable).
+void expect_only_exempt_missed(const Accuracy& a) {
+  for (int id : a.missed) {
+    const std::string prefix = std::to_string(id) + " (";
+    const bool exempt = std::any_of(a.exempt.begin(), a.exempt.end(),
+                                    [&](const std::string& e) { return e.rfind(prefix, 0) == 0; });
+    EXPECT_TRUE(exempt) << "missed measurable marker " << id << ": " << describe(a);
+  }
 }
 
 // The two checks of a noiseless frame against its ground truth:
@@ -316,11 +357,12 @@ std::string describe(const Accuracy& a) {
 //   missed) and nothing that is not there, and its corners refined by lines
 //   fitted to the marker's four edges (edge_fit_corners seeded with the
 //   detected corners, twice) are each within 0.3 px of the truth.
-//   cv::aruco's own corners are reported, not bounded: cornerSubPix is
-//   exact for chessboard saddles, not for the L-shaped outer corner of a
-//   marker, and pulls it 0.2-0.35 px into the black square even on 55 px
-//   markers (also on a marker warped with cv::warpPerspective), while the
-//   rendered edges agree with the truth within 0.03-0.04 px on average.
+//   cv::aruco's own corners are bounded as regressions (mean 0.3 px), not
+//   at 0.3 px each: cornerSubPix is exact for chessboard saddles, not for
+//   the L-shaped outer corner of a marker, and pulls it 0.2-0.35 px into
+//   the black square even on 55 px markers (also on a marker warped with
+//   cv::warpPerspective), while the rendered edges agree with the truth
+//   within 0.03-0.04 px on average.
 void expect_truth_matches_image(const SimFrame& frame, const std::string& what, int min_markers) {
   const EdgeFit e = check_edge_fit(frame);
   std::cout << "[ " << what << " ] edge fit on " << e.measured << " markers: mean " << e.mean_px
@@ -330,11 +372,22 @@ void expect_truth_matches_image(const SimFrame& frame, const std::string& what, 
   EXPECT_LT(e.max_px, 0.2);
   const Accuracy a = check_detection(frame);
   std::cout << "[ " << what << " ] aruco: " << describe(a) << "\n";
+  std::cout << "[ " << what << " ] exempt (visible, not measurable, may be missed):";
+  for (const auto& e : a.exempt) std::cout << " " << e;
+  std::cout << (a.exempt.empty() ? " none\n" : "\n");
   EXPECT_GE(a.expected, min_markers);
   EXPECT_GE(a.measurable_expected, min_markers);
+  EXPECT_GE(a.found, a.expected - 2) << describe(a);
+  expect_only_exempt_missed(a);
   EXPECT_EQ(a.refined, a.measurable_expected) << describe(a);
   EXPECT_LE(a.refined_max_px, 0.3) << describe(a);
   EXPECT_EQ(a.spurious, 0) << describe(a);
+  // Regression bounds on cv::aruco's own corners, as measured with margin
+  // (pinhole / distorted: mean 0.26 / 0.23 px; max on measurable markers
+  // 0.39 / 0.57 px; max on all, the exempt ones included, 1.74 / 0.72 px).
+  EXPECT_LE(a.mean_px, 0.3) << describe(a);
+  EXPECT_LE(a.measurable_max_px, 0.75) << describe(a);
+  EXPECT_LE(a.max_px, 2.5) << describe(a);
 }
 
 nlohmann::json base_scenario() {
@@ -389,6 +442,7 @@ TEST(SimField, RobotHidesThePartItStandsOn) {
   EXPECT_EQ(std::count(a.detected.begin(), a.detected.end(), 41), 1) << describe(a);
   EXPECT_EQ(a.spurious, 0) << describe(a);
   EXPECT_EQ(a.refined, a.measurable_expected) << describe(a);
+  expect_only_exempt_missed(a);
 }
 
 TEST(SimField, SameSeedSameBytesOtherSeedOtherBytes) {
