@@ -74,7 +74,8 @@ TEST(LibcameraSource, NoCameraHereIsAClearErrorNamingTheCamerasThatExist) {
   std::string err;
   auto source = libcamera_or_skip("libcamera:", err);
   if (err.find("no libcamera support") != std::string::npos) GTEST_SKIP() << err;
-  // A machine with a camera (a Pi, a UVC webcam) opens it instead.
+  // A machine with a camera opens it instead: a Pi's camera (YUV420) or a
+  // UVC webcam that offers YUYV (an MJPEG-only webcam is refused, naming its format).
   if (err.empty()) GTEST_SKIP() << "a libcamera camera exists here";
   EXPECT_EQ(err, "libcamera (first camera): no camera found (cameras: none)");
   Frame frame;
@@ -93,8 +94,16 @@ TEST(LibcameraSource, AnUnknownIdIsNamedWithTheCamerasThatExist) {
 }
 
 TEST(LibcameraSource, BadSizeIsASpecError) {
-  EXPECT_FALSE(make_source("libcamera:0,0x480", SourceOptions{}).ok());
-  EXPECT_FALSE(make_source("libcamera:0,big", SourceOptions{}).ok());
+  for (const char* spec : {"libcamera:0,0x480", "libcamera:0,big", "libcamera:,99999999999x480",
+                           "libcamera:0,640x-480", "libcamera:0,640x480x3", "libcamera:0,x480",
+                           "libcamera:0,16385x480"}) {
+    auto source = make_source(spec, SourceOptions{});
+    ASSERT_FALSE(source.ok()) << spec;
+    EXPECT_NE(source.error().message.find("WIDTHxHEIGHT] with 1 to 16384 pixels a side"),
+              std::string::npos)
+        << source.error().message;
+  }
+  EXPECT_TRUE(make_source("libcamera:0,16384x480", SourceOptions{}).ok());
 }
 
 }  // namespace

@@ -1,12 +1,28 @@
 // libcamera:[ID][,WxH] — a camera through libcamera (the Raspberry Pi's
 // camera stack), written against libcamera 0.0.3 (Debian 12). The frames
 // are taken as YUV420 when the camera allows it: the Y plane is the grey
-// image the detector works on, with no conversion at all.
+// image the detector works on, with no conversion at all. A UVC webcam
+// (YUYV) gives its Y bytes; MJPEG is refused (no decoder here).
+//
+// A size asked for explicitly is a contract: when the camera cannot give
+// exactly that size (libcamera's validate() adjusts it), open() refuses and
+// names the size it offers, rather than measuring on frames of another
+// size than the intrinsics were calibrated at. Without a size, the camera's
+// default is used and logged.
+//
+// Frame numbers are the sensor's sequence numbers (FrameMetadata::sequence,
+// continued across reopen), so a frame libcamera dropped shows as a gap.
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
 #include <chrono>
 #include <opencv2/imgproc.hpp>
-#include <regex>
+#include <optional>
+#include <vector>
 
+#include "raf/camera/parse.hpp"
 #include "raf/camera/sources.hpp"
+#include "raf/runtime.hpp"
 
 #ifdef RAF_HAVE_LIBCAMERA
 #include <sys/mman.h>
@@ -27,18 +43,6 @@ namespace {
 
 namespace lc = libcamera;
 
-std::int64_t wall_now_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
-std::int64_t monotonic_now_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-
 // "id (model), id (model)" or "none": an error names what does exist.
 std::string list_cameras(const lc::CameraManager& manager) {
   std::string text;
@@ -55,9 +59,27 @@ bool is_grey_plane_format(const lc::PixelFormat& f) {
          f == lc::formats::NV21 || f == lc::formats::R8;
 }
 
+// In order of preference: a grey plane needs no conversion at all.
+const std::vector<lc::PixelFormat>& supported_formats() {
+  static const std::vector<lc::PixelFormat> formats = {
+      lc::formats::YUV420, lc::formats::NV12,   lc::formats::YVU420,
+      lc::formats::NV21,   lc::formats::R8,     lc::formats::YUYV,
+      lc::formats::RGB888, lc::formats::BGR888, lc::formats::XRGB8888};
+  return formats;
+}
+
 bool is_supported(const lc::PixelFormat& f) {
-  return is_grey_plane_format(f) || f == lc::formats::RGB888 || f == lc::formats::BGR888 ||
-         f == lc::formats::XRGB8888;
+  const auto& formats = supported_formats();
+  return std::find(formats.begin(), formats.end(), f) != formats.end();
+}
+
+// The first format of ours the stream offers (YUV420 if it lists none:
+// validate() then says what it can do).
+lc::PixelFormat preferred_format(const lc::StreamConfiguration& stream) {
+  const auto offered = stream.formats().pixelformats();
+  for (const auto& f : supported_formats())
+    if (std::find(offered.begin(), offered.end(), f) != offered.end()) return f;
+  return lc::formats::YUV420;
 }
 
 class LibcameraSource : public FrameSource {
@@ -89,7 +111,7 @@ class LibcameraSource : public FrameSource {
     acquired_ = true;
     if (auto err = configure(); !err.empty()) return fail_open(err);
     if (auto err = start(); !err.empty()) return fail_open(err);
-    last_frame_ns_ = monotonic_now_ns();
+    last_frame_ns_ = raf::mono_ns();
     return "";
   }
 
@@ -105,13 +127,13 @@ class LibcameraSource : public FrameSource {
       return ReadStatus::Failed;
     }
     if (!request) {
-      if (monotonic_now_ns() - last_frame_ns_ > kGoneAfterNs) {
+      if (raf::mono_ns() - last_frame_ns_ > kGoneAfterNs) {
         error_ = describe() + ": no frame for " + std::to_string(kGoneAfterNs / 1000000) + " ms";
         return ReadStatus::Failed;
       }
       return ReadStatus::Timeout;
     }
-    last_frame_ns_ = monotonic_now_ns();
+    last_frame_ns_ = raf::mono_ns();
     const ReadStatus status = convert(*request, frame);
     request->reuse(lc::Request::ReuseBuffers);
     camera_->queueRequest(request);
@@ -129,9 +151,9 @@ class LibcameraSource : public FrameSource {
     } else {
       camera_ = manager_->get(id_);
       // A small number is an index into the list, for the command line.
-      if (!camera_ && std::regex_match(id_, std::regex(R"(\d{1,2})")) &&
-          std::stoul(id_) < cameras.size())
-        camera_ = cameras[std::stoul(id_)];
+      if (const auto index = parse_int(id_, 0, 99);
+          !camera_ && index && std::size_t(*index) < cameras.size())
+        camera_ = cameras[std::size_t(*index)];
       if (!camera_)
         return describe() + ": camera '" + id_ +
                "' not found (cameras: " + list_cameras(*manager_) + ")";
@@ -144,15 +166,21 @@ class LibcameraSource : public FrameSource {
     config_ = camera_->generateConfiguration({lc::StreamRole::VideoRecording});
     if (!config_ || config_->empty()) return describe() + ": no stream configuration";
     lc::StreamConfiguration& stream = config_->at(0);
-    stream.pixelFormat = lc::formats::YUV420;
-    if (size_.area() > 0)
-      stream.size =
-          lc::Size(static_cast<unsigned>(size_.width), static_cast<unsigned>(size_.height));
-    if (config_->validate() == lc::CameraConfiguration::Invalid)
+    stream.pixelFormat = preferred_format(stream);
+    const lc::Size asked(static_cast<unsigned>(size_.width), static_cast<unsigned>(size_.height));
+    if (size_.area() > 0) stream.size = asked;
+    const auto validity = config_->validate();
+    if (validity == lc::CameraConfiguration::Invalid)
       return describe() + ": configuration " + stream.toString() + " is invalid";
+    if (size_.area() > 0 && stream.size != asked)
+      return describe() + ": camera " + camera_id_ + " cannot give " + asked.toString() +
+             " (it offers " + stream.size.toString() + "; ask for that size)";
     if (!is_supported(stream.pixelFormat))
       return describe() + ": pixel format " + stream.pixelFormat.toString() +
-             " not supported (YUV420, NV12, R8, RGB888, BGR888, XRGB8888)";
+             " not supported (YUV420, NV12, YVU420, NV21, R8, YUYV, RGB888, BGR888, XRGB8888)";
+    if (validity == lc::CameraConfiguration::Adjusted)
+      spdlog::warn("{}: libcamera adjusted the configuration to {}", describe(), stream.toString());
+    spdlog::info("{}: camera {} streams {}", describe(), camera_id_, stream.toString());
     if (camera_->configure(config_.get()) < 0)
       return describe() + ": cannot configure " + stream.toString();
     format_ = stream.pixelFormat;
@@ -213,6 +241,7 @@ class LibcameraSource : public FrameSource {
   ReadStatus convert(const lc::Request& request, Frame& frame) {
     lc::FrameBuffer* buffer = request.findBuffer(stream_);
     const lc::FrameMetadata& meta = buffer->metadata();
+    const std::int64_t number = frame_number(meta.sequence);
     if (meta.status != lc::FrameMetadata::FrameSuccess) {
       ++dropped_;
       error_ = describe() + ": frame " + std::to_string(meta.sequence) + " dropped (incomplete)";
@@ -222,6 +251,8 @@ class LibcameraSource : public FrameSource {
     frame = Frame{};
     if (is_grey_plane_format(format_)) {
       cv::Mat(height_, width_, CV_8UC1, data, stride_).copyTo(frame.image);
+    } else if (format_ == lc::formats::YUYV) {  // Y U Y V: Y is every other byte
+      cv::extractChannel(cv::Mat(height_, width_, CV_8UC2, data, stride_), frame.image, 0);
     } else if (format_ == lc::formats::XRGB8888) {
       cv::cvtColor(cv::Mat(height_, width_, CV_8UC4, data, stride_), frame.image,
                    cv::COLOR_BGRA2BGR);
@@ -231,11 +262,22 @@ class LibcameraSource : public FrameSource {
     } else {  // RGB888: memory order B, G, R, OpenCV's own
       cv::Mat(height_, width_, CV_8UC3, data, stride_).copyTo(frame.image);
     }
-    frame.frame = count_++;
+    frame.frame = number;
     // The sensor's stamp is on the monotonic clock; capture times are wall clock.
-    const auto age_ns = monotonic_now_ns() - std::int64_t(meta.timestamp);
-    frame.t_capture_ns = wall_now_ns() - (age_ns >= 0 && meta.timestamp > 0 ? age_ns : 0);
+    const auto age_ns = raf::mono_ns() - std::int64_t(meta.timestamp);
+    frame.t_capture_ns = raf::wall_ns() - (age_ns >= 0 && meta.timestamp > 0 ? age_ns : 0);
     return ReadStatus::Ok;
+  }
+
+  // The sensor's sequence, counted on from the frames before a reopen (the
+  // sequence starts again with the camera); frames never delivered are
+  // counted as dropped.
+  std::int64_t frame_number(unsigned sequence) {
+    if (!first_sequence_) first_sequence_ = sequence, base_ = next_number_;
+    const std::int64_t number = base_ + std::int64_t(std::uint32_t(sequence - *first_sequence_));
+    if (number > next_number_) dropped_ += number - next_number_;
+    next_number_ = std::max(next_number_, number + 1);
+    return number;
   }
 
   std::string fail_open(const std::string& message) {
@@ -250,6 +292,7 @@ class LibcameraSource : public FrameSource {
       camera_->disconnected.disconnect(this);
     }
     running_ = false;
+    first_sequence_.reset();
     requests_.clear();
     for (const auto& [base, length] : maps_) munmap(base, length);
     maps_.clear();
@@ -283,7 +326,8 @@ class LibcameraSource : public FrameSource {
   std::condition_variable ready_;
   std::deque<lc::Request*> done_;
   bool disconnected_ = false;
-  std::int64_t count_ = 0;
+  std::optional<unsigned> first_sequence_;
+  std::int64_t base_ = 0, next_number_ = 0;
   std::int64_t last_frame_ns_ = 0;
 };
 
@@ -306,18 +350,19 @@ class NoLibcameraSource : public FrameSource {
 #endif
 
 Result<std::unique_ptr<FrameSource>> make_libcamera_source(const std::string& target) {
+  constexpr int kMaxSide = 16384;  // above any sensor; far from int overflow
   // ID[,WxH]: camera ids contain '/', '@' and ':' (e.g.
   // /base/soc/i2c0mux/i2c@1/imx219@10), never ','.
   std::string id = target;
   cv::Size size;
-  std::smatch m;
-  if (std::regex_match(target, m, std::regex(R"((.*),(\d+)x(\d+))"))) {
-    id = m[1];
-    size = {std::stoi(m[2]), std::stoi(m[3])};
-    if (size.width <= 0 || size.height <= 0)
-      return make_error("source 'libcamera:" + target + "': bad size");
-  } else if (target.find(',') != std::string::npos) {
-    return make_error("source 'libcamera:" + target + "': expected libcamera:[ID][,WIDTHxHEIGHT]");
+  if (const auto comma = target.find(','); comma != std::string::npos) {
+    id = target.substr(0, comma);
+    const auto parsed = parse_size(std::string_view(target).substr(comma + 1), 1, kMaxSide);
+    if (!parsed)
+      return make_error("source 'libcamera:" + target +
+                        "': expected libcamera:[ID][,WIDTHxHEIGHT] with 1 to " +
+                        std::to_string(kMaxSide) + " pixels a side");
+    size = *parsed;
   }
 #ifdef RAF_HAVE_LIBCAMERA
   return std::unique_ptr<FrameSource>(new LibcameraSource(id, size));
