@@ -4,6 +4,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <tuple>
 
 namespace raf::camera {
@@ -21,6 +22,26 @@ std::vector<float> as_vector(const cv::Mat& m) {
   cv::Mat f;
   m.convertTo(f, CV_32F);
   return std::vector<float>(f.begin<float>(), f.end<float>());
+}
+
+// Corners on (nearly) one line span no plane: IPPE then reports success
+// with an arbitrary finite pose, or NaN. The corners' thinnest spread over
+// their widest (principal axes) tells: a board tilted 80 degrees away still
+// keeps 17 %, a line has 0.
+bool spans_a_plane(const std::vector<cv::Point2f>& corners) {
+  if (corners.size() < 4) return false;
+  cv::Point2d mean;
+  for (const auto& p : corners) mean += cv::Point2d(p);
+  mean /= double(corners.size());
+  double sxx = 0, syy = 0, sxy = 0;
+  for (const auto& p : corners) {
+    const cv::Point2d d = cv::Point2d(p) - mean;
+    sxx += d.x * d.x, syy += d.y * d.y, sxy += d.x * d.y;
+  }
+  const double half_trace = (sxx + syy) / 2, det = sxx * syy - sxy * sxy;
+  const double root = std::sqrt(std::max(0.0, half_trace * half_trace - det));
+  const double widest = half_trace + root, thinnest = std::max(0.0, half_trace - root);
+  return widest > 0 && std::sqrt(thinnest / widest) >= 0.01;
 }
 
 }  // namespace
@@ -76,20 +97,29 @@ std::set<int> ViewSelector::cells_of(const std::vector<cv::Point2f>& corners) co
   return cells;
 }
 
-std::pair<double, double> ViewSelector::tilt_deg(const CalibrationView& view) const {
+std::optional<std::pair<double, double>> ViewSelector::tilt_deg(const CalibrationView& view) const {
   // The board's normal in a guessed camera (focal length about the image
   // width): good enough to tell tilts apart, which is all binning needs.
   const double f = std::max(size_.width, size_.height);
   const cv::Matx33d k(f, 0, size_.width / 2.0, 0, f, size_.height / 2.0, 0, 0, 1);
+  if (!spans_a_plane(view.image_px)) return std::nullopt;
   cv::Vec3d rvec, tvec;
-  if (!cv::solvePnP(view.object_mm, view.image_px, k, cv::noArray(), rvec, tvec, false,
-                    cv::SOLVEPNP_IPPE))
-    return {0, 0};
+  try {
+    // IPPE may still report success with NaN.
+    if (!cv::solvePnP(view.object_mm, view.image_px, k, cv::noArray(), rvec, tvec, false,
+                      cv::SOLVEPNP_IPPE) ||
+        !cv::checkRange(rvec))
+      return std::nullopt;
+  } catch (const cv::Exception&) {
+    return std::nullopt;
+  }
   cv::Matx33d r;
   cv::Rodrigues(rvec, r);
   const cv::Vec3d normal(r(0, 2), r(1, 2), r(2, 2));
-  return {std::atan2(normal[1], std::abs(normal[2])) * 180 / CV_PI,
-          std::atan2(normal[0], std::abs(normal[2])) * 180 / CV_PI};
+  const std::pair<double, double> tilt{std::atan2(normal[1], std::abs(normal[2])) * 180 / CV_PI,
+                                       std::atan2(normal[0], std::abs(normal[2])) * 180 / CV_PI};
+  if (!std::isfinite(tilt.first) || !std::isfinite(tilt.second)) return std::nullopt;
+  return tilt;
 }
 
 ViewVerdict ViewSelector::offer(const cv::Mat& gray, const CalibrationView& view) {
@@ -105,16 +135,22 @@ ViewVerdict ViewSelector::offer(const cv::Mat& gray, const CalibrationView& view
   }
   const std::set<int> cells = cells_of(view.image_px);
   for (int c : cells) v.new_cells += int(!covered_.count(c));
-  std::tie(v.tilt_x_deg, v.tilt_y_deg) = tilt_deg(view);
-  const std::pair<int, int> tilt{int(std::lround(v.tilt_x_deg / settings_.tilt_bin_deg)),
-                                 int(std::lround(v.tilt_y_deg / settings_.tilt_bin_deg))};
-  v.new_tilt = !tilts_.count(tilt);
+  // Without a pose the view can still add cells, never a tilt.
+  const auto tilt = tilt_deg(view);
+  v.tilt_known = tilt.has_value();
+  std::pair<int, int> bin;
+  if (tilt) {
+    std::tie(v.tilt_x_deg, v.tilt_y_deg) = *tilt;
+    bin = {int(std::lround(v.tilt_x_deg / settings_.tilt_bin_deg)),
+           int(std::lround(v.tilt_y_deg / settings_.tilt_bin_deg))};
+    v.new_tilt = !tilts_.count(bin);
+  }
   if (v.new_cells < settings_.min_new_cells && !v.new_tilt) {
-    v.reason = "adds nothing";
+    v.reason = tilt ? "adds nothing" : "adds no cells, and no tilt (no pose from these corners)";
     return v;
   }
   covered_.insert(cells.begin(), cells.end());
-  tilts_.insert(tilt);
+  if (tilt) tilts_.insert(bin);
   ++accepted_;
   v.accepted = true;
   v.reason = v.new_cells >= settings_.min_new_cells ? "new cells" : "new tilt";

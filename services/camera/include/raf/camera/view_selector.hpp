@@ -5,6 +5,7 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <optional>
 #include <set>
 #include <string>
 #include <utility>
@@ -29,6 +30,7 @@ struct ViewVerdict {
   int new_cells = 0;
   bool new_tilt = false;
   double edge_width_px = 0;
+  bool tilt_known = true;  // false: no pose from the corners (collinear), tilt 0/0 and unused
   double tilt_x_deg = 0, tilt_y_deg = 0;  // the board's normal about x and y, roughly
 };
 
@@ -54,8 +56,9 @@ class ViewSelector {
  private:
   bool still(const std::vector<cv::Point2f>& corners);
   std::set<int> cells_of(const std::vector<cv::Point2f>& corners) const;
-  // The board's tilt about x and y in degrees (a rough pose is enough).
-  std::pair<double, double> tilt_deg(const CalibrationView& view) const;
+  // The board's tilt about x and y in degrees (a rough pose is enough);
+  // nullopt when the corners give no finite pose.
+  std::optional<std::pair<double, double>> tilt_deg(const CalibrationView& view) const;
 
   cv::Size size_;
   ViewSelectionSettings settings_;
