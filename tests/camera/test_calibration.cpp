@@ -2,6 +2,7 @@
 // of shared/data/opencv-samples/README.md.
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -152,6 +153,53 @@ TEST(Calibrate, BadBoardSpecIsAUsageError) {
   EXPECT_NE(p.err().find("--board"), std::string::npos);
 }
 
+// Out-of-range numbers and an impossible --save-views folder: a clear error
+// naming the option and a usage (2) or runtime (1) exit, never an uncaught
+// exception (exit 134), and no output file.
+TEST(Calibrate, BadNumbersAndFoldersAreClearErrors) {
+  const test::TempDir dir("raf-calibrate-bad-input");
+  std::ofstream((dir / "afile").string()) << "a file, not a folder\n";
+  const std::string samples = "images:" + (test::opencv_samples() / "chessboard").string();
+  struct Case {
+    std::vector<std::string> args;
+    int exit_code;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {{"--board", "99999999999x6", "--images", dir.path().string()},
+       2,
+       "--board: expected COLSxROWS with 2 to 200 each (e.g. 9x6), got '99999999999x6'"},
+      {{"--board", "9x6", "--source", samples, "--max-frames", "0"},
+       2,
+       "--max-frames: expected a number of frames >= 1 (leave it out for no limit), got 0"},
+      {{"--board", "9x6", "--source", samples, "--max-frames", "-2"}, 2, "got -2"},
+      {{"--board", "9x6", "--source", samples, "--save-views", (dir / "afile" / "views").string()},
+       1,
+       "--save-views " + (dir / "afile" / "views").string() + ": Not a directory"},
+      {{"--board", "9x6", "--source", samples, "--save-views", (dir / "afile").string()},
+       1,
+       "--save-views " + (dir / "afile").string() + ": Not a directory"},
+      {{"--board", "9x6", "--source", "libcamera:,99999999999x480"},
+       1,
+       "with 1 to 16384 pixels a side"},
+  };
+  for (const auto& c : cases) {
+    std::vector<std::string> argv = {test::binary("raf-calibrate").string(),
+                                     "--pattern",
+                                     "chessboard",
+                                     "--square-mm",
+                                     "25",
+                                     "--out",
+                                     (dir / "k.yml").string()};
+    argv.insert(argv.end(), c.args.begin(), c.args.end());
+    test::Process p(argv, dir / "stdout", dir / "stderr");
+    EXPECT_EQ(p.wait(std::chrono::seconds(30)), c.exit_code) << c.args[1] << ": " << p.err();
+    EXPECT_NE(p.err().find(c.message), std::string::npos) << p.err();
+    EXPECT_TRUE(p.out().empty()) << p.out();
+    EXPECT_FALSE(fs::exists(dir / "k.yml"));
+  }
+}
+
 // A video of sample images, each held for `hold` frames as a hand would
 // hold a board still, then moved on (with_board false: a grey frame in
 // their place): MJPG in AVI, OpenCV's own writer.
@@ -191,15 +239,18 @@ TEST(Calibrate, LiveVideoSourceTakesTheStillViewsAndMatchesTheFolder) {
   // At most one view per held image, never one per frame; the images that
   // add no cells nor tilt to those before them are left out (left07, left08
   // and left14 with the default 16x12 cells and 15 degree tilt bins), and
-  // left02 is the outlier, as from the folder.
+  // left02 is the outlier, as from the folder. The video and its decoding
+  // are deterministic, so the count is exact.
   const auto views = j["per_view_errors"].size();
-  EXPECT_GE(views, 8u) << p.err();
-  EXPECT_LE(views, 13u) << p.err();
+  EXPECT_EQ(views, 10u) << p.err();
   ASSERT_EQ(j["rejected_views"].size(), 1u);
   EXPECT_EQ(j["rejected_views"][0], "frame_000007");  // left02: frames 5-9
   EXPECT_EQ(j["frames_read"], 65);
   EXPECT_EQ(j["frames_with_board"], 65);
-  EXPECT_GT(j["coverage"].get<double>(), 0.5);
+  // Coverage is a count of the 16x12 = 192 cells: 101 measured (0.526).
+  // Two cells of slack: a JPEG decoder of another version may move a
+  // corner on a cell boundary across it.
+  EXPECT_NEAR(j["coverage"].get<double>() * 192, 101, 2);
   EXPECT_NE(p.err().find("view " + std::to_string(views) + "/20 taken"), std::string::npos)
       << p.err();
   EXPECT_NE(p.err().find("coverage"), std::string::npos);
@@ -341,6 +392,32 @@ TEST_F(ViewSelection, AMotionBlurredBoardIsRejected) {
   for (int i = 0; i < 4; ++i) v = selector.offer(blurred, view);
   EXPECT_FALSE(v.accepted);
   EXPECT_EQ(v.reason, "blurred");
+}
+
+// Corners on one line (a board seen edge-on, or a bad detection) give IPPE
+// no pose: it may report success with NaN, which must not pick a tilt bin.
+// With cells not counting (min_new_cells out of reach) only a tilt could
+// take a view: the real board is taken for its tilt, the collinear one not.
+TEST_F(ViewSelection, CollinearCornersGiveNoTilt) {
+  ViewSelectionSettings settings;
+  settings.min_new_cells = 1000;
+  CalibrationView line = view;
+  const cv::Point2f a = view.image_px.front(), b = view.image_px.back();
+  for (std::size_t i = 0; i < line.image_px.size(); ++i)
+    line.image_px[i] = a + (b - a) * (float(i) / float(line.image_px.size() - 1));
+  ViewSelector selector(left01.size(), settings);
+  ViewVerdict v;
+  for (int i = 0; i < settings.still_frames; ++i) v = selector.offer(left01, line);
+  EXPECT_FALSE(v.tilt_known);
+  EXPECT_FALSE(v.new_tilt);
+  EXPECT_FALSE(v.accepted);
+  EXPECT_EQ(v.reason, "adds no cells, and no tilt (no pose from these corners)");
+  EXPECT_EQ(selector.accepted(), 0);
+
+  for (int i = 0; i < settings.still_frames; ++i) v = selector.offer(left01, view);
+  EXPECT_TRUE(v.tilt_known);
+  EXPECT_TRUE(v.accepted) << v.reason;
+  EXPECT_EQ(v.reason, "new tilt");
 }
 
 TEST_F(ViewSelection, ALostBoardRestartsStillness) {

@@ -193,5 +193,32 @@ TEST_F(CameraCli, LiveLibcameraWithoutACameraReportsAndRetries) {
   EXPECT_GT(*seen[1].retry_in_ms, *seen[0].retry_in_ms);
 }
 
+// Bad numbers on the command line are usage errors (exit 2) that name the
+// option, never an uncaught std::stoi exception (exit 134).
+TEST_F(CameraCli, OutOfRangeNumbersAreUsageErrors) {
+  struct Case {
+    std::vector<std::string> args;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {{"--source", "libcamera:,99999999999x480"},
+       "expected libcamera:[ID][,WIDTHxHEIGHT] with 1 to 16384 pixels a side"},
+      {{"--source", "libcamera:0,640x99999999999999999999"}, "with 1 to 16384 pixels a side"},
+      {{"--source", "images:" + frames.string(), "--max-frames", "0"},
+       "--max-frames: expected a number of frames >= 1"},
+      {{"--source", "images:" + frames.string(), "--max-frames", "-5"},
+       "--max-frames: expected a number of frames >= 1"},
+  };
+  for (const auto& c : cases) {
+    std::vector<std::string> argv = {test::binary("raf-camera").string(), "--intrinsics",
+                                     intrinsics.string(), "--jsonl", "-"};
+    argv.insert(argv.end(), c.args.begin(), c.args.end());
+    test::Process p(argv, dir / "out", dir / "err");
+    EXPECT_EQ(p.wait(std::chrono::seconds(30)), 2) << c.args[1] << ": " << p.err();
+    EXPECT_NE(p.err().find(c.message), std::string::npos) << p.err();
+    EXPECT_TRUE(p.out().empty()) << p.out();
+  }
+}
+
 }  // namespace
 }  // namespace raf::camera

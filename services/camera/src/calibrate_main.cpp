@@ -13,11 +13,12 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
-#include <regex>
+#include <system_error>
 
 #include "raf/camera/calibration.hpp"
 #include "raf/camera/image_files.hpp"
 #include "raf/camera/intrinsics_io.hpp"
+#include "raf/camera/parse.hpp"
 #include "raf/camera/sources.hpp"
 #include "raf/camera/view_selector.hpp"
 #include "raf/runtime.hpp"
@@ -45,12 +46,26 @@ struct LiveOptions {
   std::string config_dir;
 };
 
+// A board of 2 to 200 corners (squares) a side: beyond that no camera
+// resolves the squares, and the bound keeps the numbers far from overflow.
+constexpr int kMaxBoardSide = 200;
+
 bool parse_board(const std::string& text, CalibrationSettings& s) {
-  std::smatch m;
-  if (!std::regex_match(text, m, std::regex(R"((\d+)[xX](\d+))"))) return false;
-  s.cols = std::stoi(m[1]);
-  s.rows = std::stoi(m[2]);
-  return s.cols >= 2 && s.rows >= 2;
+  const auto size = raf::camera::parse_size(text, 2, kMaxBoardSide);
+  if (!size) return false;
+  s.cols = size->width;
+  s.rows = size->height;
+  return true;
+}
+
+// --save-views DIR, made before the source is opened (a camera takes a
+// while to open); an error names the folder and why.
+std::string make_views_dir(const std::string& dir) {
+  if (dir.empty()) return "";
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (!ec && !fs::is_directory(dir, ec)) ec = std::make_error_code(std::errc::not_a_directory);
+  return ec ? "--save-views " + dir + ": " + ec.message() : "";
 }
 
 std::string board_name(const CalibrationSettings& s) {
@@ -133,13 +148,13 @@ class LiveCollector {
       : o_(std::move(options)), s_(std::move(settings)) {}
 
   std::optional<Collected> run() {
+    if (auto err = make_views_dir(o_.save_views); !err.empty()) return fail(err);
     raf::camera::SourceOptions so;
     so.config_dir = o_.config_dir;
     auto source = raf::camera::make_source(o_.spec, so);
     if (!source) return fail(source.error().message);
     source_ = std::move(*source);
     if (auto err = source_->open(); !err.empty()) return fail(err);
-    if (!o_.save_views.empty()) fs::create_directories(o_.save_views);
     raf::camera::Frame frame;
     while (!raf::shutdown_requested() && int(c_.views.size()) < o_.views &&
            frames_ != o_.max_frames) {
@@ -288,7 +303,8 @@ int main(int argc, char** argv) {
                  "Reject a view whose error is above this many times the median");
   app.add_option("--views", live.views, "--source: stop after this many views")
       ->check(CLI::PositiveNumber);
-  app.add_option("--max-frames", live.max_frames, "--source: stop after this many frames");
+  auto* max_frames_opt = app.add_option(
+      "--max-frames", live.max_frames, "--source: stop after this many frames (default: no limit)");
   app.add_option("--save-views", live.save_views, "--source: write the views taken to DIR");
   app.add_option("--still-frames", live.selection.still_frames,
                  "--source: frames the board must be still before a view is taken")
@@ -306,7 +322,13 @@ int main(int argc, char** argv) {
       pattern == "charuco" ? raf::camera::Pattern::Charuco : raf::camera::Pattern::Chessboard;
   s.dictionary = dictionary;
   if (!parse_board(board, s)) {
-    std::cerr << "--board: expected COLSxROWS (e.g. 9x6), got '" << board << "'\n";
+    std::cerr << "--board: expected COLSxROWS with 2 to " << kMaxBoardSide
+              << " each (e.g. 9x6), got '" << board << "'\n";
+    return 2;
+  }
+  if (max_frames_opt->count() > 0 && live.max_frames < 1) {
+    std::cerr << "--max-frames: expected a number of frames >= 1 (leave it out for no limit), got "
+              << live.max_frames << "\n";
     return 2;
   }
   if (s.pattern == raf::camera::Pattern::Charuco &&

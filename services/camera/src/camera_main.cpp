@@ -205,10 +205,16 @@ int main(int argc, char** argv) {
   app.add_flag("--loop", o.loop, "images, video, sim: start again at the end");
   app.add_option("--fps", o.fps, "images: frame rate for capture times without timestamps.txt")
       ->check(CLI::PositiveNumber);
-  app.add_option("--max-frames", o.max_frames, "Stop after this many frames");
+  auto* max_frames_opt = app.add_option("--max-frames", o.max_frames,
+                                        "Stop after this many frames (default: no limit)");
   CLI11_PARSE(app, argc, argv);
   if (!raf::setup_logging(common.log_level)) {
     std::cerr << "unknown log level '" << common.log_level << "'\n";
+    return 2;
+  }
+  if (max_frames_opt->count() > 0 && o.max_frames < 1) {
+    std::cerr << "--max-frames: expected a number of frames >= 1 (leave it out for no limit), got "
+              << o.max_frames << "\n";
     return 2;
   }
   raf::install_shutdown_handlers();
