@@ -4,3 +4,6 @@ add_dependencies(test_sim_field raf-sim)
 # figures are ratios to baselines timed in the same run, not pass/fail.
 add_test(NAME bench_sim_quick COMMAND bench_sim --quick)
 set_tests_properties(bench_sim_quick PROPERTIES LABELS "sim;bench" TIMEOUT 300)
+# The compositing against a direct trace uses the simulator's internal scene.
+raf_test(test_sim_composite SOURCES test_composite.cpp LIBS raf_sim LABELS sim TIMEOUT 120)
+target_include_directories(test_sim_composite PRIVATE ${RAF_SOURCE_DIR}/services/sim/src)
