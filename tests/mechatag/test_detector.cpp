@@ -17,6 +17,13 @@ struct Fixture {
   mechatag::MechaTagConfig config = *mechatag::parse_mechatag_config(doc, "mechatag.json");
   sim::PlateGeometry geometry = *sim::PlateGeometry::from_config(doc);
   sim::PlateCamera camera;
+
+  // The simulated camera's intrinsics, as the detector takes them.
+  mechatag::CameraIntrinsics intrinsics() const {
+    mechatag::CameraIntrinsics k;
+    k.K = camera.K();
+    return k;
+  }
 };
 
 double rotation_error_deg(const cv::Matx33d& a, const cv::Matx33d& b) {
@@ -39,8 +46,7 @@ struct Case {
 TEST(Detector, NoiselessSubsetMatchesGroundTruth) {
   Fixture f;
   const mechatag::Detector detector(f.config);
-  mechatag::CameraIntrinsics k;
-  k.K = f.camera.K();
+  const auto k = f.intrinsics();
   double centre_sum = 0, t_sum = 0, r_sum = 0;
   int centres = 0, poses = 0;
   for (const Case& c :
@@ -81,8 +87,7 @@ TEST(Detector, NoiselessSubsetMatchesGroundTruth) {
 TEST(Detector, TiltedCentreIsBetterThanEllipseCentre) {
   Fixture f;
   const mechatag::Detector detector(f.config);
-  mechatag::CameraIntrinsics k;
-  k.K = f.camera.K();
+  const auto k = f.intrinsics();
   const auto pose = sim::PlatePose::from_angles({2, -1.5, 150}, 10, 0, 0);
   const auto img =
       sim::render_plate(f.geometry, *sim::PlateCase::parse("STI"), f.camera, pose, {4, 0, 0, 1});
@@ -96,8 +101,7 @@ TEST(Detector, TiltedCentreIsBetterThanEllipseCentre) {
 TEST(Detector, NoisyLowContrastBlindPmma) {
   Fixture f;
   const mechatag::Detector detector(f.config);
-  mechatag::CameraIntrinsics k;
-  k.K = f.camera.K();
+  const auto k = f.intrinsics();
   const auto pose = sim::PlatePose::from_angles({2, -1.5, 225}, 0, 5, 0);
   const auto img = sim::render_plate(f.geometry, *sim::PlateCase::parse("PBNI"), f.camera, pose,
                                      {4, 1.5, 0.02, 5});
@@ -113,8 +117,7 @@ TEST(Detector, NoisyLowContrastBlindPmma) {
 // (noisy image too) they are within the targets.
 TEST(Detector, ThroughHoleWallDoesNotPullTheCentres) {
   Fixture f;
-  mechatag::CameraIntrinsics k;
-  k.K = f.camera.K();
+  const auto k = f.intrinsics();
   const auto pose = sim::PlatePose::from_angles({2, -1.5, 150}, 0, 0, 5);
   const auto which = *sim::PlateCase::parse("PTNI");
   auto worst_error = [&](const mechatag::Detector& d, const sim::RenderOptions& o) {
