@@ -2,9 +2,12 @@
 // states out; and the lifecycle, manual scores and JSON round trips.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <functional>
 
 #include "engine_env.hpp"
+#include "raf/json_file.hpp"
 #include "raf/referee/engine.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
@@ -364,3 +367,20 @@ TEST(Replay, BadLinesAreCountedAndSkipped) {
 }
 
 }  // namespace
+
+// A round key too large for an int is a clear error naming it (std::stoi
+// used to throw out of the loader and end the referee).
+TEST(RulesFile, AnOutOfRangeRoundKeyNamesTheKey) {
+  auto rules = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/rules.json");
+  ASSERT_TRUE(rules);
+  (*rules)["run_start_spacing_s"] = Json{{"99999999999", 60}};
+  const auto file = std::filesystem::temp_directory_path() / "raf-rules-out-of-range.json";
+  std::ofstream(file) << rules->dump();
+  const auto loaded = load_rules(file);
+  std::filesystem::remove(file);
+  ASSERT_FALSE(loaded);
+  EXPECT_NE(
+      loaded.error().message.find("run_start_spacing_s.99999999999: key must be a round number"),
+      std::string::npos)
+      << loaded.error().message;
+}

@@ -1,6 +1,9 @@
 #include "raf/clock/config.hpp"
 
 #include <algorithm>
+#include <limits>
+
+#include "raf/parse.hpp"
 
 namespace raf::clock {
 
@@ -19,12 +22,7 @@ std::vector<char> parse_letters(const JsonReader& r) {
 }
 
 int parse_round_key(const JsonReader& parent, const std::string& key) {
-  try {
-    std::size_t used = 0;
-    int round = std::stoi(key, &used);
-    if (used == key.size() && round >= 1) return round;
-  } catch (const std::exception&) {
-  }
+  if (const auto round = parse_int(key, 1, std::numeric_limits<int>::max())) return *round;
   parent.at(key).fail("the key must be a round number (1, 2, 3)");
 }
 

@@ -1,6 +1,9 @@
 #include "raf/referee/replay.hpp"
 
+#include <limits>
 #include <sstream>
+
+#include "raf/parse.hpp"
 
 namespace raf::referee {
 
@@ -13,13 +16,10 @@ Result<std::vector<proto::DrawnPart>> parse_parts_spec(const std::string& spec) 
     if (colon == std::string::npos) return make_error("--parts: '" + item + "': want ID:TYPE");
     proto::DrawnPart part;
     part.slot = static_cast<int>(draw.size()) + 1;
-    try {
-      std::size_t used = 0;
-      part.id = std::stoi(item.substr(0, colon), &used);
-      if (used != colon) throw std::invalid_argument("id");
-    } catch (const std::exception&) {
-      return make_error("--parts: '" + item + "': the id is not a number");
-    }
+    const auto id =
+        parse_int(std::string_view(item).substr(0, colon), 0, std::numeric_limits<int>::max());
+    if (!id) return make_error("--parts: '" + item + "': the id is not a number");
+    part.id = *id;
     part.type = item.substr(colon + 1);
     if (part.type != "R" && part.type != "G" && part.type != "B") {
       return make_error("--parts: '" + item + "': TYPE must be R, G or B");

@@ -1,6 +1,9 @@
 #include "raf/referee/rules.hpp"
 
+#include <limits>
+
 #include "raf/json_file.hpp"
+#include "raf/parse.hpp"
 
 namespace raf::referee {
 
@@ -34,10 +37,9 @@ Rules parse_rules(const JsonReader& r) {
     const auto spacing = r.at("run_start_spacing_s");
     for (const auto& [key, value] : spacing.json().items()) {
       (void)value;
-      if (key.empty() || key.find_first_not_of("0123456789") != std::string::npos) {
-        spacing.at(key).fail("key must be a round number");
-      }
-      rules.run_start_spacing_s[std::stoi(key)] = spacing.number(key);
+      const auto round = parse_int(key, 1, std::numeric_limits<int>::max());
+      if (!round) spacing.at(key).fail("key must be a round number");
+      rules.run_start_spacing_s[*round] = spacing.number(key);
     }
   }
   if (r.has("types")) {
