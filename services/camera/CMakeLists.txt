@@ -55,5 +55,8 @@ target_link_libraries(raf-camera PRIVATE raf_camera_io raf_camera raf_proto raf_
 
 add_executable(raf-calibrate src/calibrate_main.cpp)
 target_link_libraries(raf-calibrate PRIVATE raf_camera_io raf_camera raf_runtime raf_warnings)
+# --report runs the report tool; installed beside it, or the source tree's.
+target_compile_definitions(raf-calibrate PRIVATE
+                           RAF_REPORT_SOURCE="${RAF_SOURCE_DIR}/services/report/raf-report")
 
 install(TARGETS raf-camera raf-calibrate)

@@ -6,14 +6,20 @@
 
 #include <CLI/CLI.hpp>
 #include <chrono>
+#include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <system_error>
+
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "raf/camera/calibration.hpp"
 #include "raf/camera/image_files.hpp"
@@ -249,7 +255,83 @@ class LiveCollector {
   std::chrono::steady_clock::time_point next_progress_ = std::chrono::steady_clock::now();
 };
 
-int calibrate_and_report(const Collected& c, const CalibrationSettings& s, const std::string& out) {
+// --report DIR: everything the report draws, as JSON (the residual field is
+// per corner, so it is not in the stdout summary).
+nlohmann::json report_data(const raf::camera::CalibrationResult& r, const Collected& c,
+                           const CalibrationSettings& s, const std::string& out) {
+  nlohmann::json j = summary(r, c, out);
+  j["schema"] = "raf.calibration.report/1";
+  j["board"] = board_name(s);
+  j["square_mm"] = s.square_mm;
+  j["parameters"] = nlohmann::json::array();
+  for (const auto& p : r.parameters)
+    j["parameters"].push_back({{"name", p.name}, {"value", p.value}, {"std", p.std_dev}});
+  j["views"] = nlohmann::json::array();
+  for (const auto& v : r.views) {
+    nlohmann::json corners = nlohmann::json::array(), residuals = nlohmann::json::array();
+    for (const auto& p : v.image_px) corners.push_back({p.x, p.y});
+    for (const auto& d : v.residual_px) residuals.push_back({d.x, d.y});
+    j["views"].push_back({{"name", v.name},
+                          {"used", v.used},
+                          {"rms_px", v.rms_px},
+                          {"corners_px", corners},
+                          {"residuals_px", residuals}});
+  }
+  return j;
+}
+
+// The report tool: $RAF_REPORT, else raf-report beside this program (an
+// installed tree), else the source tree's.
+fs::path report_tool() {
+  if (const char* env = std::getenv("RAF_REPORT"); env && *env) return env;
+  std::error_code ec;
+  const fs::path beside = fs::read_symlink("/proc/self/exe", ec).parent_path() / "raf-report";
+  if (!ec && fs::exists(beside, ec)) return beside;
+  return RAF_REPORT_SOURCE;
+}
+
+// Runs argv without a shell (the folder name is the user's); its exit status.
+int run_program(const std::vector<std::string>& argv) {
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  const pid_t pid = fork();
+  if (pid < 0) return -1;
+  if (pid == 0) {
+    execvp(args[0], args.data());
+    std::perror(args[0]);
+    _exit(127);
+  }
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// Writes DIR/calibration.json and has the report tool draw DIR/index.html.
+bool write_report(const nlohmann::json& data, const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  const fs::path json_path = fs::path(dir) / "calibration.json";
+  std::ofstream(json_path) << data.dump(1) << "\n";
+  if (ec || !fs::exists(json_path, ec)) {
+    std::cerr << "--report " << dir << ": cannot write " << json_path.string() << "\n";
+    return false;
+  }
+  const fs::path tool = report_tool();
+  const int status =
+      run_program({tool.string(), "calibration", json_path.string(), "--out", dir});
+  if (status != 0) {
+    std::cerr << "--report: " << tool.string() << " failed (exit " << status << "); the data is in "
+              << json_path.string() << "\n";
+    return false;
+  }
+  std::cerr << "report: " << (fs::path(dir) / "index.html").string() << "\n";
+  return true;
+}
+
+int calibrate_and_report(const Collected& c, const CalibrationSettings& s, const std::string& out,
+                         const std::string& report_dir) {
   std::cerr << "calibrating on " << c.views.size() << " views...\n";
   auto result = raf::camera::calibrate(c.views, c.size, s);
   if (!result) {
@@ -268,6 +350,7 @@ int calibrate_and_report(const Collected& c, const CalibrationSettings& s, const
   std::cerr << "RMS " << result->intrinsics.rms << " px over " << result->views_used
             << " views, written to " << out << "\n";
   std::cout << summary(*result, c, out).dump() << std::endl;
+  if (!report_dir.empty() && !write_report(report_data(*result, c, s, out), report_dir)) return 1;
   return 0;
 }
 
@@ -277,7 +360,7 @@ int main(int argc, char** argv) {
   CLI::App app{"Camera intrinsics from chessboard or ChArUco images (OpenCV YAML out)"};
   raf::CommonOptions common;
   raf::add_common_options(app, common);
-  std::string pattern, board, images, out, dictionary = "DICT_6X6_250";
+  std::string pattern, board, images, out, report_dir, dictionary = "DICT_6X6_250";
   CalibrationSettings s;
   LiveOptions live;
   app.add_option("--pattern", pattern, "chessboard or charuco")
@@ -299,6 +382,9 @@ int main(int argc, char** argv) {
       "libcamera:ID, images:DIR); views are taken automatically");
   images_opt->excludes(source_opt);
   app.add_option("--out", out, "Output intrinsics (OpenCV YAML)")->required();
+  app.add_option("--report", report_dir,
+                 "Write a report to DIR: index.html, summary.md, figures (coverage, per-view "
+                 "error, residual field, parameters' standard deviations)");
   app.add_option("--reject-factor", s.reject_factor,
                  "Reject a view whose error is above this many times the median");
   app.add_option("--views", live.views, "--source: stop after this many views")
@@ -340,9 +426,19 @@ int main(int argc, char** argv) {
     std::cerr << "give either --images DIR or --source SPEC\n";
     return 2;
   }
+  if (!report_dir.empty()) {
+    // Made before the views are collected: a typo in the folder costs no calibration.
+    std::error_code ec;
+    fs::create_directories(report_dir, ec);
+    if (ec || !fs::is_directory(report_dir, ec)) {
+      std::cerr << "--report " << report_dir << ": "
+                << (ec ? ec.message() : std::string("not a directory")) << "\n";
+      return 2;
+    }
+  }
   live.config_dir = common.config_dir;
   const auto collected =
       images.empty() ? LiveCollector(live, s).run() : collect_from_folder(images, s);
   if (!collected) return 1;
-  return calibrate_and_report(*collected, s, out);
+  return calibrate_and_report(*collected, s, out, report_dir);
 }

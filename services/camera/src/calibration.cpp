@@ -61,24 +61,56 @@ Result<CalibrationView> detect_charuco(const cv::Mat& gray, const std::string& n
 struct Solution {
   Intrinsics intrinsics;
   std::vector<double> per_view;
+  std::vector<cv::Mat> rvecs, tvecs;  // each used view's board pose
+  cv::Mat std_intrinsic;              // OpenCV's order: fx fy cx cy k1 k2 p1 p2 k3 ...
 };
 
+// calibrateCamera with the standard deviations is calibrateCameraExtended:
+// the deviations come from the same Levenberg-Marquardt Jacobian.
 Solution solve(const std::vector<const CalibrationView*>& views, cv::Size size) {
   std::vector<std::vector<cv::Point3f>> object;
   std::vector<std::vector<cv::Point2f>> image;
   for (const auto* v : views) object.push_back(v->object_mm), image.push_back(v->image_px);
   Solution s;
-  std::vector<cv::Mat> rvecs, tvecs;
-  cv::Mat std_intrinsic, std_extrinsic, per_view;
+  cv::Mat std_extrinsic, per_view;
   cv::Mat k, dist;
-  s.intrinsics.rms = cv::calibrateCamera(object, image, size, k, dist, rvecs, tvecs, std_intrinsic,
-                                         std_extrinsic, per_view, 0);
+  s.intrinsics.rms = cv::calibrateCamera(object, image, size, k, dist, s.rvecs, s.tvecs,
+                                         s.std_intrinsic, std_extrinsic, per_view, 0);
   k.convertTo(s.intrinsics.camera_matrix, CV_64F);
   dist.convertTo(s.intrinsics.dist_coeffs, CV_64F);
   s.intrinsics.dist_coeffs = s.intrinsics.dist_coeffs.reshape(1, 1);
   s.intrinsics.image_size = size;
   for (int i = 0; i < per_view.rows; ++i) s.per_view.push_back(per_view.at<double>(i));
   return s;
+}
+
+// The view's corners reprojected by the model minus the detected ones; the
+// RMS of their lengths is the view's error.
+void fill_residuals(const CalibrationView& v, const Intrinsics& k, const cv::Mat& rvec,
+                    const cv::Mat& tvec, ViewError& e) {
+  std::vector<cv::Point2f> projected;
+  cv::projectPoints(v.object_mm, rvec, tvec, k.camera_matrix, k.dist_coeffs, projected);
+  double sum = 0;
+  e.image_px = v.image_px;
+  e.residual_px.clear();
+  for (std::size_t i = 0; i < projected.size(); ++i) {
+    const cv::Point2f d = projected[i] - v.image_px[i];
+    e.residual_px.push_back(d);
+    sum += d.dot(d);
+  }
+  e.rms_px = projected.empty() ? 0 : std::sqrt(sum / double(projected.size()));
+}
+
+std::vector<ParameterStd> parameters_of(const Solution& s) {
+  static const char* const names[] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"};
+  const auto& k = s.intrinsics;
+  std::vector<double> values = {k.fx(), k.fy(), k.cx(), k.cy()};
+  for (int i = 0; i < 5 && i < static_cast<int>(k.dist_coeffs.total()); ++i)
+    values.push_back(k.dist_coeffs.at<double>(i));
+  std::vector<ParameterStd> out;
+  for (std::size_t i = 0; i < values.size() && i < s.std_intrinsic.total(); ++i)
+    out.push_back({names[i], values[i], s.std_intrinsic.at<double>(static_cast<int>(i))});
+  return out;
 }
 
 double median(std::vector<double> v) {
@@ -119,29 +151,23 @@ Result<CalibrationResult> calibrate(const std::vector<CalibrationView>& views, c
   }
   result.intrinsics = s.intrinsics;
   result.views_used = static_cast<int>(used.size());
-  // Every view's error in the final model (the rejected ones too, so that a
-  // user sees how far off they are).
+  result.parameters = parameters_of(s);
+  // Every view's error and residuals in the final model (the rejected ones
+  // too, posed by PnP in that model, so that a user sees how far off they are).
   for (const auto& v : views) {
     std::size_t index = 0;
     while (index < used.size() && used[index] != &v) ++index;
-    ViewError e{v.name, 0, index < used.size()};
+    ViewError e{v.name, 0, index < used.size(), {}, {}};
     if (e.used) {
-      e.rms_px = s.per_view[index];
+      fill_residuals(v, s.intrinsics, s.rvecs[index], s.tvecs[index], e);
+      e.rms_px = s.per_view[index];  // OpenCV's own figure (equal to the residuals' RMS)
     } else {
       cv::Mat rvec, tvec;
       cv::solvePnP(v.object_mm, v.image_px, s.intrinsics.camera_matrix, s.intrinsics.dist_coeffs,
                    rvec, tvec);
-      std::vector<cv::Point2f> projected;
-      cv::projectPoints(v.object_mm, rvec, tvec, s.intrinsics.camera_matrix,
-                        s.intrinsics.dist_coeffs, projected);
-      double sum = 0;
-      for (std::size_t i = 0; i < projected.size(); ++i) {
-        const cv::Point2f d = projected[i] - v.image_px[i];
-        sum += d.dot(d);
-      }
-      e.rms_px = std::sqrt(sum / double(projected.size()));
+      fill_residuals(v, s.intrinsics, rvec, tvec, e);
     }
-    result.views.push_back(e);
+    result.views.push_back(std::move(e));
   }
   return result;
 }

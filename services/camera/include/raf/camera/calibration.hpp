@@ -43,6 +43,18 @@ struct ViewError {
   std::string name;
   double rms_px = 0;
   bool used = true;
+  // The detected corners and, for each, the final model's reprojection minus
+  // the detection (px): the residual field of the calibration report.
+  std::vector<cv::Point2f> image_px;
+  std::vector<cv::Point2f> residual_px;
+};
+
+// One intrinsic parameter and its standard deviation, as
+// cv::calibrateCameraExtended estimates it (fx, fy, cx, cy, k1, k2, p1, p2, k3).
+struct ParameterStd {
+  std::string name;
+  double value = 0;
+  double std_dev = 0;
 };
 
 struct CalibrationResult {
@@ -50,6 +62,7 @@ struct CalibrationResult {
   std::vector<ViewError> views;       // every detected view, its error in the final model
   std::vector<std::string> rejected;  // in the order they were rejected
   int views_used = 0;
+  std::vector<ParameterStd> parameters;
 };
 
 Result<CalibrationResult> calibrate(const std::vector<CalibrationView>& views, cv::Size image_size,
