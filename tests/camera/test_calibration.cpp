@@ -78,6 +78,39 @@ TEST(Calibration, ChessboardLeftImagesMatchOpenCVReference) {
   }
 }
 
+// The report's data: every corner's residual in the final model (their RMS is
+// OpenCV's per-view error), and each parameter's standard deviation.
+TEST(Calibration, ResidualsAndStandardDeviationsForTheReport) {
+  CalibrationSettings s;
+  cv::Size size;
+  auto views = detect_all(test::opencv_samples() / "chessboard", s, size);
+  auto r = calibrate(views, size, s);
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  double sum = 0;
+  std::size_t corners = 0;
+  for (const auto& v : r->views) {
+    ASSERT_EQ(v.residual_px.size(), 54u) << v.name;
+    ASSERT_EQ(v.image_px.size(), 54u) << v.name;
+    double view_sum = 0;
+    for (const auto& d : v.residual_px) view_sum += d.dot(d);
+    EXPECT_NEAR(std::sqrt(view_sum / 54), v.rms_px, 1e-4) << v.name;
+    if (v.used) sum += view_sum, corners += 54;
+  }
+  EXPECT_NEAR(std::sqrt(sum / double(corners)), r->intrinsics.rms, 1e-4);
+  ASSERT_EQ(r->parameters.size(), 9u);
+  const char* names[] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"};
+  for (std::size_t i = 0; i < 9; ++i) {
+    EXPECT_EQ(r->parameters[i].name, names[i]);
+    EXPECT_GT(r->parameters[i].std_dev, 0) << names[i];
+  }
+  EXPECT_DOUBLE_EQ(r->parameters[0].value, r->intrinsics.fx());
+  // Twelve views of 54 corners pin the focal length to well under 1 % and
+  // the principal point to a few pixels.
+  EXPECT_LT(r->parameters[0].std_dev, 0.01 * r->intrinsics.fx());
+  EXPECT_LT(r->parameters[2].std_dev, 5.0);
+  EXPECT_LT(r->parameters[3].std_dev, 5.0);
+}
+
 TEST(Calibration, WithoutRejectionTheOutlierStaysAndRmsIsWorse) {
   CalibrationSettings s;
   s.reject_factor = 1e9;

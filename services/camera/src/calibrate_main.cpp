@@ -298,6 +298,7 @@ int run_program(const std::vector<std::string>& argv) {
   const pid_t pid = fork();
   if (pid < 0) return -1;
   if (pid == 0) {
+    dup2(STDERR_FILENO, STDOUT_FILENO);  // stdout carries only the JSON summary
     execvp(args[0], args.data());
     std::perror(args[0]);
     _exit(127);
@@ -313,7 +314,7 @@ bool write_report(const nlohmann::json& data, const std::string& dir) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   const fs::path json_path = fs::path(dir) / "calibration.json";
-  std::ofstream(json_path) << data.dump(1) << "\n";
+  std::ofstream(json_path) << data.dump() << "\n";
   if (ec || !fs::exists(json_path, ec)) {
     std::cerr << "--report " << dir << ": cannot write " << json_path.string() << "\n";
     return false;
