@@ -23,7 +23,8 @@ ARGS = None
 
 
 def jsonl(path):
-    return [json.loads(line) for line in open(path) if line.strip()]
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
 
 
 def png_size(path):
