@@ -96,9 +96,10 @@ class Accuracy(ReportCase):
         ids = series["ids"]
         for i, pid in enumerate(ids):
             e = errs[pid]
-            expected = math.hypot(statistics.fmean(map(abs, e["x"])), statistics.fmean(map(abs, e["y"])))
-            self.assertAlmostEqual(series["raw"]["mean_abs_error_mm"][i], expected, places=9)
+            self.assertAlmostEqual(series["raw"]["mean_abs_x"][i], statistics.fmean(map(abs, e["x"])), places=9)
+            self.assertAlmostEqual(series["raw"]["var_y"][i], statistics.pvariance(e["y"]), places=9)
             self.assertEqual(series["raw"]["samples"][i], len(e["x"]))
+            self.assertAlmostEqual(series["raw"]["detection_rate"][i], len(e["x"]) / e["visible"])
         # The camera recorded with its IIR: the replay through the same smoother gives the same
         # positions (what the accuracy report's IIR column stands on).
         replay = {r["frame"]: r for r in jsonl(self.tmp / "out" / "smoothed.jsonl")}
@@ -145,6 +146,12 @@ class Match(ReportCase):
         dets = [r["msg"] for r in jsonl(data / "detections.jsonl") if r["topic"] == "detections"]
         cam = figs["figures"]["match_camera"]["series"]
         self.assertEqual(len(cam["reprojection_error_px"]), sum(1 for d in dets if d["pose_valid"]))
+        # Parts on the field: every position the camera kept (not invalid).
+        traj = figs["figures"]["match_trajectories"]["series"]
+        for pid in ("40", "41", "42", "43"):
+            kept = [(p["x"], p["y"]) for d in dets for p in d["parts"]
+                    if str(p["id"]) == pid and p["state"] != "invalid"]
+            self.assertEqual(list(zip(traj[pid]["x_mm"], traj[pid]["y_mm"])), kept, pid)
         # The frames beside the clock grid: the grid shows the state at the event.
         shown = [f for n, f in figs["figures"].items() if n.startswith("match_event_")]
         self.assertGreaterEqual(len(shown), 2)

@@ -5,8 +5,8 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
-#include <chrono>
 #include <cerrno>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -320,8 +320,7 @@ bool write_report(const nlohmann::json& data, const std::string& dir) {
     return false;
   }
   const fs::path tool = report_tool();
-  const int status =
-      run_program({tool.string(), "calibration", json_path.string(), "--out", dir});
+  const int status = run_program({tool.string(), "calibration", json_path.string(), "--out", dir});
   if (status != 0) {
     std::cerr << "--report: " << tool.string() << " failed (exit " << status << "); the data is in "
               << json_path.string() << "\n";

@@ -99,8 +99,7 @@ int main(int argc, char** argv) {
   for (const std::string method : {"iir", "kalman"}) {
     auto settings = SmoothingSettings::from_json(smoothing);
     if (!settings) {
-      std::cerr << services_path.string() << ": " << settings.error().message
-                << "\n";
+      std::cerr << services_path.string() << ": " << settings.error().message << "\n";
       return 1;
     }
     settings->method = method;
