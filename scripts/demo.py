@@ -400,7 +400,9 @@ def run(args):
     # The figures (score and parts over time, latency, camera pose, frames at the events).
     figures = subprocess.run([str(ROOT / "services" / "report" / "raf-report"), "match", str(out)],
                              capture_output=True, text=True, env=dict(os.environ, BUILD_DIR=str(build_dir())))
-    log(f"report: {figures.stdout.strip()}" if figures.returncode == 0 else f"no figures: {figures.stderr}")
+    if figures.returncode != 0:
+        raise DemoFailed(f"raf-report match {out} failed:\n{figures.stderr}")
+    log(f"report: {figures.stdout.strip()}")
     expected = timing.get("expected_points")
     if expected is not None and final["score"] != expected:
         raise DemoFailed(f"the run scored {final['score']}, the scenario expects {expected}")
