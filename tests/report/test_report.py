@@ -273,6 +273,27 @@ class Errors(ReportCase):
         self.assertEqual(r.returncode, 1)
         self.assertIn("raf.calibration.report/1", r.stderr)
 
+    def test_smoothing_replay_skips_what_is_not_a_frame(self):
+        smooth = next(pathlib.Path(ARGS.build).glob("services/report/raf-report-smooth"))
+        rec = self.tmp / "rec.jsonl"
+        rec.write_text('not json\n'
+                       '{"topic": "detections", "msg": {"frame": "x", "parts": [{"id": "a"}]}}\n'
+                       '{"topic": "camera.status", "msg": {}}\n'
+                       '{"schema": "raf.detections/1", "frame": 3, "t_capture_ns": 5, '
+                       '"parts": [{"id": 40, "raw_x": 1.5, "raw_y": 2.5}]}\n')
+        r = subprocess.run([str(smooth), "--config", ARGS.config, str(rec)], capture_output=True, text=True,
+                           timeout=30)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertIn("1 frames replayed, 3 other lines skipped", r.stderr)
+        out = [json.loads(line) for line in r.stdout.splitlines()]
+        self.assertEqual(len(out), 1)
+        self.assertEqual((out[0]["parts"][0]["iir_x"], out[0]["parts"][0]["kalman_y"]), (1.5, 2.5))
+        rec.write_text("garbage\n")
+        r = subprocess.run([str(smooth), "--config", ARGS.config, str(rec)], capture_output=True, text=True,
+                           timeout=30)
+        self.assertEqual(r.returncode, 1)
+        self.assertIn("0 frames replayed", r.stderr)
+
 
 def main():
     global ARGS
