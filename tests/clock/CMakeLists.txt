@@ -11,3 +11,8 @@ if(TARGET raf-referee AND TARGET raf-ctl)
            LIBS raf_net raf_proto raf_common LABELS integration TIMEOUT 120)
   add_dependencies(test_clock_with_referee raf-clock raf-clock-display raf-referee raf-ctl)
 endif()
+
+# Floods from hostile peers: the broadcast and the other robots keep their share.
+raf_test(test_clock_flood SOURCES test_clock_flood.cpp
+         LIBS raf_net raf_proto raf_common LABELS integration TIMEOUT 120)
+add_dependencies(test_clock_flood raf-clock)

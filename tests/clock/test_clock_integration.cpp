@@ -4,6 +4,7 @@
 // spacing, malformed commands. Every port is a fresh free one.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <mutex>
 #include <regex>
 #include <zmq.hpp>
@@ -216,7 +217,15 @@ TEST(ClockProcess, MalformedAndUnknownCommandsAreRefusedAndChangeNothing) {
       {"start_trial", {{"round", "x"}}, "start_trial: args.round must be an integer"},
       {"start_trial", {{"round", 7}}, "round 7 does not exist"},
       {"set_round", Json::object(), "set_round needs args.round"},
-      {"set_round", {{"round", "two"}}, "set_round needs args.round"},
+      {"set_round", {{"round", "two"}}, "set_round: args.round must be an integer"},
+      // Out of range is an error, never a wrap: 4294967299 is not round 3.
+      {"set_round", {{"round", 4294967299LL}}, "args.round must be an integer in 1..1000"},
+      {"start_trial", {{"round", 4294967299LL}}, "args.round must be an integer in 1..1000"},
+      {"start_trial", {{"trial_id", std::numeric_limits<std::int64_t>::max()}},
+       "args.trial_id must be an integer in 1..9007199254740991"},
+      {"start_trial", {{"trial_id", std::numeric_limits<std::uint64_t>::max()}},
+       "args.trial_id must be an integer"},
+      {"start_trial", {{"trial_id", 1.5}}, "args.trial_id must be an integer"},
       {"set_round", {{"round", 9}}, "round 9 does not exist"},
       {"set_round", {{"round", 2}, {"extra", 1}}, "unknown argument 'extra'"},
       {"start_run", Json::object(), "no trial is running"},
@@ -231,6 +240,47 @@ TEST(ClockProcess, MalformedAndUnknownCommandsAreRefusedAndChangeNothing) {
   for (const char* k : {"trial_id", "round", "run", "trial_active", "run_active"})
     EXPECT_EQ(after[k], before[k]) << k;
   EXPECT_TRUE(clock.proc->alive());
+}
+
+// The last trial id a browser shows exactly is accepted; the next one
+// without an id is refused (it used to wrap to -2^63 after INT64_MAX).
+TEST(ClockProcess, TrialIdsStopAtTheLargestExactOneInsteadOfWrapping) {
+  TestRig setup("trialids");
+  ClockUnderTest clock(setup);
+  const std::int64_t last = (std::int64_t{1} << 53) - 1;
+  EXPECT_EQ(clock.ok("start_trial", {{"trial_id", last}}).result["trial_id"], last);
+  clock.ok("stop_trial");
+  CommandReply r = clock.refused("start_trial");
+  ASSERT_TRUE(r.error);
+  EXPECT_NE(r.error->find("trial ids are used up"), std::string::npos) << *r.error;
+  EXPECT_EQ(clock.status()["trial_id"], last);
+}
+
+// A wrong type in the config aborted the clock (SIGABRT, no key named); it
+// is a usage error now: exit code 2 and the key in the message.
+TEST(ClockProcess, ABadConfigValueExitsWithCode2NamingTheKey) {
+  struct Case {
+    std::string file, section, key;
+    Json value;
+    std::string says;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"services.json", "zmq", "max_message_bytes", "8M",
+            "zmq.max_message_bytes: expected an integer, got string"},
+           {"services.json", "zmq", "rcvhwm", -1, "zmq.rcvhwm: must be 1..1000000"},
+           {"services.json", "clock", "draw_seed", "1", "clock.draw_seed"},
+           {"rules.json", "robot_protocol", "port", 70000, "robot_protocol.port: not a UDP port"},
+       }) {
+    TestRig setup("badconfig");
+    const auto file = setup.config() / c.file;
+    Json doc = raf::load_json_file(file).value();
+    doc[c.section][c.key] = c.value;
+    std::ofstream(file) << doc.dump(1);
+    const std::string out = shell("timeout 20 " + bin("raf-clock") + " --config " +
+                                  setup.config().string() + " 2>&1; echo \"exit=$?\"");
+    EXPECT_NE(out.find("exit=2"), std::string::npos) << c.key << ": " << out;
+    EXPECT_NE(out.find(c.says), std::string::npos) << c.key << ": " << out;
+  }
 }
 
 TEST(ClockProcess, RunStartSpacingIsEnforcedInRoundsTwoAndThree) {

@@ -81,14 +81,24 @@ TEST(ClockConfig, BadRulesNameTheKey) {
     std::string expected;
   };
   const std::vector<Case> cases = {
-      {"trial_duration_s", -1, "trial_duration_s: must be positive"},
+      {"trial_duration_s", -1, "trial_duration_s: must be 1..86400, got -1"},
+      {"trial_duration_s", 1e308, "trial_duration_s: must be 1..86400, got 1e+308"},
+      {"trial_duration_s", "600", "trial_duration_s: expected a number, got string"},
+      {"draw", Json::object(), "draw: needs the draw rule of each round"},
+      {"draw", Json{{"99999999999", {{"allowed", {"B"}}, {"required", Json::array()}}}},
+       "draw.99999999999: the key must be a round number"},
+      {"incoming_part_ids", Json{40, 41, 4294967337LL, 43},
+       "incoming_part_ids[2]: expected a part id"},
+      {"incoming_part_ids", Json{40, 41, 42.5, 43}, "incoming_part_ids[2]: expected a part id"},
+      {"robot_protocol", Json{{"port", "44832"}}, "robot_protocol.port: expected an integer"},
+      {"robot_protocol", Json{{"port", 4294967297LL}}, "robot_protocol.port: integer"},
       {"draw", Json{{"2", {{"allowed", {"B"}}, {"required", {"G"}}}}},
        "draw.2.required: type G is required but not allowed"},
       {"draw", Json{{"x", {{"allowed", {"B"}}, {"required", Json::array()}}}},
        "draw.x: the key must be a round number"},
       {"draw", Json{{"1", {{"allowed", {"Q"}}, {"required", Json::array()}}}},
        "draw.1.allowed[0]: expected"},
-      {"run_start_spacing_s", Json{{"2", -5}}, "run_start_spacing_s.2: must not be negative"},
+      {"run_start_spacing_s", Json{{"2", -5}}, "run_start_spacing_s.2: must be 0..3600, got -5"},
   };
   auto base = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/rules.json");
   ASSERT_TRUE(base);
@@ -97,6 +107,35 @@ TEST(ClockConfig, BadRulesNameTheKey) {
     j[c.json_patch_key] = c.value;
     auto r = parse_rules(j);
     ASSERT_FALSE(r) << c.json_patch_key;
+    EXPECT_NE(r.error().message.find(c.expected), std::string::npos) << r.error().message;
+  }
+}
+
+// services.json's clock section: wrong types and nonsense are refused by key
+// (rate_hz 1e308 sent ~14k datagrams a second).
+TEST(ClockConfig, BadServiceSettingsNameTheKey) {
+  struct Case {
+    Json patch;  // merged into "clock"
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {{{"broadcast", {{"rate_hz", 1e308}}}}, "clock.broadcast.rate_hz: must be 10..100"},
+      {{{"broadcast", {{"rate_hz", "10"}}}}, "clock.broadcast.rate_hz: expected a number"},
+      {{{"broadcast", {{"port", -1}}}}, "clock.broadcast.port: not a UDP port"},
+      {{{"broadcast", {{"mode", "shout"}}}}, "clock.broadcast.mode: expected"},
+      {{{"draw_seed", -1}}, "clock.draw_seed: expected an integer >= 0"},
+      {{{"draw_seed", 1.5}}, "clock.draw_seed: expected an integer >= 0"},
+      {{{"draw_seed", "7"}}, "clock.draw_seed: expected an integer >= 0"},
+      {{{"journal", 5}}, "clock.journal: expected a string"},
+  };
+  auto base = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/services.json");
+  ASSERT_TRUE(base);
+  ASSERT_TRUE(parse_services(*base));
+  for (const auto& c : cases) {
+    Json j = *base;
+    j["clock"].merge_patch(c.patch);
+    auto r = parse_services(j);
+    ASSERT_FALSE(r) << c.patch.dump();
     EXPECT_NE(r.error().message.find(c.expected), std::string::npos) << r.error().message;
   }
 }

@@ -28,6 +28,10 @@ int main(int argc, char** argv) {
   }
   if (*seed_opt) options.seed = seed;
   options.config_dir = raf::find_config_dir(common.config_dir);
+  if (auto config = raf::clock::ClockService::check_config(options); !config) {
+    spdlog::critical("raf-clock: {}", config.error().message);
+    return 2;
+  }
   raf::install_shutdown_handlers();
   auto service = raf::clock::ClockService::create(options);
   if (!service) {

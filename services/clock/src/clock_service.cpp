@@ -15,6 +15,8 @@ namespace {
 
 constexpr std::int64_t kMsNs = 1'000'000;
 constexpr std::int64_t kTickPeriodNs = 1'000'000'000;  // clock.run "tick": late joiners
+constexpr int kRobotBatch = 256;                       // datagrams read per loop iteration
+constexpr int kRobotReceiveBuffer = 1 << 20;
 
 Result<Json> load(const std::filesystem::path& file) {
   return load_json_file(file);
@@ -58,19 +60,29 @@ std::optional<std::string> unknown_argument(const proto::CommandRequest& r,
   return std::nullopt;
 }
 
-// An optional integer argument; an error when present but not an integer.
+// Rounds are small; trial ids stay within what a browser's JavaScript
+// number holds exactly (2^53 - 1), so the web view shows the real id.
+constexpr std::int64_t kMaxRoundArg = 1000;
+constexpr std::int64_t kMaxTrialId = (std::int64_t{1} << 53) - 1;
+
+// An optional integer argument in [lo, hi]; an error when present but not an
+// integer or out of range (never truncated: 4294967299 is not round 3).
 template <class T>
 std::optional<std::string> optional_integer(const proto::CommandRequest& r, const std::string& key,
+                                            std::int64_t lo, std::int64_t hi,
                                             std::optional<T>& out) {
   if (!r.args.is_object() || !r.args.contains(key)) return std::nullopt;
-  if (!r.args[key].is_number_integer()) return r.command + ": args." + key + " must be an integer";
-  out = r.args[key].get<T>();
+  auto value = json_integer_in(r.args[key], lo, hi);
+  if (!value)
+    return r.command + ": args." + key + " must be an integer in " + std::to_string(lo) + ".." +
+           std::to_string(hi);
+  out = static_cast<T>(*value);
   return std::nullopt;
 }
 
 }  // namespace
 
-Result<std::unique_ptr<ClockService>> ClockService::create(const ServiceOptions& options) {
+Result<ClockService::Parsed> ClockService::parse_config(const ServiceOptions& options) {
   const auto& dir = options.config_dir;
   auto rules_json = load(dir / "rules.json");
   if (!rules_json) return rules_json.error();
@@ -80,6 +92,8 @@ Result<std::unique_ptr<ClockService>> ClockService::create(const ServiceOptions&
   if (!services_json) return services_json.error();
   auto service = parse_services(*services_json, (dir / "services.json").string());
   if (!service) return service.error();
+  auto zmq = ZmqSettings::parse(services_json->value("zmq", Json()));
+  if (!zmq) return make_error((dir / "services.json").string() + ": " + zmq.error().message);
   auto field = load_field(dir / "field.json");
   if (!field) return field.error();
 
@@ -94,9 +108,21 @@ Result<std::unique_ptr<ClockService>> ClockService::create(const ServiceOptions&
     cfg.fixed_draw = options.fixed_draw;
   }
   if (!options.journal.empty()) service->journal = options.journal;
+  return Parsed{cfg, *service, layout_from_field(*field), *zmq};
+}
+
+Status ClockService::check_config(const ServiceOptions& options) {
+  auto parsed = parse_config(options);
+  if (!parsed) return parsed.error();
+  return Ok{};
+}
+
+Result<std::unique_ptr<ClockService>> ClockService::create(const ServiceOptions& options) {
+  auto parsed = parse_config(options);
+  if (!parsed) return parsed.error();
   std::unique_ptr<ClockService> svc(
-      new ClockService(cfg, *service, layout_from_field(*field), options));
-  svc->zmq_ = ZmqSettings::from_json(services_json->value("zmq", Json::object()));
+      new ClockService(parsed->rules, parsed->service, parsed->layout, options));
+  svc->zmq_ = parsed->zmq;
   if (auto st = svc->resume_from_journal(); !st) return st.error();
   if (auto st = svc->open_sockets(); !st) return st.error();
   return svc;
@@ -160,6 +186,8 @@ Status ClockService::open_sockets() {
   auto robot = UdpSocket::bind(service_.robot_udp_bind, clock_.config().robot.port);
   if (!robot) return make_error("robot protocol socket: " + robot.error().message);
   robot_udp_.emplace(std::move(*robot));
+  // Room for a burst while the loop is busy elsewhere (the kernel caps it).
+  (void)robot_udp_->set_receive_buffer(kRobotReceiveBuffer);
   auto display = UdpSocket::bind("0.0.0.0", 0);
   if (!display) return make_error("display socket: " + display.error().message);
   display_udp_.emplace(std::move(*display));
@@ -242,11 +270,18 @@ RobotView ClockService::robot_view(std::int64_t now) const {
 }
 
 void ClockService::read_robots() {
-  // A bounded batch, so that a flood cannot starve the other sockets.
-  for (int i = 0; i < 64; ++i) {
+  // A bounded batch, so that a flood cannot starve the other sockets; and a
+  // budget per address, so that one address cannot take the answers (and
+  // the receive buffer) from the other robots: over budget a request costs
+  // only its read.
+  for (int i = 0; i < kRobotBatch; ++i) {
     auto dg = robot_udp_->receive(std::chrono::milliseconds(0), 2048);
     if (!dg) return;
     ++counters_.robot_requests;
+    if (!robot_budget_.allow(dg->from.address, mono_ns())) {
+      ++counters_.robot_throttled;
+      continue;
+    }
     auto answer =
         answer_robot(dg->data, robot_view(mono_ns()), clock_.config().robot, dg->truncated);
     if (answer.is_error()) {
@@ -359,7 +394,10 @@ Json ClockService::status_json(std::int64_t now) const {
             {"MBP", board.machine_b}}},
           {"draw_seed", clock_.config().draw_seed},
           {"referee", referee},
-          {"robot", {{"requests", counters_.robot_requests}, {"errors", counters_.robot_errors}}},
+          {"robot",
+           {{"requests", counters_.robot_requests},
+            {"errors", counters_.robot_errors},
+            {"throttled", counters_.robot_throttled}}},
           {"display",
            {{"seq", display_seq_},
             {"sent", counters_.datagrams_sent},
@@ -374,15 +412,20 @@ proto::CommandReply ClockService::handle_command(const proto::CommandRequest& r)
   if (r.command == "start_trial") {
     known = {"round", "trial_id"};
     StartTrial c;
-    if (auto bad = optional_integer(r, "round", c.round)) return make_error_reply(r.id, *bad);
-    if (auto bad = optional_integer(r, "trial_id", c.trial_id)) return make_error_reply(r.id, *bad);
+    if (auto bad = optional_integer(r, "round", 1, kMaxRoundArg, c.round))
+      return make_error_reply(r.id, *bad);
+    if (auto bad = optional_integer(r, "trial_id", 1, kMaxTrialId, c.trial_id))
+      return make_error_reply(r.id, *bad);
+    if (!c.trial_id && state_.trial_id >= kMaxTrialId)
+      return make_error_reply(r.id, "start_trial: the trial ids are used up; give args.trial_id");
     change = c;
   } else if (r.command == "stop_trial") {
     change = StopTrial{};
   } else if (r.command == "start_run") {
     known = {"round"};
     StartRun c;
-    if (auto bad = optional_integer(r, "round", c.round)) return make_error_reply(r.id, *bad);
+    if (auto bad = optional_integer(r, "round", 1, kMaxRoundArg, c.round))
+      return make_error_reply(r.id, *bad);
     change = c;
   } else if (r.command == "stop_run") {
     change = StopRun{};
@@ -390,9 +433,11 @@ proto::CommandReply ClockService::handle_command(const proto::CommandRequest& r)
     change = NextRound{};
   } else if (r.command == "set_round") {
     known = {"round"};
-    if (!r.args.is_object() || !r.args.contains("round") || !r.args["round"].is_number_integer())
-      return make_error_reply(r.id, "set_round needs args.round, an integer (1..3)");
-    change = SetRound{r.args["round"].get<int>()};
+    std::optional<int> round;
+    if (auto bad = optional_integer(r, "round", 1, kMaxRoundArg, round))
+      return make_error_reply(r.id, *bad);
+    if (!round) return make_error_reply(r.id, "set_round needs args.round, an integer (1..3)");
+    change = SetRound{*round};
   } else if (r.command != "status") {
     return make_error_reply(r.id, "unknown command '" + r.command +
                                       "' (known: start_trial, stop_trial, start_run, stop_run, "

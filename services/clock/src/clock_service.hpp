@@ -16,6 +16,7 @@
 #include "raf/command_server.hpp"
 #include "raf/proto/clock.hpp"
 #include "raf/proto/referee.hpp"
+#include "raf/source_budget.hpp"
 #include "raf/udp.hpp"
 #include "raf/zmq_util.hpp"
 
@@ -30,7 +31,8 @@ struct ServiceOptions {
 
 struct Counters {
   std::uint64_t robot_requests = 0;
-  std::uint64_t robot_errors = 0;  // unknown, empty or oversized requests
+  std::uint64_t robot_errors = 0;     // unknown, empty or oversized requests
+  std::uint64_t robot_throttled = 0;  // over one address's budget: not answered
   std::uint64_t datagrams_sent = 0;
   std::uint64_t datagram_send_errors = 0;
   std::uint64_t referee_states = 0;
@@ -40,10 +42,20 @@ struct Counters {
 class ClockService {
  public:
   static Result<std::unique_ptr<ClockService>> create(const ServiceOptions& options);
+  // Only the configuration (rules.json, services.json, field.json): an error
+  // names the file and key; the main exits 2 on it.
+  static Status check_config(const ServiceOptions& options);
   // Runs until shutdown_requested(); the exit code.
   int run();
 
  private:
+  struct Parsed {
+    ClockConfig rules;
+    ServiceConfig service;
+    SlotLayout layout;
+    ZmqSettings zmq;
+  };
+  static Result<Parsed> parse_config(const ServiceOptions& options);
   ClockService(ClockConfig rules, ServiceConfig service, SlotLayout layout,
                const ServiceOptions& options);
   Status open_sockets();
@@ -87,6 +99,9 @@ class ClockService {
   std::int64_t next_broadcast_mono_ = 0;
   std::int64_t next_tick_mono_ = 0;
   Counters counters_;
+  // 50 requests a second per robot address on average, 100 at once: several
+  // times what a robot's controller needs, a small share of the loop.
+  SourceBudget robot_budget_{50, 100};
   bool send_error_logged_ = false;
 };
 

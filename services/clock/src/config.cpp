@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <sstream>
 
 #include "raf/parse.hpp"
 
@@ -21,13 +22,32 @@ std::vector<char> parse_letters(const JsonReader& r) {
   return out;
 }
 
+// Rounds are numbered from 1; the rules have three, a league may have more.
+constexpr int kMaxRound = 1000;
+
 int parse_round_key(const JsonReader& parent, const std::string& key) {
-  if (const auto round = parse_int(key, 1, std::numeric_limits<int>::max())) return *round;
-  parent.at(key).fail("the key must be a round number (1, 2, 3)");
+  if (const auto round = parse_int(key, 1, kMaxRound)) return *round;
+  parent.at(key).fail("the key must be a round number (1.." + std::to_string(kMaxRound) + ")");
+}
+
+std::string shortest(double v) {
+  std::ostringstream out;
+  out << v;
+  return out.str();
+}
+
+// A number within [lo, hi] (JSON has no NaN; 1e308 is a number too).
+double bounded_number(const JsonReader& r, const std::string& key, double lo, double hi) {
+  const double v = r.number(key);
+  if (!(v >= lo && v <= hi))
+    r.at(key).fail("must be " + shortest(lo) + ".." + shortest(hi) + ", got " + shortest(v));
+  return v;
 }
 
 std::map<int, DrawRule> parse_draw(const JsonReader& r, std::size_t slots) {
   std::map<int, DrawRule> out;
+  if (!r.json().is_object() || r.json().empty())
+    r.fail("needs the draw rule of each round, e.g. {\"1\": {\"allowed\": [\"B\"], ...}}");
   for (const auto& [key, value] : r.json().items()) {
     int round = parse_round_key(r, key);
     JsonReader rule = r.at(key);
@@ -47,8 +67,7 @@ std::map<int, DrawRule> parse_draw(const JsonReader& r, std::size_t slots) {
 std::map<int, double> parse_spacing(const JsonReader& r) {
   std::map<int, double> out;
   for (const auto& [key, value] : r.json().items()) {
-    double s = r.number(key);
-    if (s < 0) r.at(key).fail("must not be negative");
+    double s = bounded_number(r, key, 0, 3600);
     out[parse_round_key(r, key)] = s;
   }
   return out;
@@ -69,7 +88,7 @@ RobotProtocolConfig parse_robot(const JsonReader& r) {
   if (empty.size() != 1) r.at("empty_slot").fail("expected one character");
   c.empty_slot = empty[0];
   int max = r.integer_or("max_request_bytes", static_cast<int>(c.max_request_bytes));
-  if (max < 4) r.at("max_request_bytes").fail("must be at least 4");
+  if (max < 4 || max > 2048) r.at("max_request_bytes").fail("must be 4..2048");
   c.max_request_bytes = static_cast<std::size_t>(max);
   return c;
 }
@@ -87,8 +106,8 @@ BroadcastConfig parse_broadcast(const JsonReader& r) {
   if (r.has("mode")) b.mode = parse_mode(r.at("mode"));
   b.address = r.string_or("address", b.address);
   if (r.has("port")) b.port = parse_port(r, "port");
-  b.rate_hz = r.number_or("rate_hz", b.rate_hz);
-  if (b.rate_hz < 10) r.at("rate_hz").fail("must be at least 10 (displays need >= 10 Hz)");
+  // >= 10 Hz for the displays; <= 100 Hz so that a typo cannot flood the network.
+  if (r.has("rate_hz")) b.rate_hz = bounded_number(r, "rate_hz", 10, 100);
   if (r.has("targets")) {
     JsonReader t = r.at("targets");
     for (std::size_t i = 0; i < t.size(); ++i) {
@@ -129,13 +148,15 @@ Result<ClockConfig> parse_rules(const Json& rules, const std::string& where) {
   try {
     JsonReader r(rules, "");
     ClockConfig c;
-    c.trial_duration_s = r.number("trial_duration_s");
-    if (c.trial_duration_s <= 0) r.at("trial_duration_s").fail("must be positive");
+    c.trial_duration_s = bounded_number(r, "trial_duration_s", 1, 86400);
     if (r.has("incoming_part_ids")) {
       JsonReader ids = r.at("incoming_part_ids");
       c.incoming_part_ids.clear();
-      for (std::size_t i = 0; i < ids.size(); ++i)
-        c.incoming_part_ids.push_back(static_cast<int>(ids.at(i).as_number()));
+      for (std::size_t i = 0; i < ids.size(); ++i) {
+        auto id = json_integer_in(ids.at(i).json(), 0, std::numeric_limits<int>::max());
+        if (!id) ids.at(i).fail("expected a part id, an integer 0..2147483647");
+        c.incoming_part_ids.push_back(static_cast<int>(*id));
+      }
       if (c.incoming_part_ids.empty()) ids.fail("needs at least one part id");
     }
     c.run_start_spacing_s = parse_spacing(r.at("run_start_spacing_s"));
@@ -161,9 +182,10 @@ Result<ServiceConfig> parse_services(const Json& services, const std::string& wh
     c.robot_udp_bind = r.string_or("robot_udp_bind", c.robot_udp_bind);
     if (r.has("broadcast")) c.broadcast = parse_broadcast(r.at("broadcast"));
     if (r.has("draw_seed")) {
-      double seed = r.number("draw_seed");
-      if (seed < 0) r.at("draw_seed").fail("must not be negative");
-      c.draw_seed = static_cast<std::uint64_t>(seed);
+      auto seed = json_integer_in(r.at("draw_seed").json(), 0,
+                                  std::numeric_limits<std::int64_t>::max());
+      if (!seed) r.at("draw_seed").fail("expected an integer >= 0");
+      c.draw_seed = static_cast<std::uint64_t>(*seed);
     }
     c.curve_server_keys = r.string_or("curve_server_keys", "");
     c.curve_allowed_clients = r.string_or("curve_allowed_clients", "");

@@ -269,11 +269,14 @@ std::string CommandServer::answer(const std::string& body, const Handler& handle
   return proto::encode(reply);
 }
 
-int CommandServer::serve(std::chrono::milliseconds timeout, const Handler& handler) {
+int CommandServer::serve(std::chrono::milliseconds timeout, const Handler& handler,
+                         int max_batch) {
   int answered = 0;
   auto wait = timeout;
   try {
-    while (auto request = recv_router_request(socket_, wait)) {
+    while (answered < max_batch) {
+      auto request = recv_router_request(socket_, wait);
+      if (!request) break;
       const auto reply = answer(request->body, handler);
       if (!send_router_reply(socket_, *request, reply)) ++stats_.failed_replies;
       ++answered;

@@ -1,9 +1,23 @@
 #include "raf/json_file.hpp"
 
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 namespace raf {
+
+std::optional<std::int64_t> json_integer_in(const Json& value, std::int64_t lo, std::int64_t hi) {
+  if (!value.is_number_integer()) return std::nullopt;
+  if (value.is_number_unsigned()) {
+    const auto u = value.get<std::uint64_t>();
+    if (hi < 0 || u > static_cast<std::uint64_t>(hi)) return std::nullopt;
+    const auto v = static_cast<std::int64_t>(u);
+    return v < lo ? std::nullopt : std::optional<std::int64_t>(v);
+  }
+  const auto v = value.get<std::int64_t>();
+  if (v < lo || v > hi) return std::nullopt;
+  return v;
+}
 
 Result<Json> load_json_file(const std::filesystem::path& path) {
   std::ifstream in(path);
@@ -59,8 +73,11 @@ double JsonReader::number_or(const std::string& key, double fallback) const {
 
 int JsonReader::integer(const std::string& key) const {
   JsonReader v = at(key);
-  if (!v.json().is_number_integer()) v.fail("expected an integer");
-  return v.json().get<int>();
+  if (!v.json().is_number_integer()) v.fail("expected an integer, got " + std::string(v.json().type_name()));
+  auto value = json_integer_in(v.json(), std::numeric_limits<int>::min(),
+                               std::numeric_limits<int>::max());
+  if (!value) v.fail("integer " + v.json().dump() + " out of range");
+  return static_cast<int>(*value);
 }
 
 int JsonReader::integer_or(const std::string& key, int fallback) const {

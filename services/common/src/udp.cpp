@@ -70,6 +70,12 @@ Status UdpSocket::enable_broadcast() {
   return Ok{};
 }
 
+Status UdpSocket::set_receive_buffer(int bytes) {
+  if (::setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &bytes, sizeof bytes) != 0)
+    return errno_error("SO_RCVBUF");
+  return Ok{};
+}
+
 Status UdpSocket::join_multicast(const std::string& group) {
   ip_mreq req{};
   if (inet_pton(AF_INET, group.c_str(), &req.imr_multiaddr) != 1)

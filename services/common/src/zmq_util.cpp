@@ -2,14 +2,38 @@
 
 namespace raf {
 
-ZmqSettings ZmqSettings::from_json(const Json& j) {
+namespace {
+
+// One integer setting of the "zmq" object, type- and range-checked.
+template <class T>
+void read_setting(const Json& zmq, const char* key, std::int64_t lo, std::int64_t hi, T& out) {
+  if (!zmq.contains(key)) return;
+  const Json& v = zmq.at(key);
+  if (!v.is_number_integer())
+    throw KeyError{std::string("zmq.") + key,
+                   std::string("expected an integer, got ") + v.type_name()};
+  auto value = json_integer_in(v, lo, hi);
+  if (!value)
+    throw KeyError{std::string("zmq.") + key, "must be " + std::to_string(lo) + ".." +
+                                                  std::to_string(hi) + ", got " + v.dump()};
+  out = static_cast<T>(*value);
+}
+
+}  // namespace
+
+Result<ZmqSettings> ZmqSettings::parse(const Json& zmq) {
   ZmqSettings s;
-  if (!j.is_object()) return s;
-  s.max_message_bytes = j.value("max_message_bytes", s.max_message_bytes);
-  s.reconnect_ivl_ms = j.value("reconnect_ivl_ms", s.reconnect_ivl_ms);
-  s.reconnect_ivl_max_ms = j.value("reconnect_ivl_max_ms", s.reconnect_ivl_max_ms);
-  s.sndhwm = j.value("sndhwm", s.sndhwm);
-  s.rcvhwm = j.value("rcvhwm", s.rcvhwm);
+  if (zmq.is_null()) return s;
+  if (!zmq.is_object()) return make_error("zmq: expected an object");
+  try {
+    read_setting(zmq, "max_message_bytes", 1024, std::int64_t{1} << 30, s.max_message_bytes);
+    read_setting(zmq, "reconnect_ivl_ms", 1, 60'000, s.reconnect_ivl_ms);
+    read_setting(zmq, "reconnect_ivl_max_ms", 0, 600'000, s.reconnect_ivl_max_ms);
+    read_setting(zmq, "sndhwm", 1, 1'000'000, s.sndhwm);
+    read_setting(zmq, "rcvhwm", 1, 1'000'000, s.rcvhwm);
+  } catch (const KeyError& e) {
+    return make_error(e.key + ": " + e.reason);
+  }
   return s;
 }
 

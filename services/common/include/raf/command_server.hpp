@@ -85,9 +85,13 @@ class CommandServer {
   CommandServer(const CommandServer&) = delete;
   CommandServer& operator=(const CommandServer&) = delete;
 
-  // Waits up to `timeout` for requests and answers every one that is ready;
+  // Waits up to `timeout` for requests and answers those that are ready, at
+  // most `max_batch` of them, so that a flood of commands cannot starve the
+  // service's other sockets and timers (the rest wait for the next call);
   // returns how many were answered.
-  int serve(std::chrono::milliseconds timeout, const Handler& handler);
+  static constexpr int kDefaultBatch = 16;
+  int serve(std::chrono::milliseconds timeout, const Handler& handler,
+            int max_batch = kDefaultBatch);
   // The socket, for a service that polls it together with others; after it
   // is readable call serve(0ms, handler).
   zmq::socket_t& socket() { return socket_; }

@@ -1,7 +1,9 @@
 // Reading configuration JSON with errors that name the file and the offending key.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -10,6 +12,10 @@
 namespace raf {
 
 using Json = nlohmann::json;
+
+// An integer JSON value within [lo, hi], else nullopt: a float, a string or a
+// number out of range (2^32 + 1 where an int is wanted) is never truncated.
+std::optional<std::int64_t> json_integer_in(const Json& value, std::int64_t lo, std::int64_t hi);
 
 // Parses a JSON file; the error names the path and the parser's reason.
 Result<Json> load_json_file(const std::filesystem::path& path);

@@ -36,6 +36,8 @@ class UdpSocket {
                                 bool reuse_address = false);
   Status enable_broadcast();
   Status join_multicast(const std::string& group);
+  // SO_RCVBUF: how many bytes may wait unread (the kernel may cap it).
+  Status set_receive_buffer(int bytes);
 
   Status send_to(const UdpPeer& to, const std::string& data);
   // Waits up to `timeout`; nullopt on timeout.

@@ -19,8 +19,10 @@ struct ZmqSettings {
   int sndhwm = 1000;
   int rcvhwm = 1000;
 
-  // From the "zmq" object of services.json; missing keys keep the defaults.
-  static ZmqSettings from_json(const Json& j);
+  // From the "zmq" object of services.json (null: all defaults); missing
+  // keys keep the defaults; a wrong type or a value out of range is an error
+  // naming the key ("zmq.max_message_bytes: expected an integer, got string").
+  static Result<ZmqSettings> parse(const Json& zmq);
 };
 
 // A socket with the settings applied (linger 0 so a stop never hangs).
