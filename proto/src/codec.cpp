@@ -87,7 +87,46 @@ DecodeError fail(DecodeError::Kind kind, std::string field, std::string reason) 
   return DecodeError{kind, std::move(field), std::move(reason)};
 }
 
+bool is_negative(const Json& j) {
+  return j.is_number_integer() && !j.is_number_unsigned() && j.get<std::int64_t>() < 0;
+}
+
+bool same_integer(const Json& a, const Json& b) {
+  if (is_negative(a) != is_negative(b)) return false;
+  if (is_negative(a)) return a.get<std::int64_t>() == b.get<std::int64_t>();
+  return a.get<std::uint64_t>() == b.get<std::uint64_t>();
+}
+
+std::optional<DecodeError> compare_integers(const Json& original, const Json& kept,
+                                            const std::string& path) {
+  if (original.is_number_integer()) {
+    // A field of floating type holds any integer the schema allows; only an
+    // integer field can wrap.
+    if (kept.is_number_integer() && !same_integer(original, kept))
+      return fail(DecodeError::Kind::Invalid, path.empty() ? "(message)" : path,
+                  "integer " + original.dump() + " out of range");
+    return std::nullopt;
+  }
+  if (original.is_object() && kept.is_object()) {
+    for (const auto& [key, value] : original.items()) {
+      auto it = kept.find(key);
+      if (it == kept.end()) continue;
+      if (auto err = compare_integers(value, *it, path.empty() ? key : path + "." + key))
+        return err;
+    }
+  } else if (original.is_array() && kept.is_array()) {
+    for (std::size_t i = 0; i < original.size() && i < kept.size(); ++i)
+      if (auto err = compare_integers(original[i], kept[i], path + "[" + std::to_string(i) + "]"))
+        return err;
+  }
+  return std::nullopt;
+}
+
 }  // namespace
+
+std::optional<DecodeError> integers_out_of_range(const Json& original, const Json& reencoded) {
+  return compare_integers(original, reencoded, "");
+}
 
 const char* to_string(DecodeError::Kind kind) {
   switch (kind) {

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -186,4 +187,32 @@ TEST(Codec, EncodedMessagesCarryTheirSchema) {
   Json j = Json::parse(encode(r));
   EXPECT_EQ(j["schema"], "raf.command.reply/1");
   EXPECT_TRUE(decode<CommandReply>(j.dump()));
+}
+
+// nlohmann's get<int>() wraps 2^32 + 41 to 41: such a part would alias part
+// 41. Every integer the struct cannot hold is an error naming its field.
+TEST(Codec, RejectsIntegersTheFieldCannotHoldInsteadOfWrappingThem) {
+  Json j = Json::parse(example("detections"));
+  j["parts"][0]["id"] = 4294967296LL + 41;
+  auto d = decode<Detections>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(d.error->field, "parts[0].id") << d.error->message();
+  EXPECT_NE(d.error->reason.find("out of range"), std::string::npos) << d.error->message();
+
+  Json run = Json::parse(example("clock.run"));
+  run["trial_id"] = std::numeric_limits<std::uint64_t>::max();  // would be -1 as int64
+  auto r = decode<ClockRun>(run.dump());
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error->field, "trial_id") << r.error->message();
+
+  Json state = Json::parse(example("referee.state"));
+  state["score"] = 4294967297LL;  // would be +1
+  auto s = decode<RefereeState>(state.dump());
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error->field, "score") << s.error->message();
+
+  // The largest values that fit still decode, and floating fields take integers.
+  run["trial_id"] = std::numeric_limits<std::int64_t>::max();
+  run["run_time_s"] = 12;
+  EXPECT_TRUE(decode<ClockRun>(run.dump())) << decode<ClockRun>(run.dump()).error->message();
 }

@@ -73,6 +73,12 @@ raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& exp
 // Reads just the "schema" field, for routing a message before decoding it.
 std::optional<SchemaId> peek_schema(const Json& doc);
 
+// Every integer of `original` that the typed value kept (`reencoded` is the
+// value encoded again): nlohmann's get<int>() truncates 4294967297 to 1, so
+// a number the struct's field cannot hold must be an error, not a wrap.
+// nullopt when every integer survived.
+std::optional<DecodeError> integers_out_of_range(const Json& original, const Json& reencoded);
+
 // Typed decode: T must have `static inline const SchemaId kSchema` and
 // nlohmann from_json/to_json.
 template <class T>
@@ -93,7 +99,12 @@ Decoded<T> decode(std::string_view bytes, std::size_t max_bytes = kDefaultMaxByt
   }
   try {
     out.value = doc->template get<T>();
+    if (auto err = integers_out_of_range(*doc, Json(*out.value))) {
+      out.value.reset();
+      out.error = err;
+    }
   } catch (const Json::exception& e) {
+    out.value.reset();
     out.error = DecodeError{DecodeError::Kind::Invalid, "(message)", e.what()};
   }
   return out;
