@@ -4,6 +4,8 @@
 #include <sqlite3.h>
 #include <unistd.h>
 
+#include <fstream>
+
 #include "raf/referee/journal.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
@@ -130,6 +132,156 @@ TEST(Journal, ACorruptSnapshotIsAnErrorNotAFreshMatch) {
   auto rec = (*j)->recover(env.ctx());
   ASSERT_FALSE(rec);
   EXPECT_NE(rec.error().message.find("snapshot"), std::string::npos) << rec.error().message;
+}
+
+namespace fs = std::filesystem;
+
+// A journal of a whole round-3 run, and the state after each of its changes.
+std::vector<State> write_round3_journal(const fs::path& file, const Context& ctx) {
+  std::vector<State> after(1);  // after[seq]; after[0] is the fresh state
+  auto j = Journal::open(file, 7);
+  EXPECT_TRUE(j) << j.error().message;
+  State s;
+  auto step = [&](const Change& c) {
+    State next = feed(**j, s, c, ctx);
+    if (next.journal_seq != s.journal_seq) after.push_back(next);
+    s = next;
+  };
+  auto draw = *parse_parts_spec(raf::test::kRound3Parts);
+  step({"clock", TrialStarted{kT0, 1, 3}});
+  step({"clock", RunStarted{kT0, 1, 3, 1, draw}});
+  raf::test::Script script(kT0, raf::test::kStartSlots);
+  raf::test::round3_first_half(script, 2);
+  raf::test::round3_second_half(script, 2);
+  for (const auto& f : script.frames()) step({"camera", to_frame(f)});
+  step({"clock", RunStopped{s.now_ns + 1}});
+  return after;
+}
+
+void copy_cut(const fs::path& from, const fs::path& to, std::uintmax_t bytes) {
+  fs::copy_file(from, to, fs::copy_options::overwrite_existing);
+  fs::resize_file(to, bytes);
+}
+
+// A damaged copy opens cut back to a change that really was journalled, with
+// the state it had then, says so when it cut anything, and takes new changes.
+void expect_cut_back_and_going_on(const fs::path& file, const std::vector<State>& after,
+                                  const Context& ctx, const std::string& what) {
+  const std::uint64_t total = after.size() - 1;
+  std::uint64_t kept = 0;
+  {
+    auto j = Journal::open(file);
+    ASSERT_TRUE(j) << what << ": " << j.error().message;
+    auto rec = (*j)->recover(ctx);
+    ASSERT_TRUE(rec) << what << ": " << rec.error().message;
+    kept = rec->last_seq;
+    ASSERT_LE(kept, total) << what;
+    EXPECT_TRUE(rec->state == after[kept]) << what << ": kept " << kept;
+    if (kept < total) {
+      EXPECT_NE((*j)->repair_note().find("cut back to change " + std::to_string(kept)),
+                std::string::npos)
+          << what << ": " << (*j)->repair_note();
+    }
+    // Journalling goes on (it failed on a UNIQUE constraint before).
+    State next = feed(**j, rec->state, {"op", TrialStarted{kT0 + 1, 99, 1}}, ctx);
+    EXPECT_EQ(next.journal_seq, kept + 1) << what;
+  }
+  auto again = Journal::open(file);
+  ASSERT_TRUE(again) << what;
+  EXPECT_EQ((*again)->repair_note(), "") << what;
+  auto rec = (*again)->recover(ctx);
+  ASSERT_TRUE(rec) << what << ": " << rec.error().message;
+  EXPECT_EQ(rec->last_seq, kept + 1) << what;
+  EXPECT_EQ(rec->state.trial_id, 99) << what;
+}
+
+std::uintmax_t page_size(const fs::path& file) {
+  sqlite3* db = nullptr;
+  sqlite3_open(file.c_str(), &db);
+  sqlite3_stmt* st = nullptr;
+  sqlite3_prepare_v2(db, "PRAGMA page_size", -1, &st, nullptr);
+  sqlite3_step(st);
+  const auto size = static_cast<std::uintmax_t>(sqlite3_column_int64(st, 0));
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  return size;
+}
+
+TEST(Journal, CutAtEveryPageBoundaryItResumesFromTheLastGoodChangeAndGoesOn) {
+  Env env;
+  const auto original = env.dir / "whole.sqlite";
+  const auto after = write_round3_journal(original, env.ctx());
+  ASSERT_GT(after.size(), 50u);
+  const auto page = page_size(original);
+  const auto size = fs::file_size(original);
+  ASSERT_GT(size / page, 3u) << "the journal should span several pages";
+  for (std::uintmax_t cut = page; cut < size; cut += page) {
+    const auto copy = env.dir / ("cut-" + std::to_string(cut) + ".sqlite");
+    copy_cut(original, copy, cut);
+    expect_cut_back_and_going_on(copy, after, env.ctx(),
+                                 "cut at " + std::to_string(cut) + " of " + std::to_string(size));
+  }
+}
+
+TEST(Journal, ACorruptLastPageIsCutBackReportedAndTheDamagedFileKept) {
+  Env env;
+  const auto file = env.dir / "j.sqlite";
+  const auto after = write_round3_journal(file, env.ctx());
+  const auto page = page_size(file);
+  const auto size = fs::file_size(file);
+  {
+    std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(size - page));
+    const std::string junk(page, '\xa5');
+    f.write(junk.data(), static_cast<std::streamsize>(junk.size()));
+  }
+  expect_cut_back_and_going_on(file, after, env.ctx(), "last page overwritten");
+  bool kept_aside = false;
+  for (const auto& e : fs::directory_iterator(env.dir))
+    kept_aside |= e.path().filename().string().rfind("j.sqlite.damaged-", 0) == 0;
+  EXPECT_TRUE(kept_aside) << "the damaged file must be kept for the organisers";
+}
+
+TEST(Journal, AnEmptyOrForeignFileIsRefusedUnlessANewJournalIsAskedFor) {
+  Env env;
+  const auto empty = env.dir / "empty.sqlite";
+  std::ofstream(empty).close();
+  auto refused = Journal::open(empty);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find("is empty (0 bytes)"), std::string::npos)
+      << refused.error().message;
+  EXPECT_NE(refused.error().message.find("--new-journal"), std::string::npos);
+  EXPECT_TRUE(fs::exists(empty));
+
+  const auto text = env.dir / "notes.txt";
+  std::ofstream(text) << "the match notes, not a journal\n";
+  auto foreign = Journal::open(text);
+  ASSERT_FALSE(foreign);
+  EXPECT_NE(foreign.error().message.find("is not an SQLite file"), std::string::npos)
+      << foreign.error().message;
+
+  const auto other = env.dir / "other.sqlite";
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(other.c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db, "CREATE TABLE teams (name TEXT)", nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  auto not_ours = Journal::open(other);
+  ASSERT_FALSE(not_ours);
+  EXPECT_NE(not_ours.error().message.find("not a referee journal"), std::string::npos)
+      << not_ours.error().message;
+
+  auto fresh = Journal::open(empty, 50, /*start_new=*/true);
+  ASSERT_TRUE(fresh) << fresh.error().message;
+  EXPECT_NE((*fresh)->repair_note().find("kept as"), std::string::npos)
+      << (*fresh)->repair_note();
+  EXPECT_EQ((*fresh)->last_seq(), 0u);
+  int aside = 0;
+  for (const auto& e : fs::directory_iterator(env.dir))
+    aside += e.path().filename().string().rfind("empty.sqlite.replaced-", 0) == 0;
+  EXPECT_EQ(aside, 1);
 }
 
 }  // namespace

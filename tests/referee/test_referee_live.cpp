@@ -6,9 +6,11 @@
 
 #include <fstream>
 #include <functional>
+#include <limits>
 
 #include "process.hpp"
 #include "raf/command_server.hpp"
+#include "raf/json_file.hpp"
 #include "raf/proto/all.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
@@ -464,3 +466,185 @@ TEST(RefereeLive, ARefereeStartedMidRunLearnsTheRunFromTheClockTicks) {
 }
 
 }  // namespace
+
+namespace {
+
+// `clients` DEALER sockets that send `status` without waiting for replies,
+// for `seconds` or `max_each` requests each (the flood is bounded).
+int flood_status(const std::string& endpoint, int clients, double seconds, int max_each) {
+  std::atomic<int> sent{0};
+  std::vector<std::thread> threads;
+  for (int c = 0; c < clients; ++c) {
+    threads.emplace_back([&, c] {
+      zmq::context_t ctx(1);
+      zmq::socket_t s(ctx, zmq::socket_type::dealer);
+      s.set(zmq::sockopt::linger, 0);
+      s.connect(endpoint);
+      raf::proto::CommandRequest r;
+      r.command = "status";
+      r.stamp_ns = 1;
+      const auto start = std::chrono::steady_clock::now();
+      for (int i = 0; i < max_each && std::chrono::steady_clock::now() - start <
+                                          std::chrono::duration<double>(seconds);
+           ++i) {
+        r.seq = static_cast<std::uint64_t>(i + 1);
+        r.id = "flood" + std::to_string(c) + "-" + std::to_string(i);
+        if (s.send(zmq::buffer(raf::proto::encode(r)), zmq::send_flags::dontwait)) ++sent;
+        zmq::message_t reply;
+        while (s.recv(reply, zmq::recv_flags::dontwait)) {
+        }
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  return sent.load();
+}
+
+}  // namespace
+
+TEST(RefereeLive, ACommandFloodLeavesTheStatePublishingAndTheCameraTheirShare) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  const auto t0 = rig.start_round3_run();
+  ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.run_active; }));
+  Script script(t0, raf::test::kStartSlots);
+  script.hold(0.1);
+
+  std::atomic<int> flooded{0};
+  std::thread flood([&] { flooded = flood_status(rig.cmd_ep(), 2, 4.0, 400000); });
+  std::this_thread::sleep_for(500ms);
+  // A frame every 100 ms while the flood runs: each must reach referee.state.
+  const auto from = std::chrono::steady_clock::now();
+  int frames = 0, seen = 0;
+  while (std::chrono::steady_clock::now() - from < 3s) {
+    auto d = script.frames().front();
+    d.t_capture_ns = raf::wall_ns();
+    d.seq = static_cast<std::uint64_t>(++frames);
+    d.stamp_ns = d.t_capture_ns;
+    rig.publish_detections(d);
+    if (rig.wait_state(after_frame(d.t_capture_ns), 400ms)) ++seen;
+  }
+  flood.join();
+  std::printf("command flood: %d requests; %d of %d frames reached referee.state\n",
+              flooded.load(), seen, frames);
+  EXPECT_GT(flooded.load(), 2000) << "the flood did not flood";
+  EXPECT_GE(seen, 0.9 * frames);
+  EXPECT_TRUE(rig.running()) << rig.log();
+}
+
+// Integers out of range are refused by name, never wrapped (a delta of
+// 4294967297 counted as +1, part 2^32 + 41 aliased part 41), and a draw of
+// more than 16 parts is refused where it arrives: referee.state could not
+// carry it, and the clock and the web view would drop every state after it.
+TEST(RefereeLive, OutOfRangeIntegersAndOversizedDrawsAreRefusedAndChangeNothing) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  ASSERT_TRUE(rig.command("start_trial", {{"round", 3}}));
+  Json many = Json::array();
+  std::string many_spec;
+  for (int i = 0; i < 20; ++i) {
+    many.push_back({{"slot", i + 1}, {"id", 40 + i}, {"type", "B"}});
+    many_spec += (i ? "," : "") + std::to_string(40 + i) + ":B";
+  }
+  const Json aliased = Json::array({{{"slot", 1}, {"id", 4294967296LL + 41}, {"type", "G"}}});
+  struct Case {
+    std::string command;
+    Json args;
+    std::string says;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"start_run", {{"parts", many}}, "at most 16 parts, got 20"},
+           {"start_run", {{"parts", many_spec}}, "at most 16 parts, got 20"},
+           {"start_run", {{"parts", aliased}}, "parts[0].id must be an integer"},
+           {"start_run", {{"parts", "40:B"}, {"round", 4294967299LL}}, "round must be an integer"},
+           {"score", {{"delta", 4294967297LL}, {"reason", "wrap"}}, "delta must be an integer"},
+           {"set_round", {{"round", 4294967299LL}}, "round must be an integer"},
+           {"start_trial", {{"trial_id", std::numeric_limits<std::int64_t>::max()}},
+            "trial_id must be an integer"},
+       }) {
+    auto r = rig.command(c.command, c.args);
+    ASSERT_TRUE(r) << c.command;
+    EXPECT_FALSE(r->ok) << c.command << " " << c.args.dump();
+    EXPECT_NE(r->error.value_or("").find(c.says), std::string::npos)
+        << c.command << " -> " << r->error.value_or("");
+  }
+  auto status = rig.command("status");
+  ASSERT_TRUE(status && status->ok);
+  EXPECT_EQ(status->result["score"], 0);
+  EXPECT_FALSE(status->result["run_active"].get<bool>());
+  // Sixteen parts is the limit, and such a state still decodes everywhere.
+  Json sixteen = many;
+  while (sixteen.size() > 16) sixteen.erase(sixteen.size() - 1);
+  auto run = rig.command("start_run", {{"parts", sixteen}});
+  ASSERT_TRUE(run && run->ok) << (run ? run->error.value_or("") : run.error().message);
+  auto state = rig.wait_state([](const auto& s) { return s.run_active && s.parts.size() == 16; });
+  EXPECT_TRUE(state) << rig.log();
+}
+
+// A 0-byte journal (a wrong path, a disk that was wiped) used to start a
+// fresh match without a word: it is refused, and --new-journal starts anew
+// keeping the old file beside.
+TEST(RefereeLive, AnEmptyJournalIsRefusedAndNewJournalStartsANewOne) {
+  raf::test::TempDir dir("referee-empty-journal");
+  const auto journal = dir.path() / "referee.sqlite";
+  std::ofstream(journal).close();
+  const auto refused = raf::test::run_capture(
+      "timeout 20 " + raf::test::binary("services/referee/raf-referee") + " --journal " +
+      journal.string() + " --pub tcp://127.0.0.1:0 --cmd tcp://127.0.0.1:0 2>&1");
+  EXPECT_EQ(refused.exit_code, 1) << refused.out;
+  EXPECT_NE(refused.out.find("is empty (0 bytes)"), std::string::npos) << refused.out;
+  EXPECT_NE(refused.out.find("--new-journal"), std::string::npos) << refused.out;
+
+  Rig rig({"--new-journal"});
+  std::ofstream(rig.dir() / "referee.sqlite").close();
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  auto status = rig.command("status");
+  ASSERT_TRUE(status && status->ok);
+  EXPECT_NE(status->result.value("journal_repair", "").find("kept as"), std::string::npos)
+      << status->result.dump();
+  ASSERT_TRUE(rig.command("start_trial", {{"round", 1}}));
+  auto again = rig.command("status");
+  ASSERT_TRUE(again && again->ok);
+  EXPECT_TRUE(again->result["trial_active"].get<bool>());
+}
+
+// A wrong type in services.json aborted the referee (SIGABRT, no key named);
+// nonsense was clamped or accepted. Both are usage errors now: exit code 2
+// and the key in the message.
+TEST(RefereeLive, ABadConfigValueExitsWithCode2NamingTheKey) {
+  struct Case {
+    std::string file, section, key;
+    Json value;
+    std::string says;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"services.json", "referee", "state_republish_s", "1",
+            "referee.state_republish_s: expected a number, got string"},
+           {"services.json", "referee", "state_republish_s", 1e308,
+            "referee.state_republish_s: must be 0.1..1"},
+           {"services.json", "referee", "journal", 5, "referee.journal: expected a string"},
+           {"services.json", "zmq", "max_message_bytes", "8M",
+            "zmq.max_message_bytes: expected an integer, got string"},
+           {"services.json", "zmq", "sndhwm", 4294967297LL, "zmq.sndhwm: must be 1..1000000"},
+           {"rules.json", "", "trial_duration_s", 1e308, "trial_duration_s: must be 1..86400"},
+           {"rules.json", "", "machine_processing_delay_s", "30",
+            "machine_processing_delay_s: expected a number"},
+       }) {
+    raf::test::TempDir dir("referee-config");
+    std::filesystem::copy(std::filesystem::path(RAF_SOURCE_DIR) / "config", dir.path(),
+                          std::filesystem::copy_options::recursive);
+    const auto file = dir.path() / c.file;
+    Json doc = *raf::load_json_file(file);
+    (c.section.empty() ? doc : doc[c.section])[c.key] = c.value;
+    std::ofstream(file) << doc.dump(1);
+    const auto out = raf::test::run_capture(
+        "timeout 20 " + raf::test::binary("services/referee/raf-referee") + " --config " +
+        dir.path().string() + " --journal " + (dir.path() / "j.sqlite").string() +
+        " --pub tcp://127.0.0.1:0 --cmd tcp://127.0.0.1:0 2>&1");
+    EXPECT_EQ(out.exit_code, 2) << c.key << ": " << out.out;
+    EXPECT_NE(out.out.find(c.says), std::string::npos) << c.key << ": " << out.out;
+  }
+}

@@ -2,6 +2,11 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <fstream>
+
 namespace raf::referee {
 
 namespace {
@@ -58,7 +63,14 @@ class Statement {
     sqlite3_bind_text(stmt_, i, v.c_str(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
   }
   void bind_null(int i) { sqlite3_bind_null(stmt_, i); }
-  int step() { return sqlite3_step(stmt_); }
+  void bind_value(int i, sqlite3_value* v) { sqlite3_bind_value(stmt_, i, v); }
+  void reset() {
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+  }
+  int step() { return stmt_ ? sqlite3_step(stmt_) : SQLITE_MISUSE; }
+  int columns() const { return sqlite3_column_count(stmt_); }
+  sqlite3_value* value(int col) const { return sqlite3_column_value(stmt_, col); }
   std::int64_t int64(int col) const { return sqlite3_column_int64(stmt_, col); }
   double real(int col) const { return sqlite3_column_double(stmt_, col); }
   bool is_null(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
@@ -78,10 +90,209 @@ Error sql_error(sqlite3* db, const std::string& what) {
 
 }  // namespace
 
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string stamp_suffix() {
+  const auto now = std::chrono::system_clock::now().time_since_epoch();
+  return std::to_string(std::chrono::duration_cast<std::chrono::seconds>(now).count());
+}
+
+// Moves the file and its WAL companions aside; the new name.
+Result<fs::path> move_aside(const fs::path& file, const std::string& why) {
+  const fs::path to = file.string() + "." + why + "-" + stamp_suffix();
+  std::error_code ec;
+  fs::rename(file, to, ec);
+  if (ec) return make_error("journal " + file.string() + ": cannot move it aside: " + ec.message());
+  for (const char* companion : {"-wal", "-shm"}) {
+    const fs::path c = file.string() + companion;
+    if (fs::exists(c, ec)) fs::rename(c, to.string() + companion, ec);
+  }
+  return to;
+}
+
+enum class FileKind { Missing, Empty, NotSqlite, Sqlite };
+
+FileKind classify(const fs::path& file) {
+  std::error_code ec;
+  if (!fs::exists(file, ec)) return FileKind::Missing;
+  if (fs::file_size(file, ec) == 0 && !ec) return FileKind::Empty;
+  std::ifstream in(file, std::ios::binary);
+  char header[16] = {};
+  in.read(header, sizeof header);
+  return in.gcount() == 16 && std::memcmp(header, "SQLite format 3", 16) == 0 ? FileKind::Sqlite
+                                                                             : FileKind::NotSqlite;
+}
+
+struct Sqlite {
+  sqlite3* db = nullptr;
+  ~Sqlite() { sqlite3_close(db); }
+};
+
+// Tables of an SQLite file; nullopt when even its schema cannot be read.
+std::optional<std::vector<std::string>> tables(sqlite3* db) {
+  Statement st(db, "SELECT name FROM sqlite_master WHERE type = 'table'");
+  if (!st.ok()) return std::nullopt;
+  std::vector<std::string> names;
+  int rc;
+  while ((rc = st.step()) == SQLITE_ROW) names.push_back(st.text(0));
+  if (rc != SQLITE_DONE) return std::nullopt;
+  return names;
+}
+
+// Why the file is damaged, or "" when its pages check and every change reads.
+std::string damage(sqlite3* db) {
+  {
+    Statement check(db, "PRAGMA quick_check");
+    if (!check.ok()) return std::string("quick_check: ") + sqlite3_errmsg(db);
+    const int rc = check.step();
+    if (rc != SQLITE_ROW) return std::string("quick_check: ") + sqlite3_errmsg(db);
+    if (check.text(0) != "ok") return "quick_check: " + check.text(0);
+  }
+  Statement scan(db, "SELECT seq, change FROM journal ORDER BY seq");
+  if (!scan.ok()) return std::string("journal table: ") + sqlite3_errmsg(db);
+  std::int64_t expected = 0;
+  int rc;
+  while ((rc = scan.step()) == SQLITE_ROW) {
+    if (scan.int64(0) != ++expected) return "change " + std::to_string(expected) + " is missing";
+    if (Json::parse(scan.text(1), nullptr, false).is_discarded())
+      return "change " + std::to_string(expected) + " does not read";
+  }
+  if (rc != SQLITE_DONE) return std::string("reading the changes: ") + sqlite3_errmsg(db);
+  return "";
+}
+
+struct Salvaged {
+  std::int64_t last_seq = 0;
+  std::int64_t last_t_ns = 0;
+};
+
+// Copies every readable change up to the first damaged or missing one, with
+// its events and the history rows before it, into `out` (a new journal).
+Result<Salvaged> salvage(sqlite3* from, sqlite3* out) {
+  Salvaged kept;
+  auto exec = [&](const char* sql) { return sqlite3_exec(out, sql, nullptr, nullptr, nullptr); };
+  if (exec(kSchemaSql) != SQLITE_OK || exec("BEGIN;") != SQLITE_OK)
+    return sql_error(out, "new journal");
+  {
+    Statement scan(from, "SELECT seq, t_ns, origin, kind, change, state FROM journal ORDER BY seq");
+    Statement put(out,
+                  "INSERT INTO journal (seq, t_ns, origin, kind, change, state) "
+                  "VALUES (?, ?, ?, ?, ?, ?)");
+    if (!put.ok()) return sql_error(out, "prepare copy");
+    while (scan.ok() && scan.step() == SQLITE_ROW) {
+      if (scan.int64(0) != kept.last_seq + 1) break;
+      if (Json::parse(scan.text(4), nullptr, false).is_discarded()) break;
+      if (!scan.is_null(5) && Json::parse(scan.text(5), nullptr, false).is_discarded()) break;
+      put.reset();
+      put.bind(1, scan.int64(0));
+      put.bind(2, scan.int64(1));
+      put.bind(3, scan.text(2));
+      put.bind(4, scan.text(3));
+      put.bind(5, scan.text(4));
+      if (scan.is_null(5)) {
+        put.bind_null(6);
+      } else {
+        put.bind(6, scan.text(5));
+      }
+      if (put.step() != SQLITE_DONE) return sql_error(out, "copy change");
+      kept.last_seq = scan.int64(0);
+      kept.last_t_ns = scan.int64(1);
+    }
+  }
+  // The derived tables: what reads and is not after the cut.
+  const std::string limit = std::to_string(kept.last_seq), t = std::to_string(kept.last_t_ns);
+  const std::vector<std::pair<std::string, std::string>> copies = {
+      {"SELECT journal_seq, idx, type, body FROM events WHERE journal_seq <= " + limit,
+       "INSERT INTO events VALUES (?, ?, ?, ?)"},
+      {"SELECT trial_id, round, started_ns, CASE WHEN stopped_ns <= " + t +
+           " THEN stopped_ns ELSE 0 END FROM trials WHERE started_ns <= " + t,
+       "INSERT INTO trials VALUES (?, ?, ?, ?)"},
+      {"SELECT * FROM runs WHERE stopped_ns <= " + t, "INSERT INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?)"},
+  };
+  for (const auto& [select, insert] : copies) {
+    Statement scan(from, select.c_str());
+    Statement put(out, insert.c_str());
+    if (!put.ok()) return sql_error(out, "prepare copy");
+    while (scan.ok() && scan.step() == SQLITE_ROW) {
+      put.reset();
+      for (int c = 0; c < scan.columns(); ++c) put.bind_value(c + 1, scan.value(c));
+      if (put.step() != SQLITE_DONE) break;  // a damaged duplicate: history only
+    }
+  }
+  if (exec("COMMIT;") != SQLITE_OK) return sql_error(out, "commit copy");
+  return kept;
+}
+
+// Cuts a damaged journal back to its last good change; the note to report.
+Result<std::string> repair(const fs::path& file, const std::string& why) {
+  const fs::path fresh = file.string() + ".repair-" + stamp_suffix();
+  Salvaged kept;
+  {
+    Sqlite from, out;
+    if (sqlite3_open_v2(file.c_str(), &from.db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK)
+      return make_error("journal " + file.string() + ": " + sqlite3_errmsg(from.db));
+    if (sqlite3_open(fresh.c_str(), &out.db) != SQLITE_OK)
+      return make_error("journal " + fresh.string() + ": " + sqlite3_errmsg(out.db));
+    auto copied = salvage(from.db, out.db);
+    if (!copied) return copied.error();
+    kept = *copied;
+  }
+  auto aside = move_aside(file, "damaged");
+  if (!aside) return aside.error();
+  std::error_code ec;
+  fs::rename(fresh, file, ec);
+  if (ec) return make_error("journal " + file.string() + ": cannot put the repaired copy in place: " +
+                            ec.message());
+  return "journal " + file.string() + " was damaged (" + why + "): cut back to change " +
+         std::to_string(kept.last_seq) + ", the last good one; the damaged file is kept as " +
+         aside->string();
+}
+
+// Refuses, or (start_new) moves aside, a file that is not a journal.
+Result<std::string> check_file(const fs::path& file, bool start_new) {
+  const FileKind kind = classify(file);
+  if (kind == FileKind::Missing) return std::string();
+  std::string foreign;
+  if (kind == FileKind::Empty) foreign = "is empty (0 bytes)";
+  if (kind == FileKind::NotSqlite) foreign = "is not an SQLite file";
+  std::string damaged;
+  if (kind == FileKind::Sqlite) {
+    Sqlite probe;
+    if (sqlite3_open_v2(file.c_str(), &probe.db, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
+      foreign = std::string("cannot be opened: ") + sqlite3_errmsg(probe.db);
+    } else if (auto names = tables(probe.db); !names) {
+      foreign = "has a schema that does not read (damaged at its first page)";
+    } else if (std::find(names->begin(), names->end(), "journal") == names->end()) {
+      foreign = names->empty() ? "is an SQLite file with no tables"
+                               : "is an SQLite file but not a referee journal";
+    } else {
+      damaged = damage(probe.db);
+    }
+  }
+  if (!foreign.empty()) {
+    if (!start_new)
+      return make_error("journal " + file.string() + " " + foreign +
+                        ": refusing to start a new match over it (check the path, or give "
+                        "--new-journal to keep it aside and start a new journal)");
+    auto aside = move_aside(file, "replaced");
+    if (!aside) return aside.error();
+    return "journal " + file.string() + " " + foreign + ": kept as " + aside->string() +
+           "; a new journal was started (--new-journal)";
+  }
+  if (!damaged.empty()) return repair(file, damaged);
+  return std::string();
+}
+
+}  // namespace
+
 Result<std::unique_ptr<Journal>> Journal::open(const std::filesystem::path& file,
-                                               int snapshot_every) {
+                                               int snapshot_every, bool start_new) {
   std::error_code ec;
   if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path(), ec);
+  auto note = check_file(file, start_new);
+  if (!note) return note.error();
   sqlite3* db = nullptr;
   if (sqlite3_open(file.c_str(), &db) != SQLITE_OK) {
     auto err = make_error("journal " + file.string() + ": " + sqlite3_errmsg(db));
@@ -89,6 +300,7 @@ Result<std::unique_ptr<Journal>> Journal::open(const std::filesystem::path& file
     return err;
   }
   std::unique_ptr<Journal> journal(new Journal(db, std::max(1, snapshot_every)));
+  journal->repair_note_ = *note;
   sqlite3_busy_timeout(db, 2000);
   for (const char* sql : {"PRAGMA journal_mode=WAL;", "PRAGMA synchronous=FULL;", kSchemaSql}) {
     if (auto st = journal->exec(sql); !st) {
@@ -220,7 +432,8 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
   if (!st.ok()) return sql_error(db_, "prepare replay");
   st.bind(1, from_seq);
   out.last_seq = static_cast<std::uint64_t>(from_seq);
-  while (st.step() == SQLITE_ROW) {
+  int rc;
+  while ((rc = st.step()) == SQLITE_ROW) {
     const auto seq = st.int64(0);
     auto change = change_from_json(Json::parse(st.text(1), nullptr, false));
     if (!change)
@@ -229,6 +442,8 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
     out.last_seq = static_cast<std::uint64_t>(seq);
     ++out.replayed;
   }
+  // A replay that stopped early must not pass for the whole journal.
+  if (rc != SQLITE_DONE) return sql_error(db_, "replay after change " + std::to_string(out.last_seq));
   out.state.journal_seq = out.last_seq;
   return out;
 }

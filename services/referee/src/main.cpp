@@ -24,6 +24,7 @@ using namespace raf::referee;
 struct Flags {
   CommonOptions common;
   std::string journal;
+  bool new_journal = false;
   std::string detections, clock, pub, cmd;
   std::string curve_key;
   std::vector<std::string> allow;
@@ -48,18 +49,38 @@ Result<Loaded> load_config(const Flags& flags) {
   if (!rules) return rules.error();
   auto services = load_json_file(dir / "services.json");
   if (!services) return services.error();
+  if (!services->is_object()) return make_error((dir / "services.json").string() + ": expected an object");
   if (flags.machine_delay_s) rules->machine_processing_delay_s = *flags.machine_delay_s;
   if (flags.dwell_s) rules->placement_dwell_s = *flags.dwell_s;
   return Loaded{std::move(*field), std::move(*rules), std::move(*services)};
 }
 
+// A flag, else the config's string, else the default; a config value that is
+// not a string is an error naming the key.
 std::string pick(const std::string& flag, const Json& section, const char* key,
                  const std::string& fallback) {
   if (!flag.empty()) return flag;
-  if (section.is_object() && section.contains(key) && section[key].is_string()) {
+  if (section.is_object() && section.contains(key)) {
+    if (!section[key].is_string())
+      throw KeyError{std::string("referee.") + key,
+                     std::string("expected a string, got ") + section[key].type_name()};
     return section[key].get<std::string>();
   }
   return fallback;
+}
+
+// referee.state_republish_s: the contract is a full state at least once a
+// second, and more often than 10 Hz is a flood.
+double republish_s(const Json& referee) {
+  if (!referee.contains("state_republish_s")) return 1.0;
+  const Json& v = referee["state_republish_s"];
+  if (!v.is_number())
+    throw KeyError{"referee.state_republish_s",
+                   std::string("expected a number, got ") + v.type_name()};
+  const double s = v.get<double>();
+  if (!(s >= 0.1 && s <= 1.0))
+    throw KeyError{"referee.state_republish_s", "must be 0.1..1 (seconds), got " + v.dump()};
+  return s;
 }
 
 Result<std::optional<CurveServerOptions>> curve_options(const Flags& flags, const Json& referee) {
@@ -198,6 +219,9 @@ int main(int argc, char** argv) {
   add_common_options(app, flags.common);
   app.add_option("--journal", flags.journal,
                  "SQLite journal (default: services.json referee.journal)");
+  app.add_flag("--new-journal", flags.new_journal,
+               "Start a new journal when the file is empty or not a referee journal (it is "
+               "kept beside, renamed); without it such a file is refused");
   app.add_option("--detections", flags.detections, "Detections endpoint to connect to");
   app.add_option("--clock", flags.clock, "clock.run endpoint to connect to");
   app.add_option("--pub", flags.pub, "Endpoint to publish referee.state and referee.event on");
@@ -225,22 +249,37 @@ int main(int argc, char** argv) {
   auto cfg = load_config(flags);
   if (!cfg) {
     spdlog::error("{}", cfg.error().message);
-    return 1;
+    return 2;  // a configuration error, like a bad flag
   }
   const Json referee = cfg->services.value("referee", Json::object());
-  const std::string journal = pick(flags.journal, referee, "journal", "var/referee.sqlite");
+  ServiceOptions options;
+  std::string journal;
+  try {
+    if (!referee.is_object()) throw KeyError{"referee", "expected an object"};
+    journal = pick(flags.journal, referee, "journal", "var/referee.sqlite");
+    options.detections_connect =
+        pick(flags.detections, referee, "detections_connect", options.detections_connect);
+    options.clock_connect = pick(flags.clock, referee, "clock_connect", options.clock_connect);
+    options.pub_bind = pick(flags.pub, referee, "pub_bind", options.pub_bind);
+    options.cmd_bind = pick(flags.cmd, referee, "cmd_bind", options.cmd_bind);
+    options.state_republish_s = republish_s(referee);
+    (void)pick("", referee, "curve_server_key", "");
+    (void)pick("", referee, "curve_allow", "");
+  } catch (const KeyError& e) {
+    spdlog::error("services.json: {}: {}", e.key, e.reason);
+    return 2;
+  }
+  auto zmq = ZmqSettings::parse(cfg->services.value("zmq", Json()));
+  if (!zmq) {
+    spdlog::error("services.json: {}", zmq.error().message);
+    return 2;
+  }
+  options.zmq = *zmq;
   if (!flags.replay.empty()) return run_replay(flags, *cfg);
   if (*history) return run_history(journal, flags.history_json);
 
-  ServiceOptions options;
   options.journal = journal;
-  options.detections_connect =
-      pick(flags.detections, referee, "detections_connect", options.detections_connect);
-  options.clock_connect = pick(flags.clock, referee, "clock_connect", options.clock_connect);
-  options.pub_bind = pick(flags.pub, referee, "pub_bind", options.pub_bind);
-  options.cmd_bind = pick(flags.cmd, referee, "cmd_bind", options.cmd_bind);
-  options.state_republish_s = std::clamp(referee.value("state_republish_s", 1.0), 0.1, 1.0);
-  options.zmq = ZmqSettings::from_json(cfg->services.value("zmq", Json::object()));
+  options.new_journal = flags.new_journal;
   auto curve = curve_options(flags, referee);
   if (!curve) {
     spdlog::error("{}", curve.error().message);

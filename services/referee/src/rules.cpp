@@ -1,6 +1,7 @@
 #include "raf/referee/rules.hpp"
 
 #include <limits>
+#include <sstream>
 
 #include "raf/json_file.hpp"
 #include "raf/parse.hpp"
@@ -24,22 +25,33 @@ std::optional<std::string> optional_string(const JsonReader& r, const std::strin
   return r.string(key);
 }
 
+// A number in [lo, hi] when present, else the fallback.
+double bounded_or(const JsonReader& r, const std::string& key, double fallback, double lo,
+                  double hi) {
+  const double v = r.number_or(key, fallback);
+  if (!(v >= lo && v <= hi)) {
+    std::ostringstream range;
+    range << "must be " << lo << ".." << hi << ", got " << v;
+    r.at(key).fail(range.str());
+  }
+  return v;
+}
+
 Rules parse_rules(const JsonReader& r) {
   Rules rules;
-  rules.trial_duration_s = r.number_or("trial_duration_s", rules.trial_duration_s);
+  rules.trial_duration_s = bounded_or(r, "trial_duration_s", rules.trial_duration_s, 1, 86400);
   rules.machine_processing_delay_s =
-      r.number_or("machine_processing_delay_s", rules.machine_processing_delay_s);
-  rules.placement_dwell_s = r.number_or("placement_dwell_s", rules.placement_dwell_s);
-  rules.placement_still_mm = r.number_or("placement_still_mm", rules.placement_still_mm);
-  if (rules.placement_dwell_s < 0) r.at("placement_dwell_s").fail("must be >= 0");
-  if (rules.machine_processing_delay_s < 0) r.at("machine_processing_delay_s").fail("must be >= 0");
+      bounded_or(r, "machine_processing_delay_s", rules.machine_processing_delay_s, 0, 3600);
+  rules.placement_dwell_s = bounded_or(r, "placement_dwell_s", rules.placement_dwell_s, 0, 60);
+  rules.placement_still_mm =
+      bounded_or(r, "placement_still_mm", rules.placement_still_mm, 0.1, 1000);
   if (r.has("run_start_spacing_s")) {
     const auto spacing = r.at("run_start_spacing_s");
     for (const auto& [key, value] : spacing.json().items()) {
       (void)value;
       const auto round = parse_int(key, 1, std::numeric_limits<int>::max());
       if (!round) spacing.at(key).fail("key must be a round number");
-      rules.run_start_spacing_s[*round] = spacing.number(key);
+      rules.run_start_spacing_s[*round] = bounded_or(spacing, key, 0, 0, 3600);
     }
   }
   if (r.has("types")) {
@@ -53,6 +65,7 @@ Rules parse_rules(const JsonReader& r) {
       pt.machine = optional_string(t, "next_machine");
       pt.becomes = optional_string(t, "becomes");
       pt.max_points = t.integer_or("max_points", 1);
+      if (pt.max_points < 0 || pt.max_points > 100) t.at("max_points").fail("must be 0..100");
       rules.types[letter] = pt;
     }
   }

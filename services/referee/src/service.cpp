@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <cerrno>
+#include <limits>
 #include <map>
 
 #include "raf/proto/clock.hpp"
@@ -46,10 +47,35 @@ std::optional<ChangeBody> clock_change(const proto::ClockRun& m) {
   return std::nullopt;
 }
 
-int int_arg(const Json& args, const std::string& key, int fallback) {
+// Bounds of the operator's integer arguments: never truncated (a delta of
+// 4294967297 is not +1), trial ids within what a browser shows exactly.
+constexpr std::int64_t kMaxScoreDelta = 1000;
+constexpr std::int64_t kMaxTrialId = (std::int64_t{1} << 53) - 1;
+constexpr std::int64_t kMaxRoundArg = 1000;
+constexpr std::int64_t kMaxRunArg = 1'000'000;
+// referee.state carries at most 16 parts (its schema's maxItems): a larger
+// draw would make every state undecodable for the clock and the web view.
+constexpr std::size_t kMaxDrawnParts = 16;
+
+int int_arg(const Json& args, const std::string& key, int fallback, std::int64_t lo,
+            std::int64_t hi) {
   if (!args.contains(key)) return fallback;
-  if (!args[key].is_number_integer()) throw std::invalid_argument(key + " must be an integer");
-  return args[key].get<int>();
+  auto value = json_integer_in(args[key], lo, hi);
+  if (!value) {
+    throw std::invalid_argument(key + " must be an integer in " + std::to_string(lo) + ".." +
+                                std::to_string(hi));
+  }
+  return static_cast<int>(*value);
+}
+
+std::int64_t trial_id_arg(const Json& args) {
+  if (!args.contains("trial_id")) return 0;
+  auto value = json_integer_in(args["trial_id"], 1, kMaxTrialId);
+  if (!value) {
+    throw std::invalid_argument("trial_id must be an integer in 1.." +
+                                std::to_string(kMaxTrialId));
+  }
+  return *value;
 }
 
 std::string string_arg(const Json& args, const std::string& key) {
@@ -58,21 +84,41 @@ std::string string_arg(const Json& args, const std::string& key) {
   return args[key].get<std::string>();
 }
 
+proto::DrawnPart drawn_part(const Json& item, std::size_t index) {
+  const std::string where = "parts[" + std::to_string(index) + "]";
+  if (!item.is_object()) throw std::invalid_argument(where + " must be {slot, id, type}");
+  auto slot = item.contains("slot") ? json_integer_in(item["slot"], 1, 1000) : std::nullopt;
+  auto id = item.contains("id") ? json_integer_in(item["id"], 0, std::numeric_limits<int>::max())
+                                : std::nullopt;
+  if (!slot) throw std::invalid_argument(where + ".slot must be an integer in 1..1000");
+  if (!id) throw std::invalid_argument(where + ".id must be an integer in 0..2147483647");
+  if (!item.contains("type") || !item["type"].is_string())
+    throw std::invalid_argument(where + ".type must be a string");
+  return {static_cast<int>(*slot), static_cast<int>(*id), item["type"].get<std::string>()};
+}
+
 // The draw of an operator's start_run: "parts": "40:B,41:G" or a list of
-// {"slot", "id", "type"}.
+// {"slot", "id", "type"}; at most kMaxDrawnParts.
 std::vector<proto::DrawnPart> draw_arg(const Json& args) {
   if (!args.contains("parts")) throw std::invalid_argument("start_run needs parts (ID:TYPE,...)");
   const auto& parts = args["parts"];
+  std::vector<proto::DrawnPart> draw;
+  const auto too_many = [](std::size_t n) {
+    return std::invalid_argument("start_run: at most " + std::to_string(kMaxDrawnParts) +
+                                 " parts, got " + std::to_string(n));
+  };
   if (parts.is_string()) {
-    auto draw = parse_parts_spec(parts.get<std::string>());
-    if (!draw) throw std::invalid_argument(draw.error().message);
-    return *draw;
-  }
-  try {
-    return parts.get<std::vector<proto::DrawnPart>>();
-  } catch (const Json::exception&) {
+    auto spec = parse_parts_spec(parts.get<std::string>());
+    if (!spec) throw std::invalid_argument(spec.error().message);
+    draw = std::move(*spec);
+  } else if (parts.is_array()) {
+    if (parts.size() > kMaxDrawnParts) throw too_many(parts.size());
+    for (std::size_t i = 0; i < parts.size(); ++i) draw.push_back(drawn_part(parts[i], i));
+  } else {
     throw std::invalid_argument("parts must be \"ID:TYPE,...\" or [{slot, id, type}]");
   }
+  if (draw.size() > kMaxDrawnParts) throw too_many(draw.size());
+  return draw;
 }
 
 class Service {
@@ -103,12 +149,13 @@ class Service {
 
  private:
   bool open() {
-    auto journal = Journal::open(options_.journal);
+    auto journal = Journal::open(options_.journal, 50, options_.new_journal);
     if (!journal) {
       spdlog::error("{}", journal.error().message);
       return false;
     }
     journal_ = std::move(*journal);
+    if (!journal_->repair_note().empty()) spdlog::error("{}", journal_->repair_note());
     auto recovered = journal_->recover(ctx_);
     if (!recovered) {
       spdlog::error("{}", recovered.error().message);
@@ -282,25 +329,28 @@ class Service {
     if (r.command == "status") {
       reply.result = proto::to_json_doc(to_proto(state_));
       reply.result["bad_messages"] = bad_.to_json();
+      if (!journal_->repair_note().empty()) reply.result["journal_repair"] = journal_->repair_note();
       reply.result["commands"] = {{"requests", commands_->stats().requests},
                                   {"malformed", commands_->stats().malformed},
                                   {"denied", commands_->stats().denied}};
       return reply;
     } else if (r.command == "score") {
-      body = ManualScore{t, int_arg(args, "delta", 0), string_arg(args, "reason"), by};
+      body = ManualScore{t, int_arg(args, "delta", 0, -kMaxScoreDelta, kMaxScoreDelta),
+                         string_arg(args, "reason"), by};
     } else if (r.command == "reset_run") {
       body = ResetRun{t, by};
     } else if (r.command == "start_trial") {
-      body = TrialStarted{t, int_arg(args, "trial_id", 0), int_arg(args, "round", state_.round)};
+      body = TrialStarted{t, trial_id_arg(args),
+                          int_arg(args, "round", state_.round, 1, kMaxRoundArg)};
     } else if (r.command == "stop_trial") {
       body = TrialStopped{t};
     } else if (r.command == "start_run") {
-      body = RunStarted{t, state_.trial_id, int_arg(args, "round", state_.round),
-                        int_arg(args, "run", 0), draw_arg(args)};
+      body = RunStarted{t, state_.trial_id, int_arg(args, "round", state_.round, 1, kMaxRoundArg),
+                        int_arg(args, "run", 0, 0, kMaxRunArg), draw_arg(args)};
     } else if (r.command == "stop_run") {
       body = RunStopped{t};
     } else if (r.command == "set_round") {
-      body = RoundSet{t, int_arg(args, "round", 0)};
+      body = RoundSet{t, int_arg(args, "round", 0, 1, kMaxRoundArg)};
     } else if (r.command == "next_round") {
       body = RoundSet{t, state_.round + 1};
     } else {

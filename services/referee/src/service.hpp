@@ -19,6 +19,7 @@ struct ServiceOptions {
   std::string pub_bind = "tcp://*:5552";
   std::string cmd_bind = "tcp://*:5553";
   std::filesystem::path journal = "var/referee.sqlite";
+  bool new_journal = false;  // an empty or foreign journal file is moved aside, not refused
   double state_republish_s = 1.0;
   ZmqSettings zmq;
   std::optional<CurveServerOptions> curve;

@@ -3,6 +3,14 @@
 // the resulting state is published. A snapshot of the whole state is stored
 // with every change that caused events and every `snapshot_every` changes,
 // so recovery loads the last snapshot and replays the few changes after it.
+//
+// What is opened must be a journal: a 0-byte file or a file that is not this
+// referee's SQLite journal is refused (it may be the wrong path; a fresh
+// match would silently replace the real one) unless the operator asks for a
+// new journal, and then the old file is kept beside it. A journal whose
+// last pages are damaged (a disk or power fault) is cut back to its last
+// good change: the good changes are copied into a new file, the damaged one
+// is kept beside it, and the cut is reported (repair_note()).
 #pragma once
 
 #include <filesystem>
@@ -31,8 +39,10 @@ struct TrialRow {
 
 class Journal {
  public:
+  // `start_new`: an empty or foreign file is moved aside (to
+  // FILE.replaced-STAMP) and a new journal is made in its place.
   static Result<std::unique_ptr<Journal>> open(const std::filesystem::path& file,
-                                               int snapshot_every = 50);
+                                               int snapshot_every = 50, bool start_new = false);
   ~Journal();
   Journal(const Journal&) = delete;
   Journal& operator=(const Journal&) = delete;
@@ -52,6 +62,8 @@ class Journal {
 
   Result<std::vector<TrialRow>> history() const;
   std::uint64_t last_seq() const { return last_seq_; }
+  // What open() did to a damaged or replaced file ("" when nothing).
+  const std::string& repair_note() const { return repair_note_; }
 
  private:
   Journal(sqlite3* db, int snapshot_every) : db_(db), snapshot_every_(snapshot_every) {}
@@ -63,6 +75,7 @@ class Journal {
   int snapshot_every_ = 50;
   std::uint64_t last_seq_ = 0;
   int since_snapshot_ = 0;
+  std::string repair_note_;
 };
 
 }  // namespace raf::referee
