@@ -8,7 +8,7 @@ target_link_libraries(raf_web PUBLIC raf_common raf_proto PRIVATE raf_warnings)
 # raf-web: the gateway (HTTP via Debian's cpp-httplib, which is a compiled
 # library there: link it and use its ABI defines from pkg-config).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
-add_library(raf_web_gateway src/gateway.cpp)
+add_library(raf_web_gateway src/gateway.cpp src/http_front.cpp)
 target_include_directories(raf_web_gateway PUBLIC include)
 target_link_libraries(raf_web_gateway PUBLIC raf_web raf_net raf_runtime PkgConfig::HTTPLIB
                                              Threads::Threads PRIVATE raf_warnings)

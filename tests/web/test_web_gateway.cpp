@@ -3,6 +3,12 @@
 #include "raf/command_server.hpp"
 #include "web_fixture.hpp"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 namespace raf::test {
 namespace {
 
@@ -322,6 +328,21 @@ TEST_F(WebGatewayTest, MalformedAndOversizedRequestsGetClearErrorsAndForwardNoth
   EXPECT_EQ(get_json("/api/health")["ok"], true);
 }
 
+// Paths with bytes that are not UTF-8 are echoed in the error body: it must
+// still be valid JSON, and raf-web must not abort (it did on GET /%ff).
+TEST_F(WebGatewayTest, PathsThatAreNotUtf8GetA404AndServingGoesOn) {
+  start_gateway();
+  for (const char* path : {"/%ff", "/%c3%28", "/api/%ff", "/api/%fe%ff/x", "/%ff%ff%ff.html"}) {
+    auto res = client().Get(path);
+    ASSERT_TRUE(res) << path << ": no answer (raf-web died?)";
+    EXPECT_EQ(res->status, 404) << path << " -> " << res->body;
+    auto body = Json::parse(res->body, nullptr, false);
+    EXPECT_TRUE(body.is_object()) << path << " -> " << res->body;
+    EXPECT_NE(body.value("error", "").find("not"), std::string::npos) << res->body;
+  }
+  EXPECT_EQ(get_json("/api/health")["ok"], true);
+}
+
 TEST_F(WebGatewayTest, WithoutAConfiguredTokenEveryCommandIsRefused) {
   start_gateway({.with_token = false});
   auto res = post_command(R"({"command": "start_run"})", std::string(""));
@@ -441,6 +462,115 @@ TEST_F(WebGatewayTest, StopsWithinOneSecondWithAnOpenStream) {
   ASSERT_TRUE(took) << "raf-web had to be killed";
   EXPECT_LT(took->count(), 1000);
   EXPECT_TRUE(WIFEXITED(web_->exit_status()) && WEXITSTATUS(web_->exit_status()) == 0);
+}
+
+// A raw TCP connection from a chosen loopback address (127.0.0.2 is another
+// host as far as the server's per-client limit goes).
+class RawConnection {
+ public:
+  RawConnection(const std::string& from, int port) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in local{};
+    local.sin_family = AF_INET;
+    ::inet_pton(AF_INET, from.c_str(), &local.sin_addr);
+    ::bind(fd_, reinterpret_cast<sockaddr*>(&local), sizeof local);
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(static_cast<std::uint16_t>(port));
+    ::inet_pton(AF_INET, "127.0.0.1", &to.sin_addr);
+    connected_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&to), sizeof to) == 0;
+  }
+  ~RawConnection() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  RawConnection(const RawConnection&) = delete;
+  RawConnection& operator=(const RawConnection&) = delete;
+  bool connected() const { return connected_; }
+  void send(const std::string& bytes) { (void)::send(fd_, bytes.data(), bytes.size(), MSG_NOSIGNAL); }
+  // Everything until the peer closes or `timeout` passes.
+  std::string read_all(std::chrono::milliseconds timeout) {
+    std::string out;
+    const auto until = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < until) {
+      pollfd p{fd_, POLLIN, 0};
+      if (::poll(&p, 1, 20) <= 0) continue;
+      char buf[4096];
+      const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
+      if (n <= 0) {
+        closed_ = true;
+        break;
+      }
+      out.append(buf, static_cast<std::size_t>(n));
+    }
+    return out;
+  }
+  bool closed_by_peer() const { return closed_; }
+
+ private:
+  int fd_ = -1;
+  bool connected_ = false;
+  bool closed_ = false;
+};
+
+std::string health_over(const std::string& from, int port) {
+  RawConnection c(from, port);
+  c.send("GET /api/health HTTP/1.1\r\nHost: raf\r\nConnection: close\r\n\r\n");
+  return c.read_all(3s);
+}
+
+// Idle connections, slow clients and event streams from one address took
+// every thread of raf-web and /api/health stopped answering. Now: at most
+// max_connections served, max_connections_per_client from one address,
+// 503 past them, idle and slow connections closed, health always answered.
+TEST_F(WebGatewayTest, ConnectionFloodsGet503AndTheHealthCheckStillAnswers) {
+  start_gateway({.web_overrides = {{"max_connections", 16},
+                                   {"max_connections_per_client", 8},
+                                   {"max_event_streams", 4},
+                                   {"idle_timeout_s", 1.0},
+                                   {"request_timeout_s", 1.5}}});
+  std::vector<std::unique_ptr<RawConnection>> flood;
+  for (int i = 0; i < 150; ++i) flood.push_back(std::make_unique<RawConnection>("127.0.0.1", http_port_));
+  for (int i = 0; i < 100; ++i) {  // slow: a request that never ends
+    flood.push_back(std::make_unique<RawConnection>("127.0.0.1", http_port_));
+    flood.back()->send("GET /index.html HTTP/1.1\r\nHost: x\r\nX-Slow: ");
+  }
+  for (int i = 0; i < 50; ++i) {  // event streams
+    flood.push_back(std::make_unique<RawConnection>("127.0.0.1", http_port_));
+    flood.back()->send("GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+  }
+  for (const auto& c : flood) ASSERT_TRUE(c->connected());
+
+  // Another host's health check is served; so is the flooder's own, by the
+  // doorman, while every connection of the flood is still open.
+  for (const std::string from : {"127.0.0.2", "127.0.0.1"}) {
+    const auto t = std::chrono::steady_clock::now();
+    const std::string reply = health_over(from, http_port_);
+    const auto took = std::chrono::steady_clock::now() - t;
+    EXPECT_EQ(reply.rfind("HTTP/1.1 200", 0), 0u) << from << ": " << reply.substr(0, 200);
+    EXPECT_NE(reply.find("\"ok\":true"), std::string::npos) << from;
+    EXPECT_LT(took, 2s) << from;
+  }
+  // A connection past the per-client limit is told so.
+  flood.back()->send("GET /api/snapshot HTTP/1.1\r\nHost: x\r\n\r\n");
+  const std::string refused = flood[200]->read_all(3s);
+  EXPECT_EQ(refused.rfind("HTTP/1.1 503", 0), 0u) << refused.substr(0, 200);
+  EXPECT_NE(refused.find("Retry-After"), std::string::npos);
+  EXPECT_NE(refused.find("too many connections"), std::string::npos);
+  // An admitted idle or slow connection is closed within its timeouts.
+  std::this_thread::sleep_for(2500ms);
+  int closed = 0;
+  for (int i = 0; i < 8; ++i) {
+    flood[static_cast<std::size_t>(i)]->read_all(200ms);
+    closed += flood[static_cast<std::size_t>(i)]->closed_by_peer();
+  }
+  EXPECT_EQ(closed, 8) << "idle connections must not hold a thread";
+  flood.clear();
+  // Afterwards everything is normal again.
+  EXPECT_TRUE(wait_for([&] { return get_json("/api/health")["ok"] == true; }, 3s));
+  const Json health = get_json("/api/health");
+  EXPECT_GT(health["http"]["refused"].get<int>(), 200) << health.dump();
+  EventStreamReader stream(http_port_);
+  EXPECT_TRUE(wait_for([&] { return !stream.events().empty(); }, 3s));
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include "raf/command_server.hpp"
 #include "raf/runtime.hpp"
 #include "raf/web/commands.hpp"
+#include "raf/web/http_front.hpp"
 
 #ifndef RAF_WEB_SOURCE_WWW
 #define RAF_WEB_SOURCE_WWW ""
@@ -21,9 +22,11 @@ namespace {
 using namespace std::chrono_literals;
 constexpr auto kPoll = 100ms;  // every loop wakes this often to see a stop
 
+// Never throws: text from a request (a path with invalid UTF-8, "/%ff") is
+// echoed in errors, and a throw from the error handler would end the process.
 void reply_json(httplib::Response& res, int status, const Json& body) {
   res.status = status;
-  res.set_content(body.dump(), "application/json");
+  res.set_content(body.dump(-1, ' ', false, Json::error_handler_t::replace), "application/json");
 }
 
 void reply_error(httplib::Response& res, int status, const std::string& message) {
@@ -79,7 +82,11 @@ std::filesystem::path find_www_dir(const std::string& explicit_dir) {
 
 Gateway::Gateway(GatewayOptions options)
     : options_(std::move(options)),
-      http_(std::make_unique<httplib::Server>()),
+      http_(std::make_unique<LimitedHttpServer>(
+          ConnectionLimits{options_.config.max_connections,
+                           options_.config.max_connections_per_client,
+                           options_.config.idle_timeout_s, options_.config.request_timeout_s},
+          [this] { return health_json().dump(-1, ' ', false, Json::error_handler_t::replace); })),
       view_(LiveViewOptions{static_cast<std::size_t>(options_.config.event_log_size),
                             options_.config.camera_rate_hz, options_.config.trial_duration_s}),
       hub_(static_cast<std::size_t>(options_.config.max_event_streams)) {}
@@ -96,7 +103,7 @@ Status Gateway::start() {
   open_udp();
   setup_routes();
   if (auto s = bind_http(); !s) return s;
-  http_thread_ = std::thread([this] { http_->listen_after_bind(); });
+  http_thread_ = std::thread([this] { http_->serve(); });
   sub_thread_ = std::thread([this] { run_subscriber(); });
   if (udp_) udp_thread_ = std::thread([this] { run_udp(); });
   spdlog::info("raf-web: http://{}:{}/ (pages from {}), commands {}", options_.config.http_bind,
@@ -108,7 +115,7 @@ Status Gateway::start() {
 void Gateway::stop() {
   if (stopping_.exchange(true)) return;
   hub_.close();  // event streams end their chunked responses
-  http_->stop();
+  http_->shut_down();
   for (auto* t : {&http_thread_, &sub_thread_, &udp_thread_})
     if (t->joinable()) t->join();
 }
@@ -149,22 +156,29 @@ void Gateway::open_udp() {
 
 Status Gateway::bind_http() {
   const auto& c = options_.config;
-  // Every open event stream holds a worker thread: leave room for the rest.
-  std::size_t threads = static_cast<std::size_t>(c.max_event_streams) + 8;
-  http_->new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
   http_->set_payload_max_length(c.max_body_bytes);
-  http_->set_read_timeout(5, 0);
-  http_->set_write_timeout(2, 0);
-  if (c.http_port == 0) {
-    http_port_ = http_->bind_to_any_port(c.http_bind);
-    if (http_port_ <= 0) return make_error("web: cannot bind http on " + c.http_bind);
-  } else {
-    if (!http_->bind_to_port(c.http_bind, c.http_port))
-      return make_error("web: cannot bind http on " + c.http_bind + ":" +
-                        std::to_string(c.http_port) + " (in use?)");
-    http_port_ = c.http_port;
-  }
+  auto port = http_->bind_listener(c.http_bind, c.http_port);
+  if (!port) return port.error();
+  http_port_ = *port;
   return Ok{};
+}
+
+Json Gateway::health_json() {
+  Json status;
+  {
+    std::lock_guard lock(view_mutex_);
+    status = view_.status(mono_ns());
+  }
+  status["ok"] = true;
+  status["streams"] = hub_.streams();
+  status["commands_forwarded"] = commands_forwarded_.load();
+  status["commands_refused"] = commands_refused_.load();
+  const auto front = http_->stats();
+  status["http"] = {{"connections", http_->active_connections()},
+                    {"accepted", front.accepted},
+                    {"refused", front.refused},
+                    {"timed_out", front.timed_out}};
+  return status;
 }
 
 void Gateway::setup_routes() {
@@ -176,18 +190,7 @@ void Gateway::setup_routes() {
   s.Get("/api/snapshot", [this](const auto&, auto& res) {
     reply_json(res, 200, Json::parse(snapshot_message(mono_ns()).data));
   });
-  s.Get("/api/health", [this](const auto&, auto& res) {
-    Json status;
-    {
-      std::lock_guard lock(view_mutex_);
-      status = view_.status(mono_ns());
-    }
-    status["ok"] = true;
-    status["streams"] = hub_.streams();
-    status["commands_forwarded"] = commands_forwarded_.load();
-    status["commands_refused"] = commands_refused_.load();
-    reply_json(res, 200, status);
-  });
+  s.Get("/api/health", [this](const auto&, auto& res) { reply_json(res, 200, health_json()); });
   s.Get("/api/commands", [](const auto&, auto& res) {
     reply_json(res, 200, {{"commands", known_commands()}, {"token_header", kTokenHeader}});
   });
@@ -372,6 +375,15 @@ void Gateway::handle_message(const TopicMessage& m) {
   publish(updates);
 }
 
+// Whatever a peer sends, the subscriber thread goes on (a throw would end raf-web).
+void Gateway::handle_message_safely(const TopicMessage& m) {
+  try {
+    handle_message(m);
+  } catch (const std::exception& e) {
+    log_bad_once("unhandled", e.what());
+  }
+}
+
 void Gateway::handle_datagram(const std::string& data) {
   const auto now = mono_ns();
   std::lock_guard lock(view_mutex_);
@@ -387,7 +399,7 @@ void Gateway::run_subscriber() {
     try {
       auto got = recv_topic_message(*sub_, kPoll);
       if (got.status == RecvStatus::Ok) {
-        handle_message(got.message);
+        handle_message_safely(got.message);
       } else if (got.status == RecvStatus::BadFrames) {
         std::lock_guard lock(view_mutex_);
         view_.on_bad_message(Source::Referee, std::to_string(got.frames) + " frames");
@@ -418,7 +430,11 @@ void Gateway::run_udp() {
       log_bad_once("clock_udp", "datagram larger than 1400 bytes");
       continue;
     }
-    handle_datagram(datagram->data);
+    try {
+      handle_datagram(datagram->data);
+    } catch (const std::exception& e) {
+      log_bad_once("clock_udp unhandled", e.what());
+    }
   }
 }
 

@@ -72,7 +72,10 @@ raf::Result<raf::web::GatewayOptions> load_options(const Flags& flags) {
   o.config = *config;
   if (flags.port >= 0) o.config.http_port = flags.port;
   if (!flags.bind.empty()) o.config.http_bind = flags.bind;
-  o.zmq = raf::ZmqSettings::from_json(services->value("zmq", raf::Json::object()));
+  auto zmq = raf::ZmqSettings::parse(services->is_object() ? services->value("zmq", raf::Json())
+                                                            : raf::Json());
+  if (!zmq) return raf::make_error((dir / "services.json").string() + ": " + zmq.error().message);
+  o.zmq = *zmq;
   o.www_dir = raf::web::find_www_dir(flags.www_dir.empty() ? o.config.www_dir : flags.www_dir);
   o.field = raf::web::field_view(*field, *parts);
   auto referee_curve = curve_for(o.config, o.config.referee_server_key, "referee");
@@ -113,7 +116,7 @@ int main(int argc, char** argv) {
   auto options = load_options(flags);
   if (!options) {
     spdlog::error("{}", options.error().message);
-    return 1;
+    return 2;  // the configuration, like a bad flag
   }
   raf::web::Gateway gateway(std::move(*options));
   if (auto started = gateway.start(); !started) {

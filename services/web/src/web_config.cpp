@@ -1,5 +1,7 @@
 #include "raf/web/web_config.hpp"
 
+#include <sstream>
+
 namespace raf::web {
 
 namespace {
@@ -19,7 +21,18 @@ int positive_integer(const JsonReader& web, const std::string& key, int fallback
 
 double positive_number(const JsonReader& web, const std::string& key, double fallback) {
   double v = web.number_or(key, fallback);
-  if (!(v > 0)) web.at(key).fail("must be > 0");
+  if (!(v > 0 && v <= 1e6)) web.at(key).fail("must be > 0 and at most 1e6");
+  return v;
+}
+
+double bounded_number(const JsonReader& web, const std::string& key, double fallback, double lo,
+                      double hi) {
+  double v = web.number_or(key, fallback);
+  if (!(v >= lo && v <= hi)) {
+    std::ostringstream range;
+    range << "must be " << lo << ".." << hi;
+    web.at(key).fail(range.str());
+  }
   return v;
 }
 
@@ -69,6 +82,14 @@ WebConfig parse(const JsonReader& root, const Json* rules) {
   c.max_body_bytes = static_cast<std::size_t>(
       positive_integer(web, "max_body_bytes", static_cast<int>(c.max_body_bytes), 1 << 20));
   c.max_event_streams = positive_integer(web, "max_event_streams", c.max_event_streams, 1000);
+  c.max_connections = positive_integer(web, "max_connections", c.max_connections, 4096);
+  c.max_connections_per_client =
+      positive_integer(web, "max_connections_per_client", c.max_connections_per_client, 4096);
+  if (c.max_event_streams + 4 > c.max_connections)
+    throw KeyError{"web.max_connections", "must be at least web.max_event_streams + 4 (" +
+                                              std::to_string(c.max_event_streams + 4) + ")"};
+  c.idle_timeout_s = bounded_number(web, "idle_timeout_s", c.idle_timeout_s, 0.1, 300);
+  c.request_timeout_s = bounded_number(web, "request_timeout_s", c.request_timeout_s, 0.1, 300);
   c.heartbeat_s = positive_number(web, "heartbeat_s", c.heartbeat_s);
   c.keepalive_s = positive_number(web, "keepalive_s", c.keepalive_s);
   c.command_timeout_ms = positive_integer(web, "command_timeout_ms", c.command_timeout_ms, 60000);

@@ -21,12 +21,13 @@
 #include "raf/zmq_util.hpp"
 
 namespace httplib {
-class Server;
 struct Request;
 struct Response;
 }  // namespace httplib
 
 namespace raf::web {
+
+class LimitedHttpServer;
 
 struct GatewayOptions {
   WebConfig config;
@@ -51,6 +52,8 @@ class Gateway {
   // Closes every event stream and joins the threads; safe to call twice.
   void stop();
   int http_port() const { return http_port_; }
+  // The HTTP front (routes included), e.g. for its respond_to().
+  LimitedHttpServer& http() { return *http_; }
 
  private:
   Status bind_http();
@@ -60,17 +63,19 @@ class Gateway {
   void run_subscriber();
   void run_udp();
   void handle_message(const TopicMessage& message);
+  void handle_message_safely(const TopicMessage& message);
   void handle_datagram(const std::string& data);
   void publish(const std::vector<Update>& updates);
   void publish_status(std::int64_t now_ns);
   SseMessage snapshot_message(std::int64_t now_ns);
+  Json health_json();
 
   void serve_events(const httplib::Request& req, httplib::Response& res);
   void serve_command(const httplib::Request& req, httplib::Response& res);
   void serve_auth(const httplib::Request& req, httplib::Response& res);
 
   GatewayOptions options_;
-  std::unique_ptr<httplib::Server> http_;
+  std::unique_ptr<LimitedHttpServer> http_;
   int http_port_ = 0;
   zmq::context_t ctx_{1};
   std::optional<zmq::socket_t> sub_;

@@ -34,6 +34,12 @@ struct WebConfig {
   std::string www_dir;     // static pages; empty: searched
   std::size_t max_body_bytes = 16 * 1024;
   int max_event_streams = 32;     // concurrent /events clients
+  // Connections served at once (event streams included) and from one
+  // address; past them a connection gets 503 (GET /api/health is answered).
+  int max_connections = 64;
+  int max_connections_per_client = 16;
+  double idle_timeout_s = 5;      // an idle keep-alive connection is closed
+  double request_timeout_s = 10;  // a request must arrive whole within this
   double heartbeat_s = 1.0;       // "status" event period (the page's watchdog feeds on it)
   double keepalive_s = 10.0;      // SSE comment period (for proxies)
   int command_timeout_ms = 2000;  // wait for the referee's or clock's reply
