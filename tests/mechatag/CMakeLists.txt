@@ -11,3 +11,6 @@ add_dependencies(test_mechatag_shutdown raf-mechatag)
 raf_test(test_mechatag_aravis SOURCES test_aravis.cpp
          LIBS raf_mechatag_service raf_mechatag_client LABELS integration TIMEOUT 180
          LOCK gige_fake_camera)
+raf_test(test_mechatag_flood SOURCES test_flood.cpp LIBS raf_mechatag_client
+         LABELS integration TIMEOUT 120)
+add_dependencies(test_mechatag_flood raf-mechatag)

@@ -106,15 +106,15 @@ int run_service(const std::filesystem::path& config_dir,
     spdlog::error("{}", services.error().message);
     return 1;
   }
-  const Json section = services->value("mechatag", Json::object());
-  raf::mechatag::ServerOptions options;
-  options.bind = bind_override.empty() ? section.value("router_bind", options.bind) : bind_override;
-  options.queue_capacity = section.value("queue_capacity", options.queue_capacity);
+  auto section = raf::mechatag::parse_service_section(*services);
+  if (!section) {
+    spdlog::error("{}: {}", (config_dir / "services.json").string(), section.error().message);
+    return 2;
+  }
+  raf::mechatag::ServerOptions options = section->options;
+  if (!bind_override.empty()) options.bind = bind_override;
   options.workers = workers;
-  options.zmq = raf::ZmqSettings::from_json(services->value("zmq", Json::object()));
-  options.max_message_bytes = static_cast<std::size_t>(options.zmq.max_message_bytes);
-  const std::string spec =
-      camera_override.empty() ? section.value("camera", "sim") : camera_override;
+  const std::string spec = camera_override.empty() ? section->camera : camera_override;
   auto camera = raf::mechatag::make_grabber(spec, mechatag_doc);
   if (!camera) {
     spdlog::error("{}", camera.error().message);
@@ -142,7 +142,9 @@ int main(int argc, char** argv) {
   app.add_option("--bind", bind, "ROUTER endpoint (default: services.json mechatag.router_bind)");
   app.add_option("--camera", camera_spec,
                  "sim[:CASE], files:DIR or aravis:NAME (default: services.json)");
-  app.add_option("--workers", workers, "Detection threads")->capture_default_str();
+  app.add_option("--workers", workers, "Detection threads")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
   auto* detect =
       app.add_subcommand("detect", "Detect the marker in image files (one JSON line each)");
   std::vector<std::string> images;
@@ -165,7 +167,7 @@ int main(int argc, char** argv) {
   auto config = raf::mechatag::parse_mechatag_config(*doc, (config_dir / "mechatag.json").string());
   if (!config) {
     spdlog::error("{}", config.error().message);
-    return 1;
+    return 2;
   }
   if (*detect) return run_detect(images, intrinsics_file, *config);
   return run_service(config_dir, *config, *doc, bind, camera_spec, workers);

@@ -22,7 +22,58 @@ bool deadline_passed(const proto::MechaTagRequest& r) {
   return r.deadline_ns && *r.deadline_ns < wall_ns();
 }
 
+// A ROUTER iteration reads at most this many requests before it forwards the
+// finished replies again (decoding an 8 MB request takes tens of ms).
+constexpr int kRequestBatch = 8;
+
+template <class T>
+T bounded_integer(const Json& section, const std::string& key, std::int64_t lo, std::int64_t hi,
+                  T fallback) {
+  if (!section.contains(key)) return fallback;
+  const Json& v = section.at(key);
+  if (!v.is_number_integer())
+    throw KeyError{"mechatag." + key, std::string("expected an integer, got ") + v.type_name()};
+  auto value = json_integer_in(v, lo, hi);
+  if (!value)
+    throw KeyError{"mechatag." + key, "must be " + std::to_string(lo) + ".." + std::to_string(hi) +
+                                          ", got " + v.dump()};
+  return static_cast<T>(*value);
+}
+
+std::string string_setting(const Json& section, const std::string& key, std::string fallback) {
+  if (!section.contains(key)) return fallback;
+  const Json& v = section.at(key);
+  if (!v.is_string())
+    throw KeyError{"mechatag." + key, std::string("expected a string, got ") + v.type_name()};
+  return v.get<std::string>();
+}
+
 }  // namespace
+
+Result<ServiceSection> parse_service_section(const Json& services) {
+  ServiceSection out;
+  auto& o = out.options;
+  if (!services.is_object()) return make_error("expected an object");
+  auto zmq = ZmqSettings::parse(services.value("zmq", Json()));
+  if (!zmq) return zmq.error();
+  o.zmq = *zmq;
+  o.max_message_bytes = static_cast<std::size_t>(o.zmq.max_message_bytes);
+  const Json section = services.value("mechatag", Json::object());
+  if (!section.is_object()) return make_error("mechatag: expected an object");
+  try {
+    o.bind = string_setting(section, "router_bind", o.bind);
+    out.camera = string_setting(section, "camera", out.camera);
+    o.queue_capacity = bounded_integer(section, "queue_capacity", 1, 1024, o.queue_capacity);
+    o.max_message_bytes = bounded_integer(section, "max_request_bytes", 1024,
+                                          std::int64_t{256} << 20, o.max_message_bytes);
+    o.queue_budget_bytes = bounded_integer(section, "queue_budget_bytes", std::int64_t{1} << 20,
+                                           std::int64_t{4} << 30, o.queue_budget_bytes);
+    o.client_backlog = bounded_integer(section, "client_backlog", 1, 1000, o.client_backlog);
+  } catch (const KeyError& e) {
+    return make_error(e.key + ": " + e.reason);
+  }
+  return out;
+}
 
 proto::MechaTagReply make_reply(const std::string& request_id, const std::string& status,
                                 std::uint64_t seq) {
@@ -51,6 +102,9 @@ Status MechaTagServer::start() {
     // ZeroMQ drops larger messages silently; up to twice the limit we can
     // still read them and answer "oversized".
     z.max_message_bytes = static_cast<std::int64_t>(2 * options_.max_message_bytes);
+    // ZeroMQ queues up to rcvhwm messages per client in memory; a small
+    // backlog makes a flooding client wait on its TCP connection instead.
+    z.rcvhwm = options_.client_backlog;
     router_ = std::make_unique<zmq::socket_t>(make_socket(ctx_, zmq::socket_type::router, z));
     router_->set(zmq::sockopt::router_mandatory, 0);
     router_->bind(options_.bind);
@@ -124,6 +178,7 @@ void MechaTagServer::answer_queued_stopping() {
   {
     std::lock_guard lock(queue_mutex_);
     queued.swap(queue_);
+    queued_bytes_ = 0;
   }
   for (const auto& job : queued) {
     auto r = make_reply(job.request.request_id, "error", ++seq_);
@@ -143,7 +198,11 @@ void MechaTagServer::router_loop() {
     }
     // Finished jobs first: a reply waiting costs the client more than a new request.
     forward_replies();
-    while (auto req = recv_router_request(*router_, std::chrono::milliseconds(0))) handle(*req);
+    for (int i = 0; i < kRequestBatch; ++i) {
+      auto req = recv_router_request(*router_, std::chrono::milliseconds(0));
+      if (!req) break;
+      handle(*req);
+    }
   }
   // Stopping: every request gets an answer or, past the grace, is dropped
   // with the socket (the client's own timeout then applies).
@@ -170,6 +229,13 @@ void MechaTagServer::router_loop() {
 
 void MechaTagServer::handle(const RouterRequest& from) {
   ++counters_.requests;
+  if (from.body.size() > options_.max_message_bytes) {
+    // Not even parsed: its size is the whole answer.
+    auto r = make_reply("", "error", ++seq_);
+    r.error = "(message): oversized: " + std::to_string(from.body.size()) +
+              " bytes, more than the limit of " + std::to_string(options_.max_message_bytes);
+    return reply_now(from, r);
+  }
   proto::DecodeError err;
   const auto decoded = proto::decode<proto::MechaTagRequest>(from.body, options_.max_message_bytes);
   if (!decoded) {
@@ -188,29 +254,41 @@ void MechaTagServer::handle(const RouterRequest& from) {
     return reply_now(from, r);
   }
   if (deadline_passed(req)) return reply_now(from, make_reply(req.request_id, "expired", ++seq_));
+  const std::size_t bytes = from.body.size();
+  std::string full;
   {
     std::lock_guard lock(queue_mutex_);
-    if (queue_.size() < options_.queue_capacity) {
-      queue_.push_back(Job{from, req});
+    if (queue_.size() >= options_.queue_capacity) {
+      full = "queue full (" + std::to_string(options_.queue_capacity) + " requests waiting)";
+    } else if (queued_bytes_ + bytes > options_.queue_budget_bytes && !queue_.empty()) {
+      full = "queue full (" + std::to_string(queued_bytes_) + " bytes of requests waiting, " +
+             "budget " + std::to_string(options_.queue_budget_bytes) + ")";
+    } else {
+      RouterRequest to{from.routing_id, from.has_delimiter, ""};
+      queue_.push_back(Job{std::move(to), req, bytes});
+      queued_bytes_ += bytes;
       queue_cv_.notify_one();
       return;
     }
   }
   auto r = make_reply(req.request_id, "busy", ++seq_);
-  r.error = "queue full (" + std::to_string(options_.queue_capacity) + " requests waiting)";
+  r.error = full;
   reply_now(from, r);
 }
 
 proto::MechaTagReply MechaTagServer::status_reply(const std::string& id) {
   auto r = make_reply(id, "ok", ++seq_);
-  std::size_t depth;
+  std::size_t depth, bytes;
   {
     std::lock_guard lock(queue_mutex_);
     depth = queue_.size();
+    bytes = queued_bytes_;
   }
   r.info = {{"camera", camera_ ? camera_->describe() : "none"},
             {"queue_depth", depth},
             {"queue_capacity", options_.queue_capacity},
+            {"queue_bytes", bytes},
+            {"queue_budget_bytes", options_.queue_budget_bytes},
             {"in_progress", in_progress_.load()},
             {"workers", workers_.size()},
             {"requests", counters_.requests.load()},
@@ -298,6 +376,7 @@ void MechaTagServer::worker_loop(int index) {
       if (queue_.empty()) continue;
       job = std::move(queue_.front());
       queue_.pop_front();
+      queued_bytes_ -= job.bytes;
       ++in_progress_;
     }
     proto::MechaTagReply reply;

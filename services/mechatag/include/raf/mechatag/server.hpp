@@ -25,12 +25,31 @@ struct ServerOptions {
   std::string bind = "tcp://*:5571";
   std::size_t queue_capacity = 8;
   int workers = 1;
+  // The largest request decoded (larger ones, up to twice this, are answered
+  // "error: oversized"; beyond, ZeroMQ drops them unread).
   std::size_t max_message_bytes = 8 * 1024 * 1024;
+  // Bytes of requests waiting in the queue: past it a request is "busy",
+  // whatever the queue's length, so that large images cannot take the
+  // memory (a flood of 7.5 MB requests took 3.75 GB before).
+  std::size_t queue_budget_bytes = 64 * 1024 * 1024;
+  // Requests a client may have waiting in ZeroMQ's own queue (its pipe's
+  // high-water mark): with max_message_bytes, what one client can make the
+  // service hold before its TCP connection is held back.
+  int client_backlog = 2;
   std::size_t max_pixels = 4096 * 4096;
   ZmqSettings zmq;
   // stop(): how long requests being detected may take to be answered.
   std::chrono::milliseconds stop_grace{500};
 };
+
+// The "mechatag" section of services.json (router_bind, queue_capacity,
+// max_request_bytes, queue_budget_bytes, client_backlog, camera) and its
+// "zmq" object, every value type- and range-checked; the error names the key.
+struct ServiceSection {
+  ServerOptions options;
+  std::string camera = "sim";
+};
+Result<ServiceSection> parse_service_section(const Json& services);
 
 struct ServerCounters {
   std::atomic<std::uint64_t> requests{0}, ok{0}, errors{0}, busy{0}, expired{0};
@@ -55,8 +74,9 @@ class MechaTagServer {
 
  private:
   struct Job {
-    RouterRequest from;
+    RouterRequest from;  // its body is dropped once decoded
     proto::MechaTagRequest request;
+    std::size_t bytes = 0;  // the request's size, counted against the budget
   };
   void router_loop();
   bool forward_replies();  // false: none was waiting
@@ -85,6 +105,7 @@ class MechaTagServer {
   std::mutex queue_mutex_;
   std::condition_variable queue_cv_;
   std::deque<Job> queue_;
+  std::size_t queued_bytes_ = 0;
   std::atomic<bool> stopping_{false};
   std::atomic<std::uint64_t> seq_{0};
   std::atomic<int> in_progress_{0};
