@@ -111,6 +111,66 @@ TEST_F(CameraCli, OfflineJsonlOneLinePerFrameAndATruncatedFileIsNamed) {
   }
 }
 
+// Intrinsics for 800-wide images on 1640-wide frames were rescaled without a
+// word and a part came out 400 mm off with the pose valid: now refused,
+// naming both sizes. An exact binning (3280x2464 for 1640x1232) still holds.
+TEST_F(CameraCli, IntrinsicsOfAnotherSizeAreRefusedNamingBothSizes) {
+  const auto wrong = dir / "k800.yml";
+  test::write_pinhole_yaml(wrong, 800, 601, 662.0);
+  test::Process p({test::binary("raf-camera").string(), "--source", "images:" + frames.string(),
+                   "--intrinsics", wrong.string(), "--jsonl", "-"},
+                  dir / "out", dir / "err");
+  EXPECT_EQ(p.wait(std::chrono::seconds(60)), 1) << p.err();
+  EXPECT_NE(p.err().find("800x601"), std::string::npos) << p.err();
+  EXPECT_NE(p.err().find("1640x1232"), std::string::npos) << p.err();
+  EXPECT_EQ(p.out(), "") << "no detections from intrinsics of another size";
+
+  const auto binned = dir / "k3280.yml";
+  test::write_pinhole_yaml(binned, 3280, 2464, 2714.2);
+  test::Process q({test::binary("raf-camera").string(), "--source", "images:" + frames.string(),
+                   "--intrinsics", binned.string(), "--no-smoothing", "--jsonl", "-"},
+                  dir / "out2", dir / "err2");
+  EXPECT_EQ(q.wait(std::chrono::seconds(60)), 0) << q.err();
+}
+
+// NaN or inf in the file, and a file nested deep enough to crash OpenCV's
+// recursive YAML parser, are refused by name before anything runs.
+TEST_F(CameraCli, NonFiniteOrDeeplyNestedIntrinsicsAreRefused) {
+  struct Case {
+    std::string name, text, says;
+  };
+  std::string nested = "%YAML:1.0\n---\nimage_width: 1640\nx: ";
+  for (int i = 0; i < 100000; ++i) nested += "[";
+  std::string dashes = "%YAML:1.0\n---\nx:\n";
+  for (int i = 0; i < 2000; ++i) dashes += "- ";
+  dashes += "1\n";
+  std::ifstream good_in(intrinsics);
+  const std::string good((std::istreambuf_iterator<char>(good_in)), {});
+  auto replace = [&](const std::string& from, const std::string& to) {
+    std::string t = good;
+    t.replace(t.find(from), from.size(), to);
+    return t;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"nan.yml", replace("1357.1", ".nan"), "camera_matrix: a value is not finite"},
+           {"inf.yml", replace("0., 0., 0., 0., 0.", "0., .inf, 0., 0., 0."),
+            "distortion_coefficients: a value is not finite"},
+           {"width.yml", replace("image_width: 1640", "image_width: 1e20"),
+            "image_width/image_height"},
+           {"nested.yml", nested, "nested deeper than 32 levels"},
+           {"dashes.yml", dashes, "nested deeper than 32 levels"},
+       }) {
+    const auto file = dir / c.name;
+    std::ofstream(file) << c.text;
+    test::Process p({test::binary("raf-camera").string(), "--source", "images:" + frames.string(),
+                     "--intrinsics", file.string(), "--jsonl", "-"},
+                    dir / "out", dir / "err");
+    const int code = p.wait(std::chrono::seconds(30));
+    EXPECT_TRUE(code == 1 || code == 2) << c.name << ": exit " << code;  // not a crash (128+)
+    EXPECT_NE(p.err().find(c.says), std::string::npos) << c.name << ": " << p.err();
+  }
+}
+
 TEST_F(CameraCli, OfflineWithoutTimestampsUsesFps) {
   fs::remove(frames / "timestamps.txt");
   fs::remove(frames / "f002.png");

@@ -48,6 +48,17 @@ void adopt_source_intrinsics(const FrameSource& source, CameraPipeline& pipeline
 
 class Service {
  public:
+  // Whether the pipeline's intrinsics hold for frames of this size (checked
+  // again only when the size or the intrinsics change).
+  raf::Status intrinsics_fit(cv::Size size) {
+    const auto& k = pipeline_->intrinsics();
+    if (size == checked_size_ && k.image_size == checked_for_) return raf::Ok{};
+    if (auto st = check_frame_size(k, size); !st) return st;
+    checked_size_ = size;
+    checked_for_ = k.image_size;
+    return raf::Ok{};
+  }
+
   Service(Options options, std::unique_ptr<FrameSource> source,
           std::unique_ptr<CameraPipeline> pipeline, std::string camera_id)
       : options_(std::move(options)),
@@ -84,6 +95,10 @@ class Service {
         return 1;
       }
       adopt_source_intrinsics(*source_, *pipeline_);
+      if (auto fits = intrinsics_fit(frame.image.size()); !fits) {
+        std::cerr << "error: " << fits.error().message << "\n";
+        return 1;
+      }
       auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns);
       if (!frame.name.empty()) det.source_name = frame.name;
       out << raf::proto::to_json_doc(det).dump() << "\n";
@@ -117,6 +132,13 @@ class Service {
       const ReadStatus status = source_->read(frame, 100);
       if (status == ReadStatus::Ok) {
         adopt_source_intrinsics(*source_, *pipeline_);
+        if (auto fits = intrinsics_fit(frame.image.size()); !fits) {
+          // Positions from intrinsics of another size would be wrong by
+          // hundreds of millimetres with a valid pose: publish none.
+          spdlog::error("{}", fits.error().message);
+          publish_status(pub, false, fits.error().message, 0);
+          return 1;
+        }
         auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns);
         if (!frame.name.empty()) det.source_name = frame.name;
         raf::send_topic_message(pub, raf::proto::Detections::kTopic, raf::proto::encode(det));
@@ -166,6 +188,7 @@ class Service {
   Options options_;
   std::unique_ptr<FrameSource> source_;
   std::unique_ptr<CameraPipeline> pipeline_;
+  cv::Size checked_size_, checked_for_;
   std::string camera_id_;
   std::int64_t frames_ = 0, skipped_ = 0;
   std::uint64_t status_seq_ = 0;

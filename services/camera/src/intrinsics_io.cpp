@@ -2,12 +2,96 @@
 
 #include <opencv2/core/persistence.hpp>
 
+#include <cmath>
+#include <fstream>
+#include <optional>
+#include <sstream>
+
 namespace raf::camera {
+
+namespace {
+
+// OpenCV's YAML parser recurses once per nesting level and a deeply nested
+// file crashed raf-camera inside it: the depth (flow brackets, "- - -"
+// sequences on one line, indentation) and the size are bounded first.
+constexpr std::uintmax_t kMaxFileBytes = 1 << 20;
+constexpr int kMaxDepth = 32;
+
+std::optional<std::string> too_deep(const std::string& text) {
+  int depth = 0;
+  char quote = 0;
+  std::size_t line_start = 0;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (quote && c != '\n') {
+      if (c == quote) quote = 0;
+      continue;
+    }
+    if (c == '\n') {
+      quote = 0;  // intrinsics need no multi-line quoted text
+      line_start = i + 1;
+      continue;
+    }
+    if (c == '#' && (i == line_start || text[i - 1] == ' ')) {
+      while (i + 1 < text.size() && text[i + 1] != '\n') ++i;
+      continue;
+    }
+    if (c == '"' || c == '\'') quote = c;
+    if (c == '[' || c == '{') ++depth;
+    if (c == ']' || c == '}') --depth;
+    if (depth > kMaxDepth) return "nested deeper than " + std::to_string(kMaxDepth) + " levels";
+    if (i == line_start) {
+      // Indentation and block sequence dashes at the start of a line.
+      std::size_t j = i;
+      int levels = 0;
+      while (j < text.size() && (text[j] == ' ' || text[j] == '-')) {
+        if (text[j] == '-' && j + 1 < text.size() && text[j + 1] == ' ') ++levels;
+        ++j;
+      }
+      if (j - i > 4 * kMaxDepth || levels > kMaxDepth)
+        return "nested deeper than " + std::to_string(kMaxDepth) + " levels";
+    }
+  }
+  return std::nullopt;
+}
+
+Result<std::string> read_bounded(const std::filesystem::path& file) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(file, ec);
+  if (ec) return make_error(file.string() + ": cannot open intrinsics file");
+  if (size > kMaxFileBytes)
+    return make_error(file.string() + ": " + std::to_string(size) +
+                      " bytes: too large for an intrinsics file (at most 1 MiB)");
+  std::ifstream in(file, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+bool all_finite(const cv::Mat& m) {
+  for (int r = 0; r < m.rows; ++r)
+    for (int c = 0; c < m.cols; ++c)
+      if (!std::isfinite(m.at<double>(r, c))) return false;
+  return true;
+}
+
+// image_width or image_height: an integer 1..65535.
+std::optional<int> image_side(const cv::FileNode& node) {
+  if (!node.isInt()) return std::nullopt;
+  const int v = static_cast<int>(node);
+  if (v < 1 || v > 65535) return std::nullopt;
+  return v;
+}
+
+}  // namespace
 
 Result<Intrinsics> load_intrinsics(const std::filesystem::path& file) {
   Intrinsics k;
+  auto text = read_bounded(file);
+  if (!text) return text.error();
+  if (auto why = too_deep(*text)) return make_error(file.string() + ": " + *why);
   try {
-    cv::FileStorage fs(file.string(), cv::FileStorage::READ);
+    cv::FileStorage fs(*text, cv::FileStorage::READ | cv::FileStorage::MEMORY);
     if (!fs.isOpened()) return make_error(file.string() + ": cannot open intrinsics file");
     cv::Mat m, d;
     fs["camera_matrix"] >> m;
@@ -20,16 +104,44 @@ Result<Intrinsics> load_intrinsics(const std::filesystem::path& file) {
     m.convertTo(k.camera_matrix, CV_64F);
     d.convertTo(k.dist_coeffs, CV_64F);
     k.dist_coeffs = k.dist_coeffs.reshape(1, 1);
-    k.image_size = {static_cast<int>(fs["image_width"]), static_cast<int>(fs["image_height"])};
-    if (k.image_size.width <= 0 || k.image_size.height <= 0)
-      return make_error(file.string() + ": image_width/image_height: missing");
-    if (!fs["rms"].empty()) k.rms = static_cast<double>(fs["rms"]);
+    if (!all_finite(k.camera_matrix))
+      return make_error(file.string() + ": camera_matrix: a value is not finite (NaN or inf)");
+    if (!all_finite(k.dist_coeffs))
+      return make_error(file.string() +
+                        ": distortion_coefficients: a value is not finite (NaN or inf)");
+    const auto width = image_side(fs["image_width"]);
+    const auto height = image_side(fs["image_height"]);
+    if (!width || !height)
+      return make_error(file.string() +
+                        ": image_width/image_height: missing, or not an integer 1..65535");
+    k.image_size = {*width, *height};
+    if (!fs["rms"].empty()) {
+      k.rms = static_cast<double>(fs["rms"]);
+      if (!std::isfinite(k.rms) || k.rms < 0)
+        return make_error(file.string() + ": rms: not a finite value >= 0");
+    }
     if (k.fx() <= 0 || k.fy() <= 0)
       return make_error(file.string() + ": camera_matrix: fx, fy <= 0");
   } catch (const cv::Exception& e) {
     return make_error(file.string() + ": " + e.what());
   }
   return k;
+}
+
+Status check_frame_size(const Intrinsics& k, cv::Size frame) {
+  const cv::Size cal = k.image_size;
+  if (cal == frame) return Ok{};
+  // The same sensor binned (3280x2464 calibrated, 1640x1232 read): an exact
+  // integer factor on both sides keeps the calibration valid.
+  const bool binned = frame.width > 0 && frame.height > 0 && cal.width % frame.width == 0 &&
+                      cal.height % frame.height == 0 &&
+                      cal.width / frame.width == cal.height / frame.height;
+  if (binned) return Ok{};
+  return make_error("the intrinsics are for " + std::to_string(cal.width) + "x" +
+                    std::to_string(cal.height) + " images but the frames are " +
+                    std::to_string(frame.width) + "x" + std::to_string(frame.height) +
+                    ": calibrate at this size (raf-calibrate), or read the camera at the "
+                    "calibrated size or an exact binning of it");
 }
 
 Status save_intrinsics(const std::filesystem::path& file, const CalibrationResult& result) {
