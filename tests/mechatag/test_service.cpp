@@ -5,7 +5,9 @@
 
 #include <set>
 #include <thread>
+#include <tuple>
 
+#include "raf/json_file.hpp"
 #include "raf/mechatag/client.hpp"
 #include "raf/mechatag/codec.hpp"
 #include "raf/mechatag/server.hpp"
@@ -145,6 +147,38 @@ TEST(MechaTagService, BadRequestsGetErrorsAndTheServiceGoesOn) {
   auto changed = client.call(conf, 5s);
   ASSERT_TRUE(changed.ok());
   EXPECT_EQ(changed->info["detector"]["threshold_step"], 10);
+}
+
+}  // namespace
+
+namespace {
+
+// services.json's mechatag section and zmq: a wrong type aborted the service
+// (queue_capacity "8") and nonsense was taken (queue_capacity -1); now each is
+// an error naming its key (the main exits 2).
+TEST(MechaTagServiceConfig, WrongTypesAndOutOfRangeValuesNameTheKey) {
+  auto base = raf::load_json_file(std::string(RAF_SOURCE_DIR) + "/config/services.json");
+  ASSERT_TRUE(base);
+  auto shipped = mechatag::parse_service_section(*base);
+  ASSERT_TRUE(shipped) << shipped.error().message;
+  EXPECT_EQ(shipped->options.queue_capacity, 8u);
+  for (const auto& [section, key, value, says] :
+       std::vector<std::tuple<std::string, std::string, raf::Json, std::string>>{
+           {"mechatag", "queue_capacity", "8", "mechatag.queue_capacity: expected an integer"},
+           {"mechatag", "queue_capacity", -1, "mechatag.queue_capacity: must be 1..1024"},
+           {"mechatag", "queue_capacity", 4294967304LL, "mechatag.queue_capacity: must be"},
+           {"mechatag", "queue_budget_bytes", 1.5, "mechatag.queue_budget_bytes: expected an integer"},
+           {"mechatag", "router_bind", 5571, "mechatag.router_bind: expected a string"},
+           {"mechatag", "camera", false, "mechatag.camera: expected a string"},
+           {"zmq", "max_message_bytes", "8M", "zmq.max_message_bytes: expected an integer"},
+           {"zmq", "rcvhwm", 0, "zmq.rcvhwm: must be 1..1000000"},
+       }) {
+    raf::Json doc = *base;
+    doc[section][key] = value;
+    auto r = mechatag::parse_service_section(doc);
+    ASSERT_FALSE(r) << section << "." << key;
+    EXPECT_NE(r.error().message.find(says), std::string::npos) << r.error().message;
+  }
 }
 
 }  // namespace

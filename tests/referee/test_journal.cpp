@@ -183,7 +183,8 @@ void expect_cut_back_and_going_on(const fs::path& file, const std::vector<State>
           << what << ": " << (*j)->repair_note();
     }
     // Journalling goes on (it failed on a UNIQUE constraint before).
-    State next = feed(**j, rec->state, {"op", TrialStarted{kT0 + 1, 99, 1}}, ctx);
+    const std::int64_t later = std::max(kT0, rec->state.now_ns) + 1'000'000'000;
+    State next = feed(**j, rec->state, {"op", TrialStarted{later, 99, 1}}, ctx);
     EXPECT_EQ(next.journal_seq, kept + 1) << what;
   }
   auto again = Journal::open(file);

@@ -225,6 +225,20 @@ TEST(WebConfig, ABadValueNamesItsKey) {
   ASSERT_FALSE(type.ok());
   EXPECT_EQ(type.error().message, "web.heartbeat_s: expected a number, got string");
   EXPECT_FALSE(parse_web_config({{"camera", {}}}).ok());
+  // Wrong types and nonsense, each named (a wrong type used to abort).
+  for (const auto& [web, says] : std::vector<std::pair<Json, std::string>>{
+           {{{"max_connections", "64"}}, "web.max_connections: expected an integer, got string"},
+           {{{"max_connections", 8}}, "web.max_connections: must be at least web.max_event_streams"},
+           {{{"max_event_streams", 4294967297LL}}, "web.max_event_streams: integer"},
+           {{{"idle_timeout_s", 1e308}}, "web.idle_timeout_s: must be 0.1..300"},
+           {{{"request_timeout_s", 0}}, "web.request_timeout_s: must be 0.1..300"},
+           {{{"heartbeat_s", 1e308}}, "web.heartbeat_s: must be > 0 and at most 1e6"},
+           {{{"token_file", 5}}, "web.token_file: expected a string"},
+       }) {
+    auto bad = parse_web_config({{"web", web}});
+    ASSERT_FALSE(bad.ok()) << web.dump();
+    EXPECT_NE(bad.error().message.find(says), std::string::npos) << bad.error().message;
+  }
 }
 
 }  // namespace
