@@ -37,8 +37,8 @@ class DisplayCounter {
   // Datagrams a second between two instants.
   double rate_hz(Clock::time_point from, Clock::time_point to) {
     std::lock_guard<std::mutex> lock(m_);
-    const auto n = std::count_if(stamps_.begin(), stamps_.end(),
-                                 [&](auto t) { return t >= from && t < to; });
+    const auto n =
+        std::count_if(stamps_.begin(), stamps_.end(), [&](auto t) { return t >= from && t < to; });
     return static_cast<double>(n) / std::chrono::duration<double>(to - from).count();
   }
 

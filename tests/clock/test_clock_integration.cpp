@@ -221,9 +221,11 @@ TEST(ClockProcess, MalformedAndUnknownCommandsAreRefusedAndChangeNothing) {
       // Out of range is an error, never a wrap: 4294967299 is not round 3.
       {"set_round", {{"round", 4294967299LL}}, "args.round must be an integer in 1..1000"},
       {"start_trial", {{"round", 4294967299LL}}, "args.round must be an integer in 1..1000"},
-      {"start_trial", {{"trial_id", std::numeric_limits<std::int64_t>::max()}},
+      {"start_trial",
+       {{"trial_id", std::numeric_limits<std::int64_t>::max()}},
        "args.trial_id must be an integer in 1..9007199254740991"},
-      {"start_trial", {{"trial_id", std::numeric_limits<std::uint64_t>::max()}},
+      {"start_trial",
+       {{"trial_id", std::numeric_limits<std::uint64_t>::max()}},
        "args.trial_id must be an integer"},
       {"start_trial", {{"trial_id", 1.5}}, "args.trial_id must be an integer"},
       {"set_round", {{"round", 9}}, "round 9 does not exist"},

@@ -80,10 +80,10 @@ TEST(MechaTagFlood, TwoClientsOfLargeRequestsKeepMemoryBoundedAndOthersAnswered)
   const std::string endpoint = "tcp://127.0.0.1:" + std::to_string(free_port());
   const auto log = std::filesystem::temp_directory_path() /
                    ("mechatag_flood_" + std::to_string(getpid()) + ".log");
-  const pid_t pid = spawn({std::string(RAF_BINARY_DIR) + "/services/mechatag/raf-mechatag",
-                           "--config", std::string(RAF_SOURCE_DIR) + "/config", "--bind", endpoint,
-                           "--camera", "sim:PTNI"},
-                          log);
+  const pid_t pid =
+      spawn({std::string(RAF_BINARY_DIR) + "/services/mechatag/raf-mechatag", "--config",
+             std::string(RAF_SOURCE_DIR) + "/config", "--bind", endpoint, "--camera", "sim:PTNI"},
+            log);
   ASSERT_GT(pid, 0);
   raf::mechatag::MechaTagClient other(endpoint, "other-robot");
   raf::proto::MechaTagRequest status;
@@ -125,9 +125,10 @@ TEST(MechaTagFlood, TwoClientsOfLargeRequestsKeepMemoryBoundedAndOthersAnswered)
   const double peak_mb = memory_mb(pid, "VmHWM");
   stop = true;
   for (auto& t : flooders) t.join();
-  std::printf("flood: %d requests of 7.5 MB sent; RSS %.0f MB before, peak %.0f MB; "
-              "other client %d/%d answered, slowest %.2f s\n",
-              sent.load(), baseline_mb, peak_mb, answered, asked, worst_s);
+  std::printf(
+      "flood: %d requests of 7.5 MB sent; RSS %.0f MB before, peak %.0f MB; "
+      "other client %d/%d answered, slowest %.2f s\n",
+      sent.load(), baseline_mb, peak_mb, answered, asked, worst_s);
   EXPECT_GT(sent.load(), 10) << "the flood did not flood";
   // The queue's budget is 64 MB and each client may hold 2 requests in
   // ZeroMQ's queue; decoding takes a few copies of one image per worker.

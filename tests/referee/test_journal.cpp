@@ -276,8 +276,7 @@ TEST(Journal, AnEmptyOrForeignFileIsRefusedUnlessANewJournalIsAskedFor) {
 
   auto fresh = Journal::open(empty, 50, /*start_new=*/true);
   ASSERT_TRUE(fresh) << fresh.error().message;
-  EXPECT_NE((*fresh)->repair_note().find("kept as"), std::string::npos)
-      << (*fresh)->repair_note();
+  EXPECT_NE((*fresh)->repair_note().find("kept as"), std::string::npos) << (*fresh)->repair_note();
   EXPECT_EQ((*fresh)->last_seq(), 0u);
   int aside = 0;
   for (const auto& e : fs::directory_iterator(env.dir))

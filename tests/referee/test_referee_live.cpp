@@ -526,8 +526,8 @@ TEST(RefereeLive, ACommandFloodLeavesTheStatePublishingAndTheCameraTheirShare) {
     if (rig.wait_state(after_frame(d.t_capture_ns), 400ms)) ++seen;
   }
   flood.join();
-  std::printf("command flood: %d requests; %d of %d frames reached referee.state\n",
-              flooded.load(), seen, frames);
+  std::printf("command flood: %d requests; %d of %d frames reached referee.state\n", flooded.load(),
+              seen, frames);
   EXPECT_GT(flooded.load(), 2000) << "the flood did not flood";
   EXPECT_GE(seen, 0.9 * frames);
   EXPECT_TRUE(rig.running()) << rig.log();
@@ -561,7 +561,8 @@ TEST(RefereeLive, OutOfRangeIntegersAndOversizedDrawsAreRefusedAndChangeNothing)
            {"start_run", {{"parts", "40:B"}, {"round", 4294967299LL}}, "round must be an integer"},
            {"score", {{"delta", 4294967297LL}, {"reason", "wrap"}}, "delta must be an integer"},
            {"set_round", {{"round", 4294967299LL}}, "round must be an integer"},
-           {"start_trial", {{"trial_id", std::numeric_limits<std::int64_t>::max()}},
+           {"start_trial",
+            {{"trial_id", std::numeric_limits<std::int64_t>::max()}},
             "trial_id must be an integer"},
        }) {
     auto r = rig.command(c.command, c.args);

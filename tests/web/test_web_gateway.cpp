@@ -486,7 +486,9 @@ class RawConnection {
   RawConnection(const RawConnection&) = delete;
   RawConnection& operator=(const RawConnection&) = delete;
   bool connected() const { return connected_; }
-  void send(const std::string& bytes) { (void)::send(fd_, bytes.data(), bytes.size(), MSG_NOSIGNAL); }
+  void send(const std::string& bytes) {
+    (void)::send(fd_, bytes.data(), bytes.size(), MSG_NOSIGNAL);
+  }
   // Everything until the peer closes or `timeout` passes.
   std::string read_all(std::chrono::milliseconds timeout) {
     std::string out;
@@ -529,7 +531,8 @@ TEST_F(WebGatewayTest, ConnectionFloodsGet503AndTheHealthCheckStillAnswers) {
                                    {"idle_timeout_s", 1.0},
                                    {"request_timeout_s", 1.5}}});
   std::vector<std::unique_ptr<RawConnection>> flood;
-  for (int i = 0; i < 150; ++i) flood.push_back(std::make_unique<RawConnection>("127.0.0.1", http_port_));
+  for (int i = 0; i < 150; ++i)
+    flood.push_back(std::make_unique<RawConnection>("127.0.0.1", http_port_));
   for (int i = 0; i < 100; ++i) {  // slow: a request that never ends
     flood.push_back(std::make_unique<RawConnection>("127.0.0.1", http_port_));
     flood.back()->send("GET /index.html HTTP/1.1\r\nHost: x\r\nX-Slow: ");

@@ -228,7 +228,8 @@ TEST(WebConfig, ABadValueNamesItsKey) {
   // Wrong types and nonsense, each named (a wrong type used to abort).
   for (const auto& [web, says] : std::vector<std::pair<Json, std::string>>{
            {{{"max_connections", "64"}}, "web.max_connections: expected an integer, got string"},
-           {{{"max_connections", 8}}, "web.max_connections: must be at least web.max_event_streams"},
+           {{{"max_connections", 8}},
+            "web.max_connections: must be at least web.max_event_streams"},
            {{{"max_event_streams", 4294967297LL}}, "web.max_event_streams: integer"},
            {{{"idle_timeout_s", 1e308}}, "web.idle_timeout_s: must be 0.1..300"},
            {{{"request_timeout_s", 0}}, "web.request_timeout_s: must be 0.1..300"},

@@ -182,8 +182,8 @@ Result<ServiceConfig> parse_services(const Json& services, const std::string& wh
     c.robot_udp_bind = r.string_or("robot_udp_bind", c.robot_udp_bind);
     if (r.has("broadcast")) c.broadcast = parse_broadcast(r.at("broadcast"));
     if (r.has("draw_seed")) {
-      auto seed = json_integer_in(r.at("draw_seed").json(), 0,
-                                  std::numeric_limits<std::int64_t>::max());
+      auto seed =
+          json_integer_in(r.at("draw_seed").json(), 0, std::numeric_limits<std::int64_t>::max());
       if (!seed) r.at("draw_seed").fail("expected an integer >= 0");
       c.draw_seed = static_cast<std::uint64_t>(*seed);
     }

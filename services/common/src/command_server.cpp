@@ -269,8 +269,7 @@ std::string CommandServer::answer(const std::string& body, const Handler& handle
   return proto::encode(reply);
 }
 
-int CommandServer::serve(std::chrono::milliseconds timeout, const Handler& handler,
-                         int max_batch) {
+int CommandServer::serve(std::chrono::milliseconds timeout, const Handler& handler, int max_batch) {
   int answered = 0;
   auto wait = timeout;
   try {

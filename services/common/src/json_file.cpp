@@ -73,9 +73,10 @@ double JsonReader::number_or(const std::string& key, double fallback) const {
 
 int JsonReader::integer(const std::string& key) const {
   JsonReader v = at(key);
-  if (!v.json().is_number_integer()) v.fail("expected an integer, got " + std::string(v.json().type_name()));
-  auto value = json_integer_in(v.json(), std::numeric_limits<int>::min(),
-                               std::numeric_limits<int>::max());
+  if (!v.json().is_number_integer())
+    v.fail("expected an integer, got " + std::string(v.json().type_name()));
+  auto value =
+      json_integer_in(v.json(), std::numeric_limits<int>::min(), std::numeric_limits<int>::max());
   if (!value) v.fail("integer " + v.json().dump() + " out of range");
   return static_cast<int>(*value);
 }

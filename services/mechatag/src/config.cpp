@@ -25,8 +25,8 @@ ParamField field(T DetectorParams::*member, std::function<bool(T)> ok) {
             } else if constexpr (std::is_integral_v<T>) {
               if (!j.is_number_integer()) throw KeyError{"", "expected an integer"};
               // Never truncated: 2^32 + 60 is not a threshold of 60.
-              auto v = json_integer_in(j, std::numeric_limits<T>::min(),
-                                       std::numeric_limits<T>::max());
+              auto v =
+                  json_integer_in(j, std::numeric_limits<T>::min(), std::numeric_limits<T>::max());
               if (!v) throw KeyError{"", "out of range"};
               p.*member = static_cast<T>(*v);
               return;
@@ -56,7 +56,8 @@ const std::map<std::string, ParamField>& param_fields() {
       {"canny_high", field<double>(&P::canny_high, nonneg)},
       // Areas within a 16384 x 16384 image (min_area_px 1e12 made every
       // detection "not found").
-      {"min_area_px", field<double>(&P::min_area_px, [](double v) { return v >= 0 && v <= 2.7e8; })},
+      {"min_area_px",
+       field<double>(&P::min_area_px, [](double v) { return v >= 0 && v <= 2.7e8; })},
       {"max_area_px", field<double>(&P::max_area_px, [](double v) { return v > 0 && v <= 2.7e8; })},
       {"min_circularity", field<double>(&P::min_circularity, unit)},
       {"min_convexity", field<double>(&P::min_convexity, unit)},

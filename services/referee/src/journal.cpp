@@ -122,7 +122,7 @@ FileKind classify(const fs::path& file) {
   char header[16] = {};
   in.read(header, sizeof header);
   return in.gcount() == 16 && std::memcmp(header, "SQLite format 3", 16) == 0 ? FileKind::Sqlite
-                                                                             : FileKind::NotSqlite;
+                                                                              : FileKind::NotSqlite;
 }
 
 struct Sqlite {
@@ -209,7 +209,8 @@ Result<Salvaged> salvage(sqlite3* from, sqlite3* out) {
       {"SELECT trial_id, round, started_ns, CASE WHEN stopped_ns <= " + t +
            " THEN stopped_ns ELSE 0 END FROM trials WHERE started_ns <= " + t,
        "INSERT INTO trials VALUES (?, ?, ?, ?)"},
-      {"SELECT * FROM runs WHERE stopped_ns <= " + t, "INSERT INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?)"},
+      {"SELECT * FROM runs WHERE stopped_ns <= " + t,
+       "INSERT INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?)"},
   };
   for (const auto& [select, insert] : copies) {
     Statement scan(from, select.c_str());
@@ -243,8 +244,9 @@ Result<std::string> repair(const fs::path& file, const std::string& why) {
   if (!aside) return aside.error();
   std::error_code ec;
   fs::rename(fresh, file, ec);
-  if (ec) return make_error("journal " + file.string() + ": cannot put the repaired copy in place: " +
-                            ec.message());
+  if (ec)
+    return make_error("journal " + file.string() +
+                      ": cannot put the repaired copy in place: " + ec.message());
   return "journal " + file.string() + " was damaged (" + why + "): cut back to change " +
          std::to_string(kept.last_seq) + ", the last good one; the damaged file is kept as " +
          aside->string();
@@ -443,7 +445,8 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
     ++out.replayed;
   }
   // A replay that stopped early must not pass for the whole journal.
-  if (rc != SQLITE_DONE) return sql_error(db_, "replay after change " + std::to_string(out.last_seq));
+  if (rc != SQLITE_DONE)
+    return sql_error(db_, "replay after change " + std::to_string(out.last_seq));
   out.state.journal_seq = out.last_seq;
   return out;
 }

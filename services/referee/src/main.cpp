@@ -49,7 +49,8 @@ Result<Loaded> load_config(const Flags& flags) {
   if (!rules) return rules.error();
   auto services = load_json_file(dir / "services.json");
   if (!services) return services.error();
-  if (!services->is_object()) return make_error((dir / "services.json").string() + ": expected an object");
+  if (!services->is_object())
+    return make_error((dir / "services.json").string() + ": expected an object");
   if (flags.machine_delay_s) rules->machine_processing_delay_s = *flags.machine_delay_s;
   if (flags.dwell_s) rules->placement_dwell_s = *flags.dwell_s;
   return Loaded{std::move(*field), std::move(*rules), std::move(*services)};

@@ -72,8 +72,7 @@ std::int64_t trial_id_arg(const Json& args) {
   if (!args.contains("trial_id")) return 0;
   auto value = json_integer_in(args["trial_id"], 1, kMaxTrialId);
   if (!value) {
-    throw std::invalid_argument("trial_id must be an integer in 1.." +
-                                std::to_string(kMaxTrialId));
+    throw std::invalid_argument("trial_id must be an integer in 1.." + std::to_string(kMaxTrialId));
   }
   return *value;
 }
@@ -329,7 +328,8 @@ class Service {
     if (r.command == "status") {
       reply.result = proto::to_json_doc(to_proto(state_));
       reply.result["bad_messages"] = bad_.to_json();
-      if (!journal_->repair_note().empty()) reply.result["journal_repair"] = journal_->repair_note();
+      if (!journal_->repair_note().empty())
+        reply.result["journal_repair"] = journal_->repair_note();
       reply.result["commands"] = {{"requests", commands_->stats().requests},
                                   {"malformed", commands_->stats().malformed},
                                   {"denied", commands_->stats().denied}};

@@ -194,12 +194,12 @@ Result<int> LimitedHttpServer::bind_listener(const std::string& host, int port) 
     }
   }
   ::freeaddrinfo(found);
-  if (fd < 0)
-    return make_error("web: cannot bind http on " + host + ":" + service + " (in use?)");
+  if (fd < 0) return make_error("web: cannot bind http on " + host + ":" + service + " (in use?)");
   listen_fd_ = fd;
   // httplib's chunked responses (the event streams) end when this is invalid.
   svr_sock_ = fd;
-  for (int i = 0; i < limits_.max_connections; ++i) workers_.emplace_back([this] { worker_loop(); });
+  for (int i = 0; i < limits_.max_connections; ++i)
+    workers_.emplace_back([this] { worker_loop(); });
   doorman_ = std::thread([this] { doorman_loop(); });
   sockaddr_storage sa{};
   socklen_t len = sizeof sa;
@@ -220,15 +220,16 @@ void LimitedHttpServer::serve() {
     std::lock_guard lock(pending_mutex_);
     if (static_cast<int>(pending_.size()) >= limits_.max_refused_pending) {
       // Even the doorman is full: a 503 without reading the request.
-      send_all(fd, http_response(503, "Service Unavailable",
-                                 R"({"ok":false,"error":"too many connections"})",
-                                 "Retry-After: 1\r\n"),
-               0);
+      send_all(
+          fd,
+          http_response(503, "Service Unavailable",
+                        R"({"ok":false,"error":"too many connections"})", "Retry-After: 1\r\n"),
+          0);
       ::close(fd);
       continue;
     }
-    pending_.push_back({fd, peer,
-                        mono_ns() + static_cast<std::int64_t>(limits_.refused_read_s * 1e9), ""});
+    pending_.push_back(
+        {fd, peer, mono_ns() + static_cast<std::int64_t>(limits_.refused_read_s * 1e9), ""});
   }
   close_leftovers();
 }
@@ -294,8 +295,8 @@ void LimitedHttpServer::serve_connection(int fd) {
     }
     stream.start_request();
     bool closed = false;
-    const bool ok = process_request(stream, n == kKeepAliveRequests, closed,
-                                    [](httplib::Request&) {});
+    const bool ok =
+        process_request(stream, n == kKeepAliveRequests, closed, [](httplib::Request&) {});
     if (stream.timed_out()) ++timed_out_;
     if (!ok || closed) return;
   }
@@ -304,18 +305,19 @@ void LimitedHttpServer::serve_connection(int fd) {
 void LimitedHttpServer::answer_refused(Pending& p) {
   const auto line_end = p.head.find("\r\n");
   const std::string line = p.head.substr(0, line_end);
-  const bool health = line.rfind("GET /api/health ", 0) == 0 || line.rfind("GET /api/health?", 0) == 0;
+  const bool health =
+      line.rfind("GET /api/health ", 0) == 0 || line.rfind("GET /api/health?", 0) == 0;
   std::string reply;
   if (health && health_) {
     ++health_refused_;
     reply = http_response(200, "OK", health_(), "");
   } else {
-    reply = http_response(
-        503, "Service Unavailable",
-        R"({"ok":false,"error":"too many connections (web.max_connections = )" +
-            std::to_string(limits_.max_connections) + ", web.max_connections_per_client = " +
-            std::to_string(limits_.max_per_client) + R"(); try again"})",
-        "Retry-After: 1\r\n");
+    reply = http_response(503, "Service Unavailable",
+                          R"({"ok":false,"error":"too many connections (web.max_connections = )" +
+                              std::to_string(limits_.max_connections) +
+                              ", web.max_connections_per_client = " +
+                              std::to_string(limits_.max_per_client) + R"(); try again"})",
+                          "Retry-After: 1\r\n");
   }
   send_all(p.fd, reply, poll_ms(std::min(0.2, limits_.write_timeout_s)));
   ::close(p.fd);

@@ -73,7 +73,7 @@ raf::Result<raf::web::GatewayOptions> load_options(const Flags& flags) {
   if (flags.port >= 0) o.config.http_port = flags.port;
   if (!flags.bind.empty()) o.config.http_bind = flags.bind;
   auto zmq = raf::ZmqSettings::parse(services->is_object() ? services->value("zmq", raf::Json())
-                                                            : raf::Json());
+                                                           : raf::Json());
   if (!zmq) return raf::make_error((dir / "services.json").string() + ": " + zmq.error().message);
   o.zmq = *zmq;
   o.www_dir = raf::web::find_www_dir(flags.www_dir.empty() ? o.config.www_dir : flags.www_dir);

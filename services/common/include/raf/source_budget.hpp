@@ -52,9 +52,9 @@ class SourceBudget {
   };
 
   void evict_least_recent() {
-    auto oldest = std::min_element(buckets_.begin(), buckets_.end(), [](const auto& a, const auto& b) {
-      return a.second.last_ns < b.second.last_ns;
-    });
+    auto oldest = std::min_element(
+        buckets_.begin(), buckets_.end(),
+        [](const auto& a, const auto& b) { return a.second.last_ns < b.second.last_ns; });
     if (oldest != buckets_.end()) buckets_.erase(oldest);
   }
 

@@ -33,7 +33,7 @@ struct WebConfig {
   std::string token_file;  // operator token; empty: commands refused
   std::string www_dir;     // static pages; empty: searched
   std::size_t max_body_bytes = 16 * 1024;
-  int max_event_streams = 32;     // concurrent /events clients
+  int max_event_streams = 32;  // concurrent /events clients
   // Connections served at once (event streams included) and from one
   // address; past them a connection gets 503 (GET /api/health is answered).
   int max_connections = 64;
