@@ -554,13 +554,29 @@ TEST_F(WebGatewayTest, ConnectionFloodsGet503AndTheHealthCheckStillAnswers) {
     EXPECT_LT(took, 2s) << from;
   }
   // A connection past the per-client limit is told so.
-  flood.back()->send("GET /api/snapshot HTTP/1.1\r\nHost: x\r\n\r\n");
   const std::string refused = flood[200]->read_all(3s);
   EXPECT_EQ(refused.rfind("HTTP/1.1 503", 0), 0u) << refused.substr(0, 200);
   EXPECT_NE(refused.find("Retry-After"), std::string::npos);
   EXPECT_NE(refused.find("too many connections"), std::string::npos);
-  // An admitted idle or slow connection is closed within its timeouts.
-  std::this_thread::sleep_for(2500ms);
+  // An admitted idle connection is closed after idle_timeout_s, and a slow
+  // one (another host trickling a header a byte every 200 ms) after
+  // request_timeout_s, so neither holds a thread.
+  std::vector<std::unique_ptr<RawConnection>> slow;
+  for (int i = 0; i < 4; ++i) {
+    slow.push_back(std::make_unique<RawConnection>("127.0.0.3", http_port_));
+    slow.back()->send("GET /index.html HTTP/1.1\r\nHost: x\r\nX-Slow: ");
+  }
+  const auto trickle_from = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - trickle_from < 3s) {
+    for (auto& c : slow) {
+      c->send("a");
+      c->read_all(std::chrono::milliseconds(50));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200 - 4 * 50));
+  }
+  int slow_closed = 0;
+  for (auto& c : slow) slow_closed += c->closed_by_peer();
+  EXPECT_EQ(slow_closed, 4) << "a request trickling in must not hold a thread";
   int closed = 0;
   for (int i = 0; i < 8; ++i) {
     flood[static_cast<std::size_t>(i)]->read_all(200ms);
