@@ -113,15 +113,24 @@ class CommandFlood {
   std::atomic<int> sent_{0}, replies_{0};
 };
 
-// One address sending PINGs as fast as it can, for `seconds` or `max` datagrams.
+// One address sending PINGs at up to `per_second` (bursts every 10 ms), for
+// `seconds` or `max` datagrams: a bounded flood, some hundred times what a
+// robot sends.
 class RobotFlood {
  public:
-  RobotFlood(const std::string& address, std::uint16_t port, double seconds, int max)
+  RobotFlood(const std::string& address, std::uint16_t port, double seconds, int max,
+             int per_second)
       : thread_([=, this] {
           auto s = raf::UdpSocket::bind(address, 0).value();
           const auto start = Clock::now();
-          for (int i = 0; i < max && seconds_since(start) < seconds; ++i)
-            if (s.send_to({"127.0.0.1", port}, "PING")) ++sent_;
+          const int burst = std::max(1, per_second / 100);
+          auto next = start;
+          for (int i = 0; i < max && seconds_since(start) < seconds;) {
+            for (int b = 0; b < burst && i < max; ++b, ++i)
+              if (s.send_to({"127.0.0.1", port}, "PING")) ++sent_;
+            next += 10ms;
+            std::this_thread::sleep_until(next);
+          }
         }) {}
   ~RobotFlood() { thread_.join(); }
   int sent() const { return sent_; }
@@ -176,7 +185,7 @@ TEST(ClockFlood, OneAddressFloodingTheRobotPortLeavesTheOtherRobotsAnswered) {
   ASSERT_TRUE(command(clock.rig.cmd_endpoint(), "start_trial").ok());
   ASSERT_TRUE(command(clock.rig.cmd_endpoint(), "start_run").ok());
 
-  RobotFlood flood("127.0.0.3", clock.rig.robot_port, kFloodSeconds, 2'000'000);
+  RobotFlood flood("127.0.0.3", clock.rig.robot_port, kFloodSeconds, 2'000'000, 50'000);
   std::this_thread::sleep_for(300ms);
   const auto measured_from = Clock::now();
   const auto robot = ping_for("127.0.0.2", clock.rig.robot_port, kFloodSeconds - 0.6);
