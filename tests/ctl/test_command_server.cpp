@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "raf/command_server.hpp"
+#include "raf/source_budget.hpp"
 
 namespace {
 
@@ -174,3 +175,47 @@ TEST(CommandServerCurve, AllowedKeyIsServedUnknownKeyIsRefused) {
 }
 
 }  // namespace
+
+// A flood of requests is answered in bounded batches, so a service's loop
+// gets back to its other sockets and timers between them.
+TEST(CommandServer, ServeAnswersAtMostOneBatchPerCall) {
+  zmq::context_t ctx;
+  raf::CommandServerOptions options;
+  options.bind = "tcp://127.0.0.1:0";
+  auto server = raf::CommandServer::create(ctx, options);
+  ASSERT_TRUE(server) << server.error().message;
+  zmq::socket_t dealer(ctx, zmq::socket_type::dealer);
+  dealer.set(zmq::sockopt::linger, 0);
+  dealer.connect((*server)->endpoint());
+  for (int i = 0; i < 40; ++i) {
+    raf::proto::CommandRequest r;
+    r.seq = static_cast<std::uint64_t>(i + 1);
+    r.stamp_ns = 1;
+    r.id = "r" + std::to_string(i);
+    r.command = "status";
+    dealer.send(zmq::buffer(raf::proto::encode(r)), zmq::send_flags::none);
+  }
+  auto handler = [](const raf::proto::CommandRequest& r) { return raf::make_reply(r); };
+  // The first call waits for the first request; the rest are ready by then.
+  std::this_thread::sleep_for(200ms);
+  EXPECT_EQ((*server)->serve(1000ms, handler), raf::CommandServer::kDefaultBatch);
+  EXPECT_EQ((*server)->serve(0ms, handler), raf::CommandServer::kDefaultBatch);
+  EXPECT_EQ((*server)->serve(0ms, handler), 40 - 2 * raf::CommandServer::kDefaultBatch);
+  EXPECT_EQ((*server)->serve(0ms, handler), 0);
+}
+
+// One address over its budget is refused; another address is not affected;
+// the budget refills with time; the table of sources stays bounded.
+TEST(SourceBudget, OneNoisyAddressDoesNotSpendAnothersBudget) {
+  raf::SourceBudget budget(50, 100, 4);
+  const std::int64_t t0 = 1'000'000'000;
+  int allowed = 0;
+  for (int i = 0; i < 1000; ++i) allowed += budget.allow("10.0.0.3", t0);
+  EXPECT_EQ(allowed, 100);  // the burst
+  EXPECT_TRUE(budget.allow("10.0.0.2", t0));
+  EXPECT_FALSE(budget.allow("10.0.0.3", t0 + 10'000'000));  // 10 ms: half a request
+  EXPECT_TRUE(budget.allow("10.0.0.3", t0 + 20'000'000));   // 20 ms: one
+  for (int i = 0; i < 100; ++i) budget.allow("spoofed-" + std::to_string(i), t0 + 30'000'000);
+  EXPECT_LE(budget.sources(), 4u);
+  EXPECT_EQ(budget.refused(), 901u);
+}
