@@ -336,7 +336,12 @@ void ClockService::broadcast_if_due() {
   last_display_key_ = key;
   broadcast(display);
   const auto period = static_cast<std::int64_t>(1e9 / service_.broadcast.rate_hz);
-  next_broadcast_mono_ = now + period;
+  // On a fixed grid, so that a loop woken late (a loaded machine, a flood)
+  // does not lower the rate; a change sent at once, or a loop more than a
+  // period behind, starts the grid anew.
+  const bool on_grid = next_broadcast_mono_ > 0 && now >= next_broadcast_mono_ &&
+                       now - next_broadcast_mono_ < period;
+  next_broadcast_mono_ = on_grid ? next_broadcast_mono_ + period : now + period;
 }
 
 void ClockService::broadcast(const proto::ClockState& display) {
