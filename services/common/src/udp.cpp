@@ -97,13 +97,17 @@ Status UdpSocket::send_to(const UdpPeer& to, const std::string& data) {
 
 std::optional<UdpDatagram> UdpSocket::receive(std::chrono::milliseconds timeout,
                                               std::size_t max_bytes) {
-  pollfd p{fd_, POLLIN, 0};
-  if (::poll(&p, 1, static_cast<int>(timeout.count())) <= 0) return std::nullopt;
+  // No wait asked: one non-blocking read, no poll (half the system calls
+  // for a service draining a flood).
+  if (timeout.count() != 0) {  // < 0: wait for ever, as poll()
+    pollfd p{fd_, POLLIN, 0};
+    if (::poll(&p, 1, static_cast<int>(timeout.count())) <= 0) return std::nullopt;
+  }
   std::string buf(max_bytes + 1, '\0');
   sockaddr_in from{};
   socklen_t len = sizeof from;
-  ssize_t n =
-      ::recvfrom(fd_, buf.data(), buf.size(), MSG_TRUNC, reinterpret_cast<sockaddr*>(&from), &len);
+  ssize_t n = ::recvfrom(fd_, buf.data(), buf.size(), MSG_TRUNC | MSG_DONTWAIT,
+                         reinterpret_cast<sockaddr*>(&from), &len);
   if (n < 0) return std::nullopt;
   UdpDatagram d;
   d.truncated = static_cast<std::size_t>(n) > max_bytes;
