@@ -130,6 +130,13 @@ struct Sqlite {
   ~Sqlite() { sqlite3_close(db); }
 };
 
+// A file cut short (its header counts more pages than it has) is refused
+// whole by SQLite as malformed; with writable_schema it reads the pages that
+// are there, so the good changes can be found. Only ever read through it.
+bool read_past_short_file(sqlite3* db) {
+  return sqlite3_exec(db, "PRAGMA writable_schema=ON;", nullptr, nullptr, nullptr) == SQLITE_OK;
+}
+
 // Tables of an SQLite file; nullopt when even its schema cannot be read.
 std::optional<std::vector<std::string>> tables(sqlite3* db) {
   Statement st(db, "SELECT name FROM sqlite_master WHERE type = 'table'");
@@ -232,7 +239,8 @@ Result<std::string> repair(const fs::path& file, const std::string& why) {
   Salvaged kept;
   {
     Sqlite from, out;
-    if (sqlite3_open_v2(file.c_str(), &from.db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK)
+    if (sqlite3_open_v2(file.c_str(), &from.db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK ||
+        !read_past_short_file(from.db))
       return make_error("journal " + file.string() + ": " + sqlite3_errmsg(from.db));
     if (sqlite3_open(fresh.c_str(), &out.db) != SQLITE_OK)
       return make_error("journal " + fresh.string() + ": " + sqlite3_errmsg(out.db));
@@ -264,6 +272,8 @@ Result<std::string> check_file(const fs::path& file, bool start_new) {
     Sqlite probe;
     if (sqlite3_open_v2(file.c_str(), &probe.db, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
       foreign = std::string("cannot be opened: ") + sqlite3_errmsg(probe.db);
+    } else if (!read_past_short_file(probe.db)) {
+      foreign = std::string("cannot be read: ") + sqlite3_errmsg(probe.db);
     } else if (auto names = tables(probe.db); !names) {
       foreign = "has a schema that does not read (damaged at its first page)";
     } else if (std::find(names->begin(), names->end(), "journal") == names->end()) {

@@ -60,13 +60,12 @@ Result<Loaded> load_config(const Flags& flags) {
 // not a string is an error naming the key.
 std::string pick(const std::string& flag, const Json& section, const char* key,
                  const std::string& fallback) {
+  // The config is checked even when a flag overrides it: it is wrong either way.
+  if (section.is_object() && section.contains(key) && !section[key].is_string())
+    throw KeyError{std::string("referee.") + key,
+                   std::string("expected a string, got ") + section[key].type_name()};
   if (!flag.empty()) return flag;
-  if (section.is_object() && section.contains(key)) {
-    if (!section[key].is_string())
-      throw KeyError{std::string("referee.") + key,
-                     std::string("expected a string, got ") + section[key].type_name()};
-    return section[key].get<std::string>();
-  }
+  if (section.is_object() && section.contains(key)) return section[key].get<std::string>();
   return fallback;
 }
 
