@@ -338,7 +338,8 @@ TEST_F(WebGatewayTest, PathsThatAreNotUtf8GetA404AndServingGoesOn) {
     EXPECT_EQ(res->status, 404) << path << " -> " << res->body;
     auto body = Json::parse(res->body, nullptr, false);
     EXPECT_TRUE(body.is_object()) << path << " -> " << res->body;
-    EXPECT_NE(body.value("error", "").find("not"), std::string::npos) << res->body;
+    EXPECT_EQ(body.value("ok", true), false) << res->body;
+    EXPECT_NE(body.value("error", "").find("/"), std::string::npos) << res->body;
   }
   EXPECT_EQ(get_json("/api/health")["ok"], true);
 }

@@ -297,7 +297,10 @@ void LimitedHttpServer::serve_connection(int fd) {
     bool closed = false;
     const bool ok =
         process_request(stream, n == kKeepAliveRequests, closed, [](httplib::Request&) {});
-    if (stream.timed_out()) ++timed_out_;
+    if (stream.timed_out()) {
+      ++timed_out_;  // too slow: httplib answered 400, and the connection ends
+      return;
+    }
     if (!ok || closed) return;
   }
 }
