@@ -3,7 +3,9 @@
 // 3.75 GB within seconds, and another client waited 15 s for an answer. The
 // peak memory (VmHWM) must stay within a bound and the other client must be
 // answered promptly; and a request over the size limit is refused unread.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/wait.h>

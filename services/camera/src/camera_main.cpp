@@ -291,8 +291,13 @@ int main(int argc, char** argv) {
   if (!o.jsonl.empty()) return service.run_offline();
 
   zmq::context_t ctx;
-  auto zs = raf::ZmqSettings::from_json(services->value("zmq", raf::Json::object()));
-  auto pub = raf::make_socket(ctx, zmq::socket_type::pub, zs);
+  auto zs = raf::ZmqSettings::parse(services->is_object() ? services->value("zmq", raf::Json())
+                                                          : raf::Json());
+  if (!zs) {
+    std::cerr << (config / "services.json").string() << ": " << zs.error().message << "\n";
+    return 2;
+  }
+  auto pub = raf::make_socket(ctx, zmq::socket_type::pub, *zs);
   const std::string endpoint = o.pub.empty() ? settings->pub_bind : o.pub;
   try {
     pub.bind(endpoint);
