@@ -18,6 +18,24 @@ std::string salvage_request_id(const std::string& body, std::size_t max_bytes) {
   return "";
 }
 
+// A request this large carries an image; status and configure are small.
+constexpr std::size_t kSmallRequestBytes = 64 * 1024;
+
+// The request id without parsing the message (a plain "request_id": "..."
+// string of at most 128 characters), for answering "busy" to a large
+// request without the cost of decoding it.
+std::string quick_request_id(const std::string& body) {
+  const std::string key = "\"request_id\"";
+  auto at = body.find(key);
+  if (at == std::string::npos) return "";
+  at = body.find_first_not_of(" \t\r\n:", at + key.size());
+  if (at == std::string::npos || body[at] != '"') return "";
+  const auto end = body.find('"', at + 1);
+  if (end == std::string::npos || end - at - 1 > 128) return "";
+  const std::string id = body.substr(at + 1, end - at - 1);
+  return id.find('\\') == std::string::npos ? id : "";
+}
+
 bool deadline_passed(const proto::MechaTagRequest& r) {
   return r.deadline_ns && *r.deadline_ns < wall_ns();
 }
@@ -235,6 +253,23 @@ void MechaTagServer::handle(const RouterRequest& from) {
     r.error = "(message): oversized: " + std::to_string(from.body.size()) +
               " bytes, more than the limit of " + std::to_string(options_.max_message_bytes);
     return reply_now(from, r);
+  }
+  if (from.body.size() > kSmallRequestBytes) {
+    // A large request when the queue cannot take it: "busy" at once, without
+    // decoding megabytes, so a flood of images leaves time for the others.
+    std::string full;
+    {
+      std::lock_guard lock(queue_mutex_);
+      if (queue_.size() >= options_.queue_capacity ||
+          (!queue_.empty() && queued_bytes_ + from.body.size() > options_.queue_budget_bytes))
+        full = "queue full (" + std::to_string(queue_.size()) + " requests, " +
+               std::to_string(queued_bytes_) + " bytes waiting)";
+    }
+    if (!full.empty()) {
+      auto r = make_reply(quick_request_id(from.body), "busy", ++seq_);
+      r.error = full;
+      return reply_now(from, r);
+    }
   }
   proto::DecodeError err;
   const auto decoded = proto::decode<proto::MechaTagRequest>(from.body, options_.max_message_bytes);
