@@ -1,4 +1,5 @@
 raf_test(test_referee_engine SOURCES test_engine.cpp LIBS raf_referee raf_runtime LABELS unit)
+raf_test(test_stamp_mapper SOURCES test_stamp_mapper.cpp LIBS raf_referee LABELS unit)
 raf_test(test_referee_journal SOURCES test_journal.cpp LIBS raf_referee_journal raf_runtime SQLite::SQLite3 LABELS unit)
 # The real binaries on loopback (they must be built first).
 raf_test(test_referee_replay SOURCES test_referee_replay.cpp LIBS raf_proto LABELS integration TIMEOUT 120)

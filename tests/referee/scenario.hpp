@@ -1,7 +1,9 @@
 // Scripted matches for the referee's tests: parts moved along straight lines
-// and held still, sampled as camera frames (10 Hz, a little deterministic
-// jitter like a smoothed camera's), so that the same script drives the rules
-// engine directly, a JSONL file through --replay, and the live socket.
+// and held still, sampled as camera frames (10 Hz of match time, a little
+// deterministic jitter like a smoothed camera's), so that the same script
+// drives the rules engine directly, a JSONL file through --replay, and the
+// live socket. A live test may play the match faster: `frame_s` is the stamp
+// step of one frame (the referee's dwell and delay scaled with it).
 #pragma once
 
 #include <cmath>
@@ -34,8 +36,8 @@ class Script {
  public:
   static constexpr double kFrameS = 0.1;
 
-  explicit Script(std::int64_t t0_ns, std::map<int, std::string> start)
-      : t_ns_(t0_ns), t0_ns_(t0_ns) {
+  explicit Script(std::int64_t t0_ns, std::map<int, std::string> start, double frame_s = kFrameS)
+      : t_ns_(t0_ns), t0_ns_(t0_ns), step_ns_(static_cast<std::int64_t>(frame_s * 1e9)) {
     for (const auto& [id, where] : start) pos_[id] = place(where);
   }
 
@@ -73,7 +75,7 @@ class Script {
 
  private:
   void frame() {
-    t_ns_ += static_cast<std::int64_t>(kFrameS * 1e9);
+    t_ns_ += step_ns_;
     proto::Detections d;
     d.seq = frames_.size() + 1;
     d.stamp_ns = t_ns_;
@@ -100,6 +102,7 @@ class Script {
 
   std::int64_t t_ns_;
   std::int64_t t0_ns_;
+  std::int64_t step_ns_;
   std::map<int, Point> pos_;
   std::vector<proto::Detections> frames_;
   std::uint64_t lcg_ = 12345;

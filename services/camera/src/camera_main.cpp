@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -32,6 +33,35 @@ struct Options {
   bool loop = false;
   double fps = 30;
   std::int64_t max_frames = -1;
+  double test_stamp_offset_s = 0, test_stamp_step_s = 0;
+  std::int64_t test_stamp_step_at_frame = -1;
+};
+
+// Tests only: every stamp this camera makes moved as by a host clock that is
+// off (and steps by NTP at a given frame), so that tests can show that no
+// receiver takes a camera's clock for its own.
+struct TestStampShift {
+  double offset_s = 0, step_s = 0;
+  std::int64_t step_at_frame = -1;
+  bool active() const { return offset_s != 0 || step_at_frame >= 0; }
+  double seconds(std::int64_t frame) const {
+    return offset_s + (step_at_frame >= 0 && frame >= step_at_frame ? step_s : 0);
+  }
+  std::int64_t ns(std::int64_t frame) const {
+    return static_cast<std::int64_t>(std::llround(seconds(frame) * 1e9));
+  }
+};
+
+// The last frame's age at publication in this camera's own clock, and its
+// RFC 3550 jitter (for camera.status).
+struct CaptureAge {
+  std::optional<double> last_ms;
+  double jitter_ms = 0;
+  void add(std::int64_t age_ns) {
+    const double ms = static_cast<double>(age_ns) / 1e6;
+    if (last_ms) jitter_ms += (std::abs(ms - *last_ms) - jitter_ms) / 16.0;
+    last_ms = ms;
+  }
 };
 
 bool same_intrinsics(const Intrinsics& a, const Intrinsics& b) {
@@ -51,6 +81,8 @@ class Service {
   Service(Options options, std::unique_ptr<FrameSource> source,
           std::unique_ptr<CameraPipeline> pipeline, std::string camera_id)
       : options_(std::move(options)),
+        shift_{options_.test_stamp_offset_s, options_.test_stamp_step_s,
+               options_.test_stamp_step_at_frame},
         source_(std::move(source)),
         pipeline_(std::move(pipeline)),
         camera_id_(std::move(camera_id)) {}
@@ -84,8 +116,7 @@ class Service {
         return 1;
       }
       adopt_source_intrinsics(*source_, *pipeline_);
-      auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns);
-      if (!frame.name.empty()) det.source_name = frame.name;
+      auto det = process(frame);
       out << raf::proto::to_json_doc(det).dump() << "\n";
       out.flush();
       ++n;
@@ -117,8 +148,8 @@ class Service {
       const ReadStatus status = source_->read(frame, 100);
       if (status == ReadStatus::Ok) {
         adopt_source_intrinsics(*source_, *pipeline_);
-        auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns);
-        if (!frame.name.empty()) det.source_name = frame.name;
+        auto det = process(frame);
+        age_.add(det.stamp_ns - det.t_capture_ns);
         raf::send_topic_message(pub, raf::proto::Detections::kTopic, raf::proto::encode(det));
         ++frames_, ++n;
       } else if (status == ReadStatus::Skipped) {
@@ -142,11 +173,20 @@ class Service {
   }
 
  private:
+  raf::proto::Detections process(const Frame& frame) {
+    const std::int64_t shift = shift_.ns(frame.frame);
+    auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns + shift);
+    det.stamp_ns += shift;
+    last_frame_ = frame.frame;
+    if (!frame.name.empty()) det.source_name = frame.name;
+    return det;
+  }
+
   void publish_status(zmq::socket_t& pub, bool ok, const std::string& message,
                       std::optional<std::int64_t> retry_in_ms = std::nullopt) {
     raf::proto::CameraStatus st;
     st.seq = ++status_seq_;
-    st.stamp_ns = raf::wall_ns();
+    st.stamp_ns = raf::wall_ns() + shift_.ns(last_frame_);
     st.camera_id = camera_id_;
     st.source = source_->describe();
     st.ok = ok;
@@ -154,6 +194,9 @@ class Service {
     st.frames = frames_;
     st.dropped = std::max(skipped_, source_->dropped());
     if (!ok) st.retry_in_ms = retry_in_ms;
+    st.capture_age_ms = age_.last_ms;
+    if (age_.last_ms) st.capture_jitter_ms = age_.jitter_ms;
+    if (shift_.active()) st.test_stamp_offset_s = shift_.seconds(last_frame_);
     raf::send_topic_message(pub, raf::proto::CameraStatus::kTopic, raf::proto::encode(st));
   }
 
@@ -164,6 +207,9 @@ class Service {
   }
 
   Options options_;
+  TestStampShift shift_;
+  CaptureAge age_;
+  std::int64_t last_frame_ = 0;
   std::unique_ptr<FrameSource> source_;
   std::unique_ptr<CameraPipeline> pipeline_;
   std::string camera_id_;
@@ -205,6 +251,12 @@ int main(int argc, char** argv) {
   app.add_flag("--loop", o.loop, "images, video, sim: start again at the end");
   app.add_option("--fps", o.fps, "images: frame rate for capture times without timestamps.txt")
       ->check(CLI::PositiveNumber);
+  app.add_option("--test-stamp-offset-s", o.test_stamp_offset_s,
+                 "Tests only: add S seconds to every stamp, as a host whose clock is off");
+  app.add_option("--test-stamp-step-s", o.test_stamp_step_s,
+                 "Tests only: S seconds more from --test-stamp-step-at-frame on (an NTP step)");
+  app.add_option("--test-stamp-step-at-frame", o.test_stamp_step_at_frame,
+                 "Tests only: the frame number at which the stamps step");
   auto* max_frames_opt = app.add_option("--max-frames", o.max_frames,
                                         "Stop after this many frames (default: no limit)");
   CLI11_PARSE(app, argc, argv);

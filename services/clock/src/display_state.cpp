@@ -77,6 +77,9 @@ proto::ClockRun make_run_message(const Clock& clock, const ClockState& s,
   const std::int64_t at = event ? event->at_ns : now_mono_ns;
   proto::ClockRun m;
   m.event = event ? to_string(event->kind) : "tick";
+  // The clock's own time of the event: receivers map it into theirs (its
+  // wall stamp is another host's clock to them).
+  m.mono_ns = at;
   m.trial_id = s.trial_id;
   m.round = s.round;
   m.run = s.run;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 
 namespace raf::referee {
 
@@ -9,6 +10,9 @@ namespace {
 
 constexpr double kNsPerS = 1e9;
 constexpr const char* kOutStage = "out";
+// The referee's run time may differ from the clock's by this much before it
+// follows the clock (the mapping of the clock's stamps jitters by far less).
+constexpr std::int64_t kRunTimeToleranceNs = 100'000'000;
 
 // Builds events and keeps the bookkeeping of one apply() call together.
 struct Step {
@@ -32,6 +36,23 @@ struct Step {
   }
 
   void advance_time(std::int64_t t_ns) { s.now_ns = std::max(s.now_ns, t_ns); }
+
+  static std::int64_t seconds_to_ns(double seconds) {
+    return static_cast<std::int64_t>(std::llround(std::max(0.0, seconds) * kNsPerS));
+  }
+
+  // A clock's tick says its run time at t: the run's start follows it when
+  // the two disagree by more than the jitter of their mapping (after a
+  // restart of either across a reboot, say), so that arrival times and the
+  // run's time have the clock's run as their one source.
+  void follow_clock_run_time(std::int64_t t_ns, double clock_run_time_s) {
+    const std::int64_t started = t_ns - seconds_to_ns(clock_run_time_s);
+    const std::int64_t shift = started - s.run_started_ns;
+    if (std::llabs(shift) <= kRunTimeToleranceNs) return;
+    s.run_started_ns = started;
+    emit("run_time_followed").detail = {{"shift_s", static_cast<double>(shift) / kNsPerS},
+                                        {"clock_run_time_s", clock_run_time_s}};
+  }
 
   // Awards the stage's point once per part (so a part can never give more
   // than its type's maximum, whatever is repeated).
@@ -134,7 +155,7 @@ struct Step {
   void detections(const DetectionsFrame& frame) {
     if (!s.run_active) return;  // between runs nothing is scored
     advance_time(frame.t_ns);
-    s.last_t_capture_ns = frame.t_ns;
+    s.last_frame = proto::FrameRef{frame.camera_id, frame.frame};
     if (frame.reprojection_error_px) s.reprojection_error_px = frame.reprojection_error_px;
     finish_processing();
     for (const auto& seen : frame.parts) {
@@ -157,12 +178,14 @@ struct Step {
               [](const RunRecord& a, const RunRecord& b) { return a.round < b.round; });
   }
 
-  void stop_run(std::int64_t t_ns) {
+  void stop_run(std::int64_t t_ns, std::optional<double> clock_run_time_s = std::nullopt) {
     if (!s.run_active) return;
     advance_time(t_ns);
     finish_processing();
     s.run_active = false;
-    s.run_stopped_ns = s.now_ns;
+    // The clock's run time, when it gave it, is the run's time.
+    s.run_stopped_ns = clock_run_time_s ? s.run_started_ns + seconds_to_ns(*clock_run_time_s)
+                                        : s.now_ns;
     RunRecord rec{s.trial_id,   s.round,          s.run,           s.score(), s.delivered(),
                   run_time_s(), s.run_started_ns, s.run_stopped_ns};
     s.last_run = rec;
@@ -193,11 +216,13 @@ struct Step {
     s.round = std::clamp(c.round, 1, 3);
     s.run = c.run > 0 ? c.run : s.run + 1;
     s.run_active = true;
+    // The run began at c.t_ns (earlier than now for a late announcement).
+    const std::int64_t began = std::min(c.t_ns, s.now_ns);
     const double since_last_s =
-        s.last_run_start_ns > 0 ? (s.now_ns - s.last_run_start_ns) / kNsPerS : -1;
-    s.run_started_ns = s.now_ns;
+        s.last_run_start_ns > 0 ? (began - s.last_run_start_ns) / kNsPerS : -1;
+    s.run_started_ns = began;
     s.run_stopped_ns = 0;
-    s.last_run_start_ns = s.now_ns;
+    s.last_run_start_ns = began;
     s.manual_adjustment = 0;
     s.parts.clear();
     for (const auto& drawn : c.draw) {
@@ -325,7 +350,7 @@ Applied apply(const State& state, const Change& change, const Context& context) 
     step.start_run(*c);
   } else if (const auto* c = std::get_if<RunStopped>(&body)) {
     if (!state.run_active) return reject("no run is running");
-    step.stop_run(c->t_ns);
+    step.stop_run(c->t_ns, c->run_time_s);
   } else if (const auto* c = std::get_if<RoundSet>(&body)) {
     if (c->round < 1 || c->round > 3) return reject("round must be 1, 2 or 3");
     if (state.run_active) return reject("stop the run before changing the round");
@@ -362,6 +387,7 @@ Applied apply(const State& state, const Change& change, const Context& context) 
     // Only a running match moves with time; otherwise a tick is no change.
     if (state.run_active) {
       step.advance_time(c->t_ns);
+      if (c->run_time_s) step.follow_clock_run_time(c->t_ns, *c->run_time_s);
       step.finish_processing();
     }
   }
@@ -403,7 +429,7 @@ proto::RefereeState to_proto(const State& s) {
     out.best_runs.push_back({r.round, r.run, r.score, r.delivered, r.time_s});
   }
   out.camera_reprojection_error_px = s.reprojection_error_px;
-  out.last_t_capture_ns = s.last_t_capture_ns;
+  out.last_frame = s.last_frame;
   out.journal_seq = s.journal_seq;
   return out;
 }

@@ -5,15 +5,16 @@
 namespace raf::referee {
 
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SeenPart, id, x_mm, y_mm)
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(DetectionsFrame, t_ns, parts, reprojection_error_px)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(DetectionsFrame, t_ns, parts, reprojection_error_px,
+                                                camera_id, frame)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrialStarted, t_ns, trial_id, round)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrialStopped, t_ns)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStarted, t_ns, trial_id, round, run, draw)
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStopped, t_ns)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStopped, t_ns, run_time_s)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RoundSet, t_ns, round)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ManualScore, t_ns, delta, reason, by)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ResetRun, t_ns, by)
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Tick, t_ns)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Tick, t_ns, run_time_s)
 
 NLOHMANN_JSON_SERIALIZE_ENUM(PartStatus, {{PartStatus::Unassigned, "Unassigned"},
                                           {PartStatus::OnField, "OnField"},
@@ -30,8 +31,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(State, round, trial_id, trial_ac
                                                 trial_started_ns, run, run_active, run_started_ns,
                                                 run_stopped_ns, last_run_start_ns, now_ns,
                                                 manual_adjustment, parts, last_run, best_runs,
-                                                reprojection_error_px, last_t_capture_ns,
-                                                journal_seq)
+                                                reprojection_error_px, last_frame, journal_seq)
 
 namespace {
 

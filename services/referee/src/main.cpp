@@ -241,6 +241,14 @@ int main(int argc, char** argv) {
   options.cmd_bind = pick(flags.cmd, referee, "cmd_bind", options.cmd_bind);
   options.state_republish_s = std::clamp(referee.value("state_republish_s", 1.0), 0.1, 1.0);
   options.zmq = ZmqSettings::from_json(cfg->services.value("zmq", Json::object()));
+  if (referee.contains("max_frame_age_s")) {
+    const auto& age = referee["max_frame_age_s"];
+    if (!age.is_number() || age.get<double>() <= 0 || age.get<double>() > 60) {
+      spdlog::error("services.json: referee.max_frame_age_s: expected seconds in (0, 60]");
+      return 1;
+    }
+    options.frame_time.max_age_ns = static_cast<std::int64_t>(age.get<double>() * 1e9);
+  }
   auto curve = curve_options(flags, referee);
   if (!curve) {
     spdlog::error("{}", curve.error().message);

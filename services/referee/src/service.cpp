@@ -7,6 +7,7 @@
 
 #include "raf/proto/clock.hpp"
 #include "raf/proto/detections.hpp"
+#include "raf/referee/camera_clocks.hpp"
 #include "raf/referee/journal.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
@@ -32,18 +33,34 @@ class BadInput {
   std::map<std::string, std::uint64_t> counts_;
 };
 
-std::optional<ChangeBody> clock_change(const proto::ClockRun& m) {
-  const auto t = m.stamp_ns;
-  if (m.event == "trial_started") return TrialStarted{t, m.trial_id, m.round};
-  if (m.event == "trial_stopped") return TrialStopped{t};
-  // The run began run_time_s before the stamp (0 for a fresh start; more
-  // when the announcement is a late one).
-  const auto began = t - static_cast<std::int64_t>(m.run_time_s * 1e9);
-  if (m.event == "run_started") return RunStarted{began, m.trial_id, m.round, m.run, m.draw};
-  if (m.event == "run_stopped") return RunStopped{t};
-  if (m.event == "round_set") return RoundSet{t, m.round};
-  if (m.event == "tick") return Tick{t};
+// A clock.run message as a change at `t_ns`, the referee's time of it. Only
+// the clock's run time is taken from it, never its wall stamp: a run began
+// run_time_s before the message (0 for a fresh start; more when the
+// announcement is a late one), and a stop or a tick says how long the run has
+// lasted by the clock.
+std::optional<ChangeBody> clock_change(const proto::ClockRun& m, std::int64_t t_ns,
+                                       const State& state) {
+  const auto run_ns = static_cast<std::int64_t>(m.run_time_s * 1e9);
+  if (m.event == "trial_started") return TrialStarted{t_ns, m.trial_id, m.round};
+  if (m.event == "trial_stopped") return TrialStopped{t_ns};
+  if (m.event == "run_started") return RunStarted{t_ns - run_ns, m.trial_id, m.round, m.run, m.draw};
+  if (m.event == "run_stopped") return RunStopped{t_ns, m.run_time_s};
+  if (m.event == "round_set") return RoundSet{t_ns, m.round};
+  if (m.event == "tick") {
+    const bool this_run = state.run_active && m.trial_id == state.trial_id && m.run == state.run &&
+                          !m.draw.empty();
+    return Tick{t_ns, this_run ? std::optional<double>(m.run_time_s) : std::nullopt};
+  }
   return std::nullopt;
+}
+
+// The clock's messages are few (a tick a second): two that agree are enough
+// to follow a step of its time base (a restart of its host).
+StampMapperSettings clock_mapper_settings() {
+  StampMapperSettings s;
+  s.jump_samples = 2;
+  s.jump_min_span_ns = 0;
+  return s;
 }
 
 int int_arg(const Json& args, const std::string& key, int fallback) {
@@ -78,7 +95,10 @@ std::vector<proto::DrawnPart> draw_arg(const Json& args) {
 class Service {
  public:
   Service(const ServiceOptions& options, const Field& field, const Rules& rules)
-      : options_(options), ctx_{field, rules} {}
+      : options_(options),
+        ctx_{field, rules},
+        cameras_(options.frame_time),
+        clock_time_(clock_mapper_settings()) {}
 
   int run() {
     if (!open()) return 1;
@@ -115,6 +135,10 @@ class Service {
       return false;
     }
     state_ = recovered->state;
+    // The referee's time is its monotonic clock; after a reboot that clock
+    // starts again lower, so it goes on from the journal's last time instead
+    // (the clock's run time re-anchors the run at its next tick).
+    time_base_ns_ = std::max<std::int64_t>(0, state_.now_ns - mono_ns());
     spdlog::info("journal {}: {} changes, resumed trial {} round {} run {} ({}), score {}",
                  options_.journal.string(), recovered->last_seq, state_.trial_id, state_.round,
                  state_.run, state_.run_active ? "running" : "stopped", state_.score());
@@ -187,50 +211,88 @@ class Service {
     if (joined) publish_state();
   }
 
+  // The referee's own time: monotonic, never another host's.
+  std::int64_t now() const { return mono_ns() + time_base_ns_; }
+
   void on_detections(const TopicMessage& m) {
+    const auto received = now();
     auto d = proto::decode<proto::Detections>(m.body, options_.zmq.max_message_bytes);
     if (!d) {
       bad_.count(std::string("detections ") + proto::to_string(d.error->kind), d.error->message());
       return;
     }
-    process(Change{"camera", to_frame(*d.value)});
+    auto admitted = cameras_.admit(*d.value, received);
+    if (admitted.unknown_camera_refused) {
+      bad_.count("detections camera", "camera '" + d.value->camera_id + "': too many cameras");
+      return;
+    }
+    for (const auto& w : admitted.warnings) spdlog::warn("{}", w);
+    for (auto& frame : admitted.frames) process(Change{"camera", std::move(frame)});
   }
 
   void on_clock(const TopicMessage& m) {
+    const auto received = now();
     auto c = proto::decode<proto::ClockRun>(m.body, options_.zmq.max_message_bytes);
     if (!c) {
       bad_.count(std::string("clock.run ") + proto::to_string(c.error->kind), c.error->message());
       return;
     }
-    if (const auto missed = missed_run(*c.value)) {
+    if (c.value->mono_ns <= 0) {
+      // A clock that does not send its own time: the message's receipt is its time.
+      on_clock_at(*c.value, received);
+      return;
+    }
+    const auto decision = clock_time_.observe(received, c.value->mono_ns);
+    const std::size_t drop = std::min(decision.drop_held, clock_held_.size());
+    if (drop > 0) spdlog::warn("clock.run: {} message(s) with a wrong time dropped", drop);
+    clock_held_.erase(clock_held_.begin(), clock_held_.begin() + static_cast<std::ptrdiff_t>(drop));
+    if (decision.verdict == StampDecision::Verdict::Held) {
+      clock_held_.push_back(*c.value);
+      return;
+    }
+    if (decision.jump_ns) {
+      spdlog::warn("clock.run: the clock's time base stepped by {:.3f} s (its host restarted?)",
+                   static_cast<double>(*decision.jump_ns) / 1e9);
+    }
+    const auto& release = decision.release_held_t_ns;
+    for (std::size_t i = 0; i < release.size() && i < clock_held_.size(); ++i) {
+      on_clock_at(clock_held_[i], release[i]);
+    }
+    clock_held_.clear();
+    on_clock_at(*c.value, decision.t_ns);
+  }
+
+  // One clock message at `t_ns`, the referee's time of it.
+  void on_clock_at(const proto::ClockRun& m, std::int64_t t_ns) {
+    if (const auto missed = missed_run(m, t_ns)) {
       spdlog::warn("clock is in trial {} run {} that this referee never saw start: following it",
-                   c.value->trial_id, c.value->run);
+                   m.trial_id, m.run);
       process(Change{"clock", *missed});
     }
-    auto body = clock_change(*c.value);
+    auto body = clock_change(m, t_ns, state_);
     if (!body) {
-      bad_.count("clock.run event", "unknown event '" + c.value->event + "'");
+      bad_.count("clock.run event", "unknown event '" + m.event + "'");
       return;
     }
     if (auto why = process(Change{"clock", std::move(*body)})) {
-      spdlog::debug("clock {} ignored: {}", c.value->event, *why);
+      spdlog::debug("clock {} ignored: {}", m.event, *why);
     }
   }
 
   // The clock's ticks carry the draw during a run, so a referee that started
   // (with an empty journal) after the run began learns the run from them. Only
   // a run it has never seen: a finished one is never restarted.
-  std::optional<ChangeBody> missed_run(const proto::ClockRun& m) const {
+  std::optional<ChangeBody> missed_run(const proto::ClockRun& m, std::int64_t t_ns) const {
     if (m.event != "tick" || m.draw.empty() || m.run <= 0) return std::nullopt;
     const bool seen = m.trial_id == state_.trial_id && m.run <= state_.run;
     if (seen) return std::nullopt;
-    const auto began = m.stamp_ns - static_cast<std::int64_t>(m.run_time_s * 1e9);
+    const auto began = t_ns - static_cast<std::int64_t>(m.run_time_s * 1e9);
     return RunStarted{began, m.trial_id, m.round, m.run, m.draw};
   }
 
   // Processing delays end with time even when no frame comes.
   void tick_machines() {
-    const auto now = wall_ns();
+    const auto now = this->now();
     for (const auto& p : state_.parts) {
       if (state_.run_active && p.status == PartStatus::OnProcess && p.ready_at_ns <= now) {
         process(Change{"timer", Tick{now}});
@@ -266,8 +328,14 @@ class Service {
     send_topic_message(pub_, proto::RefereeEvent::kTopic, proto::encode(e));
   }
 
-  void publish_state() {
+  proto::RefereeState state_message() const {
     auto msg = to_proto(state_);
+    msg.cameras = cameras_.status(wall_ns() - now());
+    return msg;
+  }
+
+  void publish_state() {
+    auto msg = state_message();
     msg.seq = ++state_seq_;
     msg.stamp_ns = wall_ns();
     send_topic_message(pub_, proto::RefereeState::kTopic, proto::encode(msg));
@@ -276,11 +344,16 @@ class Service {
   proto::CommandReply on_command(const proto::CommandRequest& r) {
     auto reply = make_reply(r);
     const auto& args = r.args;
-    const auto t = wall_ns();
+    const auto t = now();
     const std::string by = string_arg(args, "by").empty() ? "operator" : string_arg(args, "by");
     std::optional<ChangeBody> body;
     if (r.command == "status") {
-      reply.result = proto::to_json_doc(to_proto(state_));
+      reply.result = proto::to_json_doc(state_message());
+      const auto& clock = clock_time_.stats();
+      reply.result["clock_link"] = {{"messages", clock.accepted},
+                                    {"dropped", clock.dropped_future + clock.dropped_stale},
+                                    {"steps", clock.jumps},
+                                    {"jitter_ms", clock.jitter_ns / 1e6}};
       reply.result["bad_messages"] = bad_.to_json();
       reply.result["commands"] = {{"requests", commands_->stats().requests},
                                   {"malformed", commands_->stats().malformed},
@@ -328,6 +401,10 @@ class Service {
   zmq::socket_t det_, clock_, pub_;
   std::unique_ptr<CommandServer> commands_;
   BadInput bad_;
+  CameraClocks cameras_;
+  StampMapper clock_time_;  // the clock's own monotonic stamps in the referee's time
+  std::vector<proto::ClockRun> clock_held_;
+  std::int64_t time_base_ns_ = 0;
   std::uint64_t state_seq_ = 0, event_seq_ = 0;
 };
 

@@ -9,6 +9,7 @@
 
 #include "raf/command_server.hpp"
 #include "raf/referee/engine.hpp"
+#include "raf/referee/stamp_mapper.hpp"
 #include "raf/zmq_util.hpp"
 
 namespace raf::referee {
@@ -20,6 +21,7 @@ struct ServiceOptions {
   std::string cmd_bind = "tcp://*:5553";
   std::filesystem::path journal = "var/referee.sqlite";
   double state_republish_s = 1.0;
+  StampMapperSettings frame_time;  // how cameras' stamps are mapped into the referee's time
   ZmqSettings zmq;
   std::optional<CurveServerOptions> curve;
 };

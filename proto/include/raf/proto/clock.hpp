@@ -50,6 +50,11 @@ struct ClockRun {
   static inline const std::string kTopic = "clock.run";
   std::uint64_t seq = 0;
   std::int64_t stamp_ns = 0;
+  // The clock's own monotonic time of the event (of the message, for a
+  // tick): a time base of its own, only differences mean anything. With
+  // run_time_s it lets a receiver follow the run without trusting the
+  // clock host's wall clock. Optional (0: absent).
+  std::int64_t mono_ns = 0;
   // "trial_started", "trial_stopped", "run_started", "run_stopped", "round_set", "tick"
   std::string event;
   std::int64_t trial_id = 0;
@@ -61,7 +66,8 @@ struct ClockRun {
   // Optional: why a lifecycle event happened ("operator", "time_up"); absent on ticks.
   std::optional<std::string> reason;
 };
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ClockRun, seq, stamp_ns, event, trial_id, round,
-                                                run, trial_elapsed_s, run_time_s, draw, reason)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ClockRun, seq, stamp_ns, mono_ns, event, trial_id,
+                                                round, run, trial_elapsed_s, run_time_s, draw,
+                                                reason)
 
 }  // namespace raf::proto

@@ -68,8 +68,16 @@ struct CameraStatus {
   std::int64_t frames = 0;
   std::int64_t dropped = 0;
   std::optional<std::int64_t> retry_in_ms;
+  // The camera's own clock: the last frame's age at publication (stamp_ns -
+  // t_capture_ns) and its RFC 3550 jitter; the offset against another host
+  // is the receiver's to estimate (raf.referee.state cameras).
+  std::optional<double> capture_age_ms;
+  std::optional<double> capture_jitter_ms;
+  std::optional<double> test_stamp_offset_s;  // test-only stamp offset in force (never on site)
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(CameraStatus, seq, stamp_ns, camera_id, source, ok,
-                                                message, frames, dropped, retry_in_ms)
+                                                message, frames, dropped, retry_in_ms,
+                                                capture_age_ms, capture_jitter_ms,
+                                                test_stamp_offset_s)
 
 }  // namespace raf::proto

@@ -31,6 +31,33 @@ struct RunSummary {
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunSummary, round, run, score, delivered, time_s)
 
+// One camera's clock as the referee sees it (from the stream of its frames).
+struct CameraClock {
+  std::string camera_id;
+  // The camera's clock minus the referee host's wall clock, on the fastest
+  // path seen recently (positive: the camera is ahead); null before a frame.
+  std::optional<double> offset_s;
+  double jitter_ms = 0;  // RFC 3550 interarrival jitter
+  double age_ms = 0;     // the last frame's age at its receipt, against the fastest path
+  std::uint64_t frames = 0;
+  std::uint64_t dropped_future = 0;  // stamped in the future: dropped
+  std::uint64_t dropped_stale = 0;   // older than the bound: dropped
+  std::uint64_t offset_jumps = 0;    // steps of the camera's clock (offset re-anchored)
+  std::optional<double> last_jump_s;
+  std::optional<std::string> warning;
+};
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(CameraClock, camera_id, offset_s, jitter_ms, age_ms,
+                                                frames, dropped_future, dropped_stale,
+                                                offset_jumps, last_jump_s, warning)
+
+// The frame that caused a state: the camera's own numbering, not a time.
+struct FrameRef {
+  std::string camera_id;
+  std::int64_t frame = 0;
+  bool operator==(const FrameRef&) const = default;
+};
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(FrameRef, camera_id, frame)
+
 struct RefereeState {
   static inline const SchemaId kSchema{"raf.referee.state", 1};
   static inline const std::string kTopic = "referee.state";
@@ -48,14 +75,15 @@ struct RefereeState {
   std::vector<PartState> parts;
   std::vector<RunSummary> best_runs;  // best run per round so far
   std::optional<double> camera_reprojection_error_px;
-  std::optional<std::int64_t> last_t_capture_ns;  // capture stamp of the frame that caused this
+  std::optional<FrameRef> last_frame;  // the last frame applied
   std::uint64_t journal_seq = 0;
+  std::vector<CameraClock> cameras;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RefereeState, seq, stamp_ns, round, trial_id,
                                                 trial_active, run, run_active, run_time_s, score,
                                                 manual_adjustment, delivered, parts, best_runs,
-                                                camera_reprojection_error_px, last_t_capture_ns,
-                                                journal_seq)
+                                                camera_reprojection_error_px, last_frame, journal_seq,
+                                                cameras)
 
 struct RefereeEvent {
   static inline const SchemaId kSchema{"raf.referee.event", 1};

@@ -1,7 +1,8 @@
 // The referee's rules engine: a pure function from (state, change) to a new
 // state and the events it caused. No sockets, files or clock reads: time
-// comes in with each change (the detections' capture stamp, the clock's
-// stamp), so tests and replays control it exactly.
+// comes in with each change, always in the referee's own time (a camera's
+// capture stamp or the clock's message already mapped into it, see
+// stamp_mapper.hpp), so tests and replays control it exactly.
 #pragma once
 
 #include <cstdint>
@@ -28,9 +29,11 @@ struct SeenPart {
 };
 // One camera frame (invalid part observations already left out).
 struct DetectionsFrame {
-  std::int64_t t_ns = 0;  // capture time
+  std::int64_t t_ns = 0;  // capture time, in the referee's time
   std::vector<SeenPart> parts;
   std::optional<double> reprojection_error_px;
+  std::string camera_id = {};  // which frame it was: the camera's numbering
+  std::int64_t frame = 0;
   bool operator==(const DetectionsFrame&) const = default;
 };
 struct TrialStarted {
@@ -53,6 +56,7 @@ struct RunStarted {
 };
 struct RunStopped {
   std::int64_t t_ns = 0;
+  std::optional<double> run_time_s = std::nullopt;  // the clock's, when the clock sent it
   bool operator==(const RunStopped&) const = default;
 };
 struct RoundSet {
@@ -74,9 +78,12 @@ struct ResetRun {
   std::string by;
   bool operator==(const ResetRun&) const = default;
 };
-// Time passes (machine delays end even when no frame arrives).
+// Time passes (machine delays end even when no frame arrives). A clock's
+// tick during the run also says its run time at t_ns: the run's start
+// follows it when they disagree (one source of run time).
 struct Tick {
   std::int64_t t_ns = 0;
+  std::optional<double> run_time_s = std::nullopt;
   bool operator==(const Tick&) const = default;
 };
 
@@ -147,7 +154,7 @@ struct State {
   std::optional<RunRecord> last_run;  // the last finished run
   std::vector<RunRecord> best_runs;   // best per round, sorted by round
   std::optional<double> reprojection_error_px;
-  std::optional<std::int64_t> last_t_capture_ns;
+  std::optional<proto::FrameRef> last_frame;  // the camera's numbering, not a time
   std::uint64_t journal_seq = 0;  // set by the journal, not by apply()
   bool operator==(const State&) const = default;
 
