@@ -4,6 +4,7 @@
 // carry the referee's parts.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <map>
 
 #include "harness.hpp"
@@ -101,5 +102,72 @@ TEST(ClockWithReferee, TheRefereeFollowsTheClocksRunAndTheDisplayShowsItsParts) 
   EXPECT_NE(stopped.find("ok"), std::string::npos) << stopped;
   EXPECT_EQ(socat_ask(rig.robot_port, "IWP"), "STOP");
   EXPECT_LT(clock.stop_seconds(), 1.0);
+  EXPECT_LT(referee.stop_seconds(), 1.0);
+}
+
+// The clock on a host whose monotonic clock has another base (a time
+// namespace 1 day ahead, as another machine's boot would be): the referee
+// still starts and stops the run with the clock, its run time is the clock's
+// and the recorded run lasted what the clock says.
+TEST(ClockWithReferee, TheyAgreeOnTheRunWhenTheClockHostsTimeDiffers) {
+  if (::geteuid() != 0 || !fs::exists("/usr/bin/unshare") ||
+      std::system("/usr/bin/unshare -T --fork --monotonic 86400 /bin/true >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << "needs root and time namespaces (unshare -T)";
+  TestRig rig("referee-timens");
+  const std::uint16_t referee_cmd = free_port();
+  Json services = raf::load_json_file(rig.config() / "services.json").value();
+  services["referee"]["clock_connect"] = rig.pub_endpoint();
+  services["referee"]["pub_bind"] = rig.referee_endpoint();
+  services["referee"]["cmd_bind"] = "tcp://127.0.0.1:" + std::to_string(referee_cmd);
+  services["referee"]["detections_connect"] = "tcp://127.0.0.1:" + std::to_string(free_port());
+  services["referee"]["journal"] = (rig.dir / "referee.sqlite").string();
+  std::ofstream(rig.config() / "services.json") << services.dump(1);
+  const std::string referee_ep = "tcp://127.0.0.1:" + std::to_string(referee_cmd);
+
+  Process referee({std::string(RAF_BINARY_DIR) + "/services/referee/raf-referee", "--config",
+                   rig.config().string()},
+                  rig.dir / "referee.log");
+  Process clock({"/usr/bin/unshare", "-T", "--fork", "--kill-child=SIGTERM", "--monotonic",
+                 "86400", "--boottime", "86400", bin("raf-clock"), "--config",
+                 rig.config().string(), "--seed", "5"},
+                rig.dir / "clock.log");
+  ASSERT_TRUE(eventually([&] { return command(rig.cmd_endpoint(), "status").ok(); }, 10))
+      << clock.log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ASSERT_NE(ctl(rig, "start-trial --round 1").find("ok"), std::string::npos);
+  ASSERT_NE(ctl(rig, "start-run").find("ok"), std::string::npos);
+  ASSERT_TRUE(eventually(
+      [&] {
+        auto st = command(referee_ep, "status");
+        return st && st->result.value("run_active", false);
+      },
+      5))
+      << referee.log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  // During the run: the referee's run time is the clock's (ticks, 1 Hz).
+  auto c = command(rig.cmd_endpoint(), "status");
+  auto r = command(referee_ep, "status");
+  ASSERT_TRUE(c && r);
+  EXPECT_NEAR(r->result["run_time_s"].get<double>(), c->result["run_time_s"].get<double>(), 1.1)
+      << r->result.dump();
+  EXPECT_EQ(r->result["clock_link"]["steps"], 0) << r->result["clock_link"].dump();
+  EXPECT_GE(r->result["clock_link"]["messages"].get<int>(), 3);
+
+  ASSERT_NE(ctl(rig, "stop-run").find("ok"), std::string::npos);
+  ASSERT_TRUE(eventually(
+      [&] {
+        auto st = command(referee_ep, "status");
+        return st && !st->result.value("run_active", true);
+      },
+      5));
+  auto clock_after = command(rig.cmd_endpoint(), "status");
+  auto referee_after = command(referee_ep, "status");
+  ASSERT_TRUE(clock_after && referee_after);
+  const double clock_run_s = clock_after->result["run_time_s"];
+  ASSERT_GT(clock_run_s, 1.4);
+  EXPECT_NEAR(referee_after->result["run_time_s"].get<double>(), clock_run_s, 1e-6);
+  ASSERT_EQ(referee_after->result["best_runs"].size(), 1u);
+  EXPECT_NEAR(referee_after->result["best_runs"][0]["time_s"].get<double>(), clock_run_s, 1e-6);
+  EXPECT_LT(clock.stop_seconds(), 1.5);
   EXPECT_LT(referee.stop_seconds(), 1.0);
 }

@@ -1,14 +1,20 @@
 #!/usr/bin/env bash
-# Multi-host test (issue 7): three hosts in network namespaces on one bridge.
+# Multi-host test: three hosts in network namespaces on one bridge.
 #   pi          10.251.0.1  raf-camera on simulator frames of the round-3 run
 #   workstation 10.251.0.2  raf-referee and raf-clock (and raf-ctl to drive them)
 #   display     10.251.0.3  raf-clock-display, listening to the UDP broadcast only
-# The run must end with the right score on the display host. Namespaces and
-# processes are removed on exit, also when the test fails.
+# The namespaces share one clock, so the Pi's clock is made to differ with
+# raf-camera's test-only stamp offset: the round-3 run is played four times,
+# one trial each, with the Pi's stamps as they are, an hour ahead, an hour
+# behind, and stepping 30 s ahead mid-run (an NTP step). Every run must end
+# with the right score on the display host, each part's arrival must be the
+# time of the camera frame that delivered it, and within one frame of the run
+# without offset. Namespaces and processes are removed on exit, also when the
+# test fails.
 set -euo pipefail
 SRC=$(cd "$1" && pwd)
 BUILD=$(cd "$2" && pwd)
-SPEED=${RAF_E2E_SPEED:-4}
+SPEED=${RAF_E2E_SPEED:-8}
 [ "$(id -u)" -eq 0 ] || { echo "SKIP: needs root for ip netns"; exit 77; }
 ip netns list >/dev/null 2>&1 || { echo "SKIP: ip netns is not available"; exit 77; }
 
@@ -58,28 +64,103 @@ netns_run disp "$(bin raf-clock-display)" "${CFG[@]}" --plain --no-color --bind 
   >"$WORK/display.log" 2>&1 &
 sleep 1.5
 ctl() { netns_run ws "$(bin raf-ctl)" "${CFG[@]}" "$@" >>"$WORK/ctl.log" 2>&1 || { echo "FAIL: raf-ctl $*"; cat "$WORK/ctl.log"; exit 1; }; }
-ctl start-trial --round 3
-ctl start-run
+FPS=$(python3 -c "import json;print(json.load(open('$SCENARIO'))['fps'])")
+FRAMES=$(python3 -c "import json;s=json.load(open('$SCENARIO'));print(int(s['fps']*s['duration_s']))")
 
-# The display host hears the broadcast: the run is on before the camera starts.
-for _ in $(seq 50); do grep -q "run_active: yes" "$WORK/display.log" 2>/dev/null && break; sleep 0.1; done
-grep -q "run_active: yes" "$WORK/display.log" || { echo "FAIL: the display host never saw the run start"; tail -20 "$WORK/display.log"; exit 1; }
+# One run of the scenario in a new trial; CASE names it, the rest are
+# raf-camera's test-only stamp options.
+TRIAL=0
+run_case() {
+  local name=$1
+  shift
+  TRIAL=$((TRIAL + 1))
+  [ "$TRIAL" -gt 1 ] && ctl stop-trial
+  ctl start-trial --round 3
+  ctl start-run
+  # The display host hears the broadcast: the run is on before the camera starts.
+  local lines
+  lines=$(wc -l <"$WORK/display.log")
+  for _ in $(seq 50); do tail -n +"$lines" "$WORK/display.log" | grep -q "run_active: yes" && break; sleep 0.1; done
+  tail -n +"$lines" "$WORK/display.log" | grep -q "run_active: yes" ||
+    { echo "FAIL: $name: the display host never saw the run start"; tail -20 "$WORK/display.log"; exit 1; }
+  echo "multihost: $name: camera on the pi host, speed x$SPEED $*"
+  netns_run pi "$(bin raf-camera)" "${CFG[@]}" --source "sim:$SCENARIO" --speed "$SPEED" "$@" \
+    >"$WORK/camera-$name.log" 2>&1 ||
+    { echo "FAIL: $name: raf-camera exited with an error"; tail -20 "$WORK/camera-$name.log"; exit 1; }
+  sleep 1
+  ctl stop-run
+  sleep 0.5
+  local score
+  score=$(grep '^score: ' "$WORK/display.log" | tail -1 | awk '{print $2}')
+  echo "multihost: $name: the display host shows score ${score:-none} (expected $EXPECTED)"
+  netns_run ws "$(bin raf-ctl)" "${CFG[@]}" --to referee status >"$WORK/status-$name.json" 2>>"$WORK/ctl.log" || true
+  if [ "$score" != "$EXPECTED" ]; then
+    echo "--- display (last block)"; tail -25 "$WORK/display.log"
+    echo "--- referee"; tail -20 "$WORK/referee.log"
+    echo "--- camera"; tail -10 "$WORK/camera-$name.log"
+    exit 1
+  fi
+  CASES+=("$name")
+}
 
-echo "multihost: camera on the pi host, speed x$SPEED"
-netns_run pi "$(bin raf-camera)" "${CFG[@]}" --source "sim:$SCENARIO" --speed "$SPEED" >"$WORK/camera.log" 2>&1 ||
-  { echo "FAIL: raf-camera exited with an error"; tail -20 "$WORK/camera.log"; exit 1; }
-sleep 2
-ctl stop-run
-sleep 1
+CASES=()
+run_case plain
+run_case ahead-1h --test-stamp-offset-s=3600
+run_case behind-1h --test-stamp-offset-s=-3600
+run_case step-30s --test-stamp-step-s=30 --test-stamp-step-at-frame=$((FRAMES / 2))
 
-score=$(grep '^score: ' "$WORK/display.log" | tail -1 | awk '{print $2}')
-echo "multihost: the display host shows score ${score:-none} (expected $EXPECTED)"
-if [ "$score" != "$EXPECTED" ]; then
-  echo "--- display (last block)"; tail -25 "$WORK/display.log"
-  echo "--- referee"; tail -20 "$WORK/referee.log"
-  echo "--- camera"; tail -10 "$WORK/camera.log"
-  exit 1
-fi
+# Arrivals from the referee's journal: each delivery's run time and the
+# camera frame that completed it. The sim stamps frame F at F/(fps*speed)
+# after its start, so `arrival - F/(fps*speed)` is when the camera started,
+# in the referee's run time: the same for every delivery when no camera clock
+# leaks into the times, whatever the stamps say.
+python3 - "$WORK/referee.sqlite" "$FPS" "$SPEED" "$FRAMES" "$WORK" "${CASES[@]}" <<'PY' || exit 1
+import json, sqlite3, statistics, sys
+db, fps, speed, frames, work, cases = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), sys.argv[5], sys.argv[6:]
+frame_s = 1.0 / (fps * speed)  # one scenario frame in wall time
+rows = sqlite3.connect(db).execute("SELECT body FROM events ORDER BY journal_seq, idx").fetchall()
+trials, cur = {}, None
+for (body,) in rows:
+    e = json.loads(body)
+    d = e.get("detail") or {}
+    if e["type"] == "run_started":
+        cur = trials.setdefault(d["trial_id"], {})
+    elif cur is not None and e["type"] == "delivered":
+        cur[e["part_id"]] = (e["run_time_s"], d["frame"])
+fail, base = False, None
+for trial, name in enumerate(cases, start=1):
+    t = trials.get(trial, {})
+    if len(t) != 4:
+        print(f"FAIL: {name}: trial {trial}: expected 4 deliveries, got {t}"); fail = True; continue
+    log = open(f"{work}/camera-{name}.log").read()
+    sent = int(log.split("ended after ")[1].split()[0]) if "ended after " in log else frames
+    interval_s = frames / max(1, sent) * frame_s  # the mean spacing of the frames it sent
+    starts = {p: a - f * frame_s for p, (a, f) in t.items()}
+    start = statistics.median(starts.values())
+    status = json.load(open(f"{work}/status-{name}.json"))["result"]
+    print(f"multihost: {name}: {sent} frames sent; the referee sees camera "
+          f"{json.dumps(status.get('cameras', []))}")
+    rel = {}
+    for p, (a, f) in sorted(t.items()):
+        rel[p] = a - start
+        ok = abs(starts[p] - start) <= 0.03  # the transport's jitter
+        print(f"multihost: {name}: part {p} arrival {a:.3f} s, its frame {f} at {rel[p]:.3f} s "
+              f"after the camera's start ({starts[p] - start:+.3f}){'' if ok else '  <- FAIL'}")
+        fail |= not ok
+    if base is None:
+        base = (name, rel, interval_s)
+        continue
+    for p, r in rel.items():
+        # The frames the sim renders in time differ from run to run: the
+        # delivering frame may be the next one sent.
+        tol = max(interval_s, base[2]) + 0.03
+        ok = abs(r - base[1][p]) <= tol
+        print(f"multihost: {name}: part {p}: {r - base[1][p]:+.3f} s against {base[0]} "
+              f"(within one frame, {tol:.3f} s){'' if ok else '  <- FAIL'}")
+        fail |= not ok
+sys.exit(1 if fail else 0)
+PY
+
 # The display host only listened: it sent nothing to anyone.
 tx=$(netns_run disp cat /sys/class/net/eth0/statistics/tx_packets)
 echo "multihost: display host sent $tx packets"

@@ -4,8 +4,10 @@
 // restart on the same journal; CurveZMQ with an allow-list.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <fstream>
 #include <functional>
+#include <thread>
 
 #include "process.hpp"
 #include "raf/command_server.hpp"
@@ -21,7 +23,16 @@ using raf::proto::Json;
 using raf::test::Process;
 using raf::test::Script;
 
-constexpr double kDelay = 2.0;
+constexpr double kDelay = 2.0;  // match seconds
+// Frames are published in real time (the referee maps each camera's stamps
+// onto its own clock, so frames can only come as fast as they are stamped),
+// at kSpeed times the match's pace: the dwell and the delay are scaled.
+constexpr double kSpeed = 4.0;
+constexpr double kFrameS = Script::kFrameS / kSpeed;
+
+Script fast_script(std::int64_t t0_ns) {
+  return Script(t0_ns, raf::test::kStartSlots, kFrameS);
+}
 
 struct Received {
   std::vector<raf::proto::RefereeState> states;
@@ -56,7 +67,9 @@ class Rig {
                                      "--cmd",
                                      cmd_ep_,
                                      "--machine-delay-s",
-                                     std::to_string(kDelay),
+                                     std::to_string(kDelay / kSpeed),
+                                     "--dwell-s",
+                                     std::to_string(1.0 / kSpeed),
                                      "--log-level",
                                      "warn"};
     argv.insert(argv.end(), extra_.begin(), extra_.end());
@@ -88,6 +101,19 @@ class Rig {
   void publish_detections(const raf::proto::Detections& d) {
     raf::send_topic_message(det_, raf::proto::Detections::kTopic, raf::proto::encode(d));
   }
+  // Frames [begin, end) at the pace of their frame numbers (kFrameS each),
+  // the first one now.
+  void publish_paced(const std::vector<raf::proto::Detections>& frames, std::size_t begin,
+                     std::size_t end) {
+    const auto start = std::chrono::steady_clock::now();
+    for (std::size_t i = begin; i < end && i < frames.size(); ++i) {
+      const auto due = start + std::chrono::nanoseconds(static_cast<std::int64_t>(
+                                   static_cast<double>(frames[i].frame - frames[begin].frame) *
+                                   kFrameS * 1e9));
+      std::this_thread::sleep_until(due);
+      publish_detections(frames[i]);
+    }
+  }
   void publish_raw(zmq::socket_t& pub, const std::vector<std::string>& frames) {
     for (std::size_t i = 0; i < frames.size(); ++i) {
       pub.send(zmq::buffer(frames[i]),
@@ -103,9 +129,11 @@ class Rig {
   }
 
   void publish_clock(const std::string& event, std::int64_t stamp_ns, int run = 0,
-                     const std::string& parts = "", double run_time_s = 0) {
+                     const std::string& parts = "", double run_time_s = 0,
+                     std::int64_t mono_ns = 0) {
     raf::proto::ClockRun m;
     m.run_time_s = run_time_s;
+    m.mono_ns = mono_ns;
     m.seq = ++clock_seq_;
     m.stamp_ns = stamp_ns;
     m.event = event;
@@ -194,8 +222,12 @@ std::string parts_summary(const raf::proto::RefereeState& s) {
   return j.dump();
 }
 
-std::function<bool(const raf::proto::RefereeState&)> after_frame(std::int64_t t_ns) {
-  return [t_ns](const auto& s) { return s.last_t_capture_ns.value_or(0) >= t_ns; };
+std::int64_t last_frame(const raf::proto::RefereeState& s) {
+  return s.last_frame ? s.last_frame->frame : -1;
+}
+
+std::function<bool(const raf::proto::RefereeState&)> after_frame(std::int64_t frame) {
+  return [frame](const auto& s) { return last_frame(s) >= frame; };
 }
 
 TEST(RefereeLive, Round3FromClockAndCameraScores8AndSurvivesKill9) {
@@ -208,17 +240,14 @@ TEST(RefereeLive, Round3FromClockAndCameraScores8AndSurvivesKill9) {
   EXPECT_EQ(running->round, 3);
   EXPECT_EQ(running->trial_id, 1);
 
-  Script script(t0, raf::test::kStartSlots);
+  Script script = fast_script(t0);
   raf::test::round3_first_half(script, kDelay);
   const std::size_t half = script.frames().size();
   raf::test::round3_second_half(script, kDelay);
   const auto& frames = script.frames();
 
-  for (std::size_t i = 0; i < half; ++i) {
-    rig.publish_detections(frames[i]);
-    std::this_thread::sleep_for(1ms);
-  }
-  auto mid = rig.wait_state(after_frame(frames[half - 1].t_capture_ns));
+  rig.publish_paced(frames, 0, half);
+  auto mid = rig.wait_state(after_frame(frames[half - 1].frame));
   ASSERT_TRUE(mid) << rig.log();
   EXPECT_EQ(mid->score, 3);
 
@@ -233,11 +262,8 @@ TEST(RefereeLive, Round3FromClockAndCameraScores8AndSurvivesKill9) {
   EXPECT_EQ(parts_summary(*resumed), parts_summary(*mid));
 
   ASSERT_TRUE(rig.wait_subscribed(rig.det()));
-  for (std::size_t i = half; i < frames.size(); ++i) {
-    rig.publish_detections(frames[i]);
-    std::this_thread::sleep_for(1ms);
-  }
-  auto done = rig.wait_state(after_frame(frames.back().t_capture_ns));
+  rig.publish_paced(frames, half, frames.size());
+  auto done = rig.wait_state(after_frame(frames.back().frame));
   ASSERT_TRUE(done) << rig.log();
   EXPECT_EQ(done->score, 8);
   EXPECT_EQ(done->delivered, 4);
@@ -397,22 +423,23 @@ TEST(RefereeLive, Kill9WhileFramesFlowLosesNothingPublished) {
   ASSERT_TRUE(rig.wait_ready()) << rig.log();
   const auto t0 = rig.start_round3_run();
   ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.run_active; }));
-  Script script(t0, raf::test::kStartSlots);
+  Script script = fast_script(t0);
   raf::test::round3_first_half(script, kDelay);
   raf::test::round3_second_half(script, kDelay);
   const auto& frames = script.frames();
 
   // Frames keep coming; the referee is killed somewhere in the middle.
   const std::size_t kill_at = frames.size() / 2 + 7;
-  for (std::size_t i = 0; i < kill_at; ++i) rig.publish_detections(frames[i]);
+  std::thread camera([&] { rig.publish_paced(frames, 0, kill_at); });
   std::optional<raf::proto::RefereeState> last_seen;
-  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  const auto deadline = std::chrono::steady_clock::now() + 30s;
   while (std::chrono::steady_clock::now() < deadline) {
     auto s = rig.wait_state([](const auto&) { return true; }, 100ms);
     if (s) last_seen = s;
-    if (s && s->last_t_capture_ns.value_or(0) >= frames[kill_at / 2].t_capture_ns) break;
+    if (s && last_frame(*s) >= frames[kill_at - 3].frame) break;
   }
-  rig.kill9();  // most likely while it still works through the backlog
+  rig.kill9();  // while frames still come
+  camera.join();
   ASSERT_TRUE(last_seen);
   while (auto s = rig.wait_state([](const auto&) { return true; }, 50ms)) last_seen = s;
 
@@ -422,17 +449,13 @@ TEST(RefereeLive, Kill9WhileFramesFlowLosesNothingPublished) {
   // Everything published was journalled first: the restart is at or past it.
   EXPECT_GE(resumed->journal_seq, last_seen->journal_seq);
   EXPECT_GE(resumed->score, last_seen->score);
-  EXPECT_GE(resumed->last_t_capture_ns.value_or(0), last_seen->last_t_capture_ns.value_or(0));
+  EXPECT_GE(last_frame(*resumed), last_frame(*last_seen));
 
   // The camera goes on from where the referee is; the run ends at 8.
   ASSERT_TRUE(rig.wait_subscribed(rig.det()));
-  for (const auto& f : frames) {
-    if (f.t_capture_ns > resumed->last_t_capture_ns.value_or(0)) {
-      rig.publish_detections(f);
-      std::this_thread::sleep_for(1ms);
-    }
-  }
-  auto done = rig.wait_state(after_frame(frames.back().t_capture_ns));
+  const auto next = static_cast<std::size_t>(last_frame(*resumed) + 1);
+  rig.publish_paced(frames, next, frames.size());
+  auto done = rig.wait_state(after_frame(frames.back().frame));
   ASSERT_TRUE(done) << rig.log();
   EXPECT_EQ(done->score, 8);
 }
@@ -461,6 +484,182 @@ TEST(RefereeLive, ARefereeStartedMidRunLearnsTheRunFromTheClockTicks) {
   EXPECT_EQ(s->round, 2);
   EXPECT_NEAR(s->run_time_s, 42, 0.5);
   EXPECT_EQ(s->parts.at(1).initial_type, "G");
+}
+
+// The live symptoms: one frame stamped 30 s ahead (an NTP step on the Pi) used
+// to stop every later placement from scoring, in that trial, the next one and
+// after a restart (the jump was journalled); a frame far in the future made
+// run_time_s 7.4e9. Here the camera's clock is also an hour ahead.
+TEST(RefereeLive, AFrameFromTheFutureStopsNoPlacementInThisTrialTheNextOrAfterARestart) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  constexpr std::int64_t kHour = 3'600'000'000'000;
+  ASSERT_TRUE(rig.command("start_trial", {{"round", 3}}));
+  ASSERT_TRUE(rig.command("start_run", {{"parts", raf::test::kRound3Parts}}));
+  const auto mono0 = std::chrono::steady_clock::now();
+
+  // Trial 1: the frames an hour ahead, one of them 30 s more, one 7.4e9 s
+  // more (copies of the frame before, sent right after it).
+  Script s1 = fast_script(raf::wall_ns() + kHour);
+  s1.hold(0.5);
+  const std::size_t k = s1.frames().size();
+  s1.move(40, "out1").hold(1.5);
+  auto frames = s1.frames();
+  for (const std::int64_t ahead :
+       {std::int64_t{7'400'000'000} * 1'000'000'000, std::int64_t{30'000'000'000}}) {
+    auto bad = frames[k - 1];
+    bad.t_capture_ns += ahead;
+    bad.stamp_ns += ahead;
+    frames.insert(frames.begin() + static_cast<std::ptrdiff_t>(k), bad);
+  }
+  rig.publish_paced(frames, 0, frames.size());
+  const auto& after = frames;
+  auto delivered = rig.wait_state(after_frame(after.back().frame));
+  ASSERT_TRUE(delivered) << rig.log();
+  EXPECT_EQ(delivered->score, 1) << parts_summary(*delivered);
+  const double elapsed =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - mono0).count();
+  EXPECT_LE(delivered->run_time_s, elapsed + 0.1);
+  EXPECT_GT(delivered->run_time_s, 0.5);
+  ASSERT_EQ(delivered->cameras.size(), 1u);
+  const auto& cam = delivered->cameras[0];
+  EXPECT_EQ(cam.dropped_future, 2u);
+  EXPECT_EQ(cam.offset_jumps, 0u);
+  ASSERT_TRUE(cam.offset_s.has_value());
+  EXPECT_NEAR(*cam.offset_s, 3600.0, 0.5);  // the camera's clock is an hour ahead of ours
+  EXPECT_TRUE(cam.warning.has_value());
+  const auto p40 = delivered->parts.at(0);
+  ASSERT_TRUE(p40.arrival_s.has_value());
+  EXPECT_LT(*p40.arrival_s, elapsed);
+
+  // Trial 2: a green part at machine B scores at once.
+  ASSERT_TRUE(rig.command("stop_run"));
+  ASSERT_TRUE(rig.command("start_trial", {{"round", 3}}));
+  ASSERT_TRUE(rig.command("start_run", {{"parts", raf::test::kRound3Parts}}));
+  Script s2 = fast_script(raf::wall_ns() + kHour);
+  s2.hold(0.3).move(41, "B1_in").hold(1.5);
+  auto t2 = s2.frames();
+  for (auto& f : t2) f.frame += 1000;
+  rig.publish_paced(t2, 0, t2.size());
+  auto placed = rig.wait_state(after_frame(t2.back().frame));
+  ASSERT_TRUE(placed) << rig.log();
+  EXPECT_EQ(placed->trial_id, 2);
+  EXPECT_EQ(placed->score, 1) << parts_summary(*placed);
+
+  // After kill -9 and a restart on the journal: the next placement scores too.
+  rig.kill9();
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  Script s3 = fast_script(raf::wall_ns() + kHour);
+  s3.hold(0.3).move(43, "A1_in").hold(1.5);
+  auto t3 = s3.frames();
+  for (auto& f : t3) f.frame += 2000;
+  rig.publish_paced(t3, 0, t3.size());
+  auto resumed = rig.wait_state(after_frame(t3.back().frame));
+  ASSERT_TRUE(resumed) << rig.log();
+  EXPECT_EQ(resumed->score, 2) << parts_summary(*resumed);
+  EXPECT_LT(resumed->run_time_s, 60);
+}
+
+// A clock whose host's wall clock is an hour off and whose monotonic time
+// has a base of its own: the referee's run starts and stops with the clock's
+// run, its run time is the clock's, and an arrival is the clock's run time of
+// the frame that delivered the part.
+TEST(RefereeLive, TheClocksRunIsTheRunWhateverItsHostsClock) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  constexpr std::int64_t kHour = 3'600'000'000'000;
+  const std::int64_t clock_mono0 = 987'654'000'000'000;  // another host's boot
+  const auto start = std::chrono::steady_clock::now();
+  auto clock_mono = [&] {
+    return clock_mono0 + std::chrono::duration_cast<std::chrono::nanoseconds>(
+                             std::chrono::steady_clock::now() - start)
+                             .count();
+  };
+  auto clock_run_s = [&](std::int64_t run_start_mono) {
+    return static_cast<double>(clock_mono() - run_start_mono) / 1e9;
+  };
+  const auto wall_off = raf::wall_ns() - kHour;
+  rig.publish_clock("trial_started", wall_off, 0, "", 0, clock_mono());
+  std::this_thread::sleep_for(100ms);
+  const std::int64_t run_mono = clock_mono();
+  rig.publish_clock("run_started", wall_off, 1, raf::test::kRound3Parts, 0, run_mono);
+  ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.run_active; })) << rig.log();
+
+  // A camera an hour behind delivers part 40; the clock ticks meanwhile.
+  Script script = fast_script(raf::wall_ns() - kHour);
+  script.hold(0.3).move(40, "out1").hold(1.5);
+  const auto& frames = script.frames();
+  std::atomic<bool> ticking{true};
+  std::thread ticks([&] {
+    while (ticking) {
+      std::this_thread::sleep_for(250ms);
+      rig.publish_clock("tick", raf::wall_ns() - kHour, 1, raf::test::kRound3Parts,
+                        clock_run_s(run_mono), clock_mono());
+    }
+  });
+  // The frame that delivers is published when the clock's run time is ~T;
+  // the arrival is that run time (within a frame).
+  std::vector<double> published_at_run_s;
+  {
+    const auto paced_start = std::chrono::steady_clock::now();
+    for (const auto& f : frames) {
+      std::this_thread::sleep_until(paced_start + std::chrono::nanoseconds(static_cast<std::int64_t>(
+                                                      static_cast<double>(f.frame) * kFrameS * 1e9)));
+      published_at_run_s.push_back(clock_run_s(run_mono));
+      rig.publish_detections(f);
+    }
+  }
+  auto done = rig.wait_state(after_frame(frames.back().frame));
+  ticking = false;
+  ticks.join();
+  ASSERT_TRUE(done) << rig.log();
+  EXPECT_EQ(done->score, 1);
+  ASSERT_TRUE(done->parts.at(0).arrival_s.has_value());
+  const double arrival = *done->parts.at(0).arrival_s;
+  // The delivering frame is one of those published; its clock run time is
+  // the arrival, within the frame period and the loopback latency.
+  double nearest = 1e9;
+  for (const double t : published_at_run_s) nearest = std::min(nearest, std::abs(t - arrival));
+  EXPECT_LT(nearest, kFrameS + 0.02) << arrival;
+  EXPECT_NEAR(done->run_time_s, clock_run_s(run_mono), 0.5);
+
+  // The stop: the referee's run lasted exactly what the clock says.
+  const double run_time = clock_run_s(run_mono);
+  rig.publish_clock("run_stopped", wall_off, 1, "", run_time, clock_mono());
+  auto stopped = rig.wait_state([](const auto& s) { return !s.run_active; });
+  ASSERT_TRUE(stopped) << rig.log();
+  ASSERT_EQ(stopped->best_runs.size(), 1u);
+  EXPECT_NEAR(stopped->best_runs[0].time_s, run_time, 1e-6);
+  EXPECT_NEAR(stopped->run_time_s, run_time, 1e-6);
+}
+
+// A tick that says the run is much older than the referee thinks (the
+// referee came back after a reboot, say): the referee follows the clock.
+TEST(RefereeLive, TheRunTimeFollowsTheClocksTicks) {
+  Rig rig;
+  rig.start();
+  ASSERT_TRUE(rig.wait_ready()) << rig.log();
+  const std::int64_t mono0 = 5'000'000'000'000;
+  const auto start = std::chrono::steady_clock::now();
+  auto mono = [&] {
+    return mono0 + std::chrono::duration_cast<std::chrono::nanoseconds>(
+                       std::chrono::steady_clock::now() - start)
+                       .count();
+  };
+  rig.publish_clock("trial_started", 1, 0, "", 0, mono());
+  rig.publish_clock("run_started", 1, 1, raf::test::kRound3Parts, 0, mono());
+  ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.run_active; })) << rig.log();
+  std::this_thread::sleep_for(200ms);
+  rig.publish_clock("tick", 1, 1, raf::test::kRound3Parts, 20.0, mono());
+  auto s = rig.wait_state([](const auto& s) { return s.run_time_s > 10; });
+  ASSERT_TRUE(s) << rig.log();
+  EXPECT_NEAR(s->run_time_s, 20.0, 0.2);
+  bool followed = false;
+  for (const auto& e : rig.received().events) followed = followed || e.type == "run_time_followed";
+  EXPECT_TRUE(followed);
 }
 
 }  // namespace

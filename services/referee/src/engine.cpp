@@ -158,10 +158,17 @@ struct Step {
     s.last_frame = proto::FrameRef{frame.camera_id, frame.frame};
     if (frame.reprojection_error_px) s.reprojection_error_px = frame.reprojection_error_px;
     finish_processing();
+    const std::size_t first_event = events.size();
     for (const auto& seen : frame.parts) {
       auto it = std::find_if(s.parts.begin(), s.parts.end(),
                              [&](const Part& p) { return p.id == seen.id; });
       if (it != s.parts.end()) observe(*it, seen, s.now_ns);
+    }
+    // Which frame did it: the camera's own numbering, for the audit trail.
+    for (std::size_t i = first_event; i < events.size(); ++i) {
+      if (!events[i].detail.is_object()) events[i].detail = Json::object();
+      events[i].detail["camera_id"] = frame.camera_id;
+      events[i].detail["frame"] = frame.frame;
     }
     finish_processing();
   }

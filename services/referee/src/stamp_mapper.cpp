@@ -80,9 +80,13 @@ StampDecision StampMapper::confirm_jump(std::int64_t recv_ns) {
   std::int64_t offset = pending_.front().recv_ns - pending_.front().stamp_ns;
   for (const auto& p : pending_) offset = std::min(offset, p.recv_ns - p.stamp_ns);
   StampDecision d;
-  d.jump_ns = offset - stats_.offset_ns;
-  stats_.last_jump_ns = d.jump_ns;
-  ++stats_.jumps;
+  const std::int64_t shift = offset - stats_.offset_ns;
+  ++stats_.reanchors;
+  if (std::llabs(shift) >= settings_.step_min_ns) {
+    d.jump_ns = shift;
+    stats_.last_jump_ns = shift;
+    ++stats_.jumps;
+  }
   window_.clear();
   window_.push_back({recv_ns, offset});
   stats_.offset_ns = offset;

@@ -36,6 +36,11 @@ struct StampMapperSettings {
   int jump_samples = 5;
   std::int64_t jump_agreement_ns = 100'000'000;
   std::int64_t jump_min_span_ns = 200'000'000;
+  // A re-anchoring smaller than this is a change of the path, not a step of
+  // the clock: the first frames of a stream are often the slowest (a first
+  // full search, connections), or a slow stretch of processing outlasted
+  // the window; frames that then come consistently faster re-anchor too.
+  std::int64_t step_min_ns = 1'000'000'000;
 };
 
 // What to do with one sample (and with those held before it).
@@ -49,7 +54,7 @@ struct StampDecision {
   // Held samples now accepted, the oldest first (a clock step confirmed by
   // this sample, which comes after them).
   std::vector<std::int64_t> release_held_t_ns;
-  std::optional<std::int64_t> jump_ns;  // the offset's step, when one was confirmed
+  std::optional<std::int64_t> jump_ns;  // a step of the sender's clock, when one was confirmed
 };
 
 struct StampStats {
@@ -60,8 +65,9 @@ struct StampStats {
   std::uint64_t accepted = 0;
   std::uint64_t dropped_future = 0;
   std::uint64_t dropped_stale = 0;
-  std::uint64_t jumps = 0;
-  std::optional<std::int64_t> last_jump_ns;  // the last confirmed step of the offset
+  std::uint64_t jumps = 0;                    // steps of the sender's clock (>= step_min_ns)
+  std::optional<std::int64_t> last_jump_ns;  // the last one
+  std::uint64_t reanchors = 0;               // every re-anchoring, steps or not
   std::size_t held = 0;
 };
 
