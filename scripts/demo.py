@@ -219,17 +219,25 @@ def percentile(values, q):
     return values[k]
 
 
-def latency_ms(referee_tap):
-    """Capture stamp of a frame -> the referee's publication of the state it caused (first state per frame)."""
+def latency_ms(referee_tap, detections_tap):
+    """Capture stamp of a frame -> the referee's publication of the state it caused (first state per
+    frame). The referee names the frame by the camera's numbering (last_frame), not by its stamp; the
+    stamp comes from the detections recorded on the same host."""
+    captured = {}
+    for r in read_jsonl(detections_tap):
+        if r.get("topic") == "detections":
+            m = r["msg"]
+            captured[(m["camera_id"], m["frame"])] = m["t_capture_ns"]
     seen, lat = set(), []
     for r in read_jsonl(referee_tap):
         if r.get("topic") != "referee.state":
             continue
         m = r["msg"]
-        t = m.get("last_t_capture_ns")
-        if t and t not in seen:
-            seen.add(t)
-            lat.append((m["stamp_ns"] - t) / 1e6)
+        f = m.get("last_frame")
+        key = (f["camera_id"], f["frame"]) if f else None
+        if key and key not in seen and key in captured:
+            seen.add(key)
+            lat.append((m["stamp_ns"] - captured[key]) / 1e6)
     return lat
 
 
@@ -379,7 +387,7 @@ def run(args):
         log(f"  part {p['id']}: started {p['initial_type']} now {p['type']} {p['state']:<10} {p['points']} pt  {shown}")
 
     errors = position_errors(out, scenario, out / "detections.jsonl", cfg, args.truth_every)
-    lat = latency_ms(out / "referee.jsonl")
+    lat = latency_ms(out / "referee.jsonl", out / "detections.jsonl")
     report = {
         "scenario": str(scenario), "speed": speed, "score": final["score"],
         "expected_score": timing.get("expected_points"),

@@ -1,14 +1,23 @@
 // raf-check: validates the configuration folder and wire messages (files, or
-// JSON lines on stdin) against the contract; exit 1 if anything is wrong.
+// JSON lines on stdin, raf-tap's records too) against the contract; exit 1 if
+// anything is wrong. It also shows the cameras' clocks: those a referee.state
+// reports, and, from raf-tap records of detections (which carry the receive
+// time), each camera's offset, jitter and bad stamps as the referee sees them.
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <sstream>
 
 #include "raf/field.hpp"
 #include "raf/proto/codec.hpp"
+#include "raf/proto/detections.hpp"
+#include "raf/proto/referee.hpp"
+#ifdef RAF_CHECK_CAMERA_CLOCKS
+#include "raf/referee/camera_clocks.hpp"
+#endif
 #include "raf/runtime.hpp"
 
 namespace {
@@ -35,18 +44,65 @@ bool check_config(const std::filesystem::path& dir) {
   return ok;
 }
 
-// One message: validated against the schema it names.
-bool check_message(const std::string& where, const std::string& text) {
+std::string fixed(double v, int decimals) {
+  char buf[48];
+  std::snprintf(buf, sizeof buf, "%+.*f", decimals, v);
+  return buf;
+}
+
+void print_camera_clock(const raf::proto::CameraClock& c) {
+  std::cout << "  camera " << c.camera_id << ": clock "
+            << (c.offset_s ? fixed(*c.offset_s, 3) + " s" : std::string("unknown"))
+            << " against the referee host, jitter " << fixed(c.jitter_ms, 1).substr(1)
+            << " ms, " << c.frames << " frames, dropped " << c.dropped_future << " from the future / "
+            << c.dropped_stale << " too old, " << c.offset_jumps << " clock steps"
+            << (c.warning ? "; WARNING: " + *c.warning : std::string()) << "\n";
+}
+
+#ifdef RAF_CHECK_CAMERA_CLOCKS
+using CameraClocks = raf::referee::CameraClocks;
+#else
+// Without the referee in this build: no camera clocks from tap records.
+struct CameraClocks {
+  struct Admitted {
+    std::vector<std::string> warnings;
+  };
+  Admitted admit(const raf::proto::Detections&, std::int64_t) { return {}; }
+  std::vector<raf::proto::CameraClock> status(std::int64_t) const { return {}; }
+};
+#endif
+
+// One message: validated against the schema it names. A raf-tap record's
+// message is validated, and its detections feed the camera clocks.
+bool check_message(const std::string& where, const std::string& text, CameraClocks& clocks) {
   auto doc = raf::proto::Json::parse(text, nullptr, false);
+  std::optional<std::int64_t> recv_ns;
+  std::string body = text;
+  if (doc.is_object() && doc.contains("msg") && doc.contains("recv_ns") &&
+      doc["recv_ns"].is_number_integer()) {
+    recv_ns = doc["recv_ns"].get<std::int64_t>();
+    doc = doc["msg"];
+    body = doc.dump();
+  }
   auto id = doc.is_discarded() ? std::nullopt : raf::proto::peek_schema(doc);
   if (!id) {
     std::cout << where << ": no readable \"schema\" field\n";
     return false;
   }
   raf::proto::DecodeError err;
-  auto r = raf::proto::parse_and_validate(text, *id, raf::proto::kDefaultMaxBytes, &err);
+  auto r = raf::proto::parse_and_validate(body, *id, raf::proto::kDefaultMaxBytes, &err);
   std::cout << where << ": " << id->str() << ": " << (r ? "ok" : err.message()) << "\n";
-  return r.ok();
+  if (!r) return false;
+  if (id->str() == raf::proto::RefereeState::kSchema.str()) {
+    if (auto s = raf::proto::decode<raf::proto::RefereeState>(body))
+      for (const auto& c : s.value->cameras) print_camera_clock(c);
+  } else if (recv_ns && id->str() == raf::proto::Detections::kSchema.str()) {
+    if (auto d = raf::proto::decode<raf::proto::Detections>(body)) {
+      for (const auto& w : clocks.admit(*d.value, *recv_ns).warnings)
+        std::cout << where << ": WARNING: " << w << "\n";
+    }
+  }
+  return true;
 }
 
 }  // namespace
@@ -65,6 +121,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   bool ok = check_config(raf::find_config_dir(common.config_dir));
+  CameraClocks clocks;
   for (const auto& f : files) {
     std::ifstream in(f);
     if (!in) {
@@ -74,13 +131,18 @@ int main(int argc, char** argv) {
     }
     std::stringstream ss;
     ss << in.rdbuf();
-    ok = check_message(f, ss.str()) && ok;
+    ok = check_message(f, ss.str(), clocks) && ok;
   }
   if (from_stdin) {
     std::string line;
     for (int n = 1; std::getline(std::cin, line); ++n)
-      if (!line.empty()) ok = check_message("stdin:" + std::to_string(n), line) && ok;
+      if (!line.empty()) ok = check_message("stdin:" + std::to_string(n), line, clocks) && ok;
   }
+  // The cameras recorded with their receive times (raf-tap), against the
+  // recorder's wall clock.
+  const auto seen = clocks.status(0);
+  if (!seen.empty()) std::cout << "camera clocks (raf-tap records, against the recorder):\n";
+  for (const auto& c : seen) print_camera_clock(c);
   std::cout << (ok ? "all valid" : "INVALID") << "\n";
   return ok ? 0 : 1;
 }

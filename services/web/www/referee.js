@@ -123,6 +123,19 @@ function drawCamera(state) {
   layer.replaceChildren(g);
 }
 
+// Each camera's clock as the referee maps it: offset against the referee
+// host, jitter, and a warning when frames were dropped or its clock stepped.
+function renderCameraClocks(state) {
+  const box = $('camera-clock');
+  if (!box) return;
+  const cams = (state.referee && state.referee.cameras) || [];
+  const sign = (v) => (v >= 0 ? '+' : '') + v.toFixed(3);
+  box.textContent = cams.map((c) => `camera ${c.camera_id} clock ` +
+    (c.offset_s === null || c.offset_s === undefined ? 'unknown' : `${sign(c.offset_s)} s`) +
+    `, jitter ${c.jitter_ms.toFixed(1)} ms` + (c.warning ? ` - WARNING: ${c.warning}` : '')).join('; ');
+  box.classList.toggle('warn', cams.some((c) => c.warning));
+}
+
 function renderHeader(state) {
   const c = clockNow(state);
   if (c) {
@@ -252,7 +265,10 @@ function render(state, what) {
     drawCamera(state);
   }
   drawParts(state);
-  if (what === 'referee' || what === 'snapshot' || what === undefined) renderParts(state);
+  if (what === 'referee' || what === 'snapshot' || what === undefined) {
+    renderParts(state);
+    renderCameraClocks(state);
+  }
   if (what === 'event' || what === 'snapshot' || what === undefined) renderLog(state);
 }
 
