@@ -10,6 +10,7 @@
 
 #include "process.hpp"
 #include "raf/proto/detections.hpp"
+#include "raf/runtime.hpp"
 #include "raf/zmq_util.hpp"
 #include "synthetic_scene.hpp"
 #include "test_data.hpp"
@@ -221,4 +222,67 @@ TEST_F(CameraCli, OutOfRangeNumbersAreUsageErrors) {
 }
 
 }  // namespace
+// Tests only: --test-stamp-offset-s moves every stamp the camera makes (as a
+// host whose clock is off) and --test-stamp-step-s steps them from a frame on;
+// camera.status says so and gives the capture-to-publish age in its own clock.
+TEST_F(CameraCli, TestStampOffsetMovesEveryStampAndStatusShowsIt) {
+  auto offline = [&](std::vector<std::string> extra) {
+    std::vector<std::string> argv = {test::binary("raf-camera").string(), "--source",
+                                     "images:" + frames.string(), "--intrinsics",
+                                     intrinsics.string(), "--jsonl", "-"};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    test::Process p(argv, dir / "out", dir / "err");
+    EXPECT_EQ(p.wait(std::chrono::seconds(60)), 0) << p.err();
+    std::vector<std::int64_t> stamps;
+    std::istringstream lines(p.out());
+    for (std::string line; std::getline(lines, line);) {
+      auto d = proto::decode<proto::Detections>(line);
+      EXPECT_TRUE(d);
+      if (d) stamps.push_back(d.value->t_capture_ns);
+    }
+    return stamps;
+  };
+  const auto plain = offline({});
+  const auto moved = offline({"--test-stamp-offset-s", "0.5", "--test-stamp-step-s", "30",
+                              "--test-stamp-step-at-frame", "2"});
+  ASSERT_EQ(plain.size(), 3u);
+  ASSERT_EQ(moved.size(), 3u);
+  EXPECT_EQ(moved[0] - plain[0], 500'000'000);     // f000
+  EXPECT_EQ(moved[1] - plain[1], 500'000'000);     // f001
+  EXPECT_EQ(moved[2] - plain[2], 30'500'000'000);  // f003: after the step
+
+  const std::string endpoint = "tcp://127.0.0.1:" + std::to_string(30000 + getpid() % 2000);
+  zmq::context_t ctx;
+  auto sub = make_socket(ctx, zmq::socket_type::sub, ZmqSettings{});
+  sub.set(zmq::sockopt::subscribe, "");
+  sub.connect(endpoint);
+  test::Process p({test::binary("raf-camera").string(), "--source", "images:" + frames.string(),
+                   "--intrinsics", intrinsics.string(), "--loop", "--pub", endpoint,
+                   "--test-stamp-offset-s", "3600"},
+                  dir / "out", dir / "err");
+  std::optional<proto::CameraStatus> status;
+  std::optional<std::int64_t> stamp_ahead_ns;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while ((!status || !stamp_ahead_ns) && std::chrono::steady_clock::now() < until) {
+    auto r = recv_topic_message(sub, std::chrono::milliseconds(100));
+    if (r.status != RecvStatus::Ok) continue;
+    if (r.message.topic == "detections") {
+      auto d = proto::decode<proto::Detections>(r.message.body);
+      ASSERT_TRUE(d);
+      stamp_ahead_ns = d.value->stamp_ns - wall_ns();
+    } else if (r.message.topic == "camera.status") {
+      auto st = proto::decode<proto::CameraStatus>(r.message.body);
+      ASSERT_TRUE(st) << r.message.body;
+      if (st.value->capture_age_ms) status = *st.value;
+    }
+  }
+  ASSERT_TRUE(stamp_ahead_ns);
+  EXPECT_NEAR(static_cast<double>(*stamp_ahead_ns) / 1e9, 3600.0, 1.0);
+  ASSERT_TRUE(status) << p.err();
+  EXPECT_EQ(status->test_stamp_offset_s, 3600.0);
+  ASSERT_TRUE(status->capture_jitter_ms.has_value());
+  EXPECT_GE(*status->capture_jitter_ms, 0.0);
+  EXPECT_EQ(p.stop(), 0);
+}
+
 }  // namespace raf::camera
