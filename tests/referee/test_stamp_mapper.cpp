@@ -138,7 +138,7 @@ TEST(StampMapper, DriftOfTheCameraClockIsFollowed) {
       const auto drift = static_cast<std::int64_t>(static_cast<double>(i * kPeriod) * ppm * 1e-6);
       auto d = s.next(kHour + drift).second;
       ASSERT_EQ(d.verdict, StampDecision::Verdict::Accepted) << i;
-      worst = std::max(worst, std::llabs(d.t_ns - captured));
+      worst = std::max<std::int64_t>(worst, std::llabs(d.t_ns - captured));
     }
     // Within the window's drift (10 s at 200 ppm = 2 ms) plus the jitter.
     EXPECT_LT(worst, 20 * kMs) << ppm;
