@@ -53,8 +53,8 @@ std::string fixed(double v, int decimals) {
 void print_camera_clock(const raf::proto::CameraClock& c) {
   std::cout << "  camera " << c.camera_id << ": clock "
             << (c.offset_s ? fixed(*c.offset_s, 3) + " s" : std::string("unknown"))
-            << " against the referee host, jitter " << fixed(c.jitter_ms, 1).substr(1)
-            << " ms, " << c.frames << " frames, dropped " << c.dropped_future << " from the future / "
+            << " against the referee host, jitter " << fixed(c.jitter_ms, 1).substr(1) << " ms, "
+            << c.frames << " frames, dropped " << c.dropped_future << " from the future / "
             << c.dropped_stale << " too old, " << c.offset_jumps << " clock steps"
             << (c.warning ? "; WARNING: " + *c.warning : std::string()) << "\n";
 }

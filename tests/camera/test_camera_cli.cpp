@@ -227,9 +227,13 @@ TEST_F(CameraCli, OutOfRangeNumbersAreUsageErrors) {
 // camera.status says so and gives the capture-to-publish age in its own clock.
 TEST_F(CameraCli, TestStampOffsetMovesEveryStampAndStatusShowsIt) {
   auto offline = [&](std::vector<std::string> extra) {
-    std::vector<std::string> argv = {test::binary("raf-camera").string(), "--source",
-                                     "images:" + frames.string(), "--intrinsics",
-                                     intrinsics.string(), "--jsonl", "-"};
+    std::vector<std::string> argv = {test::binary("raf-camera").string(),
+                                     "--source",
+                                     "images:" + frames.string(),
+                                     "--intrinsics",
+                                     intrinsics.string(),
+                                     "--jsonl",
+                                     "-"};
     argv.insert(argv.end(), extra.begin(), extra.end());
     test::Process p(argv, dir / "out", dir / "err");
     EXPECT_EQ(p.wait(std::chrono::seconds(60)), 0) << p.err();
@@ -256,10 +260,10 @@ TEST_F(CameraCli, TestStampOffsetMovesEveryStampAndStatusShowsIt) {
   auto sub = make_socket(ctx, zmq::socket_type::sub, ZmqSettings{});
   sub.set(zmq::sockopt::subscribe, "");
   sub.connect(endpoint);
-  test::Process p({test::binary("raf-camera").string(), "--source", "images:" + frames.string(),
-                   "--intrinsics", intrinsics.string(), "--loop", "--pub", endpoint,
-                   "--test-stamp-offset-s", "3600"},
-                  dir / "out", dir / "err");
+  test::Process p(
+      {test::binary("raf-camera").string(), "--source", "images:" + frames.string(), "--intrinsics",
+       intrinsics.string(), "--loop", "--pub", endpoint, "--test-stamp-offset-s", "3600"},
+      dir / "out", dir / "err");
   std::optional<proto::CameraStatus> status;
   std::optional<std::int64_t> stamp_ahead_ns;
   const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(30);

@@ -13,6 +13,19 @@ using namespace clock_test;
 
 namespace {
 
+// unshare --fork waits for its child and passes no signal on: SIGTERM goes to
+// the child itself (the clock), then unshare exits with it. Returns how long
+// the clock took to stop.
+double stop_in_namespace(Process& unshare) {
+  const auto t = Clock::now();
+  const std::string children = "/proc/" + std::to_string(unshare.pid()) + "/task/" +
+                               std::to_string(unshare.pid()) + "/children";
+  std::ifstream in(children);
+  for (pid_t child; in >> child;) ::kill(child, SIGTERM);
+  unshare.kill(0);  // reaps it
+  return seconds_since(t);
+}
+
 std::string ctl(const TestRig& rig, const std::string& args) {
   return shell("'" + std::string(RAF_BINARY_DIR) + "/services/ctl/raf-ctl' --config '" +
                rig.config().string() + "' --clock " + rig.cmd_endpoint() + " " + args + " 2>&1");
@@ -127,10 +140,10 @@ TEST(ClockWithReferee, TheyAgreeOnTheRunWhenTheClockHostsTimeDiffers) {
   Process referee({std::string(RAF_BINARY_DIR) + "/services/referee/raf-referee", "--config",
                    rig.config().string()},
                   rig.dir / "referee.log");
-  Process clock({"/usr/bin/unshare", "-T", "--fork", "--kill-child=SIGTERM", "--monotonic",
-                 "86400", "--boottime", "86400", bin("raf-clock"), "--config",
-                 rig.config().string(), "--seed", "5"},
-                rig.dir / "clock.log");
+  Process clock(
+      {"/usr/bin/unshare", "-T", "--fork", "--kill-child=SIGTERM", "--monotonic", "86400",
+       "--boottime", "86400", bin("raf-clock"), "--config", rig.config().string(), "--seed", "5"},
+      rig.dir / "clock.log");
   ASSERT_TRUE(eventually([&] { return command(rig.cmd_endpoint(), "status").ok(); }, 10))
       << clock.log();
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
@@ -168,6 +181,6 @@ TEST(ClockWithReferee, TheyAgreeOnTheRunWhenTheClockHostsTimeDiffers) {
   EXPECT_NEAR(referee_after->result["run_time_s"].get<double>(), clock_run_s, 1e-6);
   ASSERT_EQ(referee_after->result["best_runs"].size(), 1u);
   EXPECT_NEAR(referee_after->result["best_runs"][0]["time_s"].get<double>(), clock_run_s, 1e-6);
-  EXPECT_LT(clock.stop_seconds(), 1.5);
+  EXPECT_LT(stop_in_namespace(clock), 1.5);
   EXPECT_LT(referee.stop_seconds(), 1.0);
 }

@@ -53,7 +53,8 @@ State scripted_run(Journal& j, const Context& ctx, bool second_half) {
   raf::test::Script script(kT0, raf::test::kStartSlots);
   raf::test::round3_first_half(script, 2);
   if (second_half) raf::test::round3_second_half(script, 2);
-  for (const auto& f : script.frames()) s = feed(j, s, {"camera", to_frame(f, f.t_capture_ns)}, ctx);
+  for (const auto& f : script.frames())
+    s = feed(j, s, {"camera", to_frame(f, f.t_capture_ns)}, ctx);
   return s;
 }
 

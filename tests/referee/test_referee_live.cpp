@@ -107,9 +107,9 @@ class Rig {
                      std::size_t end) {
     const auto start = std::chrono::steady_clock::now();
     for (std::size_t i = begin; i < end && i < frames.size(); ++i) {
-      const auto due = start + std::chrono::nanoseconds(static_cast<std::int64_t>(
-                                   static_cast<double>(frames[i].frame - frames[begin].frame) *
-                                   kFrameS * 1e9));
+      const auto due =
+          start + std::chrono::nanoseconds(static_cast<std::int64_t>(
+                      static_cast<double>(frames[i].frame - frames[begin].frame) * kFrameS * 1e9));
       std::this_thread::sleep_until(due);
       publish_detections(frames[i]);
     }
@@ -606,8 +606,9 @@ TEST(RefereeLive, TheClocksRunIsTheRunWhateverItsHostsClock) {
   {
     const auto paced_start = std::chrono::steady_clock::now();
     for (const auto& f : frames) {
-      std::this_thread::sleep_until(paced_start + std::chrono::nanoseconds(static_cast<std::int64_t>(
-                                                      static_cast<double>(f.frame) * kFrameS * 1e9)));
+      std::this_thread::sleep_until(paced_start +
+                                    std::chrono::nanoseconds(static_cast<std::int64_t>(
+                                        static_cast<double>(f.frame) * kFrameS * 1e9)));
       published_at_run_s.push_back(clock_run_s(run_mono));
       rig.publish_detections(f);
     }

@@ -164,12 +164,12 @@ TEST(RefereeReplay, OneFrameStampedAheadInsertedScoresTheSame) {
   const auto base = replay_lines(encode_all(frames), 3, raf::test::kRound3Parts);
   ASSERT_EQ(base.exit_code, 0);
   ASSERT_EQ(base.out["score"], 8);
-  for (const std::int64_t ahead : {std::int64_t{30'000'000'000}, std::int64_t{7'400'000'000} *
-                                                                     1'000'000'000}) {
+  for (const std::int64_t ahead :
+       {std::int64_t{30'000'000'000}, std::int64_t{7'400'000'000} * 1'000'000'000}) {
     // Early in the run (before the first delivery) and in the middle.
     for (const std::size_t at : {std::size_t{10}, frames.size() / 2}) {
-      const auto what = "+" + std::to_string(ahead / 1'000'000'000) + " s at frame " +
-                        std::to_string(at);
+      const auto what =
+          "+" + std::to_string(ahead / 1'000'000'000) + " s at frame " + std::to_string(at);
       auto r = replay_lines(encode_all(with_one_frame_ahead(frames, at, ahead)), 3,
                             raf::test::kRound3Parts);
       expect_same_run(base, r, 1e-6, what);
@@ -185,7 +185,8 @@ TEST(RefereeReplay, EveryStampAnHourOffScoresTheSame) {
   const auto frames = round3_frames();
   const auto base = replay_lines(encode_all(frames), 3, raf::test::kRound3Parts);
   ASSERT_EQ(base.out["score"], 8);
-  for (const std::int64_t off : {std::int64_t{3'600'000'000'000}, -std::int64_t{3'600'000'000'000}}) {
+  for (const std::int64_t off :
+       {std::int64_t{3'600'000'000'000}, -std::int64_t{3'600'000'000'000}}) {
     auto r = replay_lines(encode_all(shifted(frames, off)), 3, raf::test::kRound3Parts);
     expect_same_run(base, r, 1e-6, "offset " + std::to_string(off / 1'000'000'000) + " s");
     EXPECT_EQ(r.out["cameras"][0]["dropped_future"], 0);

@@ -191,8 +191,8 @@ struct Step {
     finish_processing();
     s.run_active = false;
     // The clock's run time, when it gave it, is the run's time.
-    s.run_stopped_ns = clock_run_time_s ? s.run_started_ns + seconds_to_ns(*clock_run_time_s)
-                                        : s.now_ns;
+    s.run_stopped_ns =
+        clock_run_time_s ? s.run_started_ns + seconds_to_ns(*clock_run_time_s) : s.now_ns;
     RunRecord rec{s.trial_id,   s.round,          s.run,           s.score(), s.delivered(),
                   run_time_s(), s.run_started_ns, s.run_stopped_ns};
     s.last_run = rec;

@@ -43,14 +43,15 @@ std::optional<ChangeBody> clock_change(const proto::ClockRun& m, std::int64_t t_
   const auto run_ns = static_cast<std::int64_t>(m.run_time_s * 1e9);
   if (m.event == "trial_started") return TrialStarted{t_ns, m.trial_id, m.round};
   if (m.event == "trial_stopped") return TrialStopped{t_ns};
-  if (m.event == "run_started") return RunStarted{t_ns - run_ns, m.trial_id, m.round, m.run, m.draw};
+  if (m.event == "run_started")
+    return RunStarted{t_ns - run_ns, m.trial_id, m.round, m.run, m.draw};
   if (m.event == "run_stopped") {
     return RunStopped{t_ns, m.run_time_s > 0 ? std::optional<double>(m.run_time_s) : std::nullopt};
   }
   if (m.event == "round_set") return RoundSet{t_ns, m.round};
   if (m.event == "tick") {
-    const bool this_run = state.run_active && m.trial_id == state.trial_id && m.run == state.run &&
-                          !m.draw.empty();
+    const bool this_run =
+        state.run_active && m.trial_id == state.trial_id && m.run == state.run && !m.draw.empty();
     return Tick{t_ns, this_run ? std::optional<double>(m.run_time_s) : std::nullopt};
   }
   return std::nullopt;

@@ -47,8 +47,8 @@ struct CameraClock {
   std::optional<std::string> warning;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(CameraClock, camera_id, offset_s, jitter_ms, age_ms,
-                                                frames, dropped_future, dropped_stale,
-                                                offset_jumps, last_jump_s, warning)
+                                                frames, dropped_future, dropped_stale, offset_jumps,
+                                                last_jump_s, warning)
 
 // The frame that caused a state: the camera's own numbering, not a time.
 struct FrameRef {
@@ -82,8 +82,8 @@ struct RefereeState {
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RefereeState, seq, stamp_ns, round, trial_id,
                                                 trial_active, run, run_active, run_time_s, score,
                                                 manual_adjustment, delivered, parts, best_runs,
-                                                camera_reprojection_error_px, last_frame, journal_seq,
-                                                cameras)
+                                                camera_reprojection_error_px, last_frame,
+                                                journal_seq, cameras)
 
 struct RefereeEvent {
   static inline const SchemaId kSchema{"raf.referee.event", 1};

@@ -155,7 +155,7 @@ struct State {
   std::vector<RunRecord> best_runs;   // best per round, sorted by round
   std::optional<double> reprojection_error_px;
   std::optional<proto::FrameRef> last_frame;  // the camera's numbering, not a time
-  std::uint64_t journal_seq = 0;  // set by the journal, not by apply()
+  std::uint64_t journal_seq = 0;              // set by the journal, not by apply()
   bool operator==(const State&) const = default;
 
   int score() const;

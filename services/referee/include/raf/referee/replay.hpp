@@ -32,7 +32,7 @@ struct ReplayResult {
   std::vector<proto::RefereeEvent> events;
   int frames = 0;
   int bad_lines = 0;
-  std::vector<std::string> errors;  // the first few bad lines, with their numbers
+  std::vector<std::string> errors;          // the first few bad lines, with their numbers
   std::vector<proto::CameraClock> cameras;  // dropped frames, steps of the cameras' clocks
 };
 

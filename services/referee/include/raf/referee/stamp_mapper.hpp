@@ -65,7 +65,7 @@ struct StampStats {
   std::uint64_t accepted = 0;
   std::uint64_t dropped_future = 0;
   std::uint64_t dropped_stale = 0;
-  std::uint64_t jumps = 0;                    // steps of the sender's clock (>= step_min_ns)
+  std::uint64_t jumps = 0;                   // steps of the sender's clock (>= step_min_ns)
   std::optional<std::int64_t> last_jump_ns;  // the last one
   std::uint64_t reanchors = 0;               // every re-anchoring, steps or not
   std::size_t held = 0;
