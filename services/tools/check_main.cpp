@@ -50,12 +50,13 @@ std::string fixed(double v, int decimals) {
   return buf;
 }
 
-void print_camera_clock(const raf::proto::CameraClock& c) {
+void print_camera_clock(const raf::proto::CameraClock& c,
+                        const std::string& against = "the referee host") {
   std::cout << "  camera " << c.camera_id << ": clock "
-            << (c.offset_s ? fixed(*c.offset_s, 3) + " s" : std::string("unknown"))
-            << " against the referee host, jitter " << fixed(c.jitter_ms, 1).substr(1) << " ms, "
-            << c.frames << " frames, dropped " << c.dropped_future << " from the future / "
-            << c.dropped_stale << " too old, " << c.offset_jumps << " clock steps"
+            << (c.offset_s ? fixed(*c.offset_s, 3) + " s" : std::string("unknown")) << " against "
+            << against << ", jitter " << fixed(c.jitter_ms, 1).substr(1) << " ms, " << c.frames
+            << " frames, dropped " << c.dropped_future << " from the future / " << c.dropped_stale
+            << " too old, " << c.offset_jumps << " clock steps"
             << (c.warning ? "; WARNING: " + *c.warning : std::string()) << "\n";
 }
 
@@ -142,7 +143,7 @@ int main(int argc, char** argv) {
   // recorder's wall clock.
   const auto seen = clocks.status(0);
   if (!seen.empty()) std::cout << "camera clocks (raf-tap records, against the recorder):\n";
-  for (const auto& c : seen) print_camera_clock(c);
+  for (const auto& c : seen) print_camera_clock(c, "the recorder");
   std::cout << (ok ? "all valid" : "INVALID") << "\n";
   return ok ? 0 : 1;
 }

@@ -230,6 +230,41 @@ TEST(RefereeReplay, TapLinesUseTheRecordersReceiveTime) {
   EXPECT_EQ(r.out["cameras"][0]["dropped_future"], 1);
 }
 
+// raf-check shows each camera's clock: from a referee.state, and from raf-tap
+// records of detections (receive time and stamp), with the bad stamps.
+TEST(RafCheck, ShowsTheCamerasClocks) {
+  raf::test::TempDir dir("raf-check-clocks");
+  const auto file = dir.path() / "tap.jsonl";
+  {
+    std::ofstream out(file);
+    auto frames =
+        with_one_frame_ahead(shifted(round3_frames(), 3'600'000'000'000), 40, 30'000'000'000);
+    std::int64_t recv = 1'765'000'000'000'000'000;
+    for (std::size_t i = 0; i < 100; ++i) {
+      if (i != 41) recv += 100'000'000;
+      auto msg = Json::parse(raf::proto::encode(frames[i]));
+      msg["t_capture_ns"] = recv - 5'000'000 + 3'600'000'000'000;  // an hour ahead, 5 ms late
+      if (i == 41) msg["t_capture_ns"] = msg["t_capture_ns"].get<std::int64_t>() + 30'000'000'000;
+      out << Json{{"recv_ns", recv}, {"topic", "detections"}, {"valid", true}, {"msg", msg}}.dump()
+          << "\n";
+    }
+  }
+  const auto check = raf::test::binary("services/tools/raf-check");
+  auto r = raf::test::run_capture(check + " --stdin < " + file.string());
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("camera test: clock +3599.995 s against the recorder"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("dropped 1 from the future / 0 too old, 0 clock steps; WARNING"),
+            std::string::npos)
+      << r.out;
+  auto example = raf::test::run_capture(check + " " + std::string(RAF_SOURCE_DIR) +
+                                        "/proto/examples/referee.state.json");
+  EXPECT_EQ(example.exit_code, 0) << example.out;
+  EXPECT_NE(example.out.find("camera cam0: clock +3600.004 s against the referee host"),
+            std::string::npos)
+      << example.out;
+}
+
 TEST(RefereeReplay, UsageErrorsExitNonZero) {
   const auto bin = raf::test::binary("services/referee/raf-referee");
   EXPECT_NE(
