@@ -8,13 +8,14 @@
 # one trial each, with the Pi's stamps as they are, an hour ahead, an hour
 # behind, and stepping 30 s ahead mid-run (an NTP step). Every run must end
 # with the right score on the display host, each part's arrival must be the
-# time of the camera frame that delivered it, and within one frame of the run
-# without offset. Namespaces and processes are removed on exit, also when the
-# test fails.
+# time of the camera frame that delivered it (within 30 ms, whatever the
+# stamps said), and near that of the run without offset (which frame
+# completes a placement varies from run to run by itself). Namespaces and
+# processes are removed on exit, also when the test fails.
 set -euo pipefail
 SRC=$(cd "$1" && pwd)
 BUILD=$(cd "$2" && pwd)
-SPEED=${RAF_E2E_SPEED:-8}
+SPEED=${RAF_E2E_SPEED:-4}
 [ "$(id -u)" -eq 0 ] || { echo "SKIP: needs root for ip netns"; exit 77; }
 ip netns list >/dev/null 2>&1 || { echo "SKIP: ip netns is not available"; exit 77; }
 
@@ -151,12 +152,16 @@ for trial, name in enumerate(cases, start=1):
         base = (name, rel, interval_s)
         continue
     for p, r in rel.items():
-        # The frames the sim renders in time differ from run to run: the
-        # delivering frame may be the next one sent.
-        tol = max(interval_s, base[2]) + 0.03
+        # Which frame completes a placement varies from run to run without
+        # any offset: the sim sends the frames it renders in time (a few
+        # scenario frames apart, more on a loaded machine) and the camera's
+        # smoothing settles over frames, not seconds; measured up to 1.3 s
+        # at x4 on a loaded 2-core machine. A clock leaking into the times
+        # moves arrivals by 30 s or an hour.
+        tol = max(2.0, 2 * max(interval_s, base[2]))
         ok = abs(r - base[1][p]) <= tol
         print(f"multihost: {name}: part {p}: {r - base[1][p]:+.3f} s against {base[0]} "
-              f"(within one frame, {tol:.3f} s){'' if ok else '  <- FAIL'}")
+              f"(within {tol:.3f} s){'' if ok else '  <- FAIL'}")
         fail |= not ok
 sys.exit(1 if fail else 0)
 PY

@@ -5,11 +5,21 @@
 
 namespace raf::referee {
 
+namespace {
+// A stream's first frames are often its slowest (a cold start: the first
+// render or full search, connections): the first few samples lower the
+// offset however much faster they come, and a re-anchoring before this many
+// samples is the stream settling, not a step of the sender's clock.
+constexpr std::uint64_t kWarmupSamples = 3;
+constexpr std::uint64_t kStepsCountAfterSamples = 10;
+}  // namespace
+
 StampDecision StampMapper::observe(std::int64_t recv_ns, std::int64_t stamp_ns) {
   const std::int64_t delta = recv_ns - stamp_ns;
   if (!stats_.has_offset) return accept(recv_ns, stamp_ns);
   const std::int64_t residual = delta - stats_.offset_ns;  // > 0: later than the fastest path
-  const bool future = residual < -settings_.future_tolerance_ns;
+  const bool future =
+      residual < -settings_.future_tolerance_ns && stats_.accepted >= kWarmupSamples;
   const bool stale = residual > settings_.max_age_ns;
   if (!future && !stale) {
     StampDecision d = accept(recv_ns, stamp_ns);
@@ -82,7 +92,7 @@ StampDecision StampMapper::confirm_jump(std::int64_t recv_ns) {
   StampDecision d;
   const std::int64_t shift = offset - stats_.offset_ns;
   ++stats_.reanchors;
-  if (std::llabs(shift) >= settings_.step_min_ns) {
+  if (std::llabs(shift) >= settings_.step_min_ns && stats_.accepted >= kStepsCountAfterSamples) {
     d.jump_ns = shift;
     stats_.last_jump_ns = shift;
     ++stats_.jumps;
