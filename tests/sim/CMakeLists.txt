@@ -7,3 +7,5 @@ set_tests_properties(bench_sim_quick PROPERTIES LABELS "sim;bench" TIMEOUT 300)
 # The compositing against a direct trace uses the simulator's internal scene.
 raf_test(test_sim_composite SOURCES test_composite.cpp LIBS raf_sim LABELS sim TIMEOUT 120)
 target_include_directories(test_sim_composite PRIVATE ${RAF_SOURCE_DIR}/services/sim/src)
+# The hard set's effects (glare, vignetting, JPEG, exposure smear) measured on the image.
+raf_test(test_sim_hard_effects SOURCES test_hard_effects.cpp LIBS raf_sim LABELS sim TIMEOUT 300)

@@ -58,6 +58,31 @@ std::vector<std::uint16_t> gaussian_kernel(double sigma) {
   return k;
 }
 
+// Adds the glare spots' light to `img` (8-bit, any channels), each within
+// 4 sigma of its centre, saturating like a sensor.
+void add_glare(cv::Mat& img, const std::vector<GlareSpot>& spots) {
+  const int channels = img.channels();
+  const cv::Rect full(0, 0, img.cols, img.rows);
+  for (const GlareSpot& g : spots) {
+    const int r = int(std::ceil(4 * g.sigma_px));
+    const cv::Rect box =
+        cv::Rect(int(std::floor(g.x_px)) - r, int(std::floor(g.y_px)) - r, 2 * r + 2, 2 * r + 2) &
+        full;
+    const double k = -0.5 / (g.sigma_px * g.sigma_px), peak = 255.0 * g.gain;
+    for (int y = box.y; y < box.y + box.height; ++y) {
+      std::uint8_t* row = img.ptr<std::uint8_t>(y);
+      const double dy2 = (y - g.y_px) * (y - g.y_px);
+      for (int x = box.x; x < box.x + box.width; ++x) {
+        const double add = peak * std::exp(k * ((x - g.x_px) * (x - g.x_px) + dy2));
+        for (int c = 0; c < channels; ++c) {
+          std::uint8_t& v = row[x * channels + c];
+          v = cv::saturate_cast<std::uint8_t>(v + add);
+        }
+      }
+    }
+  }
+}
+
 int reflect101(int p, int n) {
   if (n == 1) return 0;
   while (p < 0 || p >= n) p = p < 0 ? -p : 2 * n - 2 - p;
@@ -311,6 +336,11 @@ cv::Mat PhotometryPipeline::apply(const cv::Mat& clean, const Photometry& p, std
     cv::Mat moved;
     cv::filter2D(img, moved, -1, motion_kernel(p.motion_blur_px, p.motion_blur_angle_deg));
     img = moved;
+  }
+  if (!p.glare.empty()) {
+    cv::Mat lit = img.clone();  // img may be the cached blurred frame
+    add_glare(lit, p.glare);
+    img = lit;
   }
   const bool noisy = p.read_noise_dn > 0 || p.shot_noise_gain > 0;
   const std::int16_t* pool = noisy ? noise_pool(seed).data() : nullptr;

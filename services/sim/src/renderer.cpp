@@ -440,6 +440,12 @@ struct FieldRenderer::State {
   // then be updated in the redrawn regions only).
   bool photometry_follows = false;
 
+  struct Drawn {
+    std::vector<cv::Rect> rects;  // redrawn regions
+    bool incremental = false;     // over the previous clean frame
+  };
+  Drawn draw(const Scenario::Impl& s, double time, bool with_shadows, const RayGrid& grid);
+
   State(Field f, PartsConfig p)
       : field(std::move(f)), parts(std::move(p)), static_scene(field, parts) {}
 
@@ -593,20 +599,77 @@ FrameTruth compute_truth(const Scene& scene, const Scenario::Impl& s, const Fiel
 
 }  // namespace
 
-SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_index,
-                               bool noiseless) const {
-  const Scenario::Impl& s = *scenario.impl();
-  const double time = s.time_s(frame_index);
-  const CameraPose pose = s.camera_pose(time);
-  const auto grid = state_->grid_for(s.intrinsics);
-  const View view = make_view(pose);
-  const Photometry& ph = s.photometry;
-  const bool photometry = !noiseless && ph.any();
+namespace {
 
-  Scene scene = state_->static_scene;
-  scene.set_dynamic(s, time, !noiseless);
+// The instants whose clean frames are averaged into one exposure: the frame's
+// time alone, or, when the shutter is open for `exposure_time_s` and
+// something moves across the image meanwhile, evenly spread instants over the
+// exposure, at most 0.5 px of motion apart (64 at most).
+std::vector<double> exposure_instants(const Scenario::Impl& s, const PartsConfig& parts,
+                                      const Field& field, double time) {
+  const double e = s.photometry.exposure_time_s;
+  if (!(e > 0)) return {time};
+  const double t0 = time - e / 2, t1 = time + e / 2;
+  const CameraPose p0 = s.camera_pose(t0), p1 = s.camera_pose(t1);
+  std::vector<cv::Point3d> moving, still;
+  auto top_corners = [](std::vector<cv::Point3d>& out, double x, double y, double z, double yaw_deg,
+                        double hx, double hy) {
+    const double a = yaw_deg * std::numbers::pi / 180.0, c = std::cos(a), sn = std::sin(a);
+    for (const auto& [u, v] : {std::pair(-hx, -hy), std::pair(hx, -hy), std::pair(hx, hy),
+                               std::pair(-hx, hy)})
+      out.emplace_back(x + c * u - sn * v, y + sn * u + c * v, z);
+  };
+  double max_shift = 0;
+  auto shift = [&](const std::vector<cv::Point3d>& a, const std::vector<cv::Point3d>& b) {
+    if (a.empty()) return;
+    const auto pa = project_points(s.intrinsics, p0, a), pb = project_points(s.intrinsics, p1, b);
+    const double lim = 2.0 * std::max(s.intrinsics.width, s.intrinsics.height);
+    for (std::size_t i = 0; i < pa.size(); ++i)
+      if (std::abs(pa[i].x) < lim && std::abs(pa[i].y) < lim && std::abs(pb[i].x) < lim &&
+          std::abs(pb[i].y) < lim)
+        max_shift = std::max(max_shift, cv::norm(pa[i] - pb[i]));
+  };
+  const double h = parts.body_mm[0] / 2, w = parts.body_mm[1] / 2;
+  std::vector<cv::Point3d> a, b;
+  for (const PartTrack& t : s.parts) {
+    const auto v0 = t.path.at(t0), v1 = t.path.at(t1);
+    top_corners(a, v0[0], v0[1], v0[2], v0[3], h, w);
+    top_corners(b, v1[0], v1[1], v1[2], v1[3], h, w);
+  }
+  for (const ClutterTrack& c : s.clutter) {
+    const auto v0 = c.path.at(t0), v1 = c.path.at(t1);
+    top_corners(a, v0[0], v0[1], c.size_mm[2], v0[2], c.size_mm[0] / 2, c.size_mm[1] / 2);
+    top_corners(b, v1[0], v1[1], c.size_mm[2], v1[2], c.size_mm[0] / 2, c.size_mm[1] / 2);
+  }
+  if (!same_pose(p0, p1))
+    for (const FieldMarker& m : field.markers)
+      for (const auto& c : m.corners_mm()) {
+        a.emplace_back(c.x(), c.y(), c.z());
+        b.emplace_back(c.x(), c.y(), c.z());
+      }
+  shift(a, b);
+  constexpr double kStepPx = 0.5;
+  const int n = std::clamp(int(std::ceil(max_shift / kStepPx)), 1, 64);
+  if (n == 1) return {time};
+  std::vector<double> out;
+  for (int k = 0; k < n; ++k) out.push_back(t0 + e * (k + 0.5) / n);
+  return out;
+}
+
+}  // namespace
+
+// Draws the clean frame (no photometry) at `time` into `previous`, redrawing
+// only what moved since the last call when the camera stayed put. Returns
+// the redrawn regions and whether the draw was incremental. The caller holds
+// the mutex.
+FieldRenderer::State::Drawn FieldRenderer::State::draw(const Scenario::Impl& s, double time,
+                                                       bool with_shadows, const RayGrid& grid) {
+  const CameraPose pose = s.camera_pose(time);
+  const View view = make_view(pose);
+  Scene scene = static_scene;
+  scene.set_dynamic(s, time, with_shadows);
   const auto objects = dynamic_signature(scene);
-  const Bounds bounds = scene_bounds(scene, pose, *grid);
+  const Bounds bounds = scene_bounds(scene, pose, grid);
   // What the static field's look depends on besides the pose: the walls' shadows.
   std::vector<double> lighting;
   for (std::size_t i = 0; i < scene.static_shadow_count(); ++i) {
@@ -614,6 +677,49 @@ SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_inde
     lighting.insert(lighting.end(),
                     {sh.center[0], sh.center[1], sh.half[0], sh.half[1], sh.strength, sh.blur_mm});
   }
+  if (!have_background || !same_pose(background_pose, pose) || background_lighting != lighting) {
+    render_background(scene, grid, view, bounds, background);
+    background_pose = pose;
+    background_lighting = lighting;
+    have_background = true;
+    have_previous = false;
+  }
+  // Redraw, in the previous clean frame, the regions of what moved since
+  // then (where it was and where it is), or every moving thing on the
+  // background.
+  Drawn out;
+  out.incremental = have_previous && previous_objects.size() == objects.size();
+  if (out.incremental) {
+    for (std::size_t i = 0; i < objects.size(); ++i) {
+      if (objects[i] == previous_objects[i]) continue;
+      cv::Rect r = object_bounds(scene, i, pose, grid).value_or(cv::Rect());
+      if (i < previous_rects.size()) r |= previous_rects[i];
+      if (!r.empty()) out.rects.push_back(r);
+    }
+  } else {
+    background.image.copyTo(previous);
+    for (std::size_t i = 0; i < objects.size(); ++i)
+      if (auto r = object_bounds(scene, i, pose, grid)) out.rects.push_back(*r);
+  }
+  compose(scene, grid, view, bounds, background, out.rects, previous);
+  previous_objects = objects;
+  previous_rects.clear();
+  for (std::size_t i = 0; i < objects.size(); ++i)
+    previous_rects.push_back(object_bounds(scene, i, pose, grid).value_or(cv::Rect()));
+  have_previous = true;
+  return out;
+}
+
+SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_index,
+                               bool noiseless) const {
+  const Scenario::Impl& s = *scenario.impl();
+  const double time = s.time_s(frame_index);
+  const auto grid = state_->grid_for(s.intrinsics);
+  const Photometry& ph = s.photometry;
+  const bool photometry = !noiseless && ph.any();
+  const std::vector<double> instants =
+      noiseless ? std::vector<double>{time}
+                : exposure_instants(s, state_->parts, state_->field, time);
 
   cv::Mat image;
   {
@@ -621,51 +727,43 @@ SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_inde
     // photometry's blurred copy are shared state.
     std::lock_guard lock(state_->mutex);
     State& st = *state_;
-    if (!st.have_background || !same_pose(st.background_pose, pose) ||
-        st.background_lighting != lighting) {
-      render_background(scene, *grid, view, bounds, st.background);
-      st.background_pose = pose;
-      st.background_lighting = lighting;
-      st.have_background = true;
-      st.have_previous = false;
-    }
-    // Redraw, in the previous clean frame, the regions of what moved since
-    // then (where it was and where it is), or every moving thing on the
-    // background.
-    std::vector<cv::Rect> rects;
-    const bool incremental = st.have_previous && st.previous_objects.size() == objects.size();
-    if (incremental) {
-      for (std::size_t i = 0; i < objects.size(); ++i) {
-        if (objects[i] == st.previous_objects[i]) continue;
-        cv::Rect r = object_bounds(scene, i, pose, *grid).value_or(cv::Rect());
-        if (i < st.previous_rects.size()) r |= st.previous_rects[i];
-        if (!r.empty()) rects.push_back(r);
-      }
+    cv::Mat clean;
+    std::vector<cv::Rect> changed;
+    bool incremental = true;
+    if (instants.size() == 1) {
+      const State::Drawn d = st.draw(s, instants.front(), !noiseless, *grid);
+      clean = st.previous;
+      changed = coalesce(d.rects);
+      incremental = d.incremental;
     } else {
-      st.background.image.copyTo(st.previous);
-      for (std::size_t i = 0; i < objects.size(); ++i)
-        if (auto r = object_bounds(scene, i, pose, *grid)) rects.push_back(*r);
+      // The exposure: the mean of the clean frames at its instants (16-bit
+      // sums, rounded), the same bytes whichever frames came before.
+      cv::Mat sum = cv::Mat::zeros(s.intrinsics.height, s.intrinsics.width, CV_16UC3);
+      for (double t : instants) {
+        st.draw(s, t, !noiseless, *grid);
+        cv::add(sum, st.previous, sum, cv::noArray(), CV_16UC3);
+      }
+      const double n = double(instants.size());
+      sum.convertTo(clean, CV_8UC3, 1.0 / n);
+      incremental = false;
     }
-    compose(scene, *grid, view, bounds, st.background, rects, st.previous);
-    st.previous_objects = objects;
-    st.previous_rects.clear();
-    for (std::size_t i = 0; i < objects.size(); ++i)
-      st.previous_rects.push_back(object_bounds(scene, i, pose, *grid).value_or(cv::Rect()));
-    st.have_previous = true;
     // The photometry keeps the blurred clean frame and updates the redrawn
-    // regions only.
-    const std::vector<cv::Rect> changed = coalesce(rects);
-    image = photometry
-                ? st.photometry.apply(st.previous, ph, s.seed, frame_index,
-                                      incremental && st.photometry_follows ? &changed : nullptr)
-                : st.previous.clone();
-    st.photometry_follows = photometry;
+    // regions only (an averaged exposure is a new frame everywhere).
+    image = photometry ? st.photometry.apply(clean, ph, s.seed, frame_index,
+                                             incremental && st.photometry_follows ? &changed
+                                                                                  : nullptr)
+                       : clean.clone();
+    st.photometry_follows = photometry && instants.size() == 1;
   }
   if (s.mono) cv::cvtColor(image, image, cv::COLOR_BGR2GRAY);
 
+  // The truth is the scene at the middle of the exposure.
+  Scene scene = state_->static_scene;
+  scene.set_dynamic(s, time, !noiseless);
   SimFrame out;
   out.image = image;
-  out.truth = compute_truth(scene, s, state_->field, state_->parts, frame_index, pose, *grid);
+  out.truth = compute_truth(scene, s, state_->field, state_->parts, frame_index,
+                            s.camera_pose(time), *grid);
   return out;
 }
 

@@ -304,7 +304,26 @@ Photometry realistic_photometry() {
   return p;
 }
 
-Photometry parse_photometry(const JsonReader& root) {
+// "glare": [{"x_px", "y_px", "sigma_px", "gain"}], centres inside the image.
+std::vector<GlareSpot> parse_glare(const JsonReader& r, const CameraIntrinsics& in) {
+  std::vector<GlareSpot> out;
+  if (!r.has("glare")) return out;
+  JsonReader list = r.at("glare");
+  if (!list.json().is_array()) list.fail("expected an array of spots");
+  if (list.size() > 64) list.fail("at most 64 spots");
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    JsonReader g = list.at(i);
+    GlareSpot spot;
+    spot.x_px = in_range(g, "x_px", -1, 0, in.width - 1);
+    spot.y_px = in_range(g, "y_px", -1, 0, in.height - 1);
+    spot.sigma_px = in_range(g, "sigma_px", spot.sigma_px, 0.5, 500);
+    spot.gain = positive_up_to(g, "gain", spot.gain, 4);
+    out.push_back(spot);
+  }
+  return out;
+}
+
+Photometry parse_photometry(const JsonReader& root, const CameraIntrinsics& in, double fps) {
   if (!root.has("photometry")) return realistic_photometry();
   JsonReader r = root.at("photometry");
   if (r.json().is_string()) {
@@ -347,6 +366,9 @@ Photometry parse_photometry(const JsonReader& root) {
   p.jpeg_quality = r.integer_or("jpeg_quality", d.jpeg_quality);
   if (p.jpeg_quality < 0 || p.jpeg_quality > 100)
     r.at("jpeg_quality").fail("must be 1..100 (0: no JPEG round trip)");
+  p.glare = parse_glare(r, in);
+  // A shutter cannot stay open longer than a frame.
+  p.exposure_time_s = in_range(r, "exposure_time_s", d.exposure_time_s, 0, 1 / fps);
   return p;
 }
 
@@ -367,7 +389,7 @@ Scenario::Impl parse_scenario(const JsonReader& root, const Context& ctx) {
   s.camera = parse_camera_path(root, ctx);
   s.parts = parse_parts(root, ctx);
   s.clutter = parse_clutter(root);
-  s.photometry = parse_photometry(root);
+  s.photometry = parse_photometry(root, s.intrinsics, s.fps);
   if (root.has("image")) {
     JsonReader img = root.at("image");
     s.image_format = img.string_or("format", "png");

@@ -66,6 +66,14 @@ struct ClutterTrack {
 // a level of cv::GaussianBlur's (a test checks) and its radius small.
 constexpr double kMaxDefocusSigmaPx = 8;
 
+// A bright spot of stray light (a lamp's reflection): a Gaussian added to the
+// image, `gain` times full scale at its centre.
+struct GlareSpot {
+  double x_px = 0, y_px = 0;  // centre in the image
+  double sigma_px = 20;
+  double gain = 0.5;
+};
+
 struct Photometry {
   double exposure = 1.0;        // gain on the rendered radiance
   double gamma = 1.0;           // output = 255 * (v / 255)^(1 / gamma)
@@ -81,11 +89,16 @@ struct Photometry {
   std::array<double, 2> shadow_offset_mm{25, -15};  // where a shadow falls from its box
   double shadow_blur_mm = 15;                       // soft edge of the shadows
   int jpeg_quality = 0;                             // 0: no JPEG round trip inside the pipeline
+  std::vector<GlareSpot> glare;
+  // How long the shutter is open: whatever moves during it (parts, robots,
+  // the camera) is smeared over its path, by averaging clean frames drawn
+  // at instants across the exposure. 0: an instant.
+  double exposure_time_s = 0;
 
   bool any() const {
     return exposure != 1.0 || gamma != 1.0 || read_noise_dn > 0 || shot_noise_gain > 0 ||
            defocus_sigma_px > 0 || motion_blur_px > 0 || vignetting > 0 || light_gradient > 0 ||
-           shadow_strength > 0 || jpeg_quality > 0;
+           shadow_strength > 0 || jpeg_quality > 0 || !glare.empty();
   }
 };
 
