@@ -7,3 +7,9 @@ target_compile_definitions(bench_camera PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR
 # 10 pipeline frames, plain detectMarkers on 4 of them per resolution; ~15 s).
 add_test(NAME bench_camera_check COMMAND bench_camera --check)
 set_tests_properties(bench_camera_check PROPERTIES LABELS bench TIMEOUT 180)
+# bench_rescue: the hard set's found rates and false ids (plain detectMarkers,
+# full search without and with the rescue) and the rescue's cost on normal frames.
+add_executable(bench_rescue bench_rescue.cpp)
+target_link_libraries(bench_rescue PRIVATE raf_camera raf_sim raf_runtime CLI11::CLI11 raf_warnings)
+target_include_directories(bench_rescue PRIVATE ${RAF_SOURCE_DIR}/tests/camera)
+target_compile_definitions(bench_rescue PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}")

@@ -14,3 +14,7 @@ raf_test(test_camera_sources SOURCES test_sources.cpp LIBS raf_camera_io raf_cam
 raf_test(test_camera_cli SOURCES test_camera_cli.cpp LIBS raf_camera_io raf_camera raf_proto raf_net
          LABELS integration TIMEOUT 180)
 add_dependencies(test_camera_cli raf-camera)
+raf_test(test_camera_marker_rescue SOURCES test_marker_rescue.cpp LIBS raf_camera raf_sim
+         raf_runtime LABELS unit TIMEOUT 180)
+raf_test(test_camera_rescue_accuracy SOURCES test_rescue_accuracy.cpp LIBS raf_camera raf_sim
+         raf_runtime LABELS accuracy TIMEOUT 600)

@@ -37,7 +37,7 @@ cv::Point2f unscale(const cv::Point2f& p, double scale, cv::Point2f offset) {
 }  // namespace
 
 MarkerDetector::MarkerDetector(cv::Ptr<cv::aruco::Dictionary> dictionary, DetectorSettings settings)
-    : dictionary_(std::move(dictionary)), settings_(settings) {
+    : dictionary_(std::move(dictionary)), settings_(settings), rescue_(dictionary_) {
   plain_params_ = cv::aruco::DetectorParameters::create();
   // Full search on the decimated image: markers there are 12-80 px wide, so
   // two threshold windows cover them instead of the default three.
@@ -89,31 +89,58 @@ std::vector<DetectedMarker> MarkerDetector::detect(const cv::Mat& gray) {
 }
 
 std::vector<DetectedMarker> MarkerDetector::detect_in(
-    const cv::Mat& image, const cv::Ptr<cv::aruco::DetectorParameters>& params) const {
-  std::vector<std::vector<cv::Point2f>> corners;
+    const cv::Mat& image, const cv::Ptr<cv::aruco::DetectorParameters>& params,
+    std::vector<Quad>* rejected) const {
+  std::vector<std::vector<cv::Point2f>> corners, rejected_corners;
   std::vector<int> ids;
-  cv::aruco::detectMarkers(image, dictionary_, corners, ids, params);
+  if (rejected)
+    cv::aruco::detectMarkers(image, dictionary_, corners, ids, params, rejected_corners);
+  else
+    cv::aruco::detectMarkers(image, dictionary_, corners, ids, params);
   std::vector<DetectedMarker> out(ids.size());
   for (std::size_t i = 0; i < ids.size(); ++i) {
     out[i].id = ids[i];
     for (int c = 0; c < 4; ++c) out[i].corners[c] = corners[i][c];
   }
+  if (rejected)
+    for (const auto& q : rejected_corners)
+      if (q.size() == 4) rejected->push_back({q[0], q[1], q[2], q[3]});
   return out;
+}
+
+// The rejected candidates (full-resolution px) read again on the full frame.
+void MarkerDetector::add_rescued(const cv::Mat& gray, const std::vector<Quad>& rejected,
+                                 std::vector<DetectedMarker>& found) {
+  std::vector<Quad> found_corners;
+  std::vector<int> found_ids;
+  for (const auto& m : found) {
+    found_corners.push_back(m.corners);
+    found_ids.push_back(m.id);
+  }
+  for (const RescuedMarker& r : rescue_.rescue(gray, rejected, found_corners, found_ids)) {
+    found.push_back({r.id, r.corners});
+    ++rescued_;
+  }
 }
 
 std::vector<DetectedMarker> MarkerDetector::full_search(const cv::Mat& gray) {
   const int max_w = settings_.full_search_max_width;
   const double scale = (max_w > 0 && gray.cols > max_w) ? double(max_w) / gray.cols : 1.0;
   std::vector<DetectedMarker> found;
+  std::vector<Quad> rejected;
+  std::vector<Quad>* want_rejected = settings_.rescue ? &rejected : nullptr;
   if (scale < 1.0) {
     cv::Mat small;
     cv::resize(gray, small, cv::Size(), scale, scale, cv::INTER_AREA);
-    found = detect_in(small, full_params_);
+    found = detect_in(small, full_params_, want_rejected);
     for (auto& m : found)
       for (auto& p : m.corners) p = unscale(p, scale, {0, 0});
+    for (auto& q : rejected)
+      for (auto& p : q) p = unscale(p, scale, {0, 0});
   } else {
-    found = detect_in(gray, full_params_);
+    found = detect_in(gray, full_params_, want_rejected);
   }
+  if (settings_.rescue) add_rescued(gray, rejected, found);
   if (settings_.subpixel) refine_corners(gray, found);
   return found;
 }

@@ -15,6 +15,8 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
+#include "raf/camera/marker_rescue.hpp"
+
 namespace raf::camera {
 
 struct DetectedMarker {
@@ -37,6 +39,9 @@ struct DetectorSettings {
   // previous frame's markers are found again.
   double min_tracked_fraction = 0.9;
   bool subpixel = true;
+  // Full searches read the candidates cv::aruco rejected again on the
+  // full-resolution frame (MarkerRescue: small, blurred, unevenly lit markers).
+  bool rescue = true;
 };
 
 class MarkerDetector {
@@ -51,12 +56,18 @@ class MarkerDetector {
   // What the last detect() did, for tests and the benchmark.
   bool last_was_full_search() const { return last_full_; }
   int full_searches() const { return full_searches_; }
+  // Markers the full searches found only by reading rejected candidates again.
+  int rescued() const { return rescued_; }
 
  private:
   std::vector<DetectedMarker> full_search(const cv::Mat& gray);
   std::vector<DetectedMarker> tracked_search(const cv::Mat& gray);
+  // `rejected`, if given, receives the candidate quads that did not decode.
   std::vector<DetectedMarker> detect_in(const cv::Mat& image,
-                                        const cv::Ptr<cv::aruco::DetectorParameters>& params) const;
+                                        const cv::Ptr<cv::aruco::DetectorParameters>& params,
+                                        std::vector<Quad>* rejected = nullptr) const;
+  void add_rescued(const cv::Mat& gray, const std::vector<Quad>& rejected,
+                   std::vector<DetectedMarker>& found);
   void refine_corners(const cv::Mat& gray, std::vector<DetectedMarker>& markers) const;
 
   cv::Ptr<cv::aruco::Dictionary> dictionary_;
@@ -64,10 +75,12 @@ class MarkerDetector {
   cv::Ptr<cv::aruco::DetectorParameters> plain_params_;
   cv::Ptr<cv::aruco::DetectorParameters> full_params_;
   cv::Ptr<cv::aruco::DetectorParameters> roi_params_;
+  MarkerRescue rescue_;
   std::vector<DetectedMarker> previous_;
   int frames_since_full_ = 0;
   bool last_full_ = false;
   int full_searches_ = 0;
+  int rescued_ = 0;
 };
 
 }  // namespace raf::camera
