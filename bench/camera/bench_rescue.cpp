@@ -86,7 +86,8 @@ int hard_set(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict,
       for (const auto& p : f.truth.parts) {
         if (!p.visible || !hard::measurable(p.corners_px, cells)) continue;
         auto has = [&](const std::vector<DetectedMarker>& v) {
-          return std::any_of(v.begin(), v.end(), [&](const DetectedMarker& d) { return d.id == p.id; });
+          return std::any_of(v.begin(), v.end(),
+                             [&](const DetectedMarker& d) { return d.id == p.id; });
         };
         const std::string tag = std::string(has(a) ? "P" : "p") + (has(c) ? "R" : "r");
         if (!has(c)) {
@@ -96,15 +97,17 @@ int hard_set(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict,
           auto params = cv::aruco::DetectorParameters::create();
           cv::aruco::detectMarkers(gray, dict, corners, ids, params, rejected);
           const MarkerRescue reader(dict);
-          std::printf("  missed: pose %d frame %lld part %d (%.0f px):", pose.seed, (long long)i, p.id,
-                      hard::side(p.corners_px));
+          std::printf("  missed: pose %d frame %lld part %d (%.0f px):", pose.seed, (long long)i,
+                      p.id, hard::side(p.corners_px));
           for (const auto& q : rejected) {
             const cv::Point2f qc = (q[0] + q[1] + q[2] + q[3]) * 0.25f;
-            if (cv::norm(cv::Point2d(qc) - hard::centre(p.corners_px)) > 0.5 * hard::side(p.corners_px))
+            if (cv::norm(cv::Point2d(qc) - hard::centre(p.corners_px)) >
+                0.5 * hard::side(p.corners_px))
               continue;
             const QuadReading r = reader.read(gray, {q[0], q[1], q[2], q[3]});
-            std::printf(" [%s id %d errors %d second %d contrast %.0f]", to_string(r.outcome).c_str(),
-                        r.id, r.bit_errors, r.second_best, r.contrast);
+            std::printf(" [%s id %d errors %d second %d contrast %.0f]",
+                        to_string(r.outcome).c_str(), r.id, r.bit_errors, r.second_best,
+                        r.contrast);
           }
           std::printf("\n");
         }
@@ -132,7 +135,8 @@ int normal_frames(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& 
   sim::FieldRenderer renderer(load_field(config / "field.json").value(),
                               load_parts(config / "parts.json").value());
   std::printf("\nnormal frames: full search with the rescue vs without, interleaved\n");
-  std::printf("| scenario | without | with | ratio | markers without / with |\n|---|---|---|---|---|\n");
+  std::printf(
+      "| scenario | without | with | ratio | markers without / with |\n|---|---|---|---|---|\n");
   for (const char* name : {"paper-static-binned.json", "paper-static.json", "round3.json"}) {
     auto s = sim::Scenario::load(config / "scenarios" / name, config);
     if (!s) {
@@ -178,7 +182,8 @@ int main(int argc, char** argv) {
   app.add_option("--dump", dump, "write 4x crops of every measurable part marker to this folder");
   CLI11_PARSE(app, argc, argv);
   const fs::path config = fs::path(RAF_SOURCE_DIR) / "config";
-  const auto dict = dictionary_by_name(load_field(config / "field.json").value().dictionary).value();
+  const auto dict =
+      dictionary_by_name(load_field(config / "field.json").value().dictionary).value();
   if (int rc = hard_set(config, dict, quick ? 3 : 6, dump)) return rc;
   return normal_frames(config, dict, quick ? 2 : 6);
 }

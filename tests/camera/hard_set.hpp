@@ -30,7 +30,7 @@ inline const std::vector<Pose>& poses() {
       {{-950, 650, 1450}, {350, -250, 0}, 12},  // over the incoming corner, down the field
       {{-300, -200, 2100}, {100, 0, 0}, 13},    // high, nearly overhead
       {{400, 300, 2300}, {0, -100, 0}, 14},
-      {{-700, 0, 1900}, {250, 0, 0}, 15},       // high at one end
+      {{-700, 0, 1900}, {250, 0, 0}, 15},  // high at one end
   };
   return p;
 }
@@ -80,22 +80,22 @@ struct Score {
 // when a detection of its id has its centre within half a marker of the
 // truth; a detection is a false id when no marker of that id (part or field)
 // is within half a marker of it.
-inline void score(const sim::FrameTruth& truth, const std::vector<DetectedMarker>& found,
-                  int cells, Score& s) {
+inline void score(const sim::FrameTruth& truth, const std::vector<DetectedMarker>& found, int cells,
+                  Score& s) {
   struct Known {
     int id;
     cv::Point2d c;
     double side;
   };
   std::vector<Known> known;
-  for (const auto& p : truth.parts) known.push_back({p.id, centre(p.corners_px), side(p.corners_px)});
+  for (const auto& p : truth.parts)
+    known.push_back({p.id, centre(p.corners_px), side(p.corners_px)});
   for (const auto& m : truth.markers)
     known.push_back({m.id, centre(m.corners_px), side(m.corners_px)});
   auto near = [&](const DetectedMarker& d, int id, cv::Point2d c, double size) {
-    const cv::Point2d dc =
-        (cv::Point2d(d.corners[0]) + cv::Point2d(d.corners[1]) + cv::Point2d(d.corners[2]) +
-         cv::Point2d(d.corners[3])) *
-        0.25;
+    const cv::Point2d dc = (cv::Point2d(d.corners[0]) + cv::Point2d(d.corners[1]) +
+                            cv::Point2d(d.corners[2]) + cv::Point2d(d.corners[3])) *
+                           0.25;
     return d.id == id && cv::norm(dc - c) < 0.5 * size;
   };
   for (const auto& p : truth.parts) {

@@ -17,9 +17,9 @@ namespace raf::camera::test {
 struct PatchLook {
   double blur_sigma_px = 0;  // Gaussian after shrinking
   double noise_dn = 0;
-  int jpeg_quality = 0;      // 0: none
-  double light_slope = 0;    // relative change of the light across the patch
-  double occlude = 0;        // fraction of the marker's side covered by a grey bar (0: none)
+  int jpeg_quality = 0;    // 0: none
+  double light_slope = 0;  // relative change of the light across the patch
+  double occlude = 0;      // fraction of the marker's side covered by a grey bar (0: none)
   int occluder_grey = 128;
 };
 
@@ -42,8 +42,8 @@ inline Patch marker_patch(const cv::Ptr<cv::aruco::Dictionary>& dict, int id, co
   const cv::Point2f src[4] = {{m0, m0}, {m1, m0}, {m1, m1}, {m0, m1}};
   cv::Point2f dst[4];
   for (int i = 0; i < 4; ++i)  // pixel centres: x_up + 0.5 = kUp (x + 0.5)
-    dst[i] = (corners[std::size_t(i)] + cv::Point2f(0.5f, 0.5f)) * float(kUp) -
-             cv::Point2f(0.5f, 0.5f);
+    dst[i] =
+        (corners[std::size_t(i)] + cv::Point2f(0.5f, 0.5f)) * float(kUp) - cv::Point2f(0.5f, 0.5f);
   const cv::Mat h = cv::getPerspectiveTransform(src, dst);
   cv::Mat big;
   if (background.empty())
@@ -104,8 +104,9 @@ inline Quad random_quad(double side, int size, double jitter, std::mt19937& rng)
   Quad q;
   for (int i = 0; i < 4; ++i) {
     const double t = a + i * CV_PI / 2;
-    q[std::size_t(i)] = cv::Point2f(float(c + side / std::sqrt(2.0) * std::cos(t) + jitter * side * u(rng)),
-                                    float(c + side / std::sqrt(2.0) * std::sin(t) + jitter * side * u(rng)));
+    q[std::size_t(i)] =
+        cv::Point2f(float(c + side / std::sqrt(2.0) * std::cos(t) + jitter * side * u(rng)),
+                    float(c + side / std::sqrt(2.0) * std::sin(t) + jitter * side * u(rng)));
   }
   return q;
 }

@@ -36,7 +36,8 @@ Quad shifted(const Quad& q, int k) {
 
 double max_corner_error(const Quad& a, const Quad& b) {
   double e = 0;
-  for (int i = 0; i < 4; ++i) e = std::max(e, double(cv::norm(a[std::size_t(i)] - b[std::size_t(i)])));
+  for (int i = 0; i < 4; ++i)
+    e = std::max(e, double(cv::norm(a[std::size_t(i)] - b[std::size_t(i)])));
   return e;
 }
 
@@ -201,10 +202,11 @@ TEST(MarkerRescue, NoFalseIdOnMarkersOfOtherDictionaries) {
     cv::aruco::PREDEFINED_DICTIONARY_NAME name;
     int first, count;
   };
-  for (const Other o : {Other{cv::aruco::DICT_5X5_1000, 100, 900}, Other{cv::aruco::DICT_4X4_1000, 0, 400},
-                        Other{cv::aruco::DICT_6X6_250, 0, 250}, Other{cv::aruco::DICT_7X7_250, 0, 250},
-                        Other{cv::aruco::DICT_ARUCO_ORIGINAL, 0, 400},
-                        Other{cv::aruco::DICT_APRILTAG_36h11, 0, 400}}) {
+  for (const Other o :
+       {Other{cv::aruco::DICT_5X5_1000, 100, 900}, Other{cv::aruco::DICT_4X4_1000, 0, 400},
+        Other{cv::aruco::DICT_6X6_250, 0, 250}, Other{cv::aruco::DICT_7X7_250, 0, 250},
+        Other{cv::aruco::DICT_ARUCO_ORIGINAL, 0, 400},
+        Other{cv::aruco::DICT_APRILTAG_36h11, 0, 400}}) {
     const auto other = dict(o.name);
     for (int id = o.first; id < o.first + o.count; ++id) {
       const Quad q = random_quad(side(rng), 96, 0.06, rng);
@@ -217,8 +219,7 @@ TEST(MarkerRescue, NoFalseIdOnMarkersOfOtherDictionaries) {
         ++trials;
         contrast_ok += r.outcome != QuadReading::Outcome::LowContrast &&
                        r.outcome != QuadReading::Outcome::TooSmall;
-        EXPECT_FALSE(r.ok()) << "dictionary " << int(o.name) << " id " << id << " read as "
-                             << r.id;
+        EXPECT_FALSE(r.ok()) << "dictionary " << int(o.name) << " id " << id << " read as " << r.id;
       }
     }
   }
@@ -292,9 +293,9 @@ TEST(MarkerRescue, RealPhotosLoseNothing) {
   const auto d6 = dict(cv::aruco::DICT_6X6_250);
   const auto root = test::opencv_samples();
   int photos = 0;
-  for (const char* f : {"charuco/img_00.jpg", "charuco/img_01.jpg", "charuco/img_02.jpg",
-                        "charuco/img_03.jpg", "aruco/singlemarkersoriginal.jpg",
-                        "charuco/chocclusion_original.jpg"}) {
+  for (const char* f :
+       {"charuco/img_00.jpg", "charuco/img_01.jpg", "charuco/img_02.jpg", "charuco/img_03.jpg",
+        "aruco/singlemarkersoriginal.jpg", "charuco/chocclusion_original.jpg"}) {
     const cv::Mat g = cv::imread((root / f).string(), cv::IMREAD_GRAYSCALE);
     if (g.empty()) continue;
     ++photos;

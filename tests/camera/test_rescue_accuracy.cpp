@@ -39,9 +39,10 @@ TEST(RescueAccuracy, HardSetFoundRateAndNoFalseIds) {
       hard::score(f.truth, det.detect(gray), cells, r);
     }
     std::printf("  eye (%.0f, %.0f, %.0f): plain %d/%d, detector %d/%d, with rescue %d/%d\n",
-                pose.eye[0], pose.eye[1], pose.eye[2], p.found, p.measurable, w.found,
-                w.measurable, r.found, r.measurable);
-    for (auto [total, one] : {std::pair(&plain, &p), std::pair(&without, &w), std::pair(&with, &r)}) {
+                pose.eye[0], pose.eye[1], pose.eye[2], p.found, p.measurable, w.found, w.measurable,
+                r.found, r.measurable);
+    for (auto [total, one] :
+         {std::pair(&plain, &p), std::pair(&without, &w), std::pair(&with, &r)}) {
       total->measurable += one->measurable;
       total->found += one->found;
       total->detections += one->detections;

@@ -115,14 +115,22 @@ Quad refined(const cv::Mat& gray, const Quad& q) {
 
 std::string to_string(QuadReading::Outcome outcome) {
   switch (outcome) {
-    case QuadReading::Outcome::Read: return "read";
-    case QuadReading::Outcome::TooSmall: return "too small";
-    case QuadReading::Outcome::NotConvex: return "not convex";
-    case QuadReading::Outcome::OutsideImage: return "outside the image";
-    case QuadReading::Outcome::LowContrast: return "low contrast";
-    case QuadReading::Outcome::Border: return "border not black";
-    case QuadReading::Outcome::QuietZone: return "quiet zone not white";
-    case QuadReading::Outcome::Code: return "no code word near enough";
+    case QuadReading::Outcome::Read:
+      return "read";
+    case QuadReading::Outcome::TooSmall:
+      return "too small";
+    case QuadReading::Outcome::NotConvex:
+      return "not convex";
+    case QuadReading::Outcome::OutsideImage:
+      return "outside the image";
+    case QuadReading::Outcome::LowContrast:
+      return "low contrast";
+    case QuadReading::Outcome::Border:
+      return "border not black";
+    case QuadReading::Outcome::QuietZone:
+      return "quiet zone not white";
+    case QuadReading::Outcome::Code:
+      return "no code word near enough";
   }
   return "?";
 }
@@ -197,9 +205,9 @@ QuadReading MarkerRescue::read_oriented(const cv::Mat& gray, const Quad& quad) c
   auto contrast = [&](double u, double v) { return light.at(u, v) - dark.at(u, v); };
   out.contrast = contrast(n / 2.0, n / 2.0);
   out.outcome = QuadReading::Outcome::LowContrast;
-  for (const auto& [u, v] : {std::pair(0.0, 0.0), std::pair(double(n), 0.0),
-                             std::pair(double(n), double(n)), std::pair(0.0, double(n)),
-                             std::pair(n / 2.0, n / 2.0)})
+  for (const auto& [u, v] :
+       {std::pair(0.0, 0.0), std::pair(double(n), 0.0), std::pair(double(n), double(n)),
+        std::pair(0.0, double(n)), std::pair(n / 2.0, n / 2.0)})
     if (!(contrast(u, v) >= settings_.min_contrast)) return out;
   out.outcome = QuadReading::Outcome::Border;
   for (const cv::Vec3d& b : black)
@@ -261,8 +269,7 @@ QuadReading MarkerRescue::read_candidate(const cv::Mat& gray, const Quad& quad) 
       if (&base == &quad && scale == 1.0) continue;
       Quad q;
       const cv::Point2f c = centre(base);
-      for (int i = 0; i < 4; ++i)
-        q[std::size_t(i)] = c + (base[std::size_t(i)] - c) * float(scale);
+      for (int i = 0; i < 4; ++i) q[std::size_t(i)] = c + (base[std::size_t(i)] - c) * float(scale);
       const QuadReading r = read(gray, q);
       if (r.ok()) return r;
     }
@@ -278,9 +285,9 @@ std::vector<RescuedMarker> MarkerRescue::rescue(const cv::Mat& gray,
     // A candidate on a marker already found (its inner cells, or a contour
     // around it) is not another marker.
     const cv::Point2f c = centre(q);
-    const bool on_found = std::any_of(found_corners.begin(), found_corners.end(), [&](const Quad& f) {
-      return contains(f, c) || contains(q, centre(f));
-    });
+    const bool on_found =
+        std::any_of(found_corners.begin(), found_corners.end(),
+                    [&](const Quad& f) { return contains(f, c) || contains(q, centre(f)); });
     if (on_found) continue;
     const QuadReading r = read_candidate(gray, q);
     if (r.ok()) got.push_back({r.id, r.corners, r.bit_errors});
@@ -294,8 +301,8 @@ std::vector<RescuedMarker> MarkerRescue::rescue(const cv::Mat& gray,
     bool keep = true;
     for (std::size_t b = 0; b < got.size() && keep; ++b) {
       if (b == a || got[b].id != m.id) continue;
-      const bool same_place = cv::norm(centre(got[b].corners) - centre(m.corners)) <
-                              0.5 * mean_side(m.corners);
+      const bool same_place =
+          cv::norm(centre(got[b].corners) - centre(m.corners)) < 0.5 * mean_side(m.corners);
       // The first reading of one place is kept; an id read at two places is not.
       if (!same_place || b < a) keep = false;
     }

@@ -615,8 +615,8 @@ std::vector<double> exposure_instants(const Scenario::Impl& s, const PartsConfig
   auto top_corners = [](std::vector<cv::Point3d>& out, double x, double y, double z, double yaw_deg,
                         double hx, double hy) {
     const double a = yaw_deg * std::numbers::pi / 180.0, c = std::cos(a), sn = std::sin(a);
-    for (const auto& [u, v] : {std::pair(-hx, -hy), std::pair(hx, -hy), std::pair(hx, hy),
-                               std::pair(-hx, hy)})
+    for (const auto& [u, v] :
+         {std::pair(-hx, -hy), std::pair(hx, -hy), std::pair(hx, hy), std::pair(-hx, hy)})
       out.emplace_back(x + c * u - sn * v, y + sn * u + c * v, z);
   };
   double max_shift = 0;
@@ -749,10 +749,10 @@ SimFrame FieldRenderer::render(const Scenario& scenario, std::int64_t frame_inde
     }
     // The photometry keeps the blurred clean frame and updates the redrawn
     // regions only (an averaged exposure is a new frame everywhere).
-    image = photometry ? st.photometry.apply(clean, ph, s.seed, frame_index,
-                                             incremental && st.photometry_follows ? &changed
-                                                                                  : nullptr)
-                       : clean.clone();
+    image = photometry
+                ? st.photometry.apply(clean, ph, s.seed, frame_index,
+                                      incremental && st.photometry_follows ? &changed : nullptr)
+                : clean.clone();
     st.photometry_follows = photometry && instants.size() == 1;
   }
   if (s.mono) cv::cvtColor(image, image, cv::COLOR_BGR2GRAY);

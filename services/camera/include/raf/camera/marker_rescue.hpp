@@ -46,13 +46,22 @@ struct RescueSettings {
 
 // One quad's reading, with why it was refused (for tests and the benchmark).
 struct QuadReading {
-  enum class Outcome { Read, TooSmall, NotConvex, OutsideImage, LowContrast, Border, QuietZone, Code };
+  enum class Outcome {
+    Read,
+    TooSmall,
+    NotConvex,
+    OutsideImage,
+    LowContrast,
+    Border,
+    QuietZone,
+    Code
+  };
   Outcome outcome = Outcome::Code;
   int id = -1;
-  Quad corners{};       // the marker's corners, its own order (TL, TR, BR, BL)
-  int bit_errors = -1;  // against the best code word
+  Quad corners{};        // the marker's corners, its own order (TL, TR, BR, BL)
+  int bit_errors = -1;   // against the best code word
   int second_best = -1;  // bit errors against the best other (id, rotation)
-  double contrast = 0;  // white minus black, grey levels, at the marker's centre
+  double contrast = 0;   // white minus black, grey levels, at the marker's centre
   bool ok() const { return outcome == Outcome::Read; }
 };
 std::string to_string(QuadReading::Outcome outcome);
