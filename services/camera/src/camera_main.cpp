@@ -13,6 +13,7 @@
 #include "raf/camera/pipeline.hpp"
 #include "raf/camera/settings.hpp"
 #include "raf/camera/sources.hpp"
+#include "raf/notify.hpp"
 #include "raf/proto/detections.hpp"
 #include "raf/runtime.hpp"
 #include "raf/zmq_util.hpp"
@@ -99,6 +100,7 @@ class Service {
     auto next_status = std::chrono::steady_clock::now();
     Frame frame;
     for (std::int64_t n = 0; !raf::shutdown_requested() && n != options_.max_frames;) {
+      raf::notify::watchdog();
       if (!open) {
         const std::string err = source_->open();
         if (err.empty()) {
@@ -155,12 +157,15 @@ class Service {
     st.dropped = std::max(skipped_, source_->dropped());
     if (!ok) st.retry_in_ms = retry_in_ms;
     raf::send_topic_message(pub, raf::proto::CameraStatus::kTopic, raf::proto::encode(st));
+    raf::notify::status(st.source + ": " + message + ", " + std::to_string(frames_) + " frames");
   }
 
   static void sleep_ms(std::int64_t ms) {
     const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-    while (!raf::shutdown_requested() && std::chrono::steady_clock::now() < until)
+    while (!raf::shutdown_requested() && std::chrono::steady_clock::now() < until) {
+      raf::notify::watchdog();  // a retry waits up to 5 s: as long as the watchdog
       std::this_thread::sleep_for(std::chrono::milliseconds(std::min<std::int64_t>(ms, 50)));
+    }
   }
 
   Options options_;
@@ -177,6 +182,7 @@ class Service {
 void stop_within_a_second() {
   std::thread([] {
     while (!raf::shutdown_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    raf::notify::stopping("stopping");
     std::this_thread::sleep_for(std::chrono::milliseconds(800));
     std::_Exit(0);
   }).detach();
@@ -278,5 +284,6 @@ int main(int argc, char** argv) {
     return 1;
   }
   spdlog::info("publishing detections on {}", endpoint);
+  raf::notify::ready("detections on " + endpoint + ", source " + o.source);
   return service.run_live(pub);
 }

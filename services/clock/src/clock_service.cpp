@@ -7,6 +7,7 @@
 
 #include "raf/clock/display_state.hpp"
 #include "raf/field.hpp"
+#include "raf/notify.hpp"
 #include "raf/runtime.hpp"
 
 namespace raf::clock {
@@ -179,7 +180,10 @@ Status ClockService::open_sockets() {
 }
 
 int ClockService::run() {
+  notify::ready(fmt::format("commands on {}, clock.run on {}, robots on udp port {}",
+                            commands_->endpoint(), service_.pub_bind, robot_udp_->local_port()));
   while (!shutdown_requested()) {
+    notify::watchdog();
     apply_change(Tick{});
     poll_once();
     broadcast_if_due();
@@ -187,6 +191,7 @@ int ClockService::run() {
   }
   spdlog::info("raf-clock: stopping ({} robot requests, {} errors, {} datagrams)",
                counters_.robot_requests, counters_.robot_errors, counters_.datagrams_sent);
+  notify::stopping(fmt::format("stopping after {} robot requests", counters_.robot_requests));
   return 0;
 }
 
@@ -291,6 +296,9 @@ void ClockService::publish_tick() {
   m.stamp_ns = wall_ns();
   send_topic_message(*pub_, proto::ClockRun::kTopic, proto::encode(m));
   next_tick_mono_ = now + kTickPeriodNs;
+  notify::status(fmt::format("trial {} round {} {}, run {} {}", state_.trial_id, state_.round,
+                             state_.trial_active ? "running" : "stopped", state_.run,
+                             state_.run_active ? "running" : "stopped"));
 }
 
 void ClockService::broadcast_if_due() {

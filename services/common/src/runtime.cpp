@@ -1,5 +1,7 @@
 #include "raf/runtime.hpp"
 
+#include "raf/notify.hpp"
+
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -7,6 +9,8 @@
 #include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdlib>
+#include <mutex>
+#include <thread>
 
 #ifdef RAF_HAVE_SYSTEMD
 #include <systemd/sd-daemon.h>
@@ -102,5 +106,122 @@ std::int64_t mono_ns() {
 const char* version() {
   return RAF_VERSION;
 }
+
+namespace notify {
+
+namespace {
+
+// The protocol is one KEY=value per line: a status must be one line.
+std::string one_line(std::string text) {
+  for (char& c : text)
+    if (c == '\n' || c == '\r') c = ' ';
+  return text;
+}
+
+// The process's one link to the service manager. The environment is read
+// once; a mutex keeps the status de-duplication and the ping times whole
+// when a service notifies from more than one thread.
+class Notifier {
+ public:
+  static Notifier& get() {
+    static Notifier instance;
+    return instance;
+  }
+
+  void send(const std::string& message) {
+#ifdef RAF_HAVE_SYSTEMD
+    if (enabled_) sd_notify(0, message.c_str());
+#else
+    (void)message;
+#endif
+  }
+
+  void ready(const std::string& status) {
+    std::lock_guard lock(mutex_);
+    ready_mono_ = mono_ns();
+    last_status_ = status;
+    send("READY=1\nSTATUS=" + one_line(status));
+  }
+
+  void status(const std::string& status) {
+    std::lock_guard lock(mutex_);
+    if (status == last_status_) return;
+    last_status_ = status;
+    send("STATUS=" + one_line(status));
+  }
+
+  void watchdog() {
+    if (stall_due()) stall();
+    if (watchdog_ns_ <= 0) return;
+    std::lock_guard lock(mutex_);
+    const auto now = mono_ns();
+    if (last_ping_mono_ != 0 && now - last_ping_mono_ < watchdog_ns_ / 4) return;
+    last_ping_mono_ = now;
+    send("WATCHDOG=1");
+  }
+
+  void stopping(const std::string& status) {
+    std::lock_guard lock(mutex_);
+    last_status_ = status;
+    send("STOPPING=1\nSTATUS=" + one_line(status));
+  }
+
+ private:
+  Notifier() {
+    const char* socket = std::getenv("NOTIFY_SOCKET");
+    enabled_ = socket && *socket;
+#ifdef RAF_HAVE_SYSTEMD
+    std::uint64_t usec = 0;
+    // > 0 only when WATCHDOG_USEC is set (and WATCHDOG_PID, if set, is ours).
+    if (enabled_ && sd_watchdog_enabled(0, &usec) > 0)
+      watchdog_ns_ = static_cast<std::int64_t>(usec) * 1000;
+#endif
+    if (const char* stall = std::getenv("RAF_TEST_WATCHDOG_STALL_AFTER_S"); stall && *stall) {
+      char* end = nullptr;
+      const double s = std::strtod(stall, &end);
+      if (end && *end == '\0' && s >= 0) stall_after_ns_ = static_cast<std::int64_t>(s * 1e9);
+    }
+  }
+
+  // True once: the call that is to stall.
+  bool stall_due() {
+    if (stall_after_ns_ < 0) return false;
+    std::lock_guard lock(mutex_);
+    if (stalled_ || ready_mono_ == 0 || mono_ns() - ready_mono_ < stall_after_ns_) return false;
+    stalled_ = true;
+    return true;
+  }
+
+  static void stall() {
+    spdlog::warn("RAF_TEST_WATCHDOG_STALL_AFTER_S: this loop stalls until a stop (test only)");
+    while (!shutdown_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+
+  std::mutex mutex_;
+  bool enabled_ = false;
+  std::int64_t watchdog_ns_ = 0;      // 0: no watchdog asked for
+  std::int64_t stall_after_ns_ = -1;  // test only; < 0: never
+  bool stalled_ = false;
+  std::int64_t ready_mono_ = 0;
+  std::int64_t last_ping_mono_ = 0;
+  std::string last_status_;
+};
+
+}  // namespace
+
+void ready(const std::string& status) {
+  Notifier::get().ready(status);
+}
+void status(const std::string& status) {
+  Notifier::get().status(status);
+}
+void watchdog() {
+  Notifier::get().watchdog();
+}
+void stopping(const std::string& status) {
+  Notifier::get().stopping(status);
+}
+
+}  // namespace notify
 
 }  // namespace raf

@@ -13,6 +13,7 @@
 #include "raf/mechatag/detector.hpp"
 #include "raf/mechatag/grabber.hpp"
 #include "raf/mechatag/server.hpp"
+#include "raf/notify.hpp"
 #include "raf/runtime.hpp"
 
 namespace {
@@ -125,8 +126,10 @@ int run_service(const std::filesystem::path& config_dir,
     spdlog::error("{}", s.error().message);
     return 1;
   }
+  raf::notify::ready("requests on " + options.bind + ", camera " + spec);
   while (!raf::shutdown_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   spdlog::info("raf-mechatag: stopping");
+  raf::notify::stopping("stopping");
   server.stop();
   return 0;
 }

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include "raf/mechatag/codec.hpp"
+#include "raf/notify.hpp"
 #include "raf/runtime.hpp"
 
 namespace raf::mechatag {
@@ -134,6 +135,7 @@ void MechaTagServer::answer_queued_stopping() {
 
 void MechaTagServer::router_loop() {
   while (!stopping_) {
+    notify::watchdog();  // this loop: every request and reply passes through it
     zmq::pollitem_t items[] = {{static_cast<void*>(*router_), 0, ZMQ_POLLIN, 0},
                                {static_cast<void*>(*replies_in_), 0, ZMQ_POLLIN, 0}};
     try {

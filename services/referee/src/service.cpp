@@ -5,6 +5,7 @@
 #include <cerrno>
 #include <map>
 
+#include "raf/notify.hpp"
 #include "raf/proto/clock.hpp"
 #include "raf/proto/detections.hpp"
 #include "raf/referee/journal.hpp"
@@ -83,8 +84,11 @@ class Service {
   int run() {
     if (!open()) return 1;
     publish_state();
+    notify::ready(
+        fmt::format("commands on {}, state on {}", commands_->endpoint(), options_.pub_bind));
     auto last_publish = mono_ns();
     while (!shutdown_requested()) {
+      notify::watchdog();
       try {
         poll_once(50ms);
       } catch (const zmq::error_t& e) {
@@ -98,6 +102,8 @@ class Service {
       }
     }
     spdlog::info("stopping: journal at {}, score {}", state_.journal_seq, state_.score());
+    notify::stopping(
+        fmt::format("stopping at journal {}, score {}", state_.journal_seq, state_.score()));
     return 0;
   }
 
@@ -271,6 +277,9 @@ class Service {
     msg.seq = ++state_seq_;
     msg.stamp_ns = wall_ns();
     send_topic_message(pub_, proto::RefereeState::kTopic, proto::encode(msg));
+    notify::status(fmt::format("trial {} round {} run {} {}, score {}", state_.trial_id,
+                               state_.round, state_.run, state_.run_active ? "running" : "stopped",
+                               state_.score()));
   }
 
   proto::CommandReply on_command(const proto::CommandRequest& r) {

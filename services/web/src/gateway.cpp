@@ -7,6 +7,7 @@
 #include <set>
 
 #include "raf/command_server.hpp"
+#include "raf/notify.hpp"
 #include "raf/runtime.hpp"
 #include "raf/web/commands.hpp"
 
@@ -384,6 +385,7 @@ void Gateway::run_subscriber() {
   const auto heartbeat_ns = static_cast<std::int64_t>(options_.config.heartbeat_s * 1e9);
   std::int64_t last_status = 0;
   while (!stopping_) {
+    notify::watchdog();  // this loop: the gateway's subscriptions and the view's clock
     try {
       auto got = recv_topic_message(*sub_, kPoll);
       if (got.status == RecvStatus::Ok) {

@@ -11,6 +11,7 @@
 
 #include "raf/field.hpp"
 #include "raf/json_file.hpp"
+#include "raf/notify.hpp"
 #include "raf/runtime.hpp"
 #include "raf/web/commands.hpp"
 #include "raf/web/field_view.hpp"
@@ -122,8 +123,10 @@ int main(int argc, char** argv) {
   }
   // The test harness and scripts read the real port from this line.
   std::cout << "raf-web listening on port " << gateway.http_port() << std::endl;
+  raf::notify::ready("http on port " + std::to_string(gateway.http_port()));
   while (!raf::shutdown_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   spdlog::info("raf-web: stopping");
+  raf::notify::stopping("stopping");
   gateway.stop();
   return 0;
 }
