@@ -86,7 +86,8 @@ class Process:
         except (OSError, ValueError):
             pass
 
-    def stop(self, timeout=3.0):
+    def stop(self, timeout=None):
+        timeout = timeout or startup_s(3.0)
         self.sample_memory()
         if self.poll() is not None:
             return
@@ -127,6 +128,33 @@ class Stack:
     def stop_all(self):
         for p in reversed(list(self.procs.values())):
             p.stop()
+
+
+# --image: every program of the stack runs in its own container of that image
+# (podman, host networking, the demo's folders mounted at the same paths).
+CONTAINERS = {"image": None, "mounts": [], "names": []}
+
+
+def startup_s(seconds):
+    """A wait that includes starting a program: a container takes seconds to start on a busy machine."""
+    return seconds * 4 if CONTAINERS["image"] else seconds
+
+
+def program(name):
+    """The argv prefix that runs one of the project's programs: the build's binary, or a container."""
+    if not CONTAINERS["image"]:
+        return [str(binary(name))]
+    cname = f"raf-demo-{os.getpid()}-{len(CONTAINERS['names'])}-{name}"
+    CONTAINERS["names"].append(cname)
+    mounts = [a for m in CONTAINERS["mounts"] for a in ("-v", f"{m}:{m}")]
+    return ["podman", "run", "--rm", "--network", "host", "--name", cname, *mounts, CONTAINERS["image"], name]
+
+
+def remove_containers():
+    """Containers whose podman client was killed can outlive it."""
+    if CONTAINERS["names"]:
+        subprocess.run(["podman", "rm", "--force", "--ignore", "--time", "0", *CONTAINERS["names"]],
+                       capture_output=True, timeout=60)
 
 
 def build_dir():
@@ -189,9 +217,9 @@ def last_referee_state(tap_path):
 
 
 def ctl(cfg, ports, *args):
-    argv = [binary("raf-ctl"), "--config", cfg, "--clock", f"tcp://127.0.0.1:{ports['clock_cmd']}",
+    argv = [*program("raf-ctl"), "--config", cfg, "--clock", f"tcp://127.0.0.1:{ports['clock_cmd']}",
             "--referee", f"tcp://127.0.0.1:{ports['referee_cmd']}", *args]
-    r = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=10)
+    r = subprocess.run([str(a) for a in argv], capture_output=True, text=True, timeout=startup_s(10))
     if r.returncode != 0:
         raise DemoFailed(f"raf-ctl {' '.join(args)} failed: {r.stdout}{r.stderr}")
     return r.stdout
@@ -259,7 +287,7 @@ def position_errors(out, scenario, detections_tap, cfg, frame_step):
     last = max(dets)
     wanted = [f for f in range(0, last + 1, frame_step) if f in dets]
     for f in wanted:
-        subprocess.run([str(binary("raf-sim")), "--config", str(cfg), "--scenario", str(scenario),
+        subprocess.run([*program("raf-sim"), "--config", str(cfg), "--scenario", str(scenario),
                         "--out", str(frames_dir), "--first", str(f), "--frames", "1"],
                        check=True, capture_output=True, timeout=120)
     errs_x, errs_y, seen, visible = [], [], 0, 0
@@ -290,7 +318,7 @@ def position_errors(out, scenario, detections_tap, cfg, frame_step):
     if intrinsics and annotated_lines:
         (out / "annotated.jsonl").write_text("\n".join(annotated_lines) + "\n")
         write_intrinsics_yaml(out / "intrinsics.yml", intrinsics)
-        subprocess.run([str(binary("raf-annotate")), "--config", str(cfg), "--frames", str(frames_dir),
+        subprocess.run([*program("raf-annotate"), "--config", str(cfg), "--frames", str(frames_dir),
                         "--detections", str(out / "annotated.jsonl"), "--intrinsics",
                         str(out / "intrinsics.yml"), "--out", str(out / "annotated"), "--format", "png"],
                        capture_output=True, timeout=300)
@@ -326,26 +354,29 @@ def run(args):
     log(f"demo: {sc.get('name', scenario.stem)}: {sc.get('description', '')}")
     log(f"demo: output in {out}; speed x{speed:g}; draw {draw}")
 
+    if args.image:
+        CONTAINERS.update(image=args.image, mounts=sorted({str(out), str(ROOT / "config"), str(scenario.parent)}))
+        log(f"demo: each program in its own container of {args.image} (host network)")
     stack = Stack(out)
     try:
-        stack.start("referee", [binary("raf-referee"), "--config", cfg,
+        stack.start("referee", [*program("raf-referee"), "--config", cfg,
                                 "--machine-delay-s", machine_delay / speed, "--dwell-s", dwell / speed])
-        stack.start("clock", [binary("raf-clock"), "--config", cfg, "--fixed-draw", draw])
-        stack.start("tap-referee", [binary("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['referee_pub']}",
+        stack.start("clock", [*program("raf-clock"), "--config", cfg, "--fixed-draw", draw])
+        stack.start("tap-referee", [*program("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['referee_pub']}",
                                     "--topic", "referee.", "--out", out / "referee.jsonl"])
-        stack.start("tap-clock", [binary("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['clock_pub']}",
+        stack.start("tap-clock", [*program("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['clock_pub']}",
                                   "--topic", "clock.run", "--out", out / "clock.jsonl"])
-        stack.start("tap-detections", [binary("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['camera']}",
+        stack.start("tap-detections", [*program("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['camera']}",
                                        "--topic", "detections", "--out", out / "detections.jsonl"])
-        stack.start("display", [binary("raf-clock-display"), "--config", cfg, "--port", ports["display"],
+        stack.start("display", [*program("raf-clock-display"), "--config", cfg, "--port", ports["display"],
                                 "--bind", "127.0.0.1", "--plain", "--no-color"])
-        wait_for(lambda: last_referee_state(out / "referee.jsonl") is not None, 15, "the referee's first state",
+        wait_for(lambda: last_referee_state(out / "referee.jsonl") is not None, startup_s(15), "the referee's first state",
                  stack)
         ctl(cfg, ports, "start-trial", "--round", "3")
         ctl(cfg, ports, "start-run")
-        wait_for(lambda: (last_referee_state(out / "referee.jsonl") or {}).get("run_active"), 10,
+        wait_for(lambda: (last_referee_state(out / "referee.jsonl") or {}).get("run_active"), startup_s(10),
                  "the referee to follow the run start", stack)
-        camera = stack.start("camera", [binary("raf-camera"), "--config", cfg, "--source", f"sim:{scenario}",
+        camera = stack.start("camera", [*program("raf-camera"), "--config", cfg, "--source", f"sim:{scenario}",
                                         "--speed", speed], expect_exit=True)
         t0 = time.monotonic()
         last_print = 0.0
@@ -364,10 +395,11 @@ def run(args):
         ctl(cfg, ports, "stop-run")
         time.sleep(1.0)
         final = last_referee_state(out / "referee.jsonl")
-        history = subprocess.run([str(binary("raf-referee")), "--config", str(cfg), "history"],
-                                 capture_output=True, text=True, timeout=10).stdout
+        history = subprocess.run([*program("raf-referee"), "--config", str(cfg), "history"],
+                                 capture_output=True, text=True, timeout=startup_s(10)).stdout
     finally:
         stack.stop_all()
+        remove_containers()
 
     if final is None:
         raise DemoFailed("no referee state was recorded")
@@ -391,6 +423,7 @@ def run(args):
         "latency_ms": {"frames": len(lat), "median": statistics.median(lat) if lat else None,
                        "p99": percentile(lat, 99)},
         "processes": {name: usage_of(p) for name, p in stack.procs.items()},
+        "image": args.image,
         "history": history,
     }
     (out / "report.json").write_text(json.dumps(report, indent=2))
@@ -426,6 +459,9 @@ def write_report_md(out, r):
               f"{lat['frames']} frames: median {fmt(lat['median'], ' ms')}, p99 {fmt(lat['p99'], ' ms')}.",
               "", "## Processes (CPU time and peak memory over the run)", "",
               "| process | CPU s | peak RSS MB |", "|---|---|---|"]
+    if r.get("image"):
+        lines[-2:-2] = [f"Each program ran in a container of {r['image']}: the figures are those of its podman "
+                        "client, not of the program.", ""]
     for name, u in r["processes"].items():
         if u:
             lines.append(f"| {name} | {u['cpu_s']} | {u['peak_rss_mb']} |")
@@ -441,6 +477,8 @@ def main():
     ap.add_argument("--out", help="output folder (default out/demo-DATE)")
     ap.add_argument("--overwrite", action="store_true", help="remove a non-empty --out folder first")
     ap.add_argument("--truth-every", type=int, default=100, help="compare every Nth frame with ground truth")
+    ap.add_argument("--image", help="run each program in its own podman container of this image "
+                    "(host network; e.g. localhost/raf:dev from scripts/images build)")
     ap.add_argument("--progress-s", type=float, default=2.0, help="seconds between progress lines")
     args = ap.parse_args()
     if args.speed <= 0:
