@@ -370,8 +370,8 @@ def run(args):
                                        "--topic", "detections", "--out", out / "detections.jsonl"])
         stack.start("display", [*program("raf-clock-display"), "--config", cfg, "--port", ports["display"],
                                 "--bind", "127.0.0.1", "--plain", "--no-color"])
-        wait_for(lambda: last_referee_state(out / "referee.jsonl") is not None, startup_s(15), "the referee's first state",
-                 stack)
+        wait_for(lambda: last_referee_state(out / "referee.jsonl") is not None, startup_s(15),
+                 "the referee's first state", stack)
         ctl(cfg, ports, "start-trial", "--round", "3")
         ctl(cfg, ports, "start-run")
         wait_for(lambda: (last_referee_state(out / "referee.jsonl") or {}).get("run_active"), startup_s(10),

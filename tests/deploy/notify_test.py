@@ -155,8 +155,8 @@ def check_service(name, out):
         if code != 0:
             problems.append(f"exit code {code} after SIGTERM (expected 0)")
         statuses = [f["STATUS"] for t, f in listener.messages if "STATUS" in f]
-        print(f"{name}: READY after {ready - t0:.2f} s ({cpu_at_ready:.2f} s CPU), {len(pings)} pings in {STALL_AFTER_S} s "
-              f"(longest gap {max(gaps):.2f} s), {len(late_pings)} after the stall; "
+        print(f"{name}: READY after {ready - t0:.2f} s ({cpu_at_ready:.2f} s CPU), "
+              f"{len(pings)} pings in {STALL_AFTER_S} s (longest gap {max(gaps):.2f} s), {len(late_pings)} after the stall; "
               f"status '{status}' ... '{statuses[-1]}'")
     except AssertionError as e:
         problems.append(str(e))
