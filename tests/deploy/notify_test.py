@@ -2,7 +2,8 @@
 """Every service talks to systemd as a Type=notify unit with a watchdog expects.
 
 Each service runs with a NOTIFY_SOCKET of this test's own (a unix datagram
-socket it binds, as systemd does) and WATCHDOG_USEC. The test asserts:
+socket it binds, as systemd does) and WATCHDOG_USEC from its unit's WatchdogSec.
+The test asserts:
   - READY=1 within 2 s of the start, with a STATUS= line (on a loaded
     machine, a later READY passes when the service itself used less than 1 s
     of CPU before it: it was starved, not slow);
@@ -28,8 +29,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "scripts"))
 import demo  # noqa: E402  (the demo's config copy on free ports and its binary lookup)
 
-WATCHDOG_S = 2.0
-STALL_AFTER_S = 4.0  # after READY: pings are checked up to here, then must stop
+# WATCHDOG_USEC is the unit's WatchdogSec; the pings are checked for a little
+# more than one period after READY, then the loop stalls and they must stop.
+STALL_AFTER_PERIODS = 1.2
 READY_WITHIN_S = 2.0
 READY_CPU_MAX_S = 1.0  # when READY is late: the service's own CPU time before it
 
@@ -41,6 +43,16 @@ def cpu_seconds(pid):
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return float("nan")
+
+
+def watchdog_s(name):
+    """WatchdogSec of the service's unit in deploy/systemd."""
+    unit = (ROOT / "deploy" / "systemd" / f"raf-{name}.service").read_text()
+    value = next((line.split("=", 1)[1].strip() for line in unit.splitlines() if line.startswith("WatchdogSec=")),
+                 None)
+    if value is None or not value.rstrip("s").isdigit():
+        raise SystemExit(f"raf-{name}.service: WatchdogSec '{value}' is not a whole number of seconds")
+    return float(value.rstrip("s"))
 
 
 def small_scenario(cfg):
@@ -103,8 +115,10 @@ def check_service(name, out):
     ports.update(display=demo.free_udp_port(), robot=demo.free_udp_port())
     cfg = demo.make_config(work, ports, 1.0)
     listener = Listener(work / "notify.sock")
-    env = dict(os.environ, NOTIFY_SOCKET=str(work / "notify.sock"), WATCHDOG_USEC=str(int(WATCHDOG_S * 1e6)),
-               RAF_TEST_WATCHDOG_STALL_AFTER_S=str(STALL_AFTER_S))
+    period = watchdog_s(name)
+    stall_after_s = STALL_AFTER_PERIODS * period
+    env = dict(os.environ, NOTIFY_SOCKET=str(work / "notify.sock"), WATCHDOG_USEC=str(int(period * 1e6)),
+               RAF_TEST_WATCHDOG_STALL_AFTER_S=str(stall_after_s))
     env.pop("WATCHDOG_PID", None)
     log = open(work / "service.log", "wb")
     t0 = time.monotonic()
@@ -129,15 +143,15 @@ def check_service(name, out):
         status = next((f["STATUS"] for t, f in listener.messages if "READY" in f), "")
         if not status:
             problems.append("READY=1 came without a STATUS= line")
-        # Regular pings up to the stall, then none for 2.5 watchdog periods.
-        stall_at = ready + STALL_AFTER_S
-        listener.drain(stall_at + 1.5 * WATCHDOG_S)
+        # Regular pings up to the stall, then none for 1.5 watchdog periods.
+        stall_at = ready + stall_after_s
+        listener.drain(stall_at + 1.5 * period)
         pings = listener.times("WATCHDOG", after=ready, before=stall_at)
         beats = [ready] + pings
         gaps = [b - a for a, b in zip(beats, beats[1:])]
         if len(pings) < 3:
-            problems.append(f"{len(pings)} watchdog pings in {STALL_AFTER_S} s after READY (expected >= 3)")
-        elif max(gaps) >= WATCHDOG_S:
+            problems.append(f"{len(pings)} watchdog pings in {stall_after_s} s after READY (expected >= 3)")
+        elif max(gaps) >= period:
             problems.append(f"longest gap between pings {max(gaps):.2f} s >= WATCHDOG_USEC (a restart)")
         late_pings = listener.times("WATCHDOG", after=stall_at + 0.5)
         if late_pings:
@@ -156,7 +170,7 @@ def check_service(name, out):
             problems.append(f"exit code {code} after SIGTERM (expected 0)")
         statuses = [f["STATUS"] for t, f in listener.messages if "STATUS" in f]
         print(f"{name}: READY after {ready - t0:.2f} s ({cpu_at_ready:.2f} s CPU), "
-              f"{len(pings)} pings in {STALL_AFTER_S} s (longest gap {max(gaps):.2f} s), {len(late_pings)} after the stall; "
+              f"{len(pings)} pings in {stall_after_s:.1f} s (WatchdogSec={period:g}, longest gap {max(gaps):.2f} s), {len(late_pings)} after the stall; "
               f"status '{status}' ... '{statuses[-1]}'")
     except AssertionError as e:
         problems.append(str(e))
