@@ -9,12 +9,16 @@
 #include <ctime>
 #include <fstream>
 #include <iostream>
+#include <map>
+#include <memory>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <thread>
 
+#include "dev_sample.hpp"
 #include "raf/mechatag/detector.hpp"
 #include "raf/sim/plate.hpp"
 
@@ -158,6 +162,125 @@ std::string cpu_model() {
   return "unknown";
 }
 
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
+  return v[std::min(i, v.size() - 1)];
+}
+
+// The development sample (independent ray-traced plates), scored as its
+// README says, clean and with its sensor noise model; HoughCircles timed on
+// the same images for the speed ratio. Fills `md`; returns whether every case
+// met the targets (all holes within 2 px, mean <= 0.2 px, no wrong answer).
+struct DevBlock {
+  std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;  // clean, noisy
+  std::vector<double> ours_ms, hough_ms;
+  std::vector<std::pair<double, double>> confidence_error;  // found replies: (confidence, max err)
+};
+
+DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
+                       const mechatag::dev::DevSample& sample, bool verbose) {
+  DevBlock b;
+  // A detector per case and noise setting, as one camera per plate: the
+  // loop's threshold hint is carried between a case's poses, not across cases.
+  std::map<std::string, std::array<std::unique_ptr<mechatag::Detector>, 2>> detectors;
+  for (std::size_t i = 0; i < sample.images.size(); ++i) {
+    const auto& t = sample.images[i];
+    const cv::Mat clean = cv::imread((sample.dir / t.image).string(), cv::IMREAD_GRAYSCALE);
+    if (clean.empty()) {
+      std::cerr << "dev sample: cannot read " << t.image << "\n";
+      continue;
+    }
+    for (int noisy = 0; noisy < 2; ++noisy) {
+      const cv::Mat img =
+          noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i)) : clean;
+      auto& detector = detectors[t.case_name][noisy];
+      if (!detector) detector = std::make_unique<mechatag::Detector>(config);
+      auto t0 = Clock::now();
+      const auto r = detector->detect(img, sample.calibration);
+      b.ours_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      t0 = Clock::now();
+      cv::Mat blurred;
+      cv::GaussianBlur(img, blurred, cv::Size(5, 5), 1.2);
+      std::vector<cv::Vec3f> circles;
+      cv::HoughCircles(blurred, circles, cv::HOUGH_GRADIENT, 1, 60, 100, 25, 25, 110);
+      b.hough_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      const auto s = mechatag::dev::score(r, t);
+      b.cases[t.case_name][noisy].add(s, t.image + (noisy ? " (noise)" : ""));
+      if (r.found) b.confidence_error.push_back({r.confidence, s.max_error_px});
+      if (verbose)
+        std::cerr << t.image << (noisy ? " noise" : " clean") << " found=" << r.found
+                  << " rec=" << s.recognised << " wrong=" << s.wrong << " err=" << s.max_error_px
+                  << " conf=" << r.confidence << " seed=" << r.seed << " " << r.failure << " "
+                  << r.times.total_ms << " ms\n";
+      if (verbose && r.found)
+        for (int h = 0; h < 2; ++h) {
+          const auto& d = r.holes[h];
+          const auto& th = t.holes[h];
+          std::cerr << "   " << d.role << " centre " << d.center_px - th.center_px << " ellipse "
+                    << d.ellipse_center_px - th.ellipse_center_px << " axes " << 2 * d.ellipse.a
+                    << "," << 2 * d.ellipse.b << " vs " << th.ellipse_axes_px << " rms "
+                    << d.fit_rms_px << " cov " << d.coverage << "\n";
+        }
+    }
+  }
+  return b;
+}
+
+bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::ostream& md) {
+  md << "\n## Development sample (independent ray-traced plates)\n\n"
+     << "Images: " << sample.images.size() << " in `" << sample.dir.filename().string()
+     << "` (POV-Ray 3.7, 8 cases x 4 poses, its own lens distortion and the calibration handed "
+        "over, `camera.yaml`), each clean and with the sample's noise model (Gaussian, variance "
+        "0.5 I + 3 grey levels^2, seeded per image). Scored as its README says: a hole is "
+        "recognised when reported with its role within 2 px of the truth; a found reply with a "
+        "hole further off is a wrong answer.\n\n"
+     << "| case | RR % clean | RR % noise | wrong clean / noise | centre err px clean (mean / "
+        "max) | centre err px noise (mean / max) |\n|---|---|---|---|---|---|\n";
+  bool ok = true;
+  for (const auto& [name, cs] : b.cases) {
+    md << "| " << name << " | " << fmt(100 * cs[0].rr(), 1) << " | " << fmt(100 * cs[1].rr(), 1)
+       << " | " << cs[0].wrong << " / " << cs[1].wrong << " | " << fmt(cs[0].mean_error_px())
+       << " / " << fmt(cs[0].max_error_px()) << " | " << fmt(cs[1].mean_error_px()) << " / "
+       << fmt(cs[1].max_error_px()) << " |\n";
+    const auto& n = cs[1];
+    ok = ok && n.wrong == 0 && cs[0].wrong == 0 && n.recognised == n.holes &&
+         n.mean_error_px() <= 0.2;
+  }
+  const double med = median(b.ours_ms), p99 = percentile(b.ours_ms, 0.99);
+  const double hough = median(b.hough_ms);
+  md << "\nTime per 1920x1200 image on the sample (same run; one detector per case and noise "
+        "setting, as one camera per plate, so the loop's threshold hint only helps from a case's "
+        "second pose on): median "
+     << fmt(med, 2) << " ms, p99 " << fmt(p99, 2) << " ms; HoughCircles median " << fmt(hough, 2)
+     << " ms: ours is " << fmt(hough / med, 1) << "x faster.\n";
+  // Confidence against error: the found replies binned by confidence.
+  md << "\nConfidence against error (found replies, clean and noise):\n\n"
+     << "| confidence | replies | max centre err px | wrong |\n|---|---|---|---|\n";
+  const double edges[] = {0, 0.25, 0.5, 0.75, 0.9, 1.0001};
+  for (int i = 0; i + 1 < 6; ++i) {
+    int n = 0, wrong = 0;
+    double worst = 0;
+    for (const auto& [c, e] : b.confidence_error)
+      if (c >= edges[i] && c < edges[i + 1]) {
+        ++n;
+        worst = std::max(worst, e);
+        wrong += e > mechatag::dev::kRecognisedPx;
+      }
+    md << "| " << fmt(edges[i], 2) << "-" << fmt(std::min(1.0, edges[i + 1]), 2) << " | " << n
+       << " | " << (n ? fmt(worst) : "-") << " | " << wrong << " |\n";
+  }
+  std::vector<std::string> failures;
+  for (const auto& [name, cs] : b.cases)
+    for (const auto& c : cs) failures.insert(failures.end(), c.failures.begin(), c.failures.end());
+  if (!failures.empty()) {
+    md << "\nNot found or wrong:\n\n";
+    for (const auto& f : failures) md << "- " << f << "\n";
+  }
+  return ok;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -167,6 +290,12 @@ int main(int argc, char** argv) {
   app.add_flag("--quick", quick, "A few poses per case (for the test suite)");
   app.add_option("--report", report, "Write the Markdown report here");
   app.add_option("--mechatag-config", config_file, "config/mechatag.json")->capture_default_str();
+  std::string dev_dir = mechatag::dev::default_dir().string();
+  bool dev_only = false, verbose = false;
+  app.add_option("--dev", dev_dir, "The development sample's folder (\"\": skip it)")
+      ->capture_default_str();
+  app.add_flag("--dev-only", dev_only, "Only the development sample");
+  app.add_flag("--verbose", verbose, "One line per development image on stderr");
   CLI11_PARSE(app, argc, argv);
   auto doc = load_json_file(config_file);
   if (!doc) return std::cerr << doc.error().message << "\n", 2;
@@ -177,6 +306,21 @@ int main(int argc, char** argv) {
   const auto camera = sim::PlateCamera::from_config(*doc);
   mechatag::CameraIntrinsics k;
   k.K = camera.K();
+  std::optional<mechatag::dev::DevSample> sample;
+  if (!dev_dir.empty()) {
+    auto loaded = mechatag::dev::load(dev_dir);
+    if (!loaded) return std::cerr << loaded.error().message << "\n", 2;
+    sample = *loaded;
+  }
+  if (dev_only) {
+    if (!sample) return std::cerr << "--dev-only needs --dev\n", 2;
+    const auto block = run_dev_block(*config, *sample, verbose);
+    std::ostringstream md;
+    const bool ok = dev_report(block, *sample, md);
+    std::cout << md.str();
+    if (!report.empty()) std::ofstream(report) << md.str();
+    return ok ? 0 : 1;
+  }
   auto sweep = sim::paper_sweep(config->camera.working_distance_mm);
   if (quick) {
     std::vector<sim::SweepPoint> few;
@@ -254,8 +398,14 @@ int main(int argc, char** argv) {
   md << "\nTime per 1920x1200 image (median over all images, same run): ours " << fmt(ours_med, 2)
      << " ms, HoughCircles " << fmt(hough_med, 2) << " ms: ours is " << fmt(hough_med / ours_med, 1)
      << "x faster.\n";
+  bool dev_ok = true;
+  if (sample) {
+    const auto block = run_dev_block(*config, *sample, verbose);
+    dev_ok = dev_report(block, *sample, md);
+  }
   std::cout << md.str();
   if (!report.empty()) std::ofstream(report) << md.str();
+  if (!dev_ok) return 1;
   // Exit status for the --quick test: every case recognised in every image.
   for (const auto& n : names)
     if (stats[n][0].recognised < stats[n][0].images) return 1;

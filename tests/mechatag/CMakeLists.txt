@@ -11,3 +11,20 @@ add_dependencies(test_mechatag_shutdown raf-mechatag)
 raf_test(test_mechatag_aravis SOURCES test_aravis.cpp
          LIBS raf_mechatag_service raf_mechatag_client LABELS integration TIMEOUT 180
          LOCK gige_fake_camera)
+# The independent development sample (../shared/data/mechatag-dev beside the
+# checkout, as CI lays it out): no wrong answer, committed recognition.
+raf_test(test_mechatag_dev_sample SOURCES test_dev_sample.cpp
+         LIBS raf_mechatag raf_mechatag_devsample LABELS unit TIMEOUT 300)
+
+# The Python client (clients/python) against the running service. Debian's
+# interpreter, where python3-zmq is installed (scripts/setup).
+find_program(RAF_SYSTEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(RAF_SYSTEM_PYTHON3)
+  add_test(NAME test_mechatag_python_client
+           COMMAND ${RAF_SYSTEM_PYTHON3} ${RAF_SOURCE_DIR}/clients/python/test_raf_mechatag_client.py)
+  set_tests_properties(test_mechatag_python_client PROPERTIES
+    LABELS integration TIMEOUT 300
+    ENVIRONMENT "RAF_MECHATAG_BIN=$<TARGET_FILE:raf-mechatag>;RAF_SOURCE_DIR=${RAF_SOURCE_DIR}")
+else()
+  message(WARNING "no /usr/bin/python3: test_mechatag_python_client is not added")
+endif()

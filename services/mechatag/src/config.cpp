@@ -74,6 +74,25 @@ const std::map<std::string, ParamField>& param_fields() {
       {"wall_rms_gate_px", field<double>(&P::wall_rms_gate_px, pos)},
       {"wall_restart_deg",
        field<double>(&P::wall_restart_deg, [](double v) { return v >= 0 && v <= 30; })},
+      {"circle_seeds", field<bool>(&P::circle_seeds, [](bool) { return true; })},
+      {"contour_rims", field<bool>(&P::contour_rims, [](bool) { return true; })},
+      {"hough_canny", field<double>(&P::hough_canny, pos)},
+      {"hough_votes", field<double>(&P::hough_votes, pos)},
+      {"max_seed_pairs", field<int>(&P::max_seed_pairs, [](int v) { return v >= 0 && v <= 32; })},
+      {"min_distance_mm", field<double>(&P::min_distance_mm, pos)},
+      {"max_distance_mm", field<double>(&P::max_distance_mm, pos)},
+      {"max_tilt_deg", field<double>(&P::max_tilt_deg, [](double v) { return v > 0 && v < 80; })},
+      {"rim_radial_sigma_px",
+       field<double>(&P::rim_radial_sigma_px, [](double v) { return v >= 0.3 && v <= 5; })},
+      {"rim_tangential_sigma_px",
+       field<double>(&P::rim_tangential_sigma_px, [](double v) { return v >= 0.3 && v <= 20; })},
+      {"rim_noise_k", field<double>(&P::rim_noise_k, pos)},
+      {"min_rim_coverage", field<double>(&P::min_rim_coverage, unit)},
+      {"max_rim_rms_px", field<double>(&P::max_rim_rms_px, pos)},
+      {"max_pose_rms_px", field<double>(&P::max_pose_rms_px, pos)},
+      {"max_size_error", field<double>(&P::max_size_error, pos)},
+      {"max_roundness", field<double>(&P::max_roundness, pos)},
+      {"min_confidence", field<double>(&P::min_confidence, unit)},
   };
   return fields;
 }
@@ -96,6 +115,8 @@ Result<DetectorParams> apply_fields(DetectorParams p, const Json& changes,
   }
   if (p.threshold_max < p.threshold_start)
     return make_error(where + ".threshold_max: below threshold_start");
+  if (p.max_distance_mm <= p.min_distance_mm)
+    return make_error(where + ".max_distance_mm: not above min_distance_mm");
   if (p.max_area_px <= p.min_area_px)
     return make_error(where + ".max_area_px: not above min_area_px");
   return p;

@@ -362,6 +362,193 @@ std::optional<RefinedHole> refine_hole(const cv::Mat& gray, const Blob& blob, do
   return out;
 }
 
+// --- the rim along rays (second seeds) --------------------------------------
+
+// The image's noise where the hole is: the spread of horizontal pixel
+// differences (edges are a small share of them; a brushed face's texture
+// counts as noise, which is what it is to an edge detector).
+double image_noise_sigma(const cv::Mat& roi_f32) {
+  cv::Mat diff = cv::abs(roi_f32.colRange(1, roi_f32.cols) - roi_f32.colRange(0, roi_f32.cols - 1));
+  std::vector<float> v(diff.begin<float>(), diff.end<float>());
+  if (v.empty()) return 1;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return std::max(0.25, 1.4826 * v[v.size() / 2] / std::sqrt(2.0));
+}
+
+// The standard deviation of the radial derivative of unit white noise after
+// the anisotropic Gaussian (continuous approximation; bilinear resampling adds
+// about 0.4 px of smoothing each way).
+double derivative_noise_factor(double sigma_r, double sigma_t) {
+  const double r = std::sqrt(sigma_r * sigma_r + 0.16), t = std::sqrt(sigma_t * sigma_t + 0.16);
+  return 1.0 / std::sqrt(8 * CV_PI * r * r * r * t);
+}
+
+// The ellipse's radius in direction theta (image angle) from its centre.
+double ellipse_radius(const EllipseParams& e, double theta) {
+  const double phi = theta - e.angle_deg * CV_PI / 180;
+  const double c = std::cos(phi) / e.a, s = std::sin(phi) / e.b;
+  return 1.0 / std::sqrt(c * c + s * s);
+}
+
+// Rim points of a hole near `e`: one ray a pixel of circumference, sampled
+// every half pixel from (1 - band) to (1 + band) of the ellipse's radius,
+// smoothed along the rim (tangential sigma) more than across it; on each ray
+// the outermost local maximum of |d/dr| above k noise sigmas and above a
+// third of the ray's strongest: beyond the top rim lies only the face, while
+// inside it a wall, a cone's ring or a crescent of shade may make edges of
+// either polarity.
+std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipseParams& e,
+                                            double band, const DetectorParams& p) {
+  constexpr double kStep = 0.5;
+  const double reach = e.a * (1 + band) + 4;
+  const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(std::floor(e.center.x - reach)),
+                                          static_cast<int>(std::floor(e.center.y - reach))),
+                                cv::Point(static_cast<int>(std::ceil(e.center.x + reach)) + 1,
+                                          static_cast<int>(std::ceil(e.center.y + reach)) + 1)) &
+                       cv::Rect(0, 0, gray.cols, gray.rows);
+  if (box.width < 8 || box.height < 8) return {};
+  cv::Mat roi;
+  gray(box).convertTo(roi, CV_32F);
+  const int rays = std::clamp(static_cast<int>(2 * CV_PI * e.a), 64, 2048);
+  const int samples = std::max(8, static_cast<int>(2 * band * e.a / kStep) + 1);
+  cv::Mat map_x(rays, samples, CV_32F), map_y(rays, samples, CV_32F);
+  std::vector<double> start(rays), cos_t(rays), sin_t(rays);
+  for (int i = 0; i < rays; ++i) {
+    const double theta = 2 * CV_PI * i / rays;
+    const double rho = ellipse_radius(e, theta);
+    cos_t[i] = std::cos(theta), sin_t[i] = std::sin(theta);
+    start[i] = rho * (1 - band);
+    for (int j = 0; j < samples; ++j) {
+      const double s = start[i] + j * kStep;
+      map_x.at<float>(i, j) = static_cast<float>(e.center.x + s * cos_t[i] - box.x);
+      map_y.at<float>(i, j) = static_cast<float>(e.center.y + s * sin_t[i] - box.y);
+    }
+  }
+  cv::Mat polar;
+  cv::remap(roi, polar, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  // Rays wrap round: pad the angle axis from the other end before smoothing.
+  const int pad = static_cast<int>(std::ceil(3 * p.rim_tangential_sigma_px)) + 1;
+  cv::Mat padded;
+  cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
+  cv::GaussianBlur(padded, padded, cv::Size(0, 0), p.rim_radial_sigma_px / kStep,
+                   p.rim_tangential_sigma_px, cv::BORDER_REPLICATE);
+  polar = padded.rowRange(pad, pad + rays);
+  const double threshold =
+      p.rim_noise_k * image_noise_sigma(roi) *
+      derivative_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
+  std::vector<cv::Point2d> out;
+  std::vector<double> d(samples);
+  for (int i = 0; i < rays; ++i) {
+    const float* row = polar.ptr<float>(i);
+    double strongest = 0;
+    for (int j = 1; j + 1 < samples; ++j) {
+      d[j] = std::abs(row[j + 1] - row[j - 1]) / (2 * kStep);
+      strongest = std::max(strongest, d[j]);
+    }
+    const double floor_level = std::max(threshold, strongest / 3);
+    if (strongest < threshold) continue;
+    // The outermost run of samples above the floor is the rim's edge; its
+    // peak (not the run's first local maximum: noise makes those on the
+    // edge's outer flank) to a sub-sample parabola.
+    int j = samples - 2;
+    while (j >= 1 && d[j] < floor_level) --j;
+    if (j < 2) continue;
+    int peak = j;
+    for (; j >= 1 && d[j] >= floor_level; --j)
+      if (d[j] > d[peak]) peak = j;
+    if (peak >= samples - 2 || peak <= 1) continue;  // the band cut the edge
+    const double denom = d[peak - 1] - 2 * d[peak] + d[peak + 1];
+    const double eta =
+        denom < 0 ? std::clamp((d[peak - 1] - d[peak + 1]) / (2 * denom), -0.5, 0.5) : 0;
+    const double s = start[i] + (peak + eta) * kStep;
+    out.push_back({e.center.x + s * cos_t[i], e.center.y + s * sin_t[i]});
+  }
+  return out;
+}
+
+// A hole's rim from a rough circle: rays in a wide band first (a seed from
+// the reduced image is a few pixels off), then a narrow one round each fit.
+std::optional<RefinedHole> refine_hole_on_rays(const cv::Mat& gray, EllipseParams e,
+                                               const DetectorParams& p) {
+  std::optional<RobustEllipseFit> fit;
+  std::vector<cv::Point2d> rim;
+  double band = 0.25;
+  for (int pass = 0; pass <= p.refine_passes + 1; ++pass) {
+    rim = rim_points_on_rays(gray, e, band, p);
+    if (rim.size() < 16) return std::nullopt;
+    fit = fit_ellipse_robust(rim, p.robust_k);
+    if (!fit || fit->ellipse.b < 3) return std::nullopt;
+    e = fit->ellipse;
+    band = std::max(0.06, (p.edge_band_px + 1) / e.a);
+  }
+  RefinedHole out;
+  HoleDetection& h = out.detection;
+  h.ellipse = e;
+  h.center_px = h.ellipse_center_px = e.center;
+  for (std::size_t i = 0; i < rim.size(); ++i)
+    if (fit->inlier[i]) h.rim_points.push_back(rim[i]);
+  h.area_px = e.area();
+  h.eccentricity = e.eccentricity();
+  h.circularity = polygon_circularity(h.rim_points, e.center);
+  h.fit_rms_px = fit->rms_px;
+  h.coverage = sector_coverage(h.rim_points, e.center);
+  out.edge_points = std::move(rim);
+  return out;
+}
+
+struct SeedPair {
+  EllipseParams small, large;
+};
+
+EllipseParams circle(cv::Point2d c, double r) {
+  EllipseParams e;
+  e.center = c;
+  e.a = e.b = r;
+  return e;
+}
+
+// Circles on the reduced image (cv::HoughCircles: gradient voting, either
+// polarity), radii from the focal length, the hole sizes and the working
+// range; pairs whose spacing fits the marker's (to spacing_tolerance, tilt
+// included), strongest votes first. The identity is settled on the refined rims.
+std::vector<SeedPair> circle_seed_pairs(const cv::Mat& coarse, double scale, double focal_px,
+                                        const MarkerSpec& marker, const DetectorParams& p) {
+  const double cos_tilt = std::cos(p.max_tilt_deg * CV_PI / 180);
+  const double r_min = focal_px * marker.small().diameter_mm / 2 / p.max_distance_mm * cos_tilt;
+  const double r_max = focal_px * marker.large().diameter_mm / 2 / p.min_distance_mm;
+  cv::Mat blurred;
+  cv::GaussianBlur(coarse, blurred, cv::Size(0, 0), 1.0);
+  std::vector<cv::Vec3f> circles;
+  cv::HoughCircles(blurred, circles, cv::HOUGH_GRADIENT, 1, std::max(2.0, r_min / scale),
+                   p.hough_canny, p.hough_votes, static_cast<int>(std::floor(r_min / scale)),
+                   static_cast<int>(std::ceil(r_max / scale)));
+  if (circles.size() > 24) circles.resize(24);  // strongest first
+  const double half = (scale - 1) / 2;          // centre of a reduced pixel, full resolution
+  const double spacing_per_radius =
+      2 * marker.spacing_mm / (marker.small().diameter_mm / 2 + marker.large().diameter_mm / 2) / 2;
+  std::vector<std::pair<std::size_t, SeedPair>> ranked;
+  for (std::size_t i = 0; i < circles.size(); ++i)
+    for (std::size_t j = i + 1; j < circles.size(); ++j) {
+      const cv::Point2d a(circles[i][0] * scale + half, circles[i][1] * scale + half);
+      const cv::Point2d b(circles[j][0] * scale + half, circles[j][1] * scale + half);
+      const double ra = circles[i][2] * scale, rb = circles[j][2] * scale;
+      const double expected = spacing_per_radius * (ra + rb);
+      const double d = cv::norm(a - b);
+      if (std::abs(d / expected - 1) > p.spacing_tolerance + (1 - cos_tilt)) continue;
+      SeedPair s = ra <= rb ? SeedPair{circle(a, ra), circle(b, rb)}
+                            : SeedPair{circle(b, rb), circle(a, ra)};
+      ranked.push_back({i + j, s});
+    }
+  std::stable_sort(ranked.begin(), ranked.end(),
+                   [](const auto& x, const auto& y) { return x.first < y.first; });
+  std::vector<SeedPair> out;
+  for (const auto& [rank, s] : ranked) {
+    if (static_cast<int>(out.size()) >= p.max_seed_pairs) break;
+    out.push_back(s);
+  }
+  return out;
+}
+
 // --- perspective ------------------------------------------------------------
 
 bool has_distortion(const CameraIntrinsics& k) {
@@ -534,22 +721,26 @@ std::optional<PoseStage> wall_aware_pose(const PoseStage& first,
 // The pose from both rims (then, for a hole with depth, wall-aware), then
 // each centre as the pole of the plate's vanishing line with respect to its
 // rim conic (measured; the pose's after the wall-aware passes, as the clean
-// arcs can be short).
-void correct_for_perspective(DetectionResult& r, const std::array<RefinedHole, 2>& holes,
-                             const MarkerSpec& marker, const CameraIntrinsics& k,
-                             const DetectorParams& p) {
+// arcs can be short). Returns the rim points the checks measure (undistorted):
+// every fitted point, or after the wall-aware passes the clean ones.
+std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
+    DetectionResult& r, const std::array<RefinedHole, 2>& holes, const MarkerSpec& marker,
+    const CameraIntrinsics& k, const DetectorParams& p, bool wall_aware_allowed) {
+  std::array<std::vector<cv::Point2d>, 2> measured{undistort(r.holes[0].rim_points, k),
+                                                   undistort(r.holes[1].rim_points, k)};
   auto stage = first_pose(r, marker, k);
-  if (!stage) return;
+  if (!stage) return measured;
   // Free ellipses fit the rims about as well as the two circles of one pose
   // do, unless something pulls the rims: the hole's wall, when it shows.
   const double ellipse_rms = 0.5 * (r.holes[0].fit_rms_px + r.holes[1].fit_rms_px);
   const bool wall_suspected = stage->pose.rms_px > p.wall_trigger_ratio * ellipse_rms;
-  if (wall_suspected && p.wall_min_band_px > 0 && marker.depth_mm > 0) {
+  if (wall_aware_allowed && wall_suspected && p.wall_min_band_px > 0 && marker.depth_mm > 0) {
     const std::array<std::vector<cv::Point2d>, 2> undistorted{undistort(holes[0].edge_points, k),
                                                               undistort(holes[1].edge_points, k)};
     if (auto wall_aware = wall_aware_pose(*stage, undistorted, marker, k, p)) {
       stage = wall_aware;
       for (int h = 0; h < 2; ++h) {
+        if (stage->clean[h].size() >= 24) measured[h] = stage->clean[h];
         stage->conics[h] = predicted_rim(marker, h, k.K, stage->pose.rvec, stage->pose.tvec_mm);
         // The reported rim is the top rim's image, not the wall-pulled fit
         // (undistorted coordinates; the same when there is no distortion).
@@ -570,14 +761,129 @@ void correct_for_perspective(DetectionResult& r, const std::array<RefinedHole, 2
     if (pole) r.holes[h].center_px = redistort(*pole, k);
   }
   r.center_model = "pole";
+  return measured;
 }
 
-double confidence_of(const DetectionResult& r, const Pair& pair) {
-  double c = 1;
-  for (const auto& h : r.holes) c *= h.coverage * std::exp(-h.fit_rms_px / 0.5);
-  c *= std::exp(-pair.score / 0.5);
-  if (r.pose) c *= std::exp(-r.pose->rms_px / 0.5);
-  return std::clamp(c, 0.0, 1.0);
+// --- the checks a found reply must pass ---------------------------------------
+
+// A measured value against its limit: the margin 1 - value / limit (<= 0:
+// the check fails). The confidence is the least margin over the checks.
+struct Verdict {
+  double confidence = 1;
+  std::string failure;  // the first failed check, or ""
+  void check(double value, double limit, const std::string& what, const char* unit = "") {
+    const double margin = limit > 0 ? 1 - value / limit : -1;
+    confidence = std::min(confidence, std::max(0.0, margin));
+    if (margin <= 0 && failure.empty()) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf, "%s %.3g%s (limit %.3g%s)", what.c_str(), value, unit, limit,
+                    unit);
+      failure = buf;
+    }
+  }
+  void require(bool ok, const std::string& what) {
+    if (!ok) {
+      confidence = 0;
+      if (failure.empty()) failure = what;
+    }
+  }
+};
+
+// Rim points (undistorted px) on the plate: the ray through each meets the
+// plane of the pose; marker coordinates, mm.
+std::vector<cv::Point2d> on_plate(const std::vector<cv::Point2d>& pts, const CameraIntrinsics& k,
+                                  const MarkerPoseEstimate& pose) {
+  const cv::Matx33d R = pose.R(), Kinv = k.K.inv();
+  const cv::Vec3d n = pose.normal();
+  std::vector<cv::Point2d> out;
+  for (const auto& q : pts) {
+    const cv::Vec3d ray = Kinv * cv::Vec3d(q.x, q.y, 1);
+    const double denom = n.dot(ray);
+    if (std::abs(denom) < 1e-9) continue;
+    const cv::Vec3d x = R.t() * (ray * (n.dot(pose.tvec_mm) / denom) - pose.tvec_mm);
+    out.push_back({x[0], x[1]});
+  }
+  return out;
+}
+
+// Kasa's algebraic circle fit: centre and radius.
+std::optional<std::pair<cv::Point2d, double>> fit_circle(const std::vector<cv::Point2d>& pts) {
+  if (pts.size() < 8) return std::nullopt;
+  cv::Mat A(static_cast<int>(pts.size()), 3, CV_64F), b(static_cast<int>(pts.size()), 1, CV_64F);
+  for (int i = 0; i < A.rows; ++i) {
+    A.at<double>(i, 0) = pts[i].x;
+    A.at<double>(i, 1) = pts[i].y;
+    A.at<double>(i, 2) = 1;
+    b.at<double>(i) = pts[i].x * pts[i].x + pts[i].y * pts[i].y;
+  }
+  cv::Mat x;
+  if (!cv::solve(A, b, x, cv::DECOMP_SVD)) return std::nullopt;
+  const cv::Point2d c(x.at<double>(0) / 2, x.at<double>(1) / 2);
+  const double r2 = x.at<double>(2) + c.dot(c);
+  if (r2 <= 0) return std::nullopt;
+  return std::make_pair(c, std::sqrt(r2));
+}
+
+// What a found reply must show: each rim found round enough of the hole and
+// fitted closely; with the intrinsics, the pose's distance and tilt in range,
+// both rims close to the circles of the pose, and on the plate (the rims
+// back-projected through the pose) each hole's radius and roundness and the
+// two centres' spacing as the marker's geometry says. Without intrinsics: the
+// pair's size ratio and spacing relative to its size.
+Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2d>, 2>& measured,
+               const MarkerSpec& marker, const std::optional<CameraIntrinsics>& k,
+               const DetectorParams& p) {
+  Verdict v;
+  for (int h = 0; h < 2; ++h) {
+    const HoleDetection& d = r.holes[h];
+    v.check(1 - d.coverage, 1 - p.min_rim_coverage,
+            d.role + " hole: share of its circumference without rim points");
+    v.check(d.fit_rms_px, p.max_rim_rms_px, d.role + " hole: rim fit rms", " px");
+  }
+  if (!r.pose || !k) {
+    const double ratio = std::sqrt(r.holes[0].area_px / r.holes[1].area_px);
+    const double expected = marker.small().diameter_mm / marker.large().diameter_mm;
+    v.check(std::abs(ratio / expected - 1), 3 * p.max_size_error, "size ratio error");
+    const double size =
+        std::sqrt(r.holes[0].area_px / CV_PI) + std::sqrt(r.holes[1].area_px / CV_PI);
+    const double spacing = cv::norm(r.holes[0].ellipse_center_px - r.holes[1].ellipse_center_px);
+    const double expected_spacing =
+        2 * marker.spacing_mm / (marker.small().diameter_mm + marker.large().diameter_mm);
+    v.check(std::abs(spacing / size / expected_spacing - 1), p.spacing_tolerance,
+            "spacing against the hole sizes, error");
+    return v;
+  }
+  const MarkerPoseEstimate& pose = *r.pose;
+  const double z = cv::norm(pose.tvec_mm);
+  v.require(z >= p.min_distance_mm && z <= p.max_distance_mm,
+            "the pose's distance " + std::to_string(static_cast<int>(z)) +
+                " mm is outside the working range");
+  const cv::Vec3d n = pose.normal(), view = -pose.tvec_mm / std::max(z, 1e-9);
+  const double tilt = std::acos(std::clamp(std::abs(n.dot(view)), 0.0, 1.0)) * 180 / CV_PI;
+  v.require(tilt <= p.max_tilt_deg, "the pose's tilt " + std::to_string(static_cast<int>(tilt)) +
+                                        " deg is beyond max_tilt_deg");
+  v.check(pose.rms_px, p.max_pose_rms_px, "rims against the pose's circles: rms", " px");
+  std::array<cv::Point2d, 2> centres;
+  for (int h = 0; h < 2; ++h) {
+    const double radius = (h == 0 ? marker.small() : marker.large()).diameter_mm / 2;
+    const auto plate = on_plate(measured[h], *k, pose);
+    const auto c = fit_circle(plate);
+    v.require(c.has_value(), r.holes[h].role + " hole: too few rim points on the plate");
+    if (!c) return v;
+    centres[h] = c->first;
+    v.check(std::abs(c->second / radius - 1), p.max_size_error,
+            r.holes[h].role + " hole: radius on the plate, relative error");
+    double ss = 0;
+    for (const auto& q : plate) {
+      const double e = cv::norm(q - c->first) - c->second;
+      ss += e * e;
+    }
+    v.check(std::sqrt(ss / static_cast<double>(plate.size())) / radius, p.max_roundness,
+            r.holes[h].role + " hole: roundness on the plate (rms / radius)");
+  }
+  v.check(std::abs(cv::norm(centres[1] - centres[0]) / marker.spacing_mm - 1), p.max_size_error,
+          "hole spacing on the plate, relative error");
+  return v;
 }
 
 cv::Mat to_gray8(const cv::Mat& image) {
@@ -612,6 +918,49 @@ CameraIntrinsics CameraIntrinsics::from_defaults(const CameraDefaults& c) {
 Detector::Detector(MechaTagConfig config)
     : config_(std::move(config)), loop_hint_(std::make_shared<std::atomic<int>>(kNoLoopHint)) {}
 
+namespace {
+
+// One candidate pair of refined rims: the pose, the centres and the checks.
+// The wall-aware pose is for rims from the contours' gradient maxima, where
+// the wall's far edge merges with the rim's; the rays take the outermost edge.
+DetectionResult evaluate(const DetectionResult& base, std::array<RefinedHole, 2> holes,
+                         const MechaTagConfig& config,
+                         const std::optional<CameraIntrinsics>& intrinsics, bool from_contours) {
+  DetectionResult r = base;
+  const DetectorParams& p = config.detector;
+  holes[0].detection.role = config.marker.small().role;
+  holes[1].detection.role = config.marker.large().role;
+  r.holes = {holes[0].detection, holes[1].detection};
+  const auto t = Clock::now();
+  std::array<std::vector<cv::Point2d>, 2> measured{r.holes[0].rim_points, r.holes[1].rim_points};
+  if (intrinsics && p.pose)
+    measured = correct_for_perspective(r, holes, config.marker, *intrinsics, p, from_contours);
+  const Verdict v = verify(r, measured, config.marker, intrinsics, p);
+  r.times.pose_ms += ms_since(t);
+  r.confidence = v.confidence;
+  if (!v.failure.empty()) {
+    r.failure = v.failure;
+  } else if (v.confidence < p.min_confidence) {
+    char buf[120];
+    std::snprintf(buf, sizeof buf, "confidence %.3f below min_confidence %.3f", v.confidence,
+                  p.min_confidence);
+    r.failure = buf;
+  } else {
+    r.found = true;
+  }
+  return r;
+}
+
+// Two refined rims, small first by their measured size.
+std::optional<std::array<RefinedHole, 2>> ordered(std::optional<RefinedHole> a,
+                                                  std::optional<RefinedHole> b) {
+  if (!a || !b) return std::nullopt;
+  if (a->detection.area_px > b->detection.area_px) std::swap(a, b);
+  return std::array<RefinedHole, 2>{std::move(*a), std::move(*b)};
+}
+
+}  // namespace
+
 DetectionResult Detector::detect(const cv::Mat& image,
                                  const std::optional<CameraIntrinsics>& intrinsics) const {
   const auto t0 = Clock::now();
@@ -630,40 +979,76 @@ DetectionResult Detector::detect(const cv::Mat& image,
   auto t = Clock::now();
   LoopOutcome loop = run_loops(coarse, scale, config_, *loop_hint_, r);
   r.times.loop_ms = ms_since(t);
-  if (!loop.pair) {
-    r.failure = "no hole pair passed the evaluation";
-    r.times.total_ms = ms_since(t0);
-    return r;
-  }
   r.threshold = loop.threshold;
+  // When no candidate passes, the reply gives the first refused one's reason.
+  std::string failure = loop.pair ? "" : "no hole pair passed the evaluation";
+  auto done = [&](DetectionResult out) {
+    out.times.total_ms = ms_since(t0);
+    if (!out.found) {
+      out.holes.clear();
+      out.pose.reset();
+      out.failure = failure;
+    }
+    return out;
+  };
+  auto consider = [&](std::optional<std::array<RefinedHole, 2>> holes, double subpixel_ms,
+                      const char* seed) {
+    r.times.subpixel_ms += subpixel_ms;
+    if (!holes) {
+      if (failure.empty()) failure = "the sub-pixel rim fit failed";
+      return false;
+    }
+    DetectionResult c =
+        evaluate(r, std::move(*holes), config_, intrinsics, std::string(seed) == "contours");
+    r.times.pose_ms = c.times.pose_ms;
+    if (c.found) {
+      r = std::move(c);
+      r.seed = seed;
+      return true;
+    }
+    if (failure.empty()) failure = c.failure;
+    r.confidence = std::max(r.confidence, c.confidence);
+    return false;
+  };
 
-  t = Clock::now();
-  auto small = refine_hole(gray, loop.pair->small, scale, p);
-  auto large = refine_hole(gray, loop.pair->large, scale, p);
-  r.times.subpixel_ms = ms_since(t);
-  if (!small || !large) {
-    r.failure = "the sub-pixel rim fit failed";
-    r.times.total_ms = ms_since(t0);
-    return r;
+  // The paper's loop found a pair: its rims by the gradient maxima round the
+  // contours' ellipses.
+  if (loop.pair && p.contour_rims) {
+    t = Clock::now();
+    auto small = refine_hole(gray, loop.pair->small, scale, p);
+    auto large = refine_hole(gray, loop.pair->large, scale, p);
+    std::optional<std::array<RefinedHole, 2>> holes;
+    if (small && large) holes = std::array<RefinedHole, 2>{std::move(*small), std::move(*large)};
+    if (consider(std::move(holes), ms_since(t), "contours")) return done(r);
   }
-  small->detection.role = config_.marker.small().role;
-  large->detection.role = config_.marker.large().role;
-  std::array<RefinedHole, 2> holes{std::move(*small), std::move(*large)};
-  r.holes = {holes[0].detection, holes[1].detection};
-  r.found = true;
-
+  if (!p.circle_seeds) return done(r);
+  // Otherwise the rims along rays, polarity-free, from the loop's pair and
+  // then from circles voted on the reduced image.
+  std::vector<SeedPair> seeds;
+  if (loop.pair)
+    seeds.push_back({ellipse_of_contour(loop.pair->small.contour, scale),
+                     ellipse_of_contour(loop.pair->large.contour, scale)});
   t = Clock::now();
-  if (intrinsics && p.pose) correct_for_perspective(r, holes, config_.marker, *intrinsics, p);
-  r.times.pose_ms = ms_since(t);
-  r.confidence = confidence_of(r, *loop.pair);
-  r.times.total_ms = ms_since(t0);
-  return r;
+  const double focal = intrinsics ? intrinsics->K(0, 0) : config_.camera.focal_px;
+  for (auto& s : circle_seed_pairs(coarse, scale, focal, config_.marker, p))
+    seeds.push_back(std::move(s));
+  r.times.loop_ms += ms_since(t);
+  for (std::size_t i = 0; i < seeds.size(); ++i) {
+    t = Clock::now();
+    auto holes = ordered(refine_hole_on_rays(gray, seeds[i].small, p),
+                         refine_hole_on_rays(gray, seeds[i].large, p));
+    const bool from_loop = loop.pair && i == 0;
+    if (consider(std::move(holes), ms_since(t), from_loop ? "loop rays" : "circles"))
+      return done(r);
+  }
+  return done(r);
 }
 
 proto::MechaTagResult to_proto(const DetectionResult& r) {
   proto::MechaTagResult out;
   out.found = r.found;
   for (const auto& h : r.holes) {
+    if (!r.found) break;  // a refused candidate's holes are never sent
     proto::HoleResult hr;
     hr.role = h.role;
     hr.center_px = {h.center_px.x, h.center_px.y};
@@ -672,7 +1057,7 @@ proto::MechaTagResult to_proto(const DetectionResult& r) {
     hr.eccentricity = h.eccentricity;
     out.holes.push_back(hr);
   }
-  if (r.pose) {
+  if (r.pose && r.found) {
     proto::MarkerPose mp;
     mp.rvec = {r.pose->rvec[0], r.pose->rvec[1], r.pose->rvec[2]};
     mp.tvec_mm = {r.pose->tvec_mm[0], r.pose->tvec_mm[1], r.pose->tvec_mm[2]};

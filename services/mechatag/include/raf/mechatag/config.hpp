@@ -73,6 +73,32 @@ struct DetectorParams {
   int wall_passes = 3;
   double wall_rms_gate_px = 0.08;  // above: also start from tilted poses
   double wall_restart_deg = 4;     // the tilt of those starts
+  // Second seeds, when the loop's pair fails the checks or there is none (a
+  // blind hole under side light, a saturated face where a hole is a faint
+  // grey disc): cv::HoughCircles on the reduced image, radii from the
+  // camera's focal length, the hole sizes and the working range.
+  bool circle_seeds = true;
+  bool contour_rims = true;  // the loop's pair refined round its contours first
+  double hough_canny = 40;   // Canny's high threshold inside HoughCircles
+  double hough_votes = 10;   // accumulator threshold (reduced image)
+  int max_seed_pairs = 4;
+  double min_distance_mm = 100;  // working range: seeds' radii and the pose's check
+  double max_distance_mm = 300;
+  double max_tilt_deg = 30;
+  // The rim from rays out of the seed (polarity-free: a lit wall is brighter
+  // than the face, a shaded one darker): the image resampled on rays, smoothed
+  // along the rim more than across it, the outermost edge above rim_noise_k
+  // times the noise of that derivative (estimated from the image itself).
+  double rim_radial_sigma_px = 1.0;
+  double rim_tangential_sigma_px = 3.0;
+  double rim_noise_k = 4.0;
+  // The checks a reply must pass to say found (else found: false, the reason).
+  double min_rim_coverage = 0.4;  // share of 5-degree sectors with rim points, per hole
+  double max_rim_rms_px = 0.5;    // ellipse fit residual, per hole
+  double max_pose_rms_px = 0.6;   // both rims against the circles of the pose
+  double max_size_error = 0.03;   // rim radius and spacing on the plate, relative
+  double max_roundness = 0.02;    // rms radius spread on the plate / radius
+  double min_confidence = 0.1;    // the least margin of the checks a reply needs
 };
 
 struct MechaTagConfig {

@@ -57,6 +57,10 @@ struct DetectionResult {
   int iterations = 0;
   int threshold = 0;            // of the successful iteration
   bool local_contrast = false;  // the CLAHE image was needed
+  // Where the accepted rims came from: "contours" (the loop's pair, gradient
+  // maxima round its contours), "loop rays" (the same pair, rims along rays)
+  // or "circles" (circles voted on the reduced image, rims along rays).
+  std::string seed;
   double confidence = 0;
   StageTimes times;
 };

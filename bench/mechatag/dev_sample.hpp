@@ -1,0 +1,82 @@
+// The independent development sample (shared/data/mechatag-dev: ray-traced
+// plates with truth and the calibration handed over), its sensor noise model
+// and its scoring, as its README defines them. Used by bench_mechatag and the
+// tests; reads files, so it lives beside the bench, not in the detector.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "raf/mechatag/detector.hpp"
+#include "raf/result.hpp"
+
+namespace raf::mechatag::dev {
+
+struct TruthHole {
+  std::string role;
+  cv::Point2d center_px;          // image of the rim circle's centre, through the true lens
+  cv::Point2d ellipse_center_px;  // the centre of the rim's image ellipse
+  cv::Point2d ellipse_axes_px;    // its full axes
+};
+
+struct TruthImage {
+  std::string image;  // relative to the sample's folder, e.g. "PBI/000.png"
+  std::string case_name;
+  std::string sweep;
+  double distance_mm = 0;
+  std::string axis;
+  double angle_deg = 0;
+  std::vector<TruthHole> holes;
+};
+
+struct DevSample {
+  std::filesystem::path dir;
+  CameraIntrinsics calibration;  // camera.yaml, as handed to the detector
+  std::vector<TruthImage> images;
+};
+
+// The sample beside the checkout (CI clones the project with shared/ beside
+// it), or RAF_MECHATAG_DEV when set.
+std::filesystem::path default_dir();
+Result<DevSample> load(const std::filesystem::path& dir);
+
+// The README's camera noise: per-pixel Gaussian of variance 0.5 I + 3 grey
+// levels^2 (I the clean value), rounded and clipped to 0..255.
+cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed);
+// One fixed seed per image (its index in truth.json), so runs compare.
+std::uint64_t noise_seed(std::size_t image_index);
+
+// A hole is recognised when one of its role is reported within 2 px of the
+// truth; a reply that says found with a hole further off (or missing a role)
+// is a wrong answer.
+constexpr double kRecognisedPx = 2.0;
+
+struct ImageScore {
+  bool found = false;
+  bool wrong = false;
+  int holes = 0, recognised = 0;
+  std::vector<double> errors_px;  // of recognised holes
+  double max_error_px = 0;        // over reported holes, when found
+  double confidence = 0;
+  double ms = 0;
+  std::string failure;
+};
+
+ImageScore score(const DetectionResult& r, const TruthImage& truth);
+
+struct CaseScore {
+  int images = 0, found = 0, wrong = 0, holes = 0, recognised = 0;
+  std::vector<double> errors_px;
+  std::vector<double> ms;
+  std::vector<std::string> failures;  // "IMAGE: reason"
+  void add(const ImageScore& s, const std::string& image);
+  double rr() const { return holes ? static_cast<double>(recognised) / holes : 0; }
+  double mean_error_px() const;
+  double max_error_px() const;
+};
+
+}  // namespace raf::mechatag::dev

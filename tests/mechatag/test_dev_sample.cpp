@@ -1,0 +1,85 @@
+// The detector on the independent development sample (ray-traced plates the
+// detector was not tuned to, shared/data/mechatag-dev beside the checkout),
+// clean and with the sample's noise model, scored as its README says. No
+// wrong answer is allowed anywhere; recognition and centre error are held to
+// the committed figures (bench/mechatag/REPORT.md has the full table).
+#include <gtest/gtest.h>
+
+#include <map>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+
+#include "dev_sample.hpp"
+#include "raf/mechatag/config.hpp"
+
+namespace {
+
+using namespace raf;
+
+struct Floors {
+  double min_rr;       // recognised holes / holes, with noise
+  double max_mean_px;  // mean centre error over recognised holes, with noise
+};
+
+// Committed from this session's run (REPORT.md): every case but PBI finds
+// every hole; PBI (a saturated PMMA face where a hole is a faint grey disc,
+// with noise) often answers not found, never wrongly.
+const std::map<std::string, Floors> kFloors = {
+    {"PTNI", {1.0, 0.45}}, {"PTI", {1.0, 0.45}}, {"PBNI", {1.0, 0.5}}, {"PBI", {0.25, 0.6}},
+    {"STNI", {1.0, 0.3}},  {"STI", {1.0, 0.2}},  {"SBNI", {1.0, 0.2}}, {"SBI", {1.0, 0.2}},
+};
+
+TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
+  const auto dir = mechatag::dev::default_dir();
+  auto sample = mechatag::dev::load(dir);
+  ASSERT_TRUE(sample) << sample.error().message
+                      << " (the development sample is expected at ../shared/data/mechatag-dev "
+                         "beside the checkout, or RAF_MECHATAG_DEV)";
+  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
+  ASSERT_TRUE(doc);
+  const auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
+  std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;
+  std::map<std::string, std::unique_ptr<mechatag::Detector>> detectors;
+  for (std::size_t i = 0; i < sample->images.size(); ++i) {
+    const auto& t = sample->images[i];
+    const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(clean.empty()) << t.image;
+    for (int noisy = 0; noisy < 2; ++noisy) {
+      const cv::Mat img =
+          noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i)) : clean;
+      auto& d = detectors[t.case_name + (noisy ? "+noise" : "")];
+      if (!d) d = std::make_unique<mechatag::Detector>(config);
+      const auto r = d->detect(img, sample->calibration);
+      const auto s = mechatag::dev::score(r, t);
+      EXPECT_FALSE(s.wrong) << t.image << (noisy ? " (noise)" : "") << ": found with a hole "
+                            << s.max_error_px << " px off";
+      if (!r.found) EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
+      cases[t.case_name][noisy].add(s, t.image);
+    }
+  }
+  for (const auto& [name, floors] : kFloors) {
+    ASSERT_TRUE(cases.count(name)) << name;
+    const auto& n = cases[name][1];
+    EXPECT_GE(n.rr(), floors.min_rr) << name;
+    if (!n.errors_px.empty()) EXPECT_LE(n.mean_error_px(), floors.max_mean_px) << name;
+    std::printf("%-5s RR clean %.0f%% noise %.0f%%, mean err noise %.3f px\n", name.c_str(),
+                100 * cases[name][0].rr(), 100 * n.rr(), n.mean_error_px());
+  }
+}
+
+// The noise model as the README defines it: mean kept, variance 0.5 I + 3.
+TEST(DevSample, SensorNoiseMatchesTheModel) {
+  for (int level : {0, 40, 128, 200}) {
+    const cv::Mat clean(200, 200, CV_8UC1, cv::Scalar(level));
+    const cv::Mat noisy = mechatag::dev::add_sensor_noise(clean, 7);
+    cv::Scalar mean, sd;
+    cv::meanStdDev(noisy, mean, sd);
+    if (level >= 40) {  // away from the clip at 0
+      EXPECT_NEAR(mean[0], level, 0.2);
+      EXPECT_NEAR(sd[0] * sd[0], 0.5 * level + 3 + 1.0 / 12, 0.06 * (0.5 * level + 3)) << level;
+    }
+    EXPECT_EQ(cv::countNonZero(mechatag::dev::add_sensor_noise(clean, 7) != noisy), 0);
+  }
+}
+
+}  // namespace
