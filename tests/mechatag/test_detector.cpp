@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "raf/mechatag/config.hpp"
 #include "raf/mechatag/detector.hpp"
@@ -146,6 +147,47 @@ TEST(Detector, NothingToFind) {
   EXPECT_FALSE(r.failure.empty());
   EXPECT_GE(r.iterations, 1);
   EXPECT_FALSE(detector.detect(cv::Mat()).found);
+}
+
+// Two dark discs on a white face, fronto-parallel at 150 mm: the marker when
+// their sizes and spacing are the marker's; `spacing` and `large_mm` change them.
+cv::Mat two_discs(double spacing_mm, double large_mm) {
+  cv::Mat img(1200, 1920, CV_8U, cv::Scalar(220));
+  const double px_per_mm = 2048.0 / 150, shift = 16;
+  auto disc = [&](double x_mm, double d_mm) {
+    const cv::Point c(static_cast<int>((959.5 + x_mm * px_per_mm) * shift),
+                      static_cast<int>(599.5 * shift));
+    cv::circle(img, c, static_cast<int>(d_mm / 2 * px_per_mm * shift), cv::Scalar(40), -1,
+               cv::LINE_AA, 4);
+  };
+  disc(-spacing_mm / 2, 8);
+  disc(spacing_mm / 2, large_mm);
+  cv::GaussianBlur(img, img, cv::Size(0, 0), 0.8);
+  return img;
+}
+
+// A found reply is one whose measured answer fits the marker: a pair whose
+// spacing or size is wrong at the pose it implies is refused, with the check
+// that failed; so is one below min_confidence.
+TEST(Detector, RefusesWhatTheChecksDoNotConfirm) {
+  Fixture f;
+  const auto k = f.intrinsics();
+  const mechatag::Detector detector(f.config);
+  const auto marker = detector.detect(two_discs(15, 10), k);
+  ASSERT_TRUE(marker.found) << marker.failure;
+  EXPECT_GT(marker.confidence, f.config.detector.min_confidence);
+  for (const auto& [spacing, large] : {std::pair{17.5, 10.0}, std::pair{15.0, 11.5}}) {
+    const auto r = detector.detect(two_discs(spacing, large), k);
+    EXPECT_FALSE(r.found) << spacing << " mm apart, large " << large << " mm";
+    EXPECT_FALSE(r.failure.empty());
+    EXPECT_TRUE(r.holes.empty());
+    EXPECT_FALSE(mechatag::to_proto(r).pose.has_value());
+  }
+  auto strict = f.config;
+  strict.detector.min_confidence = 0.999;
+  const auto r = mechatag::Detector(strict).detect(two_discs(15, 10), k);
+  EXPECT_FALSE(r.found);
+  EXPECT_NE(r.failure.find("min_confidence"), std::string::npos) << r.failure;
 }
 
 TEST(DetectorConfig, OverridesAreCheckedAndNamed) {

@@ -53,7 +53,9 @@ TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
       const auto s = mechatag::dev::score(r, t);
       EXPECT_FALSE(s.wrong) << t.image << (noisy ? " (noise)" : "") << ": found with a hole "
                             << s.max_error_px << " px off";
-      if (!r.found) EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
+      if (!r.found) {
+        EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
+      }
       cases[t.case_name][noisy].add(s, t.image);
     }
   }
@@ -61,7 +63,9 @@ TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
     ASSERT_TRUE(cases.count(name)) << name;
     const auto& n = cases[name][1];
     EXPECT_GE(n.rr(), floors.min_rr) << name;
-    if (!n.errors_px.empty()) EXPECT_LE(n.mean_error_px(), floors.max_mean_px) << name;
+    if (!n.errors_px.empty()) {
+      EXPECT_LE(n.mean_error_px(), floors.max_mean_px) << name;
+    }
     std::printf("%-5s RR clean %.0f%% noise %.0f%%, mean err noise %.3f px\n", name.c_str(),
                 100 * cases[name][0].rr(), 100 * n.rr(), n.mean_error_px());
   }
