@@ -142,4 +142,54 @@ double CaseScore::max_error_px() const {
   return errors_px.empty() ? NAN : *std::max_element(errors_px.begin(), errors_px.end());
 }
 
+namespace {
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  const auto k = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+double bilinear(const cv::Mat& g, double x, double y) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= g.cols || y0 + 1 >= g.rows) return NAN;
+  const double fx = x - x0, fy = y - y0;
+  auto at = [&](int yy, int xx) { return static_cast<double>(g.at<std::uint8_t>(yy, xx)); };
+  return (1 - fy) * ((1 - fx) * at(y0, x0) + fx * at(y0, x0 + 1)) +
+         fy * ((1 - fx) * at(y0 + 1, x0) + fx * at(y0 + 1, x0 + 1));
+}
+
+}  // namespace
+
+RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r) {
+  std::vector<double> face, inside, grad;
+  const int rays = 360;
+  for (int i = 0; i < rays; ++i) {
+    const double t = 2 * CV_PI * i / rays, cx = std::cos(t), sy = std::sin(t);
+    for (double f = 0.55; f <= 0.8; f += 0.05)
+      inside.push_back(bilinear(gray, c.x + f * r * cx, c.y + f * r * sy));
+    for (double f = 1.15; f <= 1.4; f += 0.05)
+      face.push_back(bilinear(gray, c.x + f * r * cx, c.y + f * r * sy));
+    double best = 0;
+    for (double s = 0.9 * r; s <= 1.1 * r; s += 0.5) {
+      const double a = bilinear(gray, c.x + (s - 0.5) * cx, c.y + (s - 0.5) * sy);
+      const double b = bilinear(gray, c.x + (s + 0.5) * cx, c.y + (s + 0.5) * sy);
+      if (!std::isnan(a) && !std::isnan(b)) best = std::max(best, std::abs(b - a));
+    }
+    grad.push_back(best);
+  }
+  auto finite = [](std::vector<double> v) {
+    v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return std::isnan(x); }), v.end());
+    return v;
+  };
+  RimStats st;
+  st.face = quantile(finite(face), 0.5);
+  st.inside = quantile(finite(inside), 0.5);
+  st.contrast = (st.face - st.inside) / std::max(st.face, 1.0);
+  st.gradient = quantile(grad, 0.5);
+  st.gradient_spread = (quantile(grad, 0.75) - quantile(grad, 0.25)) / std::max(st.gradient, 1e-9);
+  return st;
+}
+
 }  // namespace raf::mechatag::dev

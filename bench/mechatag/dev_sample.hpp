@@ -79,4 +79,15 @@ struct CaseScore {
   double max_error_px() const;
 };
 
+// The realism check's statistics of one hole (clean image, true rim taken as
+// a circle of radius r about c): the face's and the inside's median grey
+// (annuli 1.15-1.4 r and 0.55-0.8 r), their contrast (face - inside) / face,
+// and the rim's gradient: the median over rays of the strongest |dI/dr|
+// within 0.1 r of the rim, with its spread (quartile range / median: a rim
+// whose edge comes and goes round the hole, as under a side light).
+struct RimStats {
+  double face = 0, inside = 0, contrast = 0, gradient = 0, gradient_spread = 0;
+};
+RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r);
+
 }  // namespace raf::mechatag::dev
