@@ -1,0 +1,195 @@
+#include "dev_sample.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <opencv2/core/persistence.hpp>
+
+#include "raf/json_file.hpp"
+
+namespace raf::mechatag::dev {
+
+std::filesystem::path default_dir() {
+  if (const char* env = std::getenv("RAF_MECHATAG_DEV"); env && *env) return env;
+  return std::filesystem::path(RAF_SOURCE_DIR) / ".." / "shared" / "data" / "mechatag-dev";
+}
+
+namespace {
+
+Result<CameraIntrinsics> load_calibration(const std::filesystem::path& file) {
+  try {
+    cv::FileStorage fs(file.string(), cv::FileStorage::READ);
+    if (!fs.isOpened()) return make_error(file.string() + ": cannot open");
+    cv::Mat K, d;
+    fs["camera_matrix"] >> K;
+    fs["distortion_coefficients"] >> d;
+    if (K.rows != 3 || K.cols != 3) return make_error(file.string() + ": no camera_matrix");
+    CameraIntrinsics k;
+    K.convertTo(K, CV_64F);
+    k.K = cv::Matx33d(K);
+    d.convertTo(d, CV_64F);
+    k.dist.assign(d.begin<double>(), d.end<double>());
+    return k;
+  } catch (const cv::Exception& e) {
+    return make_error(file.string() + ": " + e.what());
+  }
+}
+
+}  // namespace
+
+Result<DevSample> load(const std::filesystem::path& dir) {
+  DevSample s;
+  s.dir = dir;
+  auto k = load_calibration(dir / "camera.yaml");
+  if (!k) return k.error();
+  s.calibration = *k;
+  auto doc = load_json_file(dir / "truth.json");
+  if (!doc) return doc.error();
+  try {
+    for (const auto& im : doc->at("images")) {
+      TruthImage t;
+      t.image = im.at("image").get<std::string>();
+      t.case_name = im.at("case").get<std::string>();
+      t.sweep = im.value("sweep", "");
+      t.distance_mm = im.value("distance_mm", 0.0);
+      t.axis = im.value("axis", "");
+      t.angle_deg = im.value("angle_deg", 0.0);
+      for (const auto& h : im.at("holes")) {
+        const auto& c = h.at("center_px");
+        const auto& ec = h.at("ellipse_center_px");
+        const auto& ea = h.at("ellipse_axes_px");
+        t.holes.push_back({h.at("role").get<std::string>(),
+                           {c.at(0), c.at(1)},
+                           {ec.at(0), ec.at(1)},
+                           {ea.at(0), ea.at(1)}});
+      }
+      s.images.push_back(std::move(t));
+    }
+  } catch (const Json::exception& e) {
+    return make_error((dir / "truth.json").string() + ": " + e.what());
+  }
+  if (s.images.empty()) return make_error((dir / "truth.json").string() + ": no images");
+  return s;
+}
+
+cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed) {
+  CV_Assert(clean.type() == CV_8UC1);
+  cv::RNG rng(seed);
+  cv::Mat out(clean.size(), CV_8UC1);
+  for (int y = 0; y < clean.rows; ++y) {
+    const auto* in = clean.ptr<std::uint8_t>(y);
+    auto* o = out.ptr<std::uint8_t>(y);
+    for (int x = 0; x < clean.cols; ++x) {
+      const double v = in[x] + rng.gaussian(std::sqrt(0.5 * in[x] + 3.0));
+      o[x] = static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
+    }
+  }
+  return out;
+}
+
+std::uint64_t noise_seed(std::size_t image_index) {
+  return 0x6d65636861ULL + image_index;
+}
+
+ImageScore score(const DetectionResult& r, const TruthImage& truth) {
+  ImageScore s;
+  s.found = r.found;
+  s.holes = static_cast<int>(truth.holes.size());
+  s.confidence = r.confidence;
+  s.ms = r.times.total_ms;
+  s.failure = r.failure;
+  if (!r.found) return s;
+  for (const auto& t : truth.holes) {
+    const auto it = std::find_if(r.holes.begin(), r.holes.end(),
+                                 [&](const HoleDetection& h) { return h.role == t.role; });
+    if (it == r.holes.end()) {
+      s.wrong = true;
+      continue;
+    }
+    const double e = cv::norm(it->center_px - t.center_px);
+    s.max_error_px = std::max(s.max_error_px, e);
+    if (e <= kRecognisedPx) {
+      ++s.recognised;
+      s.errors_px.push_back(e);
+    } else {
+      s.wrong = true;
+    }
+  }
+  return s;
+}
+
+void CaseScore::add(const ImageScore& s, const std::string& image) {
+  ++images;
+  found += s.found;
+  wrong += s.wrong;
+  holes += s.holes;
+  recognised += s.recognised;
+  errors_px.insert(errors_px.end(), s.errors_px.begin(), s.errors_px.end());
+  ms.push_back(s.ms);
+  if (!s.found) failures.push_back(image + ": " + s.failure);
+  if (s.wrong)
+    failures.push_back(image + ": wrong answer, " + std::to_string(s.max_error_px) + " px off");
+}
+
+double CaseScore::mean_error_px() const {
+  if (errors_px.empty()) return NAN;
+  double sum = 0;
+  for (double e : errors_px) sum += e;
+  return sum / static_cast<double>(errors_px.size());
+}
+
+double CaseScore::max_error_px() const {
+  return errors_px.empty() ? NAN : *std::max_element(errors_px.begin(), errors_px.end());
+}
+
+namespace {
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  const auto k = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+double bilinear(const cv::Mat& g, double x, double y) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= g.cols || y0 + 1 >= g.rows) return NAN;
+  const double fx = x - x0, fy = y - y0;
+  auto at = [&](int yy, int xx) { return static_cast<double>(g.at<std::uint8_t>(yy, xx)); };
+  return (1 - fy) * ((1 - fx) * at(y0, x0) + fx * at(y0, x0 + 1)) +
+         fy * ((1 - fx) * at(y0 + 1, x0) + fx * at(y0 + 1, x0 + 1));
+}
+
+}  // namespace
+
+RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r) {
+  std::vector<double> face, inside, grad;
+  const int rays = 360;
+  for (int i = 0; i < rays; ++i) {
+    const double t = 2 * CV_PI * i / rays, cx = std::cos(t), sy = std::sin(t);
+    for (double f = 0.55; f <= 0.8; f += 0.05)
+      inside.push_back(bilinear(gray, c.x + f * r * cx, c.y + f * r * sy));
+    for (double f = 1.15; f <= 1.4; f += 0.05)
+      face.push_back(bilinear(gray, c.x + f * r * cx, c.y + f * r * sy));
+    double best = 0;
+    for (double s = 0.9 * r; s <= 1.1 * r; s += 0.5) {
+      const double a = bilinear(gray, c.x + (s - 0.5) * cx, c.y + (s - 0.5) * sy);
+      const double b = bilinear(gray, c.x + (s + 0.5) * cx, c.y + (s + 0.5) * sy);
+      if (!std::isnan(a) && !std::isnan(b)) best = std::max(best, std::abs(b - a));
+    }
+    grad.push_back(best);
+  }
+  auto finite = [](std::vector<double> v) {
+    v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return std::isnan(x); }), v.end());
+    return v;
+  };
+  RimStats st;
+  st.face = quantile(finite(face), 0.5);
+  st.inside = quantile(finite(inside), 0.5);
+  st.contrast = (st.face - st.inside) / std::max(st.face, 1.0);
+  st.gradient = quantile(grad, 0.5);
+  st.gradient_spread = (quantile(grad, 0.75) - quantile(grad, 0.25)) / std::max(st.gradient, 1e-9);
+  return st;
+}
+
+}  // namespace raf::mechatag::dev
