@@ -3,7 +3,8 @@
 add_executable(bench_camera bench_camera.cpp)
 target_link_libraries(bench_camera PRIVATE raf_camera raf_sim raf_runtime CLI11::CLI11 raf_warnings)
 target_compile_definitions(bench_camera PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}")
-# The speed targets in ctest, as ratios measured in the same run (3 renders,
-# 10 pipeline frames, plain detectMarkers on 4 of them per resolution; ~15 s).
+# The targets in ctest, as ratios measured in the same run: static, a moving
+# robot at 2, 10 and 30 fps and stills at both resolutions, short windows
+# (about 1-2 minutes on a loaded 2-core machine).
 add_test(NAME bench_camera_check COMMAND bench_camera --check)
-set_tests_properties(bench_camera_check PROPERTIES LABELS bench TIMEOUT 180)
+set_tests_properties(bench_camera_check PROPERTIES LABELS bench TIMEOUT 600)

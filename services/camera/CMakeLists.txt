@@ -6,6 +6,7 @@
 add_library(raf_camera
   src/dictionary.cpp
   src/marker_detector.cpp
+  src/change_detector.cpp
   src/extrinsics.cpp
   src/part_pose.cpp
   src/smoothing.cpp

@@ -80,6 +80,7 @@ TEST_F(PipelineTest, KnockedCameraRecoversInTheNextFrame) {
   expect_pose(d0, before, 3.0);
   const auto d1 =
       pipeline->process(test::render(field, truth, parts.marker_size_mm, after), 1, 33'000'000);
+  EXPECT_TRUE(pipeline->detector().last_was_full_search());  // most of the image changed
   expect_pose(d1, after, 3.0);
   expect_parts(d1, truth, 1.5, 3.0);
 }
@@ -119,6 +120,77 @@ TEST_F(PipelineTest, TrackingSkipsFullSearchesAndKeepsTheResults) {
     expect_parts(d, truth, 1.5, 3.0);
   }
   EXPECT_EQ(pipeline->detector().full_searches(), 1);
+}
+
+// Whole-frame searches are scheduled in capture time: five seconds of a
+// still scene get the same number at 2 fps as at 30 fps, in the frame that
+// is due (in_background false) or on the worker (true).
+TEST_F(PipelineTest, FullSearchScheduleIsInCaptureTimeNotFrames) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const cv::Mat image = test::render(field, truth, parts.marker_size_mm, cam);
+  for (const bool in_background : {false, true}) {
+    for (const double fps : {2.0, 30.0}) {
+      PipelineSettings s;
+      s.smoothing_enabled = false;
+      s.detector.full_search_interval_ms = 1000;
+      s.detector.full_search_in_background = in_background;
+      auto pipeline = std::move(CameraPipeline::create(field, parts, k, s).value());
+      const int frames = int(std::lround(5 * fps));  // t = 0 .. 5 s - one frame
+      for (int i = 0; i < frames; ++i) {
+        const auto d = pipeline->process(image, i, std::int64_t(std::llround(i * 1e9 / fps)));
+        pipeline->detector().wait_for_background_search();
+        ASSERT_EQ(d.parts.size(), truth.size()) << fps << " fps, frame " << i;
+      }
+      const auto st = pipeline->detector().stats();
+      // The first frame, then one due at 1, 2, 3 and 4 s.
+      EXPECT_EQ(st.full_searches + st.background_full_searches, 5) << fps << " fps";
+      EXPECT_EQ(st.background_full_searches, in_background ? 4 : 0) << fps << " fps";
+    }
+  }
+}
+
+// A part put down on a still scene is reported in the frame it appears,
+// found where the image changed (no whole-frame search is due: the
+// interval is a minute), at 2 fps and at 30 fps; one hidden for a second is
+// found again in the frame it is uncovered.
+TEST_F(PipelineTest, APartPutDownOrUncoveredIsReportedInThatFrame) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const std::vector<test::SyntheticPart> before(truth.begin(), truth.begin() + 3);
+  const cv::Mat without = test::render(field, before, parts.marker_size_mm, cam);
+  const cv::Mat with = test::render(field, truth, parts.marker_size_mm, cam);
+  for (const double fps : {2.0, 30.0}) {
+    PipelineSettings s;
+    s.smoothing_enabled = false;
+    s.detector.full_search_interval_ms = 60'000;
+    auto pipeline = std::move(CameraPipeline::create(field, parts, k, s).value());
+    const auto t = [&](int i) { return std::int64_t(std::llround(i * 1e9 / fps)); };
+    const int second = int(fps);
+    int i = 0;
+    for (; i < 3; ++i) EXPECT_EQ(pipeline->process(without, i, t(i)).parts.size(), 3u) << fps;
+    // Put down: in this frame, without a full search.
+    auto d = pipeline->process(with, i, t(i));
+    EXPECT_FALSE(pipeline->detector().last_was_full_search()) << fps;
+    expect_parts(d, truth, 1.5, 3.0);
+    // Hidden for a second (a robot over it), then uncovered.
+    for (++i; i < 4 + second; ++i) EXPECT_EQ(pipeline->process(without, i, t(i)).parts.size(), 3u);
+    d = pipeline->process(with, i, t(i));
+    EXPECT_FALSE(pipeline->detector().last_was_full_search()) << fps;
+    expect_parts(d, truth, 1.5, 3.0);
+    EXPECT_EQ(pipeline->detector().full_searches(), 1) << fps;  // the first frame's only
+    EXPECT_GE(pipeline->detector().stats().region_searches, 2) << fps;
+  }
+}
+
+TEST_F(PipelineTest, CaptureTimeGoingBackStartsAgainWithAFullSearch) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const cv::Mat image = test::render(field, truth, parts.marker_size_mm, cam);
+  auto pipeline = make(k);
+  pipeline->process(image, 0, 5'000'000'000);
+  pipeline->process(image, 1, 5'100'000'000);
+  EXPECT_FALSE(pipeline->detector().last_was_full_search());
+  const auto d = pipeline->process(image, 0, 0);  // a recording looped
+  EXPECT_TRUE(pipeline->detector().last_was_full_search());
+  expect_parts(d, truth, 1.5, 3.0);
 }
 
 TEST_F(PipelineTest, PlanarPoseFromExactCornersIsExact) {

@@ -81,5 +81,26 @@ TEST(Smoothing, SettingsFromServicesJson) {
   EXPECT_NE(e.error().message.find("median"), std::string::npos);
 }
 
+TEST(Smoothing, DetectorScheduleIsInTimeAndTheFrameCountIsRefused) {
+  auto services = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/services.json");
+  ASSERT_TRUE(services.ok());
+  Json j = *services;
+  j["camera"]["detector"] = {{"full_search_interval_ms", 500}, {"full_search_in_background", false}};
+  auto s = load_camera_settings(j, "services.json");
+  ASSERT_TRUE(s.ok()) << s.error().message;
+  EXPECT_DOUBLE_EQ(s->pipeline.detector.full_search_interval_ms, 500);
+  EXPECT_FALSE(s->pipeline.detector.full_search_in_background);
+  j["camera"]["detector"] = {{"full_search_every", 15}};
+  auto e = load_camera_settings(j, "services.json");
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.error().message.find("camera.detector.full_search_every"), std::string::npos)
+      << e.error().message;
+  EXPECT_NE(e.error().message.find("full_search_interval_ms"), std::string::npos);
+  j["camera"]["detector"] = {{"full_search_interval_ms", 0}};
+  e = load_camera_settings(j, "services.json");
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.error().message.find("must be > 0"), std::string::npos) << e.error().message;
+}
+
 }  // namespace
 }  // namespace raf::camera

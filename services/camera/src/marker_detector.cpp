@@ -1,6 +1,7 @@
 #include "raf/camera/marker_detector.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
@@ -34,10 +35,88 @@ cv::Point2f unscale(const cv::Point2f& p, double scale, cv::Point2f offset) {
           static_cast<float>((p.y + 0.5) / scale - 0.5) + offset.y};
 }
 
+
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Rectangles that overlap become their union, until none overlap.
+std::vector<cv::Rect> merge_overlapping(std::vector<cv::Rect> rects) {
+  for (bool merged = true; merged;) {
+    merged = false;
+    for (std::size_t i = 0; i < rects.size() && !merged; ++i)
+      for (std::size_t j = i + 1; j < rects.size() && !merged; ++j)
+        if ((rects[i] & rects[j]).area() > 0) {
+          rects[i] |= rects[j];
+          rects.erase(rects.begin() + std::ptrdiff_t(j));
+          merged = true;
+        }
+  }
+  return rects;
+}
+
+// A region of the frame placed, scaled, in a mosaic.
+struct Tile {
+  cv::Rect source;  // in the frame
+  cv::Rect placed;  // in the mosaic
+  double scale;
+};
+
+cv::Mat make_mosaic(const cv::Mat& gray, const std::vector<Tile>& tiles, int height, int gap) {
+  int width = 0;
+  for (const auto& t : tiles) width = std::max(width, t.placed.x + t.placed.width + gap);
+  cv::Mat mosaic(height, width, CV_8UC1, cv::Scalar(128));
+  for (const auto& t : tiles) {
+    cv::Mat dst = mosaic(t.placed);
+    if (t.scale < 1.0)
+      cv::resize(gray(t.source), dst, t.placed.size(), 0, 0, cv::INTER_AREA);
+    else
+      gray(t.source).copyTo(dst);
+  }
+  return mosaic;
+}
+
+// Markers found in a mosaic, back in frame pixels; one per id and place.
+std::vector<DetectedMarker> markers_from_mosaic(std::vector<DetectedMarker> in_mosaic,
+                                                const std::vector<Tile>& tiles) {
+  std::vector<DetectedMarker> found;
+  for (auto m : in_mosaic) {
+    const cv::Point2f c = (m.corners[0] + m.corners[2]) * 0.5f;
+    const auto tile = std::find_if(tiles.begin(), tiles.end(),
+                                   [&](const Tile& t) { return t.placed.contains(c); });
+    if (tile == tiles.end()) continue;
+    const cv::Point2f offset(float(tile->source.x), float(tile->source.y));
+    for (auto& p : m.corners)
+      p = unscale(p - cv::Point2f(float(tile->placed.x), float(tile->placed.y)), tile->scale,
+                  offset);
+    // Neighbouring regions may both see one marker; keep it once.
+    const bool duplicate = std::any_of(found.begin(), found.end(), [&](const DetectedMarker& f) {
+      return f.id == m.id && cv::norm(f.corners[0] - m.corners[0]) < 3;
+    });
+    if (!duplicate) found.push_back(m);
+  }
+  return found;
+}
+
 }  // namespace
 
+// The worker thread of the scheduled full search: one job at a time, on a
+// copy of the frame (the caller may reuse its buffer).
+struct MarkerDetector::Worker {
+  std::mutex mutex;
+  std::condition_variable wake, idle;
+  cv::Mat job;
+  std::int64_t job_t_ns = 0;
+  bool busy = false, stop = false;
+  std::optional<std::vector<DetectedMarker>> result;
+  std::int64_t result_t_ns = 0;
+  int searches = 0;
+  double ms = 0;
+  std::thread thread;
+};
+
 MarkerDetector::MarkerDetector(cv::Ptr<cv::aruco::Dictionary> dictionary, DetectorSettings settings)
-    : dictionary_(std::move(dictionary)), settings_(settings) {
+    : dictionary_(std::move(dictionary)), settings_(settings), changes_(settings.change) {
   plain_params_ = cv::aruco::DetectorParameters::create();
   // Full search on the decimated image: markers there are 12-80 px wide, so
   // two threshold windows cover them instead of the default three.
@@ -56,36 +135,250 @@ MarkerDetector::MarkerDetector(cv::Ptr<cv::aruco::Dictionary> dictionary, Detect
   roi_params_->minDistanceToBorder = 1;
 }
 
-void MarkerDetector::reset() {
-  previous_.clear();
-  frames_since_full_ = 0;
+MarkerDetector::~MarkerDetector() {
+  if (!worker_) return;
+  {
+    std::lock_guard lock(worker_->mutex);
+    worker_->stop = true;
+  }
+  worker_->wake.notify_all();
+  worker_->thread.join();
 }
 
-std::vector<DetectedMarker> MarkerDetector::detect(const cv::Mat& gray) {
-  std::vector<DetectedMarker> found;
+void MarkerDetector::wait_for_background_search() {
+  if (!worker_) return;
+  std::unique_lock lock(worker_->mutex);
+  worker_->idle.wait(lock, [&] { return !worker_->busy; });
+}
+
+void MarkerDetector::reset() {
+  wait_for_background_search();
+  if (worker_) {
+    std::lock_guard lock(worker_->mutex);
+    worker_->result.reset();
+  }
+  tracks_.clear();
+  changes_.reset();
+  t_last_ns_.reset();
+  t_last_full_ns_.reset();
+}
+
+DetectorStats MarkerDetector::stats() const {
+  DetectorStats s = stats_;
+  if (worker_) {
+    std::lock_guard lock(worker_->mutex);
+    s.background_full_searches = worker_->searches;
+    s.background_full_search_ms = worker_->ms;
+  }
+  return s;
+}
+
+std::vector<DetectedMarker> MarkerDetector::detect(const cv::Mat& gray, std::int64_t t_ns) {
+  ++stats_.frames;
   last_full_ = true;
   if (settings_.plain) {
-    found = detect_in(gray, plain_params_);
+    auto found = detect_in(gray, plain_params_);
     if (settings_.subpixel) refine_corners(gray, found);
-    ++full_searches_;
+    ++stats_.full_searches;
     return found;
   }
-  const bool may_track = settings_.tracking && !previous_.empty() &&
-                         frames_since_full_ + 1 < std::max(1, settings_.full_search_every);
-  if (may_track) {
-    found = tracked_search(gray);
-    const double kept = double(found.size()) / double(previous_.size());
-    last_full_ = kept < settings_.min_tracked_fraction;
+  if (!settings_.tracking) {
+    ++stats_.full_searches;
+    return full_search(gray);
   }
-  if (last_full_) {
+  if (t_last_ns_ && t_ns < *t_last_ns_) reset();  // a new recording, a loop
+  t_last_ns_ = t_ns;
+  adopt_background_result();
+  auto step = std::chrono::steady_clock::now();
+  const Changes changes = changes_.update(gray, t_ns);
+  stats_.change_ms += ms_since(step);
+  const bool moved = changes.camera_moved(changes_.settings()) || !t_last_full_ns_;
+  const bool due =
+      t_last_full_ns_ && double(t_ns - *t_last_full_ns_) * 1e-6 >= settings_.full_search_interval_ms;
+  const bool background = settings_.full_search_in_background && std::thread::hardware_concurrency() > 1;
+
+  std::optional<std::vector<DetectedMarker>> found;
+  if (!moved && !(due && !background)) found = track(gray, t_ns, changes);
+  if (!found) {
+    step = std::chrono::steady_clock::now();
     found = full_search(gray);
-    frames_since_full_ = 0;
-    ++full_searches_;
-  } else {
-    ++frames_since_full_;
+    stats_.full_ms += ms_since(step);
+    ++stats_.full_searches;
+    t_last_full_ns_ = t_ns;
+    update_tracks(*found, t_ns, moved);
+    return *found;
   }
-  previous_ = found;
+  last_full_ = false;
+  update_tracks(*found, t_ns, false);
+  if (due) start_background_search(gray, t_ns);
+  return *found;
+}
+
+// Tracking, changed regions and lost markers; nullopt when the frame needs a
+// full search instead (most tracked markers gone, or regions as large as
+// the frame).
+std::optional<std::vector<DetectedMarker>> MarkerDetector::track(const cv::Mat& gray,
+                                                                 std::int64_t t_ns,
+                                                                 const Changes& changes) {
+  std::vector<DetectedMarker> previous;
+  double largest_side = 0;
+  for (const auto& [id, t] : tracks_) {
+    if (t.seen_last_frame) previous.push_back(t.marker);
+    largest_side = std::max(largest_side, side_px(t.marker));
+  }
+  std::vector<DetectedMarker> found;
+  auto step = std::chrono::steady_clock::now();
+  if (!previous.empty()) found = tracked_search(gray, previous);
+  stats_.tracked_ms += ms_since(step);
+  if (previous.size() >= 4 &&
+      double(found.size()) < settings_.min_tracked_fraction * double(previous.size()))
+    return std::nullopt;
+
+  // A marker that appeared changed as a whole (its black border and cells
+  // against what was there); the region around it needs the threshold
+  // window's context and the quiet zone: half the largest marker seen (or
+  // 1.5 % of the width), at least 12 px.
+  const cv::Rect frame(0, 0, gray.cols, gray.rows);
+  const int grow =
+      std::max(12, int(std::ceil(0.5 * (largest_side > 0 ? largest_side : 0.03 * gray.cols))));
+  std::vector<cv::Rect> regions = lost_regions(t_ns, found, gray.size());
+  for (const auto& r : changes.regions)
+    regions.push_back(cv::Rect(r.x - grow, r.y - grow, r.width + 2 * grow, r.height + 2 * grow) &
+                      frame);
+  regions = merge_overlapping(std::move(regions));
+  double area = 0;
+  for (const auto& r : regions) area += r.area();
+  if (area > settings_.max_region_fraction * double(frame.area())) return std::nullopt;
+  if (regions.empty()) return found;
+  ++stats_.region_searches;
+  stats_.region_fraction += area / double(frame.area());
+  step = std::chrono::steady_clock::now();
+  const auto in_regions = region_search(gray, regions);
+  stats_.region_ms += ms_since(step);
+  for (const auto& m : in_regions) {
+    const bool known = std::any_of(found.begin(), found.end(),
+                                   [&](const DetectedMarker& f) { return f.id == m.id; });
+    if (!known) found.push_back(m);
+  }
   return found;
+}
+
+// Where each marker not found in this frame would be: its last corners moved
+// by its last velocity, grown with the time since it was seen.
+std::vector<cv::Rect> MarkerDetector::lost_regions(std::int64_t t_ns,
+                                                   const std::vector<DetectedMarker>& found,
+                                                   const cv::Size& frame) const {
+  std::vector<cv::Rect> regions;
+  for (const auto& [id, t] : tracks_) {
+    const bool again = std::any_of(found.begin(), found.end(),
+                                   [&, id = id](const DetectedMarker& f) { return f.id == id; });
+    if (again) continue;
+    const double dt_s = double(t_ns - t.t_seen_ns) * 1e-9;
+    const double side = side_px(t.marker);
+    // A marker that stood still is hidden where it was (a robot over it) or
+    // carried away (then it is in the robot's changed region); one that was
+    // moving is looked for along its way, in a region growing with its speed.
+    const double horizon_s = std::min(dt_s, 1.0);
+    const double speed = cv::norm(t.velocity_px_s);
+    const double grow = side * settings_.roi_margin + 4 +
+                        std::min(settings_.lost_max_growth * side, 0.5 * speed * horizon_s);
+    const cv::Point2f shift = t.velocity_px_s * float(horizon_s);
+    cv::Rect2d b = bounds(t.marker);
+    b.x += shift.x, b.y += shift.y;
+    const cv::Rect r(cv::Point(int(std::floor(b.x - grow)), int(std::floor(b.y - grow))),
+                     cv::Point(int(std::ceil(b.x + b.width + grow)),
+                               int(std::ceil(b.y + b.height + grow))));
+    const cv::Rect inside = r & cv::Rect(cv::Point(0, 0), frame);
+    if (inside.area() > 0) regions.push_back(inside);
+  }
+  return regions;
+}
+
+void MarkerDetector::update_tracks(const std::vector<DetectedMarker>& found, std::int64_t t_ns,
+                                   bool forget_lost) {
+  if (forget_lost) tracks_.clear();  // a new view: old positions mean nothing
+  std::map<int, Track> before;
+  before.swap(tracks_);
+  for (const auto& m : found) {
+    if (tracks_.count(m.id)) continue;  // a second marker with one id: keep the first
+    Track t{m, {}, t_ns, true};
+    const auto old = before.find(m.id);
+    if (old != before.end() && old->second.seen_last_frame && t_ns > old->second.t_seen_ns) {
+      const float dt_s = float(double(t_ns - old->second.t_seen_ns) * 1e-9);
+      const cv::Point2f c_now = (m.corners[0] + m.corners[2]) * 0.5f;
+      const cv::Point2f c_then = (old->second.marker.corners[0] + old->second.marker.corners[2]) * 0.5f;
+      t.velocity_px_s = (c_now - c_then) / dt_s;
+    }
+    tracks_[m.id] = t;
+  }
+  for (auto& [id, t] : before) {
+    if (tracks_.count(id)) continue;
+    if (double(t_ns - t.t_seen_ns) * 1e-9 > settings_.lost_search_s) continue;
+    t.seen_last_frame = false;
+    tracks_[id] = t;
+  }
+}
+
+// The worker's markers (from an earlier frame) join this frame's tracking:
+// those not tracked already are searched around where it saw them.
+void MarkerDetector::adopt_background_result() {
+  if (!worker_) return;
+  std::vector<DetectedMarker> result;
+  std::int64_t t_result = 0;
+  {
+    std::lock_guard lock(worker_->mutex);
+    if (!worker_->result) return;
+    result = std::move(*worker_->result);
+    t_result = worker_->result_t_ns;
+    worker_->result.reset();
+  }
+  for (const auto& m : result) {
+    auto it = tracks_.find(m.id);
+    if (it != tracks_.end() && it->second.seen_last_frame) continue;
+    tracks_[m.id] = Track{m, {}, t_result, true};
+  }
+}
+
+void MarkerDetector::start_background_search(const cv::Mat& gray, std::int64_t t_ns) {
+  if (!worker_) {
+    worker_ = std::make_unique<Worker>();
+    worker_->thread = std::thread([this] {
+      Worker& w = *worker_;
+      std::unique_lock lock(w.mutex);
+      while (true) {
+        w.wake.wait(lock, [&] { return w.stop || !w.job.empty(); });
+        if (w.stop) return;
+        const cv::Mat image = std::move(w.job);
+        const std::int64_t t = w.job_t_ns;
+        w.job.release();
+        lock.unlock();
+        const auto start = std::chrono::steady_clock::now();
+        auto markers = full_search(image);
+        const double ms =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count();
+        lock.lock();
+        w.result = std::move(markers);
+        w.result_t_ns = t;
+        ++w.searches;
+        w.ms += ms;
+        w.busy = false;
+        w.idle.notify_all();
+      }
+    });
+  }
+  std::lock_guard lock(worker_->mutex);
+  if (worker_->busy) return;  // still on the last one: try again next frame
+  worker_->job = gray.clone();
+  worker_->job_t_ns = t_ns;
+  worker_->busy = true;
+  t_last_full_ns_ = t_ns;
+  worker_->wake.notify_one();
+}
+
+double MarkerDetector::full_search_scale(const cv::Mat& gray) const {
+  const int max_w = settings_.full_search_max_width;
+  return (max_w > 0 && gray.cols > max_w) ? double(max_w) / gray.cols : 1.0;
 }
 
 std::vector<DetectedMarker> MarkerDetector::detect_in(
@@ -122,18 +415,14 @@ std::vector<DetectedMarker> MarkerDetector::full_search(const cv::Mat& gray) {
 // is ~32 px wide and packed into one mosaic, searched with a single
 // detectMarkers call: per-call overhead (allocation, thread start-up) would
 // otherwise dominate for dozens of small regions.
-std::vector<DetectedMarker> MarkerDetector::tracked_search(const cv::Mat& gray) {
+std::vector<DetectedMarker> MarkerDetector::tracked_search(
+    const cv::Mat& gray, const std::vector<DetectedMarker>& previous) {
   const cv::Rect image_rect(0, 0, gray.cols, gray.rows);
-  struct Tile {
-    cv::Rect source;  // in the frame
-    cv::Rect placed;  // in the mosaic
-    double scale;
-  };
   std::vector<Tile> tiles;
   const int gap = 6, row_width = 1024;
   int x = gap, y = gap, row_height = 0;
   double smallest = 1e9;  // the smallest marker side in the mosaic, px
-  for (const auto& m : previous_) {
+  for (const auto& m : previous) {
     const double side = side_px(m);
     const double grow = settings_.roi_margin * side + 4;
     const cv::Rect2d b = bounds(m);
@@ -152,36 +441,52 @@ std::vector<DetectedMarker> MarkerDetector::tracked_search(const cv::Mat& gray) 
     row_height = std::max(row_height, size.height);
   }
   if (tiles.empty()) return {};
-  int width = 0;
-  for (const auto& t : tiles) width = std::max(width, t.placed.x + t.placed.width + gap);
-  cv::Mat mosaic(y + row_height + gap, width, CV_8UC1, cv::Scalar(128));
-  for (const auto& t : tiles) {
-    cv::Mat dst = mosaic(t.placed);
-    if (t.scale < 1.0)
-      cv::resize(gray(t.source), dst, t.placed.size(), 0, 0, cv::INTER_AREA);
-    else
-      gray(t.source).copyTo(dst);
-  }
+  const cv::Mat mosaic = make_mosaic(gray, tiles, y + row_height + gap, gap);
   // The perimeter gate follows the smallest marker expected (it may have
   // shrunk a little since the last frame), not the mosaic's size.
   auto params = cv::makePtr<cv::aruco::DetectorParameters>(*roi_params_);
   params->minMarkerPerimeterRate = 0.6 * 4 * smallest / std::max(mosaic.cols, mosaic.rows);
-  std::vector<DetectedMarker> found;
-  for (auto m : detect_in(mosaic, params)) {
-    const cv::Point2f c = (m.corners[0] + m.corners[2]) * 0.5f;
-    const auto tile = std::find_if(tiles.begin(), tiles.end(),
-                                   [&](const Tile& t) { return t.placed.contains(c); });
-    if (tile == tiles.end()) continue;
-    const cv::Point2f offset(float(tile->source.x), float(tile->source.y));
-    for (auto& p : m.corners)
-      p = unscale(p - cv::Point2f(float(tile->placed.x), float(tile->placed.y)), tile->scale,
-                  offset);
-    // Neighbouring regions may both see one marker; keep it once.
-    const bool duplicate = std::any_of(found.begin(), found.end(), [&](const DetectedMarker& f) {
-      return f.id == m.id && cv::norm(f.corners[0] - m.corners[0]) < 3;
-    });
-    if (!duplicate) found.push_back(m);
+  auto found = markers_from_mosaic(detect_in(mosaic, params), tiles);
+  if (settings_.subpixel) refine_corners(gray, found);
+  return found;
+}
+
+// Changed and lost regions are searched as the full search would search
+// them: at its scale, with its parameters, all packed into one mosaic and
+// one detectMarkers call.
+std::vector<DetectedMarker> MarkerDetector::region_search(const cv::Mat& gray,
+                                                          const std::vector<cv::Rect>& regions) {
+  const double scale = full_search_scale(gray);
+  // At an integer decimation, crops start on the decimated grid so that
+  // their pixels are the full search's pixels.
+  const int step = std::max(1, int(std::lround(1.0 / scale)));
+  const bool integer_step = std::abs(1.0 / scale - step) < 1e-9;
+  const cv::Rect image_rect(0, 0, gray.cols, gray.rows);
+  std::vector<Tile> tiles;
+  const int gap = 8;
+  int row_width = 1024;
+  for (const auto& r : regions) row_width = std::max(row_width, int(r.width * scale) + 2 * gap + 1);
+  int x = gap, y = gap, row_height = 0;
+  for (cv::Rect r : regions) {
+    if (integer_step && step > 1) {
+      const int x0 = r.x - r.x % step, y0 = r.y - r.y % step;
+      r = cv::Rect(x0, y0, r.width + r.x - x0, r.height + r.y - y0) & image_rect;
+    }
+    const cv::Size size(std::max(1, int(std::lround(r.width * scale))),
+                        std::max(1, int(std::lround(r.height * scale))));
+    if (x + size.width + gap > row_width && x > gap) x = gap, y += row_height + gap, row_height = 0;
+    tiles.push_back({r, cv::Rect(cv::Point(x, y), size), scale});
+    x += size.width + gap;
+    row_height = std::max(row_height, size.height);
   }
+  if (tiles.empty()) return {};
+  const cv::Mat mosaic = make_mosaic(gray, tiles, y + row_height + gap, gap);
+  // The full search's smallest marker, in pixels, as a share of the mosaic.
+  auto params = cv::makePtr<cv::aruco::DetectorParameters>(*full_params_);
+  params->minMarkerPerimeterRate = full_params_->minMarkerPerimeterRate *
+                                   std::max(gray.cols, gray.rows) * scale /
+                                   std::max(mosaic.cols, mosaic.rows);
+  auto found = markers_from_mosaic(detect_in(mosaic, params), tiles);
   if (settings_.subpixel) refine_corners(gray, found);
   return found;
 }

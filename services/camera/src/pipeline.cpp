@@ -68,7 +68,7 @@ proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t fra
   if (image.channels() == 4) cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
   const Intrinsics& k = intrinsics_for(gray.size());
 
-  const auto markers = detector_.detect(gray);
+  const auto markers = detector_.detect(gray, t_capture_ns);
   if (settings_.report_markers) {
     for (const auto& m : markers) {
       const FieldMarker* fm = field_.marker(m.id);

@@ -19,10 +19,30 @@ Result<CameraServiceSettings> load_camera_settings(const Json& services, const s
     if (r.has("detector")) {
       auto d = r.at("detector");
       auto& ds = s.pipeline.detector;
+      // A schedule in frames gives a different guarantee at every frame rate.
+      if (d.has("full_search_every"))
+        d.at("full_search_every")
+            .fail("removed: the full search is scheduled in capture time (full_search_interval_ms)");
       ds.full_search_max_width = d.integer_or("full_search_max_width", ds.full_search_max_width);
-      ds.full_search_every = d.integer_or("full_search_every", ds.full_search_every);
       ds.tracking = d.boolean_or("tracking", ds.tracking);
+      ds.full_search_interval_ms = d.number_or("full_search_interval_ms", ds.full_search_interval_ms);
+      ds.full_search_in_background =
+          d.boolean_or("full_search_in_background", ds.full_search_in_background);
       ds.roi_margin = d.number_or("roi_margin", ds.roi_margin);
+      ds.lost_search_s = d.number_or("lost_search_s", ds.lost_search_s);
+      ds.change.threshold = d.number_or("change_threshold", ds.change.threshold);
+      ds.change.background_time_constant_s =
+          d.number_or("background_time_constant_s", ds.change.background_time_constant_s);
+      if (ds.full_search_max_width < 0) d.at("full_search_max_width").fail("must be >= 0");
+      if (!(ds.full_search_interval_ms > 0 && ds.full_search_interval_ms <= 60'000))
+        d.at("full_search_interval_ms").fail("must be > 0 and at most 60000");
+      if (!(ds.roi_margin >= 0 && ds.roi_margin <= 5)) d.at("roi_margin").fail("must be 0 to 5");
+      if (!(ds.lost_search_s >= 0 && ds.lost_search_s <= 600))
+        d.at("lost_search_s").fail("must be 0 to 600");
+      if (!(ds.change.threshold > 0 && ds.change.threshold < 255))
+        d.at("change_threshold").fail("must be above 0 and below 255");
+      if (!(ds.change.background_time_constant_s > 0 && ds.change.background_time_constant_s <= 3600))
+        d.at("background_time_constant_s").fail("must be above 0 and at most 3600");
     }
   } catch (const KeyError& e) {
     return make_error(where + ": " + e.key + ": " + e.reason);

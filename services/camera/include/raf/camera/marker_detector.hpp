@@ -1,19 +1,45 @@
-// ArUco detection that stays fast on 8 MP frames.
+// ArUco detection that stays fast on 8 MP frames and misses nothing a
+// whole-frame search would find.
 //
 // Plain cv::aruco::detectMarkers thresholds and traces contours over every
 // pixel with three window sizes; on a 3280x2464 frame that costs seconds.
-// This detector does the full search on a decimated image (the markers of
-// the field are still >= ~20 px there) with one threshold window sized for
-// that image, then refines the corners on the full-resolution image with
-// cornerSubPix. Between full searches it only looks in regions around the
-// markers of the previous frame, and falls back to a full search in the same
-// frame when markers go missing (a knocked camera, an occlusion).
+// This detector does its whole-frame ("full") search on a decimated image
+// (the markers of the field are still >= ~20 px there) with two threshold
+// windows sized for that image, then refines the corners on the
+// full-resolution image with cornerSubPix. Between full searches, per frame:
+//
+//  - the markers of the previous frame are searched in small regions around
+//    them (one mosaic, one detectMarkers call);
+//  - where the image changed against a background that adapts to light
+//    (ChangeDetector) and around the predicted position of every marker
+//    that was lost, it searches with the full search's own scale and
+//    parameters, in the same frame: a part put down, uncovered or carried
+//    is found where it appears;
+//  - a camera that moved (most of the image changed) gets a full search in
+//    that frame;
+//  - a full search also runs on a schedule in capture time
+//    (`full_search_interval_ms`), by default on a worker thread beside the
+//    tracking; what it finds joins the next frame's tracking. It bounds the
+//    time to find what changed nothing in the image (a marker that becomes
+//    legible as the light changes slowly).
+//
+// All times are the frames' capture stamps, never the clock: a recording
+// replayed at any speed is processed as it was live, and 2 fps and 30 fps
+// get the same guarantees in seconds.
 #pragma once
 
 #include <array>
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <mutex>
 #include <opencv2/aruco.hpp>
 #include <opencv2/core.hpp>
+#include <optional>
+#include <thread>
 #include <vector>
+
+#include "raf/camera/change_detector.hpp"
 
 namespace raf::camera {
 
@@ -28,46 +54,105 @@ struct DetectorSettings {
   bool plain = false;
   // Full searches run on an image at most this wide (0: never decimate).
   int full_search_max_width = 1700;
-  // With tracking, a full search every this many frames (1: every frame).
-  int full_search_every = 15;
+  // false: a full search on every frame.
   bool tracking = true;
+  // With tracking, a full search at least this often, in capture time.
+  double full_search_interval_ms = 1000;
+  // The scheduled full search runs on a worker thread (the second core)
+  // beside the tracking; false: in the frame that is due (that frame then
+  // takes a full search's time).
+  bool full_search_in_background = true;
   // A tracked region is the marker's box grown by this many marker sizes on each side.
   double roi_margin = 0.4;
-  // Tracking is abandoned for the frame when fewer than this fraction of the
-  // previous frame's markers are found again.
-  double min_tracked_fraction = 0.9;
+  // A lost marker is searched around its predicted position (its last one
+  // moved by its last velocity, for at most a second) for this long, in a
+  // region grown by half the distance it would have moved, up to this many
+  // marker sizes on each side.
+  double lost_search_s = 5.0;
+  double lost_max_growth = 4.0;
+  // A full search in the same frame when fewer than this fraction of the
+  // previous frame's markers are found again (a knocked camera whose image
+  // the change detector did not see as moved).
+  double min_tracked_fraction = 0.5;
+  // Regions covering more than this fraction of the frame: a full search instead.
+  double max_region_fraction = 0.5;
+  ChangeSettings change;
   bool subpixel = true;
+};
+
+// What the detector did, for tests, the benchmark and the logs.
+struct DetectorStats {
+  int frames = 0;
+  int full_searches = 0;             // in the frame (first, moved camera, lost tracking, due)
+  int background_full_searches = 0;  // on the worker thread
+  double background_full_search_ms = 0;  // their summed wall time
+  int region_searches = 0;               // frames with a changed or lost region searched
+  double region_fraction = 0;            // summed fraction of the frame those regions covered
+  // Summed wall time of each step in the frame, ms.
+  double change_ms = 0, tracked_ms = 0, region_ms = 0, full_ms = 0;
 };
 
 class MarkerDetector {
  public:
   MarkerDetector(cv::Ptr<cv::aruco::Dictionary> dictionary, DetectorSettings settings);
+  ~MarkerDetector();
+  MarkerDetector(const MarkerDetector&) = delete;
+  MarkerDetector& operator=(const MarkerDetector&) = delete;
 
-  // gray: CV_8UC1 full-resolution image.
-  std::vector<DetectedMarker> detect(const cv::Mat& gray);
-  // Forget the tracked markers (the next frame does a full search).
+  // gray: CV_8UC1 full-resolution image; t_capture_ns: its capture time
+  // (a time earlier than the previous frame's starts again, as after reset()).
+  std::vector<DetectedMarker> detect(const cv::Mat& gray, std::int64_t t_capture_ns);
+  // Forget the tracked markers and the background (the next frame does a full search).
   void reset();
+  // Blocks until the worker's full search (if one runs) is done; its result
+  // still joins the next frame. For a benchmark that times something else
+  // between frames without the worker beside it.
+  void wait_for_background_search();
 
   // What the last detect() did, for tests and the benchmark.
   bool last_was_full_search() const { return last_full_; }
-  int full_searches() const { return full_searches_; }
+  int full_searches() const { return stats_.full_searches; }
+  DetectorStats stats() const;
 
  private:
+  struct Track {
+    DetectedMarker marker;        // where it was last seen (or predicted by a full search)
+    cv::Point2f velocity_px_s{};  // from its last two sightings
+    std::int64_t t_seen_ns = 0;
+    bool seen_last_frame = false;
+  };
+  struct Worker;
+
   std::vector<DetectedMarker> full_search(const cv::Mat& gray);
-  std::vector<DetectedMarker> tracked_search(const cv::Mat& gray);
+  std::vector<DetectedMarker> tracked_search(const cv::Mat& gray,
+                                             const std::vector<DetectedMarker>& previous);
+  std::vector<DetectedMarker> region_search(const cv::Mat& gray,
+                                            const std::vector<cv::Rect>& regions);
   std::vector<DetectedMarker> detect_in(const cv::Mat& image,
                                         const cv::Ptr<cv::aruco::DetectorParameters>& params) const;
   void refine_corners(const cv::Mat& gray, std::vector<DetectedMarker>& markers) const;
+
+  std::optional<std::vector<DetectedMarker>> track(const cv::Mat& gray, std::int64_t t_ns,
+                                                   const Changes& changes);
+  std::vector<cv::Rect> lost_regions(std::int64_t t_ns, const std::vector<DetectedMarker>& found,
+                                     const cv::Size& frame) const;
+  void update_tracks(const std::vector<DetectedMarker>& found, std::int64_t t_ns, bool forget_lost);
+  void adopt_background_result();
+  void start_background_search(const cv::Mat& gray, std::int64_t t_ns);
+  double full_search_scale(const cv::Mat& gray) const;
 
   cv::Ptr<cv::aruco::Dictionary> dictionary_;
   DetectorSettings settings_;
   cv::Ptr<cv::aruco::DetectorParameters> plain_params_;
   cv::Ptr<cv::aruco::DetectorParameters> full_params_;
   cv::Ptr<cv::aruco::DetectorParameters> roi_params_;
-  std::vector<DetectedMarker> previous_;
-  int frames_since_full_ = 0;
+  ChangeDetector changes_;
+  std::map<int, Track> tracks_;
+  std::optional<std::int64_t> t_last_ns_;
+  std::optional<std::int64_t> t_last_full_ns_;  // when the last full search's frame was captured
   bool last_full_ = false;
-  int full_searches_ = 0;
+  DetectorStats stats_;
+  std::unique_ptr<Worker> worker_;
 };
 
 }  // namespace raf::camera

@@ -1,0 +1,110 @@
+#include "raf/camera/change_detector.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+namespace raf::camera {
+
+namespace {
+
+// The frame's gain against the background: the median ratio over cells
+// bright enough to measure it. A median, so that a robot or a part moving
+// over a third of the image does not move it.
+double median_gain(const cv::Mat& grid, const cv::Mat& background) {
+  std::vector<float> ratios;
+  ratios.reserve(grid.total());
+  for (int y = 0; y < grid.rows; ++y) {
+    const float* g = grid.ptr<float>(y);
+    const float* b = background.ptr<float>(y);
+    for (int x = 0; x < grid.cols; ++x)
+      if (b[x] > 20) ratios.push_back(g[x] / b[x]);
+  }
+  if (ratios.empty()) return 1.0;
+  auto mid = ratios.begin() + std::ptrdiff_t(ratios.size() / 2);
+  std::nth_element(ratios.begin(), mid, ratios.end());
+  return *mid;
+}
+
+}  // namespace
+
+void ChangeDetector::reset() {
+  background_.release();
+  previous_.release();
+  frame_size_ = {};
+  t_last_ns_ = 0;
+}
+
+Changes ChangeDetector::update(const cv::Mat& gray, std::int64_t t_ns) {
+  const int factor = std::max(1, int(std::ceil(double(gray.cols) / settings_.grid_width)));
+  const cv::Size grid_size(std::max(1, gray.cols / factor), std::max(1, gray.rows / factor));
+  // An exact integer factor: OpenCV's fast box average (a fractional one
+  // costs ten times more); the few columns and rows left over are ignored.
+  cv::Mat small, grid;
+  cv::resize(gray(cv::Rect(0, 0, grid_size.width * factor, grid_size.height * factor)), small,
+             grid_size, 0, 0, cv::INTER_AREA);
+  small.convertTo(grid, CV_32F);
+
+  Changes out;
+  if (background_.empty() || gray.size() != frame_size_ || t_ns < t_last_ns_) {
+    background_ = grid.clone();
+    previous_ = grid.clone();
+    frame_size_ = gray.size();
+    t_last_ns_ = t_ns;
+    out.first = true;
+    out.changed_fraction = 1;
+    return out;
+  }
+  const double gain = median_gain(grid, background_);
+  cv::Mat from_background, from_previous, changed;
+  cv::absdiff(grid, background_ * gain, from_background);
+  cv::absdiff(grid, previous_, from_previous);
+  cv::threshold(cv::max(from_background, from_previous), changed, settings_.threshold, 255,
+                cv::THRESH_BINARY);
+  changed.convertTo(changed, CV_8U);
+  out.changed_fraction = double(cv::countNonZero(changed)) / double(changed.total());
+  if (out.camera_moved(settings_)) {
+    // A new view: it is the background from now on (the caller searches
+    // the whole frame), not "changed" for the seconds it would take to fade in.
+    background_ = grid.clone();
+    previous_ = grid;
+    t_last_ns_ = t_ns;
+    return out;
+  }
+
+  // One cell of growth joins the cells of one object and covers a marker
+  // edge that changed by less than the threshold.
+  cv::Mat grown, labels, stats, centroids;
+  cv::dilate(changed, grown, cv::Mat());
+  const int n = cv::connectedComponentsWithStats(grown, labels, stats, centroids, 8, CV_32S);
+  const double sx = factor, sy = factor;
+  const cv::Rect frame(0, 0, gray.cols, gray.rows);
+  for (int i = 1; i < n; ++i) {
+    const cv::Rect cells(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
+                         stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
+    const cv::Rect px(cv::Point(int(std::floor(cells.x * sx)), int(std::floor(cells.y * sy))),
+                      cv::Point(int(std::ceil((cells.x + cells.width) * sx)),
+                                int(std::ceil((cells.y + cells.height) * sy))));
+    out.regions.push_back(px & frame);
+  }
+
+  // Capture time, not frames: the same background at 2 fps and at 30 fps.
+  // Cells that did not change since the previous frame follow faster: where
+  // a robot was and has gone, the floor is the background again within a
+  // second instead of leaving a trail to search; what moves keeps the slow
+  // rate, so that a slowly moving thing still stands out.
+  const double dt_s = double(t_ns - t_last_ns_) * 1e-9;
+  const auto rate = [&](double tau_s) {
+    return std::clamp(1.0 - std::exp(-dt_s / std::max(1e-3, tau_s)), 0.0, 1.0);
+  };
+  cv::Mat still;
+  cv::threshold(from_previous, still, settings_.threshold, 255, cv::THRESH_BINARY_INV);
+  still.convertTo(still, CV_8U);
+  cv::accumulateWeighted(grid, background_, rate(settings_.background_time_constant_s));
+  cv::accumulateWeighted(grid, background_, rate(settings_.settled_time_constant_s), still);
+  previous_ = grid;
+  t_last_ns_ = t_ns;
+  return out;
+}
+
+}  // namespace raf::camera
