@@ -61,7 +61,9 @@ bool measurable(const std::array<cv::Point2d, 4>& c) {
   return true;
 }
 
-cv::Point2d centre(const std::array<cv::Point2d, 4>& c) { return (c[0] + c[2]) * 0.5; }
+cv::Point2d centre(const std::array<cv::Point2d, 4>& c) {
+  return (c[0] + c[2]) * 0.5;
+}
 
 struct Truth {
   std::set<int> parts;  // visible and measurable
@@ -172,7 +174,8 @@ Outcome run_case(const Case& c, const Field& field, const PartsConfig& parts,
     const double plain_ms = ms_since(p0);
     std::vector<std::pair<int, cv::Point2d>> plain_reported;
     for (std::size_t k = 0; k < ids.size(); ++k)
-      plain_reported.emplace_back(ids[k], (cv::Point2d(corners[k][0]) + cv::Point2d(corners[k][2])) * 0.5);
+      plain_reported.emplace_back(ids[k],
+                                  (cv::Point2d(corners[k][0]) + cv::Point2d(corners[k][2])) * 0.5);
     out.plain.add(plain_ms, truth, std::set<int>(ids.begin(), ids.end()),
                   false_ids(truth, plain_reported));
   }
@@ -208,7 +211,8 @@ Json stills_scenario(Json j, const std::string& profile, int views) {
       {{700, 800, 1100}, {0, 0, 0}},   {{-200, 100, 2000}, {0, 0, 0}},
       {{-900, -300, 1200}, {0, 0, 0}}, {{300, -1000, 1400}, {0, 100, 0}}};
   j["fps"] = 1;
-  j["camera"] = {{"profile", profile}, {"eye_mm", kViews[0].first}, {"target_mm", kViews[0].second}};
+  j["camera"] = {
+      {"profile", profile}, {"eye_mm", kViews[0].first}, {"target_mm", kViews[0].second}};
   Json path = Json::array();
   for (int i = 0; i < views; ++i) {
     const auto& v = kViews[std::size_t(i) % kViews.size()];
@@ -358,15 +362,14 @@ int main(int argc, char** argv) {
         c.name.c_str(), static_cast<long long>(c.frames), o.plain.ms.size(), o.plain.mean(),
         o.plain.p99(), 100 * o.plain.rate(), o.plain.found, o.plain.expected, o.plain.false_ids,
         o.pipeline.mean(), o.pipeline.p99(), 100 * o.pipeline.rate(), o.pipeline.found,
-        o.pipeline.expected, o.pipeline.false_ids, 100 * o.pipeline_on_plain_frames.rate(),
-        speedup, o.stats.full_searches, o.stats.background_full_searches,
+        o.pipeline.expected, o.pipeline.false_ids, 100 * o.pipeline_on_plain_frames.rate(), speedup,
+        o.stats.full_searches, o.stats.background_full_searches,
         o.stats.background_full_searches
             ? o.stats.background_full_search_ms / o.stats.background_full_searches
             : 0.0,
         o.stats.region_searches,
         o.stats.region_searches ? 100 * o.stats.region_fraction / o.stats.region_searches : 0.0,
-        o.stats.change_ms / n, o.stats.tracked_ms / n, o.stats.region_ms / n,
-        o.stats.full_ms / n,
+        o.stats.change_ms / n, o.stats.tracked_ms / n, o.stats.region_ms / n, o.stats.full_ms / n,
         o.pipeline.mean() -
             (o.stats.change_ms + o.stats.tracked_ms + o.stats.region_ms + o.stats.full_ms) / n,
         v.ok ? "met" : "NOT met: ", v.why.c_str());

@@ -14,3 +14,8 @@ raf_test(test_camera_sources SOURCES test_sources.cpp LIBS raf_camera_io raf_cam
 raf_test(test_camera_cli SOURCES test_camera_cli.cpp LIBS raf_camera_io raf_camera raf_proto raf_net
          LABELS integration TIMEOUT 180)
 add_dependencies(test_camera_cli raf-camera)
+# A recorded round-3 match at 2 fps (raf-sim frames) through raf-camera's
+# images source and raf-referee --replay (about 1-2 minutes).
+raf_test(test_camera_replay SOURCES test_camera_replay.cpp LIBS raf_camera_io raf_camera
+         LABELS integration TIMEOUT 900)
+add_dependencies(test_camera_replay raf-camera raf-sim raf-referee)

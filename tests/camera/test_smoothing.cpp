@@ -85,7 +85,8 @@ TEST(Smoothing, DetectorScheduleIsInTimeAndTheFrameCountIsRefused) {
   auto services = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/services.json");
   ASSERT_TRUE(services.ok());
   Json j = *services;
-  j["camera"]["detector"] = {{"full_search_interval_ms", 500}, {"full_search_in_background", false}};
+  j["camera"]["detector"] = {{"full_search_interval_ms", 500},
+                             {"full_search_in_background", false}};
   auto s = load_camera_settings(j, "services.json");
   ASSERT_TRUE(s.ok()) << s.error().message;
   EXPECT_DOUBLE_EQ(s->pipeline.detector.full_search_interval_ms, 500);

@@ -35,7 +35,6 @@ cv::Point2f unscale(const cv::Point2f& p, double scale, cv::Point2f offset) {
           static_cast<float>((p.y + 0.5) / scale - 0.5) + offset.y};
 }
 
-
 double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -193,9 +192,10 @@ std::vector<DetectedMarker> MarkerDetector::detect(const cv::Mat& gray, std::int
   const Changes changes = changes_.update(gray, t_ns);
   stats_.change_ms += ms_since(step);
   const bool moved = changes.camera_moved(changes_.settings()) || !t_last_full_ns_;
-  const bool due =
-      t_last_full_ns_ && double(t_ns - *t_last_full_ns_) * 1e-6 >= settings_.full_search_interval_ms;
-  const bool background = settings_.full_search_in_background && std::thread::hardware_concurrency() > 1;
+  const bool due = t_last_full_ns_ &&
+                   double(t_ns - *t_last_full_ns_) * 1e-6 >= settings_.full_search_interval_ms;
+  const bool background =
+      settings_.full_search_in_background && std::thread::hardware_concurrency() > 1;
 
   std::optional<std::vector<DetectedMarker>> found;
   if (!moved && !(due && !background)) found = track(gray, t_ns, changes);
@@ -285,9 +285,9 @@ std::vector<cv::Rect> MarkerDetector::lost_regions(std::int64_t t_ns,
     const cv::Point2f shift = t.velocity_px_s * float(horizon_s);
     cv::Rect2d b = bounds(t.marker);
     b.x += shift.x, b.y += shift.y;
-    const cv::Rect r(cv::Point(int(std::floor(b.x - grow)), int(std::floor(b.y - grow))),
-                     cv::Point(int(std::ceil(b.x + b.width + grow)),
-                               int(std::ceil(b.y + b.height + grow))));
+    const cv::Rect r(
+        cv::Point(int(std::floor(b.x - grow)), int(std::floor(b.y - grow))),
+        cv::Point(int(std::ceil(b.x + b.width + grow)), int(std::ceil(b.y + b.height + grow))));
     const cv::Rect inside = r & cv::Rect(cv::Point(0, 0), frame);
     if (inside.area() > 0) regions.push_back(inside);
   }
@@ -306,7 +306,8 @@ void MarkerDetector::update_tracks(const std::vector<DetectedMarker>& found, std
     if (old != before.end() && old->second.seen_last_frame && t_ns > old->second.t_seen_ns) {
       const float dt_s = float(double(t_ns - old->second.t_seen_ns) * 1e-9);
       const cv::Point2f c_now = (m.corners[0] + m.corners[2]) * 0.5f;
-      const cv::Point2f c_then = (old->second.marker.corners[0] + old->second.marker.corners[2]) * 0.5f;
+      const cv::Point2f c_then =
+          (old->second.marker.corners[0] + old->second.marker.corners[2]) * 0.5f;
       t.velocity_px_s = (c_now - c_then) / dt_s;
     }
     tracks_[m.id] = t;

@@ -22,10 +22,12 @@ Result<CameraServiceSettings> load_camera_settings(const Json& services, const s
       // A schedule in frames gives a different guarantee at every frame rate.
       if (d.has("full_search_every"))
         d.at("full_search_every")
-            .fail("removed: the full search is scheduled in capture time (full_search_interval_ms)");
+            .fail(
+                "removed: the full search is scheduled in capture time (full_search_interval_ms)");
       ds.full_search_max_width = d.integer_or("full_search_max_width", ds.full_search_max_width);
       ds.tracking = d.boolean_or("tracking", ds.tracking);
-      ds.full_search_interval_ms = d.number_or("full_search_interval_ms", ds.full_search_interval_ms);
+      ds.full_search_interval_ms =
+          d.number_or("full_search_interval_ms", ds.full_search_interval_ms);
       ds.full_search_in_background =
           d.boolean_or("full_search_in_background", ds.full_search_in_background);
       ds.roi_margin = d.number_or("roi_margin", ds.roi_margin);
@@ -41,7 +43,8 @@ Result<CameraServiceSettings> load_camera_settings(const Json& services, const s
         d.at("lost_search_s").fail("must be 0 to 600");
       if (!(ds.change.threshold > 0 && ds.change.threshold < 255))
         d.at("change_threshold").fail("must be above 0 and below 255");
-      if (!(ds.change.background_time_constant_s > 0 && ds.change.background_time_constant_s <= 3600))
+      if (!(ds.change.background_time_constant_s > 0 &&
+            ds.change.background_time_constant_s <= 3600))
         d.at("background_time_constant_s").fail("must be above 0 and at most 3600");
     }
   } catch (const KeyError& e) {

@@ -34,10 +34,12 @@ struct ChangeSettings {
 };
 
 struct Changes {
-  bool first = false;           // no background yet (first frame, new size, time went back)
-  double changed_fraction = 0;  // of the grid's cells
+  bool first = false;             // no background yet (first frame, new size, time went back)
+  double changed_fraction = 0;    // of the grid's cells
   std::vector<cv::Rect> regions;  // changed areas in frame pixels (connected cells, one cell grown)
-  bool camera_moved(const ChangeSettings& s) const { return first || changed_fraction > s.moved_fraction; }
+  bool camera_moved(const ChangeSettings& s) const {
+    return first || changed_fraction > s.moved_fraction;
+  }
 };
 
 class ChangeDetector {

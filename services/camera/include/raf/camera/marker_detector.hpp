@@ -83,8 +83,8 @@ struct DetectorSettings {
 // What the detector did, for tests, the benchmark and the logs.
 struct DetectorStats {
   int frames = 0;
-  int full_searches = 0;             // in the frame (first, moved camera, lost tracking, due)
-  int background_full_searches = 0;  // on the worker thread
+  int full_searches = 0;                 // in the frame (first, moved camera, lost tracking, due)
+  int background_full_searches = 0;      // on the worker thread
   double background_full_search_ms = 0;  // their summed wall time
   int region_searches = 0;               // frames with a changed or lost region searched
   double region_fraction = 0;            // summed fraction of the frame those regions covered
