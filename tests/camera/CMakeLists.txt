@@ -15,7 +15,8 @@ raf_test(test_camera_cli SOURCES test_camera_cli.cpp LIBS raf_camera_io raf_came
          LABELS integration TIMEOUT 180)
 add_dependencies(test_camera_cli raf-camera)
 # A recorded round-3 match at 2 fps (raf-sim frames) through raf-camera's
-# images source and raf-referee --replay (about 1-2 minutes).
+# images source and raf-referee --replay (rendering 320 frames dominates:
+# minutes on an idle machine, 15 on a 2-core one loaded 8 times over).
 raf_test(test_camera_replay SOURCES test_camera_replay.cpp LIBS raf_camera_io raf_camera
-         LABELS integration TIMEOUT 900)
+         LABELS integration TIMEOUT 3600)
 add_dependencies(test_camera_replay raf-camera raf-sim raf-referee)

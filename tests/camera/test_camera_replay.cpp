@@ -55,7 +55,7 @@ TEST(CameraReplay, Round3At2FpsEveryVisiblePartInEveryFrameAndScores8) {
         {(bin / "services" / "sim" / "raf-sim").string(), "--scenario", scenario_file.string(),
          "--out", frames.string(), "--config", config.string()},
         dir / "sim.out", dir / "sim.err");
-    ASSERT_EQ(sim.wait(std::chrono::minutes(8)), 0) << sim.err();
+    ASSERT_EQ(sim.wait(std::chrono::minutes(25)), 0) << sim.err();
   }
   // raf-sim stamps from 0 (scenario time); a camera's recording carries
   // wall-clock capture stamps: the same times moved to a day in 2025.
@@ -81,7 +81,7 @@ TEST(CameraReplay, Round3At2FpsEveryVisiblePartInEveryFrameAndScores8) {
                           "images:" + frames.string(), "--intrinsics", intrinsics.string(),
                           "--config", config.string(), "--jsonl", jsonl.string()},
                          dir / "camera.out", dir / "camera.err");
-    ASSERT_EQ(camera.wait(std::chrono::minutes(8)), 0) << camera.err();
+    ASSERT_EQ(camera.wait(std::chrono::minutes(25)), 0) << camera.err();
   }
 
   // A visible part that no search could read in a frame (in frame 38 part
