@@ -160,6 +160,7 @@ void MarkerDetector::reset() {
   changes_.reset();
   t_last_ns_.reset();
   t_last_full_ns_.reset();
+  t_view_ns_.reset();
 }
 
 DetectorStats MarkerDetector::stats() const {
@@ -205,6 +206,7 @@ std::vector<DetectedMarker> MarkerDetector::detect(const cv::Mat& gray, std::int
     stats_.full_ms += ms_since(step);
     ++stats_.full_searches;
     t_last_full_ns_ = t_ns;
+    if (moved) t_view_ns_ = t_ns;
     update_tracks(*found, t_ns, moved);
     return *found;
   }
@@ -333,6 +335,7 @@ void MarkerDetector::adopt_background_result() {
     t_result = worker_->result_t_ns;
     worker_->result.reset();
   }
+  if (t_view_ns_ && t_result < *t_view_ns_) return;  // from before the camera moved
   for (const auto& m : result) {
     auto it = tracks_.find(m.id);
     if (it != tracks_.end() && it->second.seen_last_frame) continue;

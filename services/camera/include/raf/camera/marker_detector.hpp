@@ -150,6 +150,7 @@ class MarkerDetector {
   std::map<int, Track> tracks_;
   std::optional<std::int64_t> t_last_ns_;
   std::optional<std::int64_t> t_last_full_ns_;  // when the last full search's frame was captured
+  std::optional<std::int64_t> t_view_ns_;       // ... and the last one for a camera that moved
   bool last_full_ = false;
   DetectorStats stats_;
   std::unique_ptr<Worker> worker_;
