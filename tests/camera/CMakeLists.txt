@@ -18,3 +18,9 @@ raf_test(test_camera_marker_rescue SOURCES test_marker_rescue.cpp LIBS raf_camer
          raf_runtime LABELS unit TIMEOUT 180)
 raf_test(test_camera_rescue_accuracy SOURCES test_rescue_accuracy.cpp LIBS raf_camera raf_sim
          raf_runtime LABELS accuracy TIMEOUT 600)
+# A recorded round-3 match at 2 fps (raf-sim frames) through raf-camera's
+# images source and raf-referee --replay (rendering 320 frames dominates:
+# minutes on an idle machine, 15 on a 2-core one loaded 8 times over).
+raf_test(test_camera_replay SOURCES test_camera_replay.cpp LIBS raf_camera_io raf_camera
+         LABELS integration TIMEOUT 3600)
+add_dependencies(test_camera_replay raf-camera raf-sim raf-referee)
