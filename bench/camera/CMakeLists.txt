@@ -13,4 +13,6 @@ add_executable(bench_rescue bench_rescue.cpp)
 target_link_libraries(bench_rescue PRIVATE raf_camera raf_sim raf_runtime CLI11::CLI11 raf_warnings)
 target_include_directories(bench_rescue PRIVATE ${RAF_SOURCE_DIR}/tests/camera)
 target_compile_definitions(bench_rescue PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}")
-set_tests_properties(bench_camera_check PROPERTIES LABELS bench TIMEOUT 600)
+# Alone: its ratios are measured in one process, but another test on the
+# second core would slow the background full search it relies on.
+set_tests_properties(bench_camera_check PROPERTIES LABELS bench TIMEOUT 900 RUN_SERIAL ON)
