@@ -7,10 +7,11 @@ namespace raf::referee {
 
 namespace {
 // A stream's first frames are often its slowest (a cold start: the first
-// render or full search, connections): the first few samples lower the
-// offset however much faster they come, and a re-anchoring before this many
-// samples is the stream settling, not a step of the sender's clock.
-constexpr std::uint64_t kWarmupSamples = 3;
+// render or full search, connections; a camera that restarts with another
+// clock is both): the first few samples after the start or a re-anchoring
+// lower the offset however much faster they come, and a re-anchoring before
+// this many samples is the stream settling, not a step of the sender's clock.
+constexpr std::uint64_t kWarmupSamples = 10;
 constexpr std::uint64_t kStepsCountAfterSamples = 10;
 }  // namespace
 
@@ -18,8 +19,7 @@ StampDecision StampMapper::observe(std::int64_t recv_ns, std::int64_t stamp_ns) 
   const std::int64_t delta = recv_ns - stamp_ns;
   if (!stats_.has_offset) return accept(recv_ns, stamp_ns);
   const std::int64_t residual = delta - stats_.offset_ns;  // > 0: later than the fastest path
-  const bool future =
-      residual < -settings_.future_tolerance_ns && stats_.accepted >= kWarmupSamples;
+  const bool future = residual < -settings_.future_tolerance_ns && since_anchor_ >= kWarmupSamples;
   const bool stale = residual > settings_.max_age_ns;
   if (!future && !stale) {
     StampDecision d = accept(recv_ns, stamp_ns);
@@ -59,6 +59,7 @@ StampDecision StampMapper::accept(std::int64_t recv_ns, std::int64_t stamp_ns) {
   last_delta_ns_ = delta;
   stats_.last_age_ns = d.age_ns;
   ++stats_.accepted;
+  ++since_anchor_;
   return d;
 }
 
@@ -99,6 +100,7 @@ StampDecision StampMapper::confirm_jump(std::int64_t recv_ns) {
   }
   window_.clear();
   window_.push_back({recv_ns, offset});
+  since_anchor_ = 0;
   stats_.offset_ns = offset;
   last_delta_ns_.reset();
   // The held samples come first; the last one is this sample itself.

@@ -102,6 +102,7 @@ class StampMapper {
   std::vector<Pending> pending_;  // rejected samples that agree with one another
   bool pending_future_ = false;
   std::optional<std::int64_t> last_delta_ns_;  // of the last accepted sample, for the jitter
+  std::uint64_t since_anchor_ = 0;             // samples accepted since the last (re)anchoring
 };
 
 }  // namespace raf::referee
