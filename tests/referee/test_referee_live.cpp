@@ -501,8 +501,9 @@ TEST(RefereeLive, AFrameFromTheFutureStopsNoPlacementInThisTrialTheNextOrAfterAR
 
   // Trial 1: the frames an hour ahead, one of them 30 s more, one 7.4e9 s
   // more (copies of the frame before, sent right after it).
+  // (After the stream has settled: its first frames set the offset freely.)
   Script s1 = fast_script(raf::wall_ns() + kHour);
-  s1.hold(0.5);
+  s1.hold(1.5);
   const std::size_t k = s1.frames().size();
   s1.move(40, "out1").hold(1.5);
   auto frames = s1.frames();
