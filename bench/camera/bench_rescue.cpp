@@ -76,8 +76,8 @@ int hard_set(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict,
       cv::Mat gray;
       cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
       const auto a = timed([&] { return hard::plain_detect(gray, dict); }, t_plain);
-      const auto b = timed([&] { return det_without.detect(gray); }, t_without);
-      const auto c = timed([&] { return det.detect(gray); }, t_with);
+      const auto b = timed([&] { return det_without.detect(gray, 0); }, t_without);
+      const auto c = timed([&] { return det.detect(gray, 0); }, t_with);
       ++n;
       hard::score(f.truth, a, cells, plain);
       hard::score(f.truth, b, cells, without);
@@ -158,11 +158,11 @@ int normal_frames(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& 
       cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
       // Alternate which goes first, so that neither always has warm caches.
       if (n % 2) {
-        m_with += timed([&] { return det.detect(gray); }, t_with).size();
-        m_without += timed([&] { return det_without.detect(gray); }, t_without).size();
+        m_with += timed([&] { return det.detect(gray, 0); }, t_with).size();
+        m_without += timed([&] { return det_without.detect(gray, 0); }, t_without).size();
       } else {
-        m_without += timed([&] { return det_without.detect(gray); }, t_without).size();
-        m_with += timed([&] { return det.detect(gray); }, t_with).size();
+        m_without += timed([&] { return det_without.detect(gray, 0); }, t_without).size();
+        m_with += timed([&] { return det.detect(gray, 0); }, t_with).size();
       }
     }
     std::printf("| %s (%dx%d, %d frames) | %.1f ms | %.1f ms | x%.3f | %zu / %zu |\n", name,

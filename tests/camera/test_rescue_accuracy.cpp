@@ -35,8 +35,8 @@ TEST(RescueAccuracy, HardSetFoundRateAndNoFalseIds) {
       cv::Mat gray;
       cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
       hard::score(f.truth, hard::plain_detect(gray, dict), cells, p);
-      hard::score(f.truth, det_without.detect(gray), cells, w);
-      hard::score(f.truth, det.detect(gray), cells, r);
+      hard::score(f.truth, det_without.detect(gray, 0), cells, w);
+      hard::score(f.truth, det.detect(gray, 0), cells, r);
     }
     std::printf("  eye (%.0f, %.0f, %.0f): plain %d/%d, detector %d/%d, with rescue %d/%d\n",
                 pose.eye[0], pose.eye[1], pose.eye[2], p.found, p.measurable, w.found, w.measurable,

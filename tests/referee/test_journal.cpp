@@ -154,7 +154,7 @@ std::vector<State> write_round3_journal(const fs::path& file, const Context& ctx
   raf::test::Script script(kT0, raf::test::kStartSlots);
   raf::test::round3_first_half(script, 2);
   raf::test::round3_second_half(script, 2);
-  for (const auto& f : script.frames()) step({"camera", to_frame(f)});
+  for (const auto& f : script.frames()) step({"camera", to_frame(f, f.t_capture_ns)});
   step({"clock", RunStopped{s.now_ns + 1}});
   return after;
 }

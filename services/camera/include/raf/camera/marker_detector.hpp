@@ -40,8 +40,8 @@
 #include <thread>
 #include <vector>
 
-#include "raf/camera/marker_rescue.hpp"
 #include "raf/camera/change_detector.hpp"
+#include "raf/camera/marker_rescue.hpp"
 
 namespace raf::camera {
 
