@@ -722,9 +722,10 @@ TEST(RefereeLive, ACommandFloodLeavesTheStatePublishingAndTheCameraTheirShare) {
     auto d = script.frames().front();
     d.t_capture_ns = raf::wall_ns();
     d.seq = static_cast<std::uint64_t>(++frames);
+    d.frame += frames;  // the state names the last frame it took
     d.stamp_ns = d.t_capture_ns;
     rig.publish_detections(d);
-    if (rig.wait_state(after_frame(d.t_capture_ns), 400ms)) ++seen;
+    if (rig.wait_state(after_frame(d.frame), 400ms)) ++seen;
   }
   flood.join();
   std::printf("command flood: %d requests; %d of %d frames reached referee.state\n", flooded.load(),
