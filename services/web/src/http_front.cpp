@@ -218,15 +218,17 @@ void LimitedHttpServer::serve() {
     if (admit(fd, peer)) continue;
     ++refused_;
     std::lock_guard lock(pending_mutex_);
-    if (static_cast<int>(pending_.size()) >= limits_.max_refused_pending) {
-      // Even the doorman is full: a 503 without reading the request.
+    if (!pending_.empty() && static_cast<int>(pending_.size()) >= limits_.max_refused_pending) {
+      // The doorman is full: the oldest waiting connection makes room (a 503
+      // without reading its request), so that a new one, a health check
+      // among them, is always read.
       send_all(
-          fd,
+          pending_.front().fd,
           http_response(503, "Service Unavailable",
                         R"({"ok":false,"error":"too many connections"})", "Retry-After: 1\r\n"),
           0);
-      ::close(fd);
-      continue;
+      ::close(pending_.front().fd);
+      pending_.erase(pending_.begin());
     }
     pending_.push_back(
         {fd, peer, mono_ns() + static_cast<std::int64_t>(limits_.refused_read_s * 1e9), ""});
