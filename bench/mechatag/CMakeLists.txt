@@ -10,9 +10,17 @@ target_compile_definitions(raf_mechatag_devsample PRIVATE RAF_SOURCE_DIR="${RAF_
 add_executable(bench_mechatag bench_mechatag.cpp)
 target_link_libraries(bench_mechatag PRIVATE raf_mechatag raf_mechatag_devsample raf_sim_plate
                                              opencv_features2d CLI11::CLI11 raf_warnings)
-target_compile_definitions(bench_mechatag PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}")
+target_compile_definitions(bench_mechatag PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}"
+                           RAF_REPORT_SOURCE="${RAF_SOURCE_DIR}/services/report/raf-report")
 add_test(NAME bench_mechatag_quick COMMAND bench_mechatag --quick)
 set_tests_properties(bench_mechatag_quick PROPERTIES LABELS bench TIMEOUT 300)
 
 add_executable(mechatag_quick_probe quick_probe.cpp)
 target_link_libraries(mechatag_quick_probe PRIVATE raf_mechatag raf_sim_plate opencv_imgcodecs)
+
+# The bench writes its MechaTag report of the development sample: the report's
+# per-case figures must be the bench's own replies (32 images, none wrong).
+add_test(NAME bench_mechatag_figures
+         COMMAND sh -c "rm -rf \"$1\" && \"$0\" --dev-only --figures \"$1\" >/dev/null && /usr/bin/python3 -c \"import json,sys; d=json.load(open(sys.argv[1]+'/figures.json')); n=d['numbers']; c=n['per_case']; assert n['images']==32, n['images']; assert len(c)==8, c.keys(); assert all(v['wrong']==0 for v in c.values()); print('report figures: 32 images, 8 cases, no wrong answer')\" \"$1\""
+                 $<TARGET_FILE:bench_mechatag> ${CMAKE_CURRENT_BINARY_DIR}/dev-figures)
+set_tests_properties(bench_mechatag_figures PROPERTIES LABELS "bench;report" TIMEOUT 300)

@@ -6,11 +6,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <ctime>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -181,7 +184,47 @@ struct DevBlock {
   std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;  // clean, noisy
   std::vector<double> ours_ms, hough_ms;
   std::vector<std::pair<double, double>> confidence_error;  // found replies: (confidence, max err)
+  // The noisy images' replies as `raf-mechatag detect` lines, for raf-report.
+  std::vector<nlohmann::json> detect_lines;
 };
+
+nlohmann::json detect_line(const std::string& image, const mechatag::DetectionResult& r,
+                           double ms) {
+  nlohmann::json holes = nlohmann::json::array();
+  for (const auto& h : r.holes)
+    holes.push_back({{"role", h.role},
+                     {"center_px", {h.center_px.x, h.center_px.y}},
+                     {"area_px", h.area_px},
+                     {"circularity", h.circularity},
+                     {"eccentricity", h.eccentricity}});
+  nlohmann::json line = {{"image", image}, {"found", r.found}, {"elapsed_ms", ms}};
+  if (r.found) line["holes"] = holes;
+  if (!r.found) line["error"] = r.failure;
+  return line;
+}
+
+// The MechaTag report (raf-report mechatag) of the development sample's noisy
+// images, drawn from the bench's own replies: DIR/dev-detect.jsonl beside it.
+bool write_dev_figures(const DevBlock& b, const mechatag::dev::DevSample& sample,
+                       const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  const std::string lines = dir + "/dev-detect.jsonl";
+  {
+    std::ofstream out(lines);
+    for (const auto& l : b.detect_lines) out << l.dump() << "\n";
+    if (!out) return std::cerr << "cannot write " << lines << "\n", false;
+  }
+  const char* env = std::getenv("RAF_REPORT");
+  const std::string tool = env && *env ? env : RAF_REPORT_SOURCE;
+  const std::string cmd = "'" + tool + "' mechatag --detect '" + lines + "' --truth '" +
+                          (sample.dir / "truth.json").string() + "' --out '" + dir +
+                          "' --title 'MechaTag on the independent development sample (with "
+                          "its noise model)' 1>&2";
+  if (std::system(cmd.c_str()) != 0) return std::cerr << "failed: " << cmd << "\n", false;
+  std::cerr << "report: " << dir << "/index.html\n";
+  return true;
+}
 
 DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
                        const mechatag::dev::DevSample& sample, bool verbose, Realism& realism) {
@@ -215,6 +258,8 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       b.hough_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
       const auto s = mechatag::dev::score(r, t);
       b.cases[t.case_name][noisy].add(s, t.image + (noisy ? " (noise)" : ""));
+      if (noisy)
+        b.detect_lines.push_back(detect_line((sample.dir / t.image).string(), r, b.ours_ms.back()));
       if (r.found) b.confidence_error.push_back({r.confidence, s.max_error_px});
       if (verbose)
         std::cerr << t.image << (noisy ? " noise" : " clean") << " found=" << r.found
@@ -331,6 +376,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--dev-only", dev_only, "Only the development sample");
   app.add_flag("--verbose", verbose, "One line per development image on stderr");
+  std::string figures;
+  app.add_option("--figures", figures,
+                 "Write the development sample's MechaTag report (HTML, figures) in this folder");
   CLI11_PARSE(app, argc, argv);
   auto doc = load_json_file(config_file);
   if (!doc) return std::cerr << doc.error().message << "\n", 2;
@@ -353,9 +401,10 @@ int main(int argc, char** argv) {
     const auto block = run_dev_block(*config, *sample, verbose, realism);
     std::ostringstream md;
     const bool ok = dev_report(block, *sample, md);
+    const bool drawn = figures.empty() || write_dev_figures(block, *sample, figures);
     std::cout << md.str();
     if (!report.empty()) std::ofstream(report) << md.str();
-    return ok ? 0 : 1;
+    return ok && drawn ? 0 : 1;
   }
   auto sweep = sim::paper_sweep(config->camera.working_distance_mm);
   if (quick) {
@@ -443,6 +492,7 @@ int main(int argc, char** argv) {
   if (sample) {
     const auto block = run_dev_block(*config, *sample, verbose, realism);
     dev_ok = dev_report(block, *sample, md);
+    if (!figures.empty()) dev_ok = write_dev_figures(block, *sample, figures) && dev_ok;
     realism_report(realism, md);
   }
   std::cout << md.str();
