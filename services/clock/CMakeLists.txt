@@ -8,7 +8,7 @@ target_link_libraries(raf_clock PUBLIC raf_common raf_proto PRIVATE raf_warnings
 # raf_clock_journal: the SQLite journal.
 add_library(raf_clock_journal src/journal.cpp)
 target_include_directories(raf_clock_journal PUBLIC include)
-target_link_libraries(raf_clock_journal PUBLIC raf_clock SQLite::SQLite3 PRIVATE raf_warnings)
+target_link_libraries(raf_clock_journal PUBLIC raf_clock raf_sqlite PRIVATE raf_warnings)
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/clock_main.cpp)
   add_executable(raf-clock src/clock_main.cpp src/clock_service.cpp)

@@ -1,8 +1,13 @@
 # raf_common: configuration model (field, parts), JSON file reading, Result.
 # Pure: no sockets. raf_runtime: flags, logging, signals, time.
-add_library(raf_common src/json_file.cpp src/field.cpp)
+add_library(raf_common src/json_file.cpp src/field.cpp src/rules.cpp)
 target_include_directories(raf_common PUBLIC include)
 target_link_libraries(raf_common PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE raf_warnings)
+
+# raf_sqlite: the journals' SQLite layer.
+add_library(raf_sqlite src/sqlite.cpp)
+target_include_directories(raf_sqlite PUBLIC include)
+target_link_libraries(raf_sqlite PUBLIC SQLite::SQLite3 PRIVATE raf_warnings)
 
 add_library(raf_runtime src/runtime.cpp)
 target_include_directories(raf_runtime PUBLIC include)

@@ -1,5 +1,5 @@
 # raf_referee: the rules engine (pure: no sockets, no files, no clock reads).
-add_library(raf_referee src/engine.cpp src/json.cpp src/rules.cpp src/replay.cpp
+add_library(raf_referee src/engine.cpp src/json.cpp src/replay.cpp
                         src/stamp_mapper.cpp src/camera_clocks.cpp)
 target_include_directories(raf_referee PUBLIC include)
 target_link_libraries(raf_referee PUBLIC raf_common raf_proto PRIVATE raf_warnings)
@@ -7,7 +7,7 @@ target_link_libraries(raf_referee PUBLIC raf_common raf_proto PRIVATE raf_warnin
 # raf_referee_journal: the SQLite journal (the one piece of I/O the rules need).
 add_library(raf_referee_journal src/journal.cpp)
 target_include_directories(raf_referee_journal PUBLIC include)
-target_link_libraries(raf_referee_journal PUBLIC raf_referee SQLite::SQLite3 PRIVATE raf_warnings)
+target_link_libraries(raf_referee_journal PUBLIC raf_referee raf_sqlite PRIVATE raf_warnings)
 
 add_executable(raf-referee src/main.cpp src/service.cpp)
 target_link_libraries(raf-referee PRIVATE raf_referee raf_referee_journal raf_net raf_runtime raf_warnings)

@@ -16,7 +16,7 @@ constexpr std::int64_t kS = 1'000'000'000;
 
 ClockConfig rules() {
   auto j = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/rules.json");
-  return *parse_rules(*j);
+  return ClockConfig{*parse_rules(*j), 0, ""};
 }
 
 proto::RefereeState referee_for(const ClockState& s, int n_parts) {
@@ -51,7 +51,7 @@ TEST(DisplayState, FromTheDrawUntilTheRefereeDescribesTheRun) {
   EXPECT_EQ(d.incoming, Clock::incoming_letters(s));
   ASSERT_EQ(d.parts.size(), 4u);
   EXPECT_EQ(d.parts[0].state, "Unassigned");
-  EXPECT_EQ(d.parts[0].color, color_of_type(s.draw[0].type));
+  EXPECT_EQ(d.parts[0].color, color_of_type(Rules{}, s.draw[0].type));
 
   auto ref = referee_for(s, 4);
   d = make_display_state(clock, s, ref, 10 * kS);

@@ -26,7 +26,7 @@ struct TempDir {
 TEST(ClockJournal, TheLastRowSurvivesAReopen) {
   TempDir dir;
   auto rules = parse_rules(*load_json_file(std::string(RAF_SOURCE_DIR) + "/config/rules.json"));
-  const Clock clock(*rules);
+  const Clock clock(ClockConfig{*rules, 0, ""});
   const fs::path file = dir.path / "sub" / "clock.sqlite";
   ClockState s0;
   ClockState s1 = clock.apply(s0, StartTrial{}, 100).state;

@@ -23,11 +23,9 @@ constexpr std::int64_t kT0 = 5'000 * kS;  // an arbitrary monotonic start
 ClockConfig shipped_rules(std::uint64_t seed = 7) {
   auto j = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/rules.json");
   EXPECT_TRUE(j) << j.error().message;
-  auto c = parse_rules(*j);
-  EXPECT_TRUE(c) << c.error().message;
-  ClockConfig cfg = *c;
-  cfg.draw_seed = seed;
-  return cfg;
+  auto rules = parse_rules(*j);
+  EXPECT_TRUE(rules) << rules.error().message;
+  return ClockConfig{*rules, seed, ""};
 }
 
 // Applies a change that must succeed.
@@ -61,55 +59,7 @@ TEST(ClockRules, StartTrialMayNameTheRoundAndTheTrialNumber) {
   EXPECT_EQ(s.round, 3);
 }
 
-TEST(ClockConfig, ShippedRulesMeanWhatTheDocsSay) {
-  ClockConfig c = shipped_rules();
-  EXPECT_EQ(c.trial_duration_s, 600);
-  EXPECT_EQ(c.spacing_s(1), 0);
-  EXPECT_EQ(c.spacing_s(2), 60);
-  EXPECT_EQ(c.spacing_s(3), 60);
-  EXPECT_EQ(c.robot.port, 44832);
-  EXPECT_EQ(c.robot.before_run_answer, "STOP");
-  EXPECT_EQ(c.robot.unknown_answer, "ERR");
-  EXPECT_EQ(c.incoming_part_ids, (std::vector<int>{40, 41, 42, 43}));
-  EXPECT_EQ(c.draw.at(1).allowed, std::vector<char>{'B'});
-}
-
-TEST(ClockConfig, BadRulesNameTheKey) {
-  struct Case {
-    std::string json_patch_key;
-    Json value;
-    std::string expected;
-  };
-  const std::vector<Case> cases = {
-      {"trial_duration_s", -1, "trial_duration_s: must be 1..86400, got -1"},
-      {"trial_duration_s", 1e308, "trial_duration_s: must be 1..86400, got 1e+308"},
-      {"trial_duration_s", "600", "trial_duration_s: expected a number, got string"},
-      {"draw", Json::object(), "draw: needs the draw rule of each round"},
-      {"draw", Json{{"99999999999", {{"allowed", {"B"}}, {"required", Json::array()}}}},
-       "draw.99999999999: the key must be a round number"},
-      {"incoming_part_ids", Json{40, 41, 4294967337LL, 43},
-       "incoming_part_ids[2]: expected a part id"},
-      {"incoming_part_ids", Json{40, 41, 42.5, 43}, "incoming_part_ids[2]: expected a part id"},
-      {"robot_protocol", Json{{"port", "44832"}}, "robot_protocol.port: expected an integer"},
-      {"robot_protocol", Json{{"port", 4294967297LL}}, "robot_protocol.port: integer"},
-      {"draw", Json{{"2", {{"allowed", {"B"}}, {"required", {"G"}}}}},
-       "draw.2.required: type G is required but not allowed"},
-      {"draw", Json{{"x", {{"allowed", {"B"}}, {"required", Json::array()}}}},
-       "draw.x: the key must be a round number"},
-      {"draw", Json{{"1", {{"allowed", {"Q"}}, {"required", Json::array()}}}},
-       "draw.1.allowed[0]: expected"},
-      {"run_start_spacing_s", Json{{"2", -5}}, "run_start_spacing_s.2: must be 0..3600, got -5"},
-  };
-  auto base = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/rules.json");
-  ASSERT_TRUE(base);
-  for (const auto& c : cases) {
-    Json j = *base;
-    j[c.json_patch_key] = c.value;
-    auto r = parse_rules(j);
-    ASSERT_FALSE(r) << c.json_patch_key;
-    EXPECT_NE(r.error().message.find(c.expected), std::string::npos) << r.error().message;
-  }
-}
+// The rules themselves are parsed and checked in tests/config/test_rules.cpp.
 
 // services.json's clock section: wrong types and nonsense are refused by key
 // (rate_hz 1e308 sent ~14k datagrams a second).
@@ -266,11 +216,11 @@ TEST(ClockRules, ANewTrialResetsTheSpacingAndTheRunCounter) {
 TEST(ClockDraw, EveryRoundsDrawIsValidAndReproducibleFromTheSeed) {
   struct Case {
     int round;
-    std::set<char> allowed;
-    std::set<char> required;
+    std::set<std::string> allowed;
+    std::set<std::string> required;
   };
   const std::vector<Case> cases = {
-      {1, {'B'}, {}}, {2, {'B', 'G'}, {'G'}}, {3, {'B', 'G', 'R'}, {'R', 'G'}}};
+      {1, {"B"}, {}}, {2, {"B", "G"}, {"G"}}, {3, {"B", "G", "R"}, {"R", "G"}}};
   const Clock a(shipped_rules(42));
   const Clock same(shipped_rules(42));
   const Clock other(shipped_rules(43));
@@ -281,7 +231,7 @@ TEST(ClockDraw, EveryRoundsDrawIsValidAndReproducibleFromTheSeed) {
       auto d = a.draw(1, c.round, run);
       ASSERT_EQ(d.size(), 4u);
       std::string letters;
-      std::set<char> seen;
+      std::set<std::string> seen;
       for (std::size_t i = 0; i < d.size(); ++i) {
         EXPECT_EQ(d[i].slot, static_cast<int>(i) + 1);
         EXPECT_EQ(d[i].id, 40 + static_cast<int>(i));
@@ -289,7 +239,7 @@ TEST(ClockDraw, EveryRoundsDrawIsValidAndReproducibleFromTheSeed) {
         seen.insert(d[i].type);
         letters += d[i].type;
       }
-      for (char r : c.required)
+      for (const auto& r : c.required)
         EXPECT_TRUE(seen.count(r)) << "round " << c.round << ": " << letters;
       auto again = same.draw(1, c.round, run);
       for (std::size_t i = 0; i < d.size(); ++i) EXPECT_EQ(again[i].type, d[i].type);

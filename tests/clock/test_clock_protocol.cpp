@@ -60,6 +60,18 @@ TEST(RobotProtocol, AnswersDuringARun) {
   EXPECT_EQ(answer_robot("IWP", running_view(), cfg, /*truncated=*/true).text, "ERR");
 }
 
+// rules.json's robot_protocol.requests is data: a request the rules do not
+// list is answered like an unknown one.
+TEST(RobotProtocol, ARequestTheRulesDoNotListIsUnknown) {
+  RobotProtocolConfig cfg;
+  cfg.requests = {"IWP", "PING"};
+  EXPECT_EQ(answer_robot("IWP", running_view(), cfg).text, "BGGR");
+  const auto ctl = answer_robot("CTL", running_view(), cfg);
+  EXPECT_EQ(ctl.text, "ERR");
+  EXPECT_TRUE(ctl.is_error());
+  EXPECT_EQ(answer_robot("MAP", running_view(), cfg).text, "ERR");
+}
+
 TEST(RobotProtocol, BeforeTheRunEveryRequestButPingGetsStop) {
   RobotView v = running_view();
   v.run_active = false;

@@ -16,7 +16,7 @@ struct EngineEnv {
   explicit EngineEnv(double machine_delay_s) {
     const auto dir = raf::find_config_dir();
     auto f = load_field(dir / "field.json");
-    auto r = referee::load_rules(dir / "rules.json");
+    auto r = raf::load_rules(dir / "rules.json");
     if (!f || !r) throw std::runtime_error("config does not load from " + dir.string());
     field = *f;
     rules = *r;

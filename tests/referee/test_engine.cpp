@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <set>
 
 #include "engine_env.hpp"
 #include "raf/json_file.hpp"
@@ -222,7 +223,7 @@ TEST(Engine, ManualScoreNeedsAReasonAndOnlyPlusOrMinusOne) {
     if (row.accepted) {
       expected += row.delta;
       ASSERT_EQ(a.events.size(), 1u);
-      EXPECT_EQ(a.events[0].type, "manual_score");
+      EXPECT_EQ(a.events[0].type, EventType::ManualScore);
       EXPECT_EQ(a.events[0].reason.value_or(""), row.reason);
     } else {
       EXPECT_FALSE(a.changed);
@@ -237,6 +238,11 @@ TEST(Engine, BestRunPerRoundAndTieBreak) {
   EXPECT_TRUE(better_run(b, a));  // more delivered wins over time
   EXPECT_TRUE(better_run(c, b));  // same delivered: shorter time
   EXPECT_FALSE(better_run(a, c));
+  // The rules' tie-break is data: time first turns the order of b and a.
+  const std::vector<TieBreak> time_first{TieBreak::TimeAsc, TieBreak::DeliveredPartsDesc};
+  EXPECT_TRUE(better_run(a, b, time_first));
+  EXPECT_FALSE(better_run(b, a, time_first));
+  EXPECT_FALSE(better_run(a, a, time_first));  // equal runs: neither is better
 
   auto s = started(2, "40:B,41:G");
   s = apply(s, {"op", ManualScore{kT0 + 1, 1, "r", "op"}}, env().ctx()).state;
@@ -257,7 +263,7 @@ TEST(Engine, RunStartSpacingIsRecorded) {
   ASSERT_FALSE(quick.rejected);
   bool found = false;
   for (const auto& e : quick.events) {
-    if (e.type != "run_started") continue;
+    if (e.type != EventType::RunStarted) continue;
     found = true;
     EXPECT_FALSE(e.detail.at("spacing_ok").get<bool>());
     EXPECT_NEAR(e.detail.at("since_last_start_s").get<double>(), 30.0, 1e-6);
@@ -368,19 +374,29 @@ TEST(Replay, BadLinesAreCountedAndSkipped) {
 
 }  // namespace
 
-// A round key too large for an int is a clear error naming it (std::stoi
-// used to throw out of the loader and end the referee).
-TEST(RulesFile, AnOutOfRangeRoundKeyNamesTheKey) {
-  auto rules = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/rules.json");
-  ASSERT_TRUE(rules);
-  (*rules)["run_start_spacing_s"] = Json{{"99999999999", 60}};
-  const auto file = std::filesystem::temp_directory_path() / "raf-rules-out-of-range.json";
-  std::ofstream(file) << rules->dump();
-  const auto loaded = load_rules(file);
-  std::filesystem::remove(file);
-  ASSERT_FALSE(loaded);
-  EXPECT_NE(
-      loaded.error().message.find("run_start_spacing_s.99999999999: key must be a round number"),
-      std::string::npos)
-      << loaded.error().message;
+// Every change type has its own name and survives the journal's JSON form.
+TEST(Engine, EveryChangeKindRoundTripsThroughItsJournalForm) {
+  const std::vector<ChangeBody> bodies = {DetectionsFrame{kT0, {{40, 1.5, 2.5}}, 0.4, "cam0", 17},
+                                          TrialStarted{kT0, 3, 2},
+                                          TrialStopped{kT0},
+                                          RunStarted{kT0, 3, 2, 1, {{1, 40, "B"}}},
+                                          RunStopped{kT0, 12.5},
+                                          RoundSet{kT0, 3},
+                                          ManualScore{kT0, -1, "robot pushed a part", "operator"},
+                                          ResetRun{kT0, "operator"},
+                                          Tick{kT0, 4.0}};
+  ASSERT_EQ(bodies.size(), std::variant_size_v<ChangeBody>);
+  std::set<std::string> kinds;
+  for (std::size_t i = 0; i < bodies.size(); ++i) {
+    ASSERT_EQ(bodies[i].index(), i);
+    const Change change{"test", bodies[i]};
+    kinds.insert(change_kind(change));
+    auto back = change_from_json(change_to_json(change));
+    ASSERT_TRUE(back) << back.error().message;
+    EXPECT_EQ(back->origin, "test");
+    EXPECT_EQ(back->body, change.body) << change_kind(change);
+  }
+  EXPECT_EQ(kinds.size(), bodies.size());
+  EXPECT_FALSE(
+      change_from_json({{"kind", "teleport"}, {"origin", "x"}, {"change", Json::object()}}));
 }

@@ -205,8 +205,9 @@ TEST(WebConfig, EndpointsDefaultToTheServicesOwnBindsOnLoopback) {
         {"broadcast", {{"mode", "multicast"}, {"address", "239.1.2.3"}, {"port", 44833}}}}},
       {"camera", {{"pub_bind", "tcp://10.0.0.5:5551"}}},
       {"web", {{"http_port", 8080}, {"referee_connect", "tcp://ref.local:5552"}}}};
-  Json rules = {{"trial_duration_s", 480}};
-  auto c = parse_web_config(services, &rules);
+  raf::Rules rules;
+  rules.trial_duration_s = 480;
+  auto c = parse_web_config(services, rules);
   ASSERT_TRUE(c.ok()) << c.error().message;
   EXPECT_EQ(c->referee_connect, "tcp://ref.local:5552");
   EXPECT_EQ(c->referee_cmd_connect, "tcp://127.0.0.1:5553");
@@ -220,10 +221,10 @@ TEST(WebConfig, EndpointsDefaultToTheServicesOwnBindsOnLoopback) {
 TEST(WebConfig, ABadValueNamesItsKey) {
   auto port = parse_web_config({{"web", {{"http_port", 70000}}}});
   ASSERT_FALSE(port.ok());
-  EXPECT_EQ(port.error().message, "web.http_port: must be 1..65535");
+  EXPECT_EQ(port.error().message, "services.json: web.http_port: must be 1..65535");
   auto type = parse_web_config({{"web", {{"heartbeat_s", "fast"}}}});
   ASSERT_FALSE(type.ok());
-  EXPECT_EQ(type.error().message, "web.heartbeat_s: expected a number, got string");
+  EXPECT_EQ(type.error().message, "services.json: web.heartbeat_s: expected a number, got string");
   EXPECT_FALSE(parse_web_config({{"camera", {}}}).ok());
   // Wrong types and nonsense, each named (a wrong type used to abort).
   for (const auto& [web, says] : std::vector<std::pair<Json, std::string>>{

@@ -93,7 +93,7 @@ Outcome Clock::apply(const ClockState& state, const Change& change, std::int64_t
 }
 
 std::int64_t Clock::trial_duration_ns() const {
-  return seconds_to_ns(config_.trial_duration_s);
+  return seconds_to_ns(config_.rules.trial_duration_s);
 }
 
 std::int64_t Clock::trial_elapsed_ns(const ClockState& s, std::int64_t now_ns) const {
@@ -106,7 +106,7 @@ double Clock::trial_elapsed_s(const ClockState& s, std::int64_t now_ns) const {
 }
 
 double Clock::trial_left_s(const ClockState& s, std::int64_t now_ns) const {
-  if (s.trial_id == 0) return config_.trial_duration_s;  // nothing started yet: a full slot
+  if (s.trial_id == 0) return config_.rules.trial_duration_s;  // nothing started yet: a full slot
   return ns_to_seconds(trial_duration_ns() - trial_elapsed_ns(s, now_ns));
 }
 
@@ -126,22 +126,23 @@ std::string Clock::incoming_letters(const ClockState& s) {
 std::vector<DrawnPart> Clock::draw(std::int64_t trial_id, int round, int run) const {
   if (!config_.fixed_draw.empty()) {
     std::vector<DrawnPart> out;
-    for (std::size_t i = 0; i < config_.incoming_part_ids.size() && i < config_.fixed_draw.size();
-         ++i)
-      out.push_back({static_cast<int>(i) + 1, config_.incoming_part_ids[i], config_.fixed_draw[i]});
+    const auto& ids = config_.rules.incoming_part_ids;
+    for (std::size_t i = 0; i < ids.size() && i < config_.fixed_draw.size(); ++i)
+      out.push_back({static_cast<int>(i) + 1, ids[i], std::string(1, config_.fixed_draw[i])});
     return out;
   }
-  auto rule_it = config_.draw.find(round);
-  DrawRule rule = rule_it != config_.draw.end() ? rule_it->second : DrawRule{{'B'}, {}};
-  if (rule.allowed.empty()) rule.allowed = {'B'};
-  const std::size_t n = config_.incoming_part_ids.size();
+  const auto& rules = config_.rules;
+  auto rule_it = rules.draw.find(round);
+  DrawRule rule = rule_it != rules.draw.end() ? rule_it->second : DrawRule{{"B"}, {}};
+  if (rule.allowed.empty()) rule.allowed = {"B"};
+  const std::size_t n = rules.incoming_part_ids.size();
   std::uint64_t seed = mix(config_.draw_seed);
   seed = mix(seed ^ static_cast<std::uint64_t>(trial_id));
   seed = mix(seed ^ static_cast<std::uint64_t>(round));
   seed = mix(seed ^ static_cast<std::uint64_t>(run));
   std::mt19937_64 rng(seed);
 
-  std::vector<char> types(n);
+  std::vector<std::string> types(n);
   for (auto& t : types) t = rule.allowed[pick(rng, rule.allowed.size())];
   // Every required type goes into its own randomly chosen slot.
   std::vector<std::size_t> slots(n);
@@ -152,13 +153,13 @@ std::vector<DrawnPart> Clock::draw(std::int64_t trial_id, int round, int run) co
 
   std::vector<DrawnPart> out;
   for (std::size_t i = 0; i < n; ++i)
-    out.push_back({static_cast<int>(i) + 1, config_.incoming_part_ids[i], types[i]});
+    out.push_back({static_cast<int>(i) + 1, rules.incoming_part_ids[i], types[i]});
   return out;
 }
 
 std::optional<std::string> Clock::round_error(int round) const {
-  const int last = config_.draw.empty() ? 3 : config_.draw.rbegin()->first;
-  const int first = config_.draw.empty() ? 1 : config_.draw.begin()->first;
+  const int last = config_.rules.last_round();
+  const int first = config_.rules.draw.empty() ? 1 : config_.rules.draw.begin()->first;
   if (round >= first && round <= last) return std::nullopt;
   return "round " + std::to_string(round) + " does not exist (rounds " + std::to_string(first) +
          ".." + std::to_string(last) + ")";
@@ -206,7 +207,7 @@ Outcome Clock::start_run(const ClockState& s, const StartRun& c, std::int64_t no
   if (s.run_active)
     return refuse(s, "run " + std::to_string(s.run) + " is running: stop_run first");
   if (trial_elapsed_ns(s, now) >= trial_duration_ns()) return refuse(s, "the trial's time is up");
-  const double spacing = config_.spacing_s(s.round);
+  const double spacing = config_.rules.spacing_s(s.round);
   if (spacing > 0 && s.last_run_start_ns) {
     const double since = ns_to_seconds(now - *s.last_run_start_ns);
     if (since < spacing)
@@ -259,8 +260,7 @@ ClockState rebase(const ClockState& s, std::int64_t delta_ns) {
 
 Json state_to_json(const ClockState& s) {
   Json draw = Json::array();
-  for (const auto& p : s.draw)
-    draw.push_back({{"slot", p.slot}, {"id", p.id}, {"type", std::string(1, p.type)}});
+  for (const auto& p : s.draw) draw.push_back(p);
   return {{"trial_id", s.trial_id},
           {"round", s.round},
           {"trial_active", s.trial_active},
@@ -294,7 +294,7 @@ Result<ClockState> state_from_json(const Json& j) {
     for (const auto& p : j.at("draw")) {
       std::string t = p.at("type").get<std::string>();
       if (t.size() != 1) return make_error("draw[].type: expected one letter");
-      s.draw.push_back({p.at("slot").get<int>(), p.at("id").get<int>(), t[0]});
+      s.draw.push_back({p.at("slot").get<int>(), p.at("id").get<int>(), t});
     }
     return s;
   } catch (const KeyError& e) {

@@ -98,14 +98,15 @@ Result<ClockService::Parsed> ClockService::parse_config(const ServiceOptions& op
   auto field = load_field(dir / "field.json");
   if (!field) return field.error();
 
-  ClockConfig cfg = *rules;
-  cfg.draw_seed = options.seed.value_or(service->draw_seed);
+  ClockConfig cfg{*rules, options.seed.value_or(service->draw_seed), ""};
   if (!options.fixed_draw.empty()) {
-    const auto& ids = cfg.incoming_part_ids;
+    std::string letters;
+    for (const auto& [letter, type] : rules->types) letters += letter;
+    const auto& ids = rules->incoming_part_ids;
     if (options.fixed_draw.size() != ids.size() ||
-        options.fixed_draw.find_first_not_of("RGB") != std::string::npos)
-      return make_error("--fixed-draw: expected " + std::to_string(ids.size()) +
-                        " letters of R, G, B (slot 1 first), got '" + options.fixed_draw + "'");
+        options.fixed_draw.find_first_not_of(letters) != std::string::npos)
+      return make_error("--fixed-draw: expected " + std::to_string(ids.size()) + " letters of " +
+                        letters + " (slot 1 first), got '" + options.fixed_draw + "'");
     cfg.fixed_draw = options.fixed_draw;
   }
   if (!options.journal.empty()) service->journal = options.journal;
@@ -184,7 +185,7 @@ Status ClockService::open_sockets() {
   if (!server) return server.error();
   commands_ = std::move(*server);
 
-  auto robot = UdpSocket::bind(service_.robot_udp_bind, clock_.config().robot.port);
+  auto robot = UdpSocket::bind(service_.robot_udp_bind, clock_.config().rules.robot_protocol.port);
   if (!robot) return make_error("robot protocol socket: " + robot.error().message);
   robot_udp_.emplace(std::move(*robot));
   // Room for a burst while the loop is busy elsewhere (the kernel caps it).
@@ -270,7 +271,7 @@ RobotView ClockService::robot_view(std::int64_t now) const {
   v.seconds_left = clock_.trial_left_s(state_, now);
   const bool live = referee_ && referee_matches(state_, *referee_);
   v.board = make_board(Clock::incoming_letters(state_), live ? &referee_->parts : nullptr, layout_,
-                       clock_.config().robot.empty_slot);
+                       clock_.config().rules.robot_protocol.empty_slot);
   return v;
 }
 
@@ -287,8 +288,8 @@ void ClockService::read_robots() {
       ++counters_.robot_throttled;
       continue;
     }
-    auto answer =
-        answer_robot(dg->data, robot_view(mono_ns()), clock_.config().robot, dg->truncated);
+    auto answer = answer_robot(dg->data, robot_view(mono_ns()),
+                               clock_.config().rules.robot_protocol, dg->truncated);
     if (answer.is_error()) {
       ++counters_.robot_errors;
       spdlog::debug("robot {}:{}: {} request ({} bytes) -> {}", dg->from.address, dg->from.port,
@@ -374,10 +375,8 @@ void ClockService::broadcast(const proto::ClockState& display) {
 }
 
 Json ClockService::status_json(std::int64_t now) const {
-  Json draw = Json::array();
-  for (const auto& p : state_.draw)
-    draw.push_back({{"slot", p.slot}, {"id", p.id}, {"type", std::string(1, p.type)}});
-  const double spacing = clock_.config().spacing_s(state_.round);
+  const Json draw = state_.draw;
+  const double spacing = clock_.config().rules.spacing_s(state_.round);
   double wait = 0;
   if (spacing > 0 && state_.last_run_start_ns && state_.trial_active)
     wait = std::max(0.0, spacing - static_cast<double>(now - *state_.last_run_start_ns) / 1e9);

@@ -10,26 +10,6 @@ namespace raf::clock {
 
 namespace {
 
-char parse_type_letter(const JsonReader& r) {
-  std::string t = r.as_string();
-  if (t != "R" && t != "G" && t != "B") r.fail("expected \"R\", \"G\" or \"B\"");
-  return t[0];
-}
-
-std::vector<char> parse_letters(const JsonReader& r) {
-  std::vector<char> out;
-  for (std::size_t i = 0; i < r.size(); ++i) out.push_back(parse_type_letter(r.at(i)));
-  return out;
-}
-
-// Rounds are numbered from 1; the rules have three, a league may have more.
-constexpr int kMaxRound = 1000;
-
-int parse_round_key(const JsonReader& parent, const std::string& key) {
-  if (const auto round = parse_int(key, 1, kMaxRound)) return *round;
-  parent.at(key).fail("the key must be a round number (1.." + std::to_string(kMaxRound) + ")");
-}
-
 std::string shortest(double v) {
   std::ostringstream out;
   out << v;
@@ -44,53 +24,10 @@ double bounded_number(const JsonReader& r, const std::string& key, double lo, do
   return v;
 }
 
-std::map<int, DrawRule> parse_draw(const JsonReader& r, std::size_t slots) {
-  std::map<int, DrawRule> out;
-  if (!r.json().is_object() || r.json().empty())
-    r.fail("needs the draw rule of each round, e.g. {\"1\": {\"allowed\": [\"B\"], ...}}");
-  for (const auto& [key, value] : r.json().items()) {
-    int round = parse_round_key(r, key);
-    JsonReader rule = r.at(key);
-    DrawRule d;
-    d.allowed = parse_letters(rule.at("allowed"));
-    d.required = parse_letters(rule.at("required"));
-    if (d.allowed.empty()) rule.at("allowed").fail("needs at least one type");
-    for (char t : d.required)
-      if (std::find(d.allowed.begin(), d.allowed.end(), t) == d.allowed.end())
-        rule.at("required").fail(std::string("type ") + t + " is required but not allowed");
-    if (d.required.size() > slots) rule.at("required").fail("more required types than slots");
-    out[round] = d;
-  }
-  return out;
-}
-
-std::map<int, double> parse_spacing(const JsonReader& r) {
-  std::map<int, double> out;
-  for (const auto& [key, value] : r.json().items()) {
-    double s = bounded_number(r, key, 0, 3600);
-    out[parse_round_key(r, key)] = s;
-  }
-  return out;
-}
-
 std::uint16_t parse_port(const JsonReader& r, const std::string& key) {
   int p = r.integer(key);
   if (p < 0 || p > 65535) r.at(key).fail("not a UDP port");
   return static_cast<std::uint16_t>(p);
-}
-
-RobotProtocolConfig parse_robot(const JsonReader& r) {
-  RobotProtocolConfig c;
-  c.port = parse_port(r, "port");
-  c.before_run_answer = r.string_or("before_run_answer", c.before_run_answer);
-  c.unknown_answer = r.string_or("unknown_answer", c.unknown_answer);
-  std::string empty = r.string_or("empty_slot", "X");
-  if (empty.size() != 1) r.at("empty_slot").fail("expected one character");
-  c.empty_slot = empty[0];
-  int max = r.integer_or("max_request_bytes", static_cast<int>(c.max_request_bytes));
-  if (max < 4 || max > 2048) r.at("max_request_bytes").fail("must be 4..2048");
-  c.max_request_bytes = static_cast<std::size_t>(max);
-  return c;
 }
 
 BroadcastMode parse_mode(const JsonReader& r) {
@@ -122,11 +59,6 @@ BroadcastConfig parse_broadcast(const JsonReader& r) {
 
 }  // namespace
 
-double ClockConfig::spacing_s(int round) const {
-  auto it = run_start_spacing_s.find(round);
-  return it == run_start_spacing_s.end() ? 0.0 : it->second;
-}
-
 std::vector<UdpTarget> BroadcastConfig::destinations() const {
   if (mode == BroadcastMode::Unicast) return targets;
   return {{address, port}};
@@ -144,35 +76,8 @@ const char* to_string(BroadcastMode mode) {
   return "?";
 }
 
-Result<ClockConfig> parse_rules(const Json& rules, const std::string& where) {
-  try {
-    JsonReader r(rules, "");
-    ClockConfig c;
-    c.trial_duration_s = bounded_number(r, "trial_duration_s", 1, 86400);
-    if (r.has("incoming_part_ids")) {
-      JsonReader ids = r.at("incoming_part_ids");
-      c.incoming_part_ids.clear();
-      for (std::size_t i = 0; i < ids.size(); ++i) {
-        auto id = json_integer_in(ids.at(i).json(), 0, std::numeric_limits<int>::max());
-        if (!id) ids.at(i).fail("expected a part id, an integer 0..2147483647");
-        c.incoming_part_ids.push_back(static_cast<int>(*id));
-      }
-      if (c.incoming_part_ids.empty()) ids.fail("needs at least one part id");
-    }
-    c.run_start_spacing_s = parse_spacing(r.at("run_start_spacing_s"));
-    c.draw = parse_draw(r.at("draw"), c.incoming_part_ids.size());
-    c.robot = parse_robot(r.at("robot_protocol"));
-    return c;
-  } catch (const KeyError& e) {
-    return make_error(where + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
-  } catch (const Json::exception& e) {
-    return make_error(where + ": " + e.what());
-  }
-}
-
 Result<ServiceConfig> parse_services(const Json& services, const std::string& where) {
-  try {
-    JsonReader root(services, "");
+  return parse_json<ServiceConfig>(services, where, [](const JsonReader& root) {
     JsonReader r = root.at("clock");
     ServiceConfig c;
     c.referee_connect = r.string_or("referee_connect", c.referee_connect);
@@ -190,11 +95,7 @@ Result<ServiceConfig> parse_services(const Json& services, const std::string& wh
     c.curve_server_keys = r.string_or("curve_server_keys", "");
     c.curve_allowed_clients = r.string_or("curve_allowed_clients", "");
     return c;
-  } catch (const KeyError& e) {
-    return make_error(where + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
-  } catch (const Json::exception& e) {
-    return make_error(where + ": " + e.what());
-  }
+  });
 }
 
 }  // namespace raf::clock

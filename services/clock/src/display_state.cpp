@@ -21,15 +21,9 @@ int best_score_of(const proto::RefereeState& r, int round) {
 
 }  // namespace
 
-const char* color_of_type(char type) {
-  switch (type) {
-    case 'R':
-      return "Red";
-    case 'G':
-      return "Green";
-    default:
-      return "Blue";
-  }
+std::string color_of_type(const Rules& rules, const std::string& type) {
+  const PartType* t = rules.type(type);
+  return t ? t->color : "Blue";
 }
 
 bool referee_matches(const ClockState& s, const proto::RefereeState& referee) {
@@ -58,7 +52,8 @@ proto::ClockState make_display_state(const Clock& clock, const ClockState& s,
       d.parts.push_back({p.id, p.color, p.state, arrival});
     }
   } else {
-    for (const auto& p : s.draw) d.parts.push_back({p.id, color_of_type(p.type), "Unassigned", {}});
+    for (const auto& p : s.draw)
+      d.parts.push_back({p.id, color_of_type(clock.config().rules, p.type), "Unassigned", {}});
   }
   return d;
 }
@@ -89,8 +84,7 @@ proto::ClockRun make_run_message(const Clock& clock, const ClockState& s,
   // The draw goes with run_started, and with every tick during a run so that
   // a subscriber that joins late learns it within a second.
   const bool carries_draw = event ? event->kind == EventKind::RunStarted : s.run_active;
-  if (carries_draw)
-    for (const auto& p : s.draw) m.draw.push_back({p.slot, p.id, std::string(1, p.type)});
+  if (carries_draw) m.draw = s.draw;
   return m;
 }
 

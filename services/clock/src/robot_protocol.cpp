@@ -66,7 +66,11 @@ RobotAnswer answer_robot(std::string_view request, const RobotView& view,
                          const RobotProtocolConfig& config, bool truncated) {
   if (truncated || request.size() > config.max_request_bytes)
     return {RequestKind::Oversized, config.unknown_answer};
-  const RequestKind kind = classify(trim(request));
+  RequestKind kind = classify(trim(request));
+  // The rules list the requests robots may make; the others are unknown.
+  const auto& listed = config.requests;
+  if (std::find(listed.begin(), listed.end(), to_string(kind)) == listed.end())
+    kind = RequestKind::Unknown;
   switch (kind) {
     case RequestKind::Unknown:
     case RequestKind::Oversized:

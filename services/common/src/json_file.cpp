@@ -53,6 +53,16 @@ std::size_t JsonReader::size() const {
   return j_.size();
 }
 
+void JsonReader::only_keys(std::initializer_list<const char*> known) const {
+  if (!j_.is_object()) fail("expected an object");
+  for (const auto& [key, value] : j_.items()) {
+    (void)value;
+    bool listed = false;
+    for (const char* k : known) listed = listed || key == k;
+    if (!listed) throw KeyError{child_path(key), "unknown key"};
+  }
+}
+
 double JsonReader::as_number() const {
   if (!j_.is_number()) fail("expected a number, got " + std::string(j_.type_name()));
   return j_.get<double>();

@@ -18,12 +18,12 @@ constexpr std::int64_t kRunTimeToleranceNs = 100'000'000;
 struct Step {
   State s;
   const Context& ctx;
-  std::vector<proto::RefereeEvent> events;
+  std::vector<Event> events;
 
   double run_time_s() const { return s.run_time_s(); }
 
-  proto::RefereeEvent& emit(const std::string& type, const Part* part = nullptr, int points = 0) {
-    proto::RefereeEvent e;
+  Event& emit(EventType type, const Part* part = nullptr, int points = 0) {
+    Event e;
     e.type = type;
     e.run_time_s = run_time_s();
     e.points = points;
@@ -50,8 +50,8 @@ struct Step {
     const std::int64_t shift = started - s.run_started_ns;
     if (std::llabs(shift) <= kRunTimeToleranceNs) return;
     s.run_started_ns = started;
-    emit("run_time_followed").detail = {{"shift_s", static_cast<double>(shift) / kNsPerS},
-                                        {"clock_run_time_s", clock_run_time_s}};
+    emit(EventType::RunTimeFollowed).detail = {{"shift_s", static_cast<double>(shift) / kNsPerS},
+                                               {"clock_run_time_s", clock_run_time_s}};
   }
 
   // Awards the stage's point once per part (so a part can never give more
@@ -73,14 +73,14 @@ struct Step {
       const std::string before = part.type;
       if (type && type->becomes) part.type = *type->becomes;
       part.status = PartStatus::OnField;
-      auto& e = emit("processed", &part);
+      auto& e = emit(EventType::Processed, &part);
       e.detail = {{"machine", part.machine}, {"type_before", before}, {"type_after", part.type}};
       part.machine.clear();
     }
   }
 
   void wrong_placement(const Part& part, const Zone& zone, const std::string& why) {
-    auto& e = emit("wrong_placement", &part);
+    auto& e = emit(EventType::WrongPlacement, &part);
     e.reason = why;
     e.detail = {{"type", part.type}, {"zone_kind", to_string(zone.kind)}};
   }
@@ -96,7 +96,7 @@ struct Step {
       part.status = PartStatus::Done;
       part.arrival_s = run_time_s();
       const int points = award(part, kOutStage);
-      auto& e = emit("delivered", &part, points);
+      auto& e = emit(EventType::Delivered, &part, points);
       e.detail = {{"slot", zone.slot}, {"arrival_s", *part.arrival_s}};
       return;
     }
@@ -112,7 +112,7 @@ struct Step {
     part.ready_at_ns =
         s.now_ns + static_cast<std::int64_t>(ctx.rules.machine_processing_delay_s * kNsPerS);
     const int points = award(part, zone.machine_type);
-    auto& e = emit("placement", &part, points);
+    auto& e = emit(EventType::Placement, &part, points);
     e.detail = {{"type_before", part.type},
                 {"machine", zone.machine},
                 {"ready_at_s", (part.ready_at_ns - s.run_started_ns) / kNsPerS}};
@@ -122,7 +122,7 @@ struct Step {
   void observe(Part& part, const SeenPart& seen, std::int64_t t_ns) {
     if (part.status == PartStatus::Unassigned) {
       part.status = PartStatus::OnField;
-      emit("part_seen", &part);
+      emit(EventType::PartSeen, &part);
     }
     part.x_mm = seen.x_mm;
     part.y_mm = seen.y_mm;
@@ -141,7 +141,7 @@ struct Step {
     if (part.status == PartStatus::OnProcess && part.placed_zone.empty()) {
       // Taken off the machine before the delay ended: not processed.
       part.status = PartStatus::OnField;
-      auto& e = emit("processing_aborted", &part);
+      auto& e = emit(EventType::ProcessingAborted, &part);
       e.detail = {{"machine", part.machine}};
       part.machine.clear();
     }
@@ -178,7 +178,8 @@ struct Step {
                            [&](const RunRecord& r) { return r.round == run.round; });
     if (it == s.best_runs.end()) {
       s.best_runs.push_back(run);
-    } else if (better_run(run, *it) || (it->trial_id == run.trial_id && it->run == run.run)) {
+    } else if (better_run(run, *it, ctx.rules.tie_break) ||
+               (it->trial_id == run.trial_id && it->run == run.run)) {
       *it = run;
     }
     std::sort(s.best_runs.begin(), s.best_runs.end(),
@@ -197,7 +198,7 @@ struct Step {
                   run_time_s(), s.run_started_ns, s.run_stopped_ns};
     s.last_run = rec;
     record_best(rec);
-    auto& e = emit("run_stopped", nullptr, rec.score);
+    auto& e = emit(EventType::RunStopped, nullptr, rec.score);
     e.detail = {{"trial_id", rec.trial_id}, {"round", rec.round},         {"run", rec.run},
                 {"score", rec.score},       {"delivered", rec.delivered}, {"time_s", rec.time_s}};
   }
@@ -211,7 +212,7 @@ struct Step {
     s.round = std::clamp(round, 1, 3);
     s.run = 0;
     s.last_run_start_ns = 0;
-    auto& e = emit("trial_started");
+    auto& e = emit(EventType::TrialStarted);
     e.detail = {{"trial_id", s.trial_id}, {"round", s.round}};
   }
 
@@ -239,7 +240,7 @@ struct Step {
       part.initial_type = part.type = drawn.type;
       s.parts.push_back(part);
     }
-    auto& e = emit("run_started");
+    auto& e = emit(EventType::RunStarted);
     Json draw = Json::array();
     for (const auto& d : c.draw) draw.push_back({{"slot", d.slot}, {"id", d.id}, {"type", d.type}});
     const double spacing = ctx.rules.spacing_s(s.round);
@@ -294,10 +295,24 @@ const char* to_string(PartStatus status) {
   return "Unassigned";
 }
 
-bool better_run(const RunRecord& a, const RunRecord& b) {
+bool better_run(const RunRecord& a, const RunRecord& b, const std::vector<TieBreak>& tie_break) {
   if (a.score != b.score) return a.score > b.score;
-  if (a.delivered != b.delivered) return a.delivered > b.delivered;
-  return a.time_s < b.time_s;
+  for (const TieBreak rule : tie_break) {
+    switch (rule) {
+      case TieBreak::DeliveredPartsDesc:
+        if (a.delivered != b.delivered) return a.delivered > b.delivered;
+        break;
+      case TieBreak::TimeAsc:
+        if (a.time_s != b.time_s) return a.time_s < b.time_s;
+        break;
+    }
+  }
+  return false;
+}
+
+bool better_run(const RunRecord& a, const RunRecord& b) {
+  static const std::vector<TieBreak> shipped = Rules{}.tie_break;
+  return better_run(a, b, shipped);
 }
 
 int State::score() const {
@@ -328,59 +343,81 @@ std::int64_t change_time_ns(const Change& change) {
   return std::visit([](const auto& c) { return c.t_ns; }, change.body);
 }
 
-Applied apply(const State& state, const Change& change, const Context& context) {
-  Step step{state, context, {}};
-  Applied out;
-  auto reject = [&](std::string why) {
-    out.state = state;
-    out.rejected = std::move(why);
-    return out;
-  };
-  const auto& body = change.body;
-  if (const auto* c = std::get_if<DetectionsFrame>(&body)) {
-    step.detections(*c);
-  } else if (const auto* c = std::get_if<TrialStarted>(&body)) {
-    if (state.trial_active && c->trial_id == state.trial_id && c->trial_id > 0) {
-      return reject("trial " + std::to_string(c->trial_id) + " is already running");
-    }
-    step.start_trial(c->trial_id, c->round, c->t_ns);
-  } else if (const auto* c = std::get_if<TrialStopped>(&body)) {
-    if (!state.trial_active) return reject("no trial is running");
-    step.stop_run(c->t_ns);
+namespace {
+
+// One handler per change. std::visit needs an operator() for every type of
+// ChangeBody, so a new change that nobody handles does not compile. Each
+// returns why the change is refused, or nothing when it was applied to step.
+struct Handlers {
+  Step& step;
+  const State& before;
+  using Verdict = std::optional<std::string>;
+
+  Verdict operator()(const DetectionsFrame& c) const {
+    step.detections(c);
+    return std::nullopt;
+  }
+
+  Verdict operator()(const TrialStarted& c) const {
+    if (before.trial_active && c.trial_id == before.trial_id && c.trial_id > 0)
+      return "trial " + std::to_string(c.trial_id) + " is already running";
+    step.start_trial(c.trial_id, c.round, c.t_ns);
+    return std::nullopt;
+  }
+
+  Verdict operator()(const TrialStopped& c) const {
+    if (!before.trial_active) return "no trial is running";
+    step.stop_run(c.t_ns);
     step.s.trial_active = false;
-    step.emit("trial_stopped").detail = {{"trial_id", state.trial_id}};
-  } else if (const auto* c = std::get_if<RunStarted>(&body)) {
-    if (auto why = validate_draw(*c, context.rules)) return reject(*why);
-    const bool repeat = state.run_active && c->run > 0 && c->run == state.run &&
-                        (c->trial_id == 0 || c->trial_id == state.trial_id);
-    if (repeat) return reject("run " + std::to_string(c->run) + " is already running");
-    step.start_run(*c);
-  } else if (const auto* c = std::get_if<RunStopped>(&body)) {
-    if (!state.run_active) return reject("no run is running");
-    step.stop_run(c->t_ns, c->run_time_s);
-  } else if (const auto* c = std::get_if<RoundSet>(&body)) {
-    if (c->round < 1 || c->round > 3) return reject("round must be 1, 2 or 3");
-    if (state.run_active) return reject("stop the run before changing the round");
-    if (c->round == state.round) return reject("already round " + std::to_string(c->round));
-    step.advance_time(c->t_ns);
-    step.s.round = c->round;
-    step.emit("round_set").detail = {{"round", c->round}};
-  } else if (const auto* c = std::get_if<ManualScore>(&body)) {
-    if (c->delta != 1 && c->delta != -1) return reject("delta must be +1 or -1");
-    if (c->reason.empty()) return reject("a manual score change needs a reason");
-    if (state.run == 0) return reject("no run to change the score of");
-    step.advance_time(c->t_ns);
-    step.s.manual_adjustment += c->delta;
-    if (!step.s.run_active && step.s.last_run && step.s.last_run->run == step.s.run) {
-      step.s.last_run->score = step.s.score();
-      step.record_best(*step.s.last_run);
+    step.emit(EventType::TrialStopped).detail = {{"trial_id", before.trial_id}};
+    return std::nullopt;
+  }
+
+  Verdict operator()(const RunStarted& c) const {
+    if (auto why = validate_draw(c, step.ctx.rules)) return why;
+    const bool repeat = before.run_active && c.run > 0 && c.run == before.run &&
+                        (c.trial_id == 0 || c.trial_id == before.trial_id);
+    if (repeat) return "run " + std::to_string(c.run) + " is already running";
+    step.start_run(c);
+    return std::nullopt;
+  }
+
+  Verdict operator()(const RunStopped& c) const {
+    if (!before.run_active) return "no run is running";
+    step.stop_run(c.t_ns, c.run_time_s);
+    return std::nullopt;
+  }
+
+  Verdict operator()(const RoundSet& c) const {
+    if (c.round < 1 || c.round > 3) return "round must be 1, 2 or 3";
+    if (before.run_active) return "stop the run before changing the round";
+    if (c.round == before.round) return "already round " + std::to_string(c.round);
+    step.advance_time(c.t_ns);
+    step.s.round = c.round;
+    step.emit(EventType::RoundSet).detail = {{"round", c.round}};
+    return std::nullopt;
+  }
+
+  Verdict operator()(const ManualScore& c) const {
+    if (c.delta != 1 && c.delta != -1) return "delta must be +1 or -1";
+    if (c.reason.empty()) return "a manual score change needs a reason";
+    if (before.run == 0) return "no run to change the score of";
+    step.advance_time(c.t_ns);
+    State& s = step.s;
+    s.manual_adjustment += c.delta;
+    if (!s.run_active && s.last_run && s.last_run->run == s.run) {
+      s.last_run->score = s.score();
+      step.record_best(*s.last_run);
     }
-    auto& e = step.emit("manual_score", nullptr, c->delta);
-    e.reason = c->reason;
-    e.detail = {{"by", c->by}, {"score_after", step.s.score()}};
-  } else if (const auto* c = std::get_if<ResetRun>(&body)) {
-    if (!state.run_active) return reject("no run is running");
-    step.advance_time(c->t_ns);
+    auto& e = step.emit(EventType::ManualScore, nullptr, c.delta);
+    e.reason = c.reason;
+    e.detail = {{"by", c.by}, {"score_after", s.score()}};
+    return std::nullopt;
+  }
+
+  Verdict operator()(const ResetRun& c) const {
+    if (!before.run_active) return "no run is running";
+    step.advance_time(c.t_ns);
     for (auto& part : step.s.parts) {
       Part fresh;
       fresh.id = part.id;
@@ -389,18 +426,83 @@ Applied apply(const State& state, const Change& change, const Context& context) 
       part = fresh;
     }
     step.s.manual_adjustment = 0;
-    step.emit("run_reset").detail = {{"by", c->by}};
-  } else if (const auto* c = std::get_if<Tick>(&body)) {
+    step.emit(EventType::RunReset).detail = {{"by", c.by}};
+    return std::nullopt;
+  }
+
+  Verdict operator()(const Tick& c) const {
     // Only a running match moves with time; otherwise a tick is no change.
-    if (state.run_active) {
-      step.advance_time(c->t_ns);
-      if (c->run_time_s) step.follow_clock_run_time(c->t_ns, *c->run_time_s);
-      step.finish_processing();
-    }
+    if (!before.run_active) return std::nullopt;
+    step.advance_time(c.t_ns);
+    if (c.run_time_s) step.follow_clock_run_time(c.t_ns, *c.run_time_s);
+    step.finish_processing();
+    return std::nullopt;
+  }
+};
+
+}  // namespace
+
+Applied apply(const State& state, const Change& change, const Context& context) {
+  Step step{state, context, {}};
+  Applied out;
+  if (auto why = std::visit(Handlers{step, state}, change.body)) {
+    out.state = state;
+    out.rejected = std::move(why);
+    return out;
   }
   out.state = std::move(step.s);
   out.events = std::move(step.events);
   out.changed = !(out.state == state);
+  return out;
+}
+
+const char* to_string(EventType type) {
+  switch (type) {
+    case EventType::PartSeen:
+      return "part_seen";
+    case EventType::Placement:
+      return "placement";
+    case EventType::WrongPlacement:
+      return "wrong_placement";
+    case EventType::Processed:
+      return "processed";
+    case EventType::ProcessingAborted:
+      return "processing_aborted";
+    case EventType::Delivered:
+      return "delivered";
+    case EventType::TrialStarted:
+      return "trial_started";
+    case EventType::TrialStopped:
+      return "trial_stopped";
+    case EventType::RunStarted:
+      return "run_started";
+    case EventType::RunStopped:
+      return "run_stopped";
+    case EventType::RoundSet:
+      return "round_set";
+    case EventType::ManualScore:
+      return "manual_score";
+    case EventType::RunReset:
+      return "run_reset";
+    case EventType::RunTimeFollowed:
+      return "run_time_followed";
+  }
+  return "?";
+}
+
+bool settles_run(EventType type) {
+  return type == EventType::RunStopped || type == EventType::ManualScore;
+}
+
+proto::RefereeEvent to_proto(const Event& e) {
+  proto::RefereeEvent out;
+  out.type = to_string(e.type);
+  out.run_time_s = e.run_time_s;
+  out.part_id = e.part_id;
+  out.zone = e.zone;
+  out.points = e.points;
+  out.reason = e.reason;
+  out.detail = e.detail;
   return out;
 }
 

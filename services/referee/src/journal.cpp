@@ -46,43 +46,8 @@ CREATE TABLE IF NOT EXISTS runs (
 );
 )SQL";
 
-// A prepared statement that finalizes itself.
-class Statement {
- public:
-  Statement(sqlite3* db, const char* sql) : db_(db) {
-    if (sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr) != SQLITE_OK) stmt_ = nullptr;
-  }
-  ~Statement() { sqlite3_finalize(stmt_); }
-  Statement(const Statement&) = delete;
-  Statement& operator=(const Statement&) = delete;
-  bool ok() const { return stmt_ != nullptr; }
-  std::string error() const { return sqlite3_errmsg(db_); }
-  void bind(int i, std::int64_t v) { sqlite3_bind_int64(stmt_, i, v); }
-  void bind(int i, double v) { sqlite3_bind_double(stmt_, i, v); }
-  void bind(int i, const std::string& v) {
-    sqlite3_bind_text(stmt_, i, v.c_str(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
-  }
-  void bind_null(int i) { sqlite3_bind_null(stmt_, i); }
-  void bind_value(int i, sqlite3_value* v) { sqlite3_bind_value(stmt_, i, v); }
-  void reset() {
-    sqlite3_reset(stmt_);
-    sqlite3_clear_bindings(stmt_);
-  }
-  int step() { return stmt_ ? sqlite3_step(stmt_) : SQLITE_MISUSE; }
-  int columns() const { return sqlite3_column_count(stmt_); }
-  sqlite3_value* value(int col) const { return sqlite3_column_value(stmt_, col); }
-  std::int64_t int64(int col) const { return sqlite3_column_int64(stmt_, col); }
-  double real(int col) const { return sqlite3_column_double(stmt_, col); }
-  bool is_null(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
-  std::string text(int col) const {
-    const auto* p = sqlite3_column_text(stmt_, col);
-    return p ? reinterpret_cast<const char*>(p) : "";
-  }
-
- private:
-  sqlite3* db_;
-  sqlite3_stmt* stmt_ = nullptr;
-};
+using sqlite::Database;
+using sqlite::Statement;
 
 Error sql_error(sqlite3* db, const std::string& what) {
   return make_error("journal: " + what + ": " + sqlite3_errmsg(db));
@@ -124,11 +89,6 @@ FileKind classify(const fs::path& file) {
   return in.gcount() == 16 && std::memcmp(header, "SQLite format 3", 16) == 0 ? FileKind::Sqlite
                                                                               : FileKind::NotSqlite;
 }
-
-struct Sqlite {
-  sqlite3* db = nullptr;
-  ~Sqlite() { sqlite3_close(db); }
-};
 
 // A file cut short (its header counts more pages than it has) is refused
 // whole by SQLite as malformed; with writable_schema it reads the pages that
@@ -238,13 +198,13 @@ Result<std::string> repair(const fs::path& file, const std::string& why) {
   const fs::path fresh = file.string() + ".repair-" + stamp_suffix();
   Salvaged kept;
   {
-    Sqlite from, out;
-    if (sqlite3_open_v2(file.c_str(), &from.db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK ||
-        !read_past_short_file(from.db))
-      return make_error("journal " + file.string() + ": " + sqlite3_errmsg(from.db));
-    if (sqlite3_open(fresh.c_str(), &out.db) != SQLITE_OK)
-      return make_error("journal " + fresh.string() + ": " + sqlite3_errmsg(out.db));
-    auto copied = salvage(from.db, out.db);
+    auto from = Database::open_read_only(file, "journal");
+    if (!from) return from.error();
+    if (!read_past_short_file(from->handle()))
+      return make_error("journal " + file.string() + ": " + from->last_message());
+    auto out = Database::open(fresh, "journal", sqlite::Durability::Default);
+    if (!out) return out.error();
+    auto copied = salvage(from->handle(), out->handle());
     if (!copied) return copied.error();
     kept = *copied;
   }
@@ -269,18 +229,20 @@ Result<std::string> check_file(const fs::path& file, bool start_new) {
   if (kind == FileKind::NotSqlite) foreign = "is not an SQLite file";
   std::string damaged;
   if (kind == FileKind::Sqlite) {
-    Sqlite probe;
-    if (sqlite3_open_v2(file.c_str(), &probe.db, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
-      foreign = std::string("cannot be opened: ") + sqlite3_errmsg(probe.db);
-    } else if (!read_past_short_file(probe.db)) {
-      foreign = std::string("cannot be read: ") + sqlite3_errmsg(probe.db);
-    } else if (auto names = tables(probe.db); !names) {
+    // The file exists: open() does not create it, and sets no pragma that writes.
+    auto probe_db = Database::open(file, "journal", sqlite::Durability::Default);
+    sqlite3* probe = probe_db ? probe_db->handle() : nullptr;
+    if (!probe_db) {
+      foreign = "cannot be opened: " + probe_db.error().message;
+    } else if (!read_past_short_file(probe)) {
+      foreign = "cannot be read: " + probe_db->last_message();
+    } else if (auto names = tables(probe); !names) {
       foreign = "has a schema that does not read (damaged at its first page)";
     } else if (std::find(names->begin(), names->end(), "journal") == names->end()) {
       foreign = names->empty() ? "is an SQLite file with no tables"
                                : "is an SQLite file but not a referee journal";
     } else {
-      damaged = damage(probe.db);
+      damaged = damage(probe);
     }
   }
   if (!foreign.empty()) {
@@ -305,45 +267,27 @@ Result<std::unique_ptr<Journal>> Journal::open(const std::filesystem::path& file
   if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path(), ec);
   auto note = check_file(file, start_new);
   if (!note) return note.error();
-  sqlite3* db = nullptr;
-  if (sqlite3_open(file.c_str(), &db) != SQLITE_OK) {
-    auto err = make_error("journal " + file.string() + ": " + sqlite3_errmsg(db));
-    sqlite3_close(db);
-    return err;
-  }
-  std::unique_ptr<Journal> journal(new Journal(db, std::max(1, snapshot_every)));
+  auto db = Database::open(file, "journal");
+  if (!db) return db.error();
+  std::unique_ptr<Journal> journal(new Journal(std::move(*db), std::max(1, snapshot_every)));
   journal->repair_note_ = *note;
-  sqlite3_busy_timeout(db, 2000);
-  for (const char* sql : {"PRAGMA journal_mode=WAL;", "PRAGMA synchronous=FULL;", kSchemaSql}) {
-    if (auto st = journal->exec(sql); !st) {
-      return make_error(file.string() + ": " + st.error().message);
-    }
-  }
-  Statement last(db, "SELECT COALESCE(MAX(seq), 0) FROM journal");
-  if (!last.ok() || last.step() != SQLITE_ROW) return sql_error(db, "read last seq");
+  if (auto st = journal->db_.exec(kSchemaSql); !st)
+    return make_error(file.string() + ": " + st.error().message);
+  Statement last(journal->db_, "SELECT COALESCE(MAX(seq), 0) FROM journal");
+  if (!last.ok() || last.step() != SQLITE_ROW) return journal->db_.error("read last seq");
   journal->last_seq_ = static_cast<std::uint64_t>(last.int64(0));
   return journal;
 }
 
-Journal::~Journal() {
-  sqlite3_close(db_);
-}
-
 Status Journal::exec(const std::string& sql) const {
-  char* msg = nullptr;
-  if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &msg) != SQLITE_OK) {
-    std::string text = msg ? msg : "unknown error";
-    sqlite3_free(msg);
-    return make_error("journal: " + text);
-  }
-  return Ok{};
+  return db_.exec(sql);
 }
 
 Status Journal::record_run(const RunRecord& r) {
   Statement st(db_,
                "INSERT OR REPLACE INTO runs (trial_id, round, run, score, delivered, time_s, "
                "started_ns, stopped_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?)");
-  if (!st.ok()) return sql_error(db_, "prepare run");
+  if (!st.ok()) return db_.error("prepare run");
   st.bind(1, r.trial_id);
   st.bind(2, std::int64_t{r.round});
   st.bind(3, std::int64_t{r.run});
@@ -352,7 +296,7 @@ Status Journal::record_run(const RunRecord& r) {
   st.bind(6, r.time_s);
   st.bind(7, r.started_ns);
   st.bind(8, r.stopped_ns);
-  if (st.step() != SQLITE_DONE) return sql_error(db_, "insert run");
+  if (st.step() != SQLITE_DONE) return db_.error("insert run");
   return Ok{};
 }
 
@@ -364,16 +308,16 @@ Status Journal::record_trial(const State& after, const Change& change) {
   Statement st(db_, stopped ? "UPDATE trials SET stopped_ns = ?2 WHERE trial_id = ?1"
                             : "INSERT OR IGNORE INTO trials (trial_id, round, started_ns) "
                               "VALUES (?1, ?3, ?2)");
-  if (!st.ok()) return sql_error(db_, "prepare trial");
+  if (!st.ok()) return db_.error("prepare trial");
   st.bind(1, after.trial_id);
   st.bind(2, stopped ? after.now_ns : after.trial_started_ns);
   if (!stopped) st.bind(3, std::int64_t{after.round});
-  if (st.step() != SQLITE_DONE) return sql_error(db_, "record trial");
+  if (st.step() != SQLITE_DONE) return db_.error("record trial");
   return Ok{};
 }
 
 Result<std::uint64_t> Journal::append(const Change& change, const State& after,
-                                      const std::vector<proto::RefereeEvent>& events) {
+                                      const std::vector<Event>& events) {
   if (auto st = exec("BEGIN IMMEDIATE;"); !st) return st.error();
   auto rollback = [&](Error e) -> Result<std::uint64_t> {
     (void)exec("ROLLBACK;");
@@ -385,7 +329,7 @@ Result<std::uint64_t> Journal::append(const Change& change, const State& after,
     Statement st(db_,
                  "INSERT INTO journal (seq, t_ns, origin, kind, change, state) "
                  "VALUES (?, ?, ?, ?, ?, ?)");
-    if (!st.ok()) return rollback(sql_error(db_, "prepare append"));
+    if (!st.ok()) return rollback(db_.error("prepare append"));
     st.bind(1, static_cast<std::int64_t>(seq));
     st.bind(2, change_time_ns(change));
     st.bind(3, change.origin);
@@ -398,22 +342,21 @@ Result<std::uint64_t> Journal::append(const Change& change, const State& after,
     } else {
       st.bind_null(6);
     }
-    if (st.step() != SQLITE_DONE) return rollback(sql_error(db_, "append change"));
+    if (st.step() != SQLITE_DONE) return rollback(db_.error("append change"));
   }
   for (std::size_t i = 0; i < events.size(); ++i) {
     Statement st(db_, "INSERT INTO events (journal_seq, idx, type, body) VALUES (?, ?, ?, ?)");
-    if (!st.ok()) return rollback(sql_error(db_, "prepare event"));
+    if (!st.ok()) return rollback(db_.error("prepare event"));
     st.bind(1, static_cast<std::int64_t>(seq));
     st.bind(2, static_cast<std::int64_t>(i));
-    st.bind(3, events[i].type);
-    st.bind(4, Json(events[i]).dump());
-    if (st.step() != SQLITE_DONE) return rollback(sql_error(db_, "append event"));
+    st.bind(3, std::string(to_string(events[i].type)));
+    st.bind(4, Json(to_proto(events[i])).dump());
+    if (st.step() != SQLITE_DONE) return rollback(db_.error("append event"));
   }
   if (auto st = record_trial(after, change); !st) return rollback(st.error());
-  const bool run_record_changed = after.last_run && !after.run_active &&
-                                  std::any_of(events.begin(), events.end(), [](const auto& e) {
-                                    return e.type == "run_stopped" || e.type == "manual_score";
-                                  });
+  const bool run_record_changed =
+      after.last_run && !after.run_active &&
+      std::any_of(events.begin(), events.end(), [](const Event& e) { return settles_run(e.type); });
   if (run_record_changed) {
     if (auto st = record_run(*after.last_run); !st) return rollback(st.error());
   }
@@ -429,7 +372,7 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
   {
     Statement st(
         db_, "SELECT seq, state FROM journal WHERE state IS NOT NULL ORDER BY seq DESC LIMIT 1");
-    if (!st.ok()) return sql_error(db_, "prepare snapshot");
+    if (!st.ok()) return db_.error("prepare snapshot");
     if (st.step() == SQLITE_ROW) {
       from_seq = st.int64(0);
       auto doc = Json::parse(st.text(1), nullptr, false);
@@ -441,7 +384,7 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
     }
   }
   Statement st(db_, "SELECT seq, change FROM journal WHERE seq > ? ORDER BY seq");
-  if (!st.ok()) return sql_error(db_, "prepare replay");
+  if (!st.ok()) return db_.error("prepare replay");
   st.bind(1, from_seq);
   out.last_seq = static_cast<std::uint64_t>(from_seq);
   int rc;
@@ -455,8 +398,7 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
     ++out.replayed;
   }
   // A replay that stopped early must not pass for the whole journal.
-  if (rc != SQLITE_DONE)
-    return sql_error(db_, "replay after change " + std::to_string(out.last_seq));
+  if (rc != SQLITE_DONE) return db_.error("replay after change " + std::to_string(out.last_seq));
   out.state.journal_seq = out.last_seq;
   return out;
 }
@@ -466,7 +408,7 @@ Result<std::vector<TrialRow>> Journal::history() const {
   {
     Statement st(db_,
                  "SELECT trial_id, round, started_ns, stopped_ns FROM trials ORDER BY trial_id");
-    if (!st.ok()) return sql_error(db_, "prepare trials");
+    if (!st.ok()) return db_.error("prepare trials");
     while (st.step() == SQLITE_ROW) {
       trials.push_back({st.int64(0), static_cast<int>(st.int64(1)), st.int64(2), st.int64(3), {}});
     }
@@ -474,7 +416,7 @@ Result<std::vector<TrialRow>> Journal::history() const {
   Statement st(db_,
                "SELECT trial_id, round, run, score, delivered, time_s, started_ns, stopped_ns "
                "FROM runs ORDER BY trial_id, started_ns, run");
-  if (!st.ok()) return sql_error(db_, "prepare runs");
+  if (!st.ok()) return db_.error("prepare runs");
   while (st.step() == SQLITE_ROW) {
     RunRecord r{st.int64(0),
                 static_cast<int>(st.int64(1)),

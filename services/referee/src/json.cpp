@@ -2,6 +2,8 @@
 #include "raf/proto/codec.hpp"
 #include "raf/referee/engine.hpp"
 
+#include <utility>
+
 namespace raf::referee {
 
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SeenPart, id, x_mm, y_mm)
@@ -35,15 +37,24 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(State, round, trial_id, trial_ac
 
 namespace {
 
-// The kind names, in the order of ChangeBody's alternatives.
-constexpr const char* kKinds[] = {"detections",   "trial_started", "trial_stopped",
-                                  "run_started",  "run_stopped",   "round_set",
-                                  "manual_score", "reset_run",     "tick"};
+// Every change type names itself (kKind); no two may share a name, or the
+// journal could not tell them apart.
+template <std::size_t... I>
+constexpr bool kinds_are_distinct(std::index_sequence<I...>) {
+  constexpr std::string_view kinds[] = {std::variant_alternative_t<I, ChangeBody>::kKind...};
+  for (std::size_t a = 0; a < sizeof...(I); ++a)
+    for (std::size_t b = a + 1; b < sizeof...(I); ++b)
+      if (kinds[a] == kinds[b]) return false;
+  return true;
+}
+static_assert(kinds_are_distinct(std::make_index_sequence<std::variant_size_v<ChangeBody>>{}),
+              "two change types share a kKind");
 
 template <std::size_t I = 0>
 Result<ChangeBody> body_from_json(const std::string& kind, const Json& j) {
   if constexpr (I < std::variant_size_v<ChangeBody>) {
-    if (kind == kKinds[I]) return ChangeBody{j.get<std::variant_alternative_t<I, ChangeBody>>()};
+    using Body = std::variant_alternative_t<I, ChangeBody>;
+    if (kind == Body::kKind) return ChangeBody{j.get<Body>()};
     return body_from_json<I + 1>(kind, j);
   } else {
     return make_error("unknown change kind '" + kind + "'");
@@ -53,7 +64,7 @@ Result<ChangeBody> body_from_json(const std::string& kind, const Json& j) {
 }  // namespace
 
 std::string change_kind(const Change& change) {
-  return kKinds[change.body.index()];
+  return std::visit([](const auto& c) { return std::string(c.kKind); }, change.body);
 }
 
 Json change_to_json(const Change& change) {

@@ -174,7 +174,7 @@ ReplayResult replay(const std::vector<std::string>& lines, int round,
   auto apply_change = [&](ChangeBody body) {
     auto applied = apply(out.state, Change{"replay", std::move(body)}, context);
     out.state = std::move(applied.state);
-    for (auto& e : applied.events) out.events.push_back(std::move(e));
+    for (const auto& e : applied.events) out.events.push_back(to_proto(e));
   };
   ArrivalClock arrivals(frame_period_ns(recorded), counters_advance(recorded));
   CameraClocks clocks;

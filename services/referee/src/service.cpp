@@ -370,7 +370,7 @@ class Service {
     }
     state_ = std::move(applied.state);
     state_.journal_seq = *seq;
-    for (auto& e : applied.events) publish_event(e);
+    for (const auto& e : applied.events) publish_event(to_proto(e));
     publish_state();
     return std::nullopt;
   }

@@ -60,10 +60,10 @@ raf::Result<raf::web::GatewayOptions> load_options(const Flags& flags) {
   auto dir = raf::find_config_dir(flags.common.config_dir);
   auto services = raf::load_json_file(dir / "services.json");
   if (!services) return services.error();
-  auto rules = raf::load_json_file(dir / "rules.json");
-  auto config = raf::web::parse_web_config(*services, rules ? &*rules : nullptr);
-  if (!config)
-    return raf::make_error((dir / "services.json").string() + ": " + config.error().message);
+  auto rules = raf::load_rules(dir / "rules.json");
+  if (!rules) return rules.error();
+  auto config = raf::web::parse_web_config(*services, *rules, (dir / "services.json").string());
+  if (!config) return config.error();
   auto field = raf::load_field(dir / "field.json");
   if (!field) return field.error();
   auto parts = raf::load_parts(dir / "parts.json");

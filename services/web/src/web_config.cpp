@@ -65,7 +65,7 @@ void read_clock_udp(const JsonReader& root, const JsonReader& web, WebConfig& c)
   c.clock_udp_group = web.string_or("clock_udp_group", mode == "multicast" ? address : "");
 }
 
-WebConfig parse(const JsonReader& root, const Json* rules) {
+WebConfig parse(const JsonReader& root, const Rules& rules) {
   WebConfig c;
   JsonReader web = root.at("web");
   c.http_bind = web.string_or("http_bind", c.http_bind);
@@ -95,7 +95,7 @@ WebConfig parse(const JsonReader& root, const Json* rules) {
   c.command_timeout_ms = positive_integer(web, "command_timeout_ms", c.command_timeout_ms, 60000);
   c.event_log_size = positive_integer(web, "event_log_size", c.event_log_size, 100000);
   c.camera_rate_hz = positive_number(web, "camera_rate_hz", c.camera_rate_hz);
-  if (rules) c.trial_duration_s = JsonReader(*rules, "rules").number_or("trial_duration_s", 600);
+  c.trial_duration_s = rules.trial_duration_s;
   return c;
 }
 
@@ -108,14 +108,10 @@ std::string connect_from_bind(const std::string& bind) {
   return bind.substr(0, pos) + "://127.0.0.1:" + bind.substr(pos + wildcard.size());
 }
 
-Result<WebConfig> parse_web_config(const Json& services, const Json* rules) {
-  try {
-    return parse(JsonReader(services, ""), rules);
-  } catch (const KeyError& e) {
-    return make_error(e.key + ": " + e.reason);
-  } catch (const Json::exception& e) {
-    return make_error(std::string("services.json: ") + e.what());
-  }
+Result<WebConfig> parse_web_config(const Json& services, const Rules& rules,
+                                   const std::string& where) {
+  return parse_json<WebConfig>(services, where,
+                               [&](const JsonReader& root) { return parse(root, rules); });
 }
 
 }  // namespace raf::web

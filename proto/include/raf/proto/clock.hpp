@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "raf/proto/codec.hpp"
+#include "raf/rules.hpp"
 
 namespace raf::proto {
 
@@ -38,12 +39,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ClockState, seq, stamp_ns, round
                                                 run_active, trial_left_s, run_time_s, score,
                                                 best_score, incoming, parts)
 
-struct DrawnPart {
-  int slot = 0;  // incoming warehouse slot 1..4
-  int id = 0;
-  std::string type;  // "R", "G", "B"
-};
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(DrawnPart, slot, id, type)
+// The domain's one DrawnPart (raf/rules.hpp) is also its wire form.
+using DrawnPart = raf::DrawnPart;
 
 struct ClockRun {
   static inline const SchemaId kSchema{"raf.clock.run", 1};

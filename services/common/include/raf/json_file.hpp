@@ -3,9 +3,11 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <utility>
 
 #include "raf/result.hpp"
 
@@ -47,6 +49,9 @@ class JsonReader {
   std::string string(const std::string& key) const;
   std::string string_or(const std::string& key, const std::string& fallback) const;
   bool boolean_or(const std::string& key, bool fallback) const;
+  // Fails naming the first key of this object that is not in `known`: a
+  // misspelt key must not be a setting that silently does nothing.
+  void only_keys(std::initializer_list<const char*> known) const;
   // The value itself as a number (for array elements).
   double as_number() const;
   std::string as_string() const;
@@ -59,18 +64,26 @@ class JsonReader {
   std::string path_;
 };
 
-// Runs a parse function over a file and turns KeyError and JSON type errors
-// into an Error naming the file and key.
+// The one place where a parse that throws KeyError (or a JSON type error)
+// becomes an Error "<where>: <key path>: <reason>". Every typed config and
+// every JSON document a service reads goes through it.
+template <class T, class Fn>
+Result<T> parse_json(const Json& document, const std::string& where, Fn&& parse) {
+  try {
+    return parse(JsonReader(document, ""));
+  } catch (const KeyError& e) {
+    return make_error(where + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
+  } catch (const Json::exception& e) {
+    return make_error(where + ": " + e.what());
+  }
+}
+
+// parse_json over a file; the error names the file.
 template <class T, class Fn>
 Result<T> parse_json_file(const std::filesystem::path& file, Fn&& parse) {
   auto doc = load_json_file(file);
   if (!doc) return doc.error();
-  try {
-    return parse(JsonReader(*doc, ""));
-  } catch (const KeyError& e) {
-    return make_error(file.string() + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " +
-                      e.reason);
-  }
+  return parse_json<T>(*doc, file.string(), std::forward<Fn>(parse));
 }
 
 }  // namespace raf

@@ -19,11 +19,7 @@
 
 namespace raf::clock {
 
-struct DrawnPart {
-  int slot = 0;  // incoming warehouse slot 1..4
-  int id = 0;    // part (marker) id
-  char type = 'B';
-};
+using raf::DrawnPart;
 
 struct ClockState {
   std::int64_t trial_id = 0;  // 0: no trial yet; +1 at every start_trial

@@ -1,6 +1,7 @@
-// The clock's configuration: the rules' timing, draw and robot protocol
-// (config/rules.json) and the service's endpoints (config/services.json,
-// object "clock"). Parsed from JSON values; reading the files is the main's job.
+// The clock's configuration: the rules (config/rules.json, parsed by
+// raf/rules.hpp as for every service) with the event's draw seed, and the
+// service's endpoints (config/services.json, object "clock"). Parsed from
+// JSON values; reading the files is the main's job.
 #pragma once
 
 #include <cstdint>
@@ -10,35 +11,20 @@
 
 #include "raf/json_file.hpp"
 #include "raf/result.hpp"
+#include "raf/rules.hpp"
 
 namespace raf::clock {
 
-// Which part types a round's draw may give, and which must appear at least once.
-struct DrawRule {
-  std::vector<char> allowed;   // e.g. {'B', 'G'}
-  std::vector<char> required;  // e.g. {'G'}
-};
+// The robots' protocol is part of the rules (raf/rules.hpp).
+using RobotProtocolConfig = raf::RobotProtocolRules;
 
-struct RobotProtocolConfig {
-  std::uint16_t port = 44832;
-  std::string before_run_answer = "STOP";
-  std::string unknown_answer = "ERR";
-  char empty_slot = 'X';
-  std::size_t max_request_bytes = 64;
-};
-
+// What the clock runs with: the rules, and how this event draws the parts.
 struct ClockConfig {
-  double trial_duration_s = 600;
-  std::map<int, double> run_start_spacing_s;           // round -> seconds between run starts
-  std::map<int, DrawRule> draw;                        // round -> rule
-  std::vector<int> incoming_part_ids{40, 41, 42, 43};  // part id of slot 1..4
+  Rules rules;
   std::uint64_t draw_seed = 0;
   // Rehearsals and the demo: every run gets these types (e.g. "BGGR", slot 1
   // first) instead of a random draw. Empty: the random draw of the rules.
   std::string fixed_draw;
-  RobotProtocolConfig robot;
-
-  double spacing_s(int round) const;
 };
 
 enum class BroadcastMode { Broadcast, Multicast, Unicast };
@@ -72,9 +58,6 @@ struct ServiceConfig {
   std::string curve_allowed_clients;
 };
 
-// rules.json: "trial_duration_s", "run_start_spacing_s", "draw",
-// "robot_protocol", optional "incoming_part_ids". Errors name the key.
-Result<ClockConfig> parse_rules(const Json& rules, const std::string& where = "rules.json");
 // services.json: the "clock" object.
 Result<ServiceConfig> parse_services(const Json& services,
                                      const std::string& where = "services.json");

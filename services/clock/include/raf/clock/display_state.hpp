@@ -31,6 +31,7 @@ Result<std::string> encode_datagram(const proto::ClockState& state);
 proto::ClockRun make_run_message(const Clock& clock, const ClockState& s,
                                  const std::optional<ClockEvent>& event, std::int64_t now_mono_ns);
 
-const char* color_of_type(char type);  // 'R' -> "Red", ...
+// The rules' colour of a part type ("R" -> "Red"); Blue for a type the rules lack.
+std::string color_of_type(const Rules& rules, const std::string& type);
 
 }  // namespace raf::clock

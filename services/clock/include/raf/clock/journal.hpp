@@ -11,8 +11,7 @@
 
 #include "raf/clock/clock.hpp"
 #include "raf/clock/recovery.hpp"
-
-struct sqlite3;
+#include "raf/sqlite.hpp"
 
 namespace raf::clock {
 
@@ -28,9 +27,6 @@ class Journal {
  public:
   // Creates the file (and its folder) when missing.
   static Result<Journal> open(const std::filesystem::path& file);
-  Journal(Journal&&) noexcept;
-  Journal& operator=(Journal&&) noexcept;
-  ~Journal();
 
   // Written and synced before the change is published; an error means the
   // change must not be published (the caller refuses it).
@@ -40,8 +36,8 @@ class Journal {
   Result<std::int64_t> count() const;
 
  private:
-  explicit Journal(sqlite3* db) : db_(db) {}
-  sqlite3* db_ = nullptr;
+  explicit Journal(sqlite::Database db) : db_(std::move(db)) {}
+  sqlite::Database db_;
 };
 
 // This boot's id (/proc/sys/kernel/random/boot_id), "" when unreadable.

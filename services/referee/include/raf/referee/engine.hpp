@@ -8,17 +8,21 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <variant>
 #include <vector>
 
 #include "raf/field.hpp"
 #include "raf/proto/clock.hpp"
 #include "raf/proto/referee.hpp"
-#include "raf/referee/rules.hpp"
+#include "raf/rules.hpp"
 
 namespace raf::referee {
 
 using Json = nlohmann::json;
+using raf::PartType;
+using raf::Rules;
+using raf::TieBreak;
 
 // ---- Changes: everything that can happen to a match ---------------------
 
@@ -29,7 +33,8 @@ struct SeenPart {
 };
 // One camera frame (invalid part observations already left out).
 struct DetectionsFrame {
-  std::int64_t t_ns = 0;  // capture time, in the referee's time
+  static constexpr std::string_view kKind = "detections";  // in the journal and on the wire
+  std::int64_t t_ns = 0;                                   // capture time, in the referee's time
   std::vector<SeenPart> parts;
   std::optional<double> reprojection_error_px;
   std::string camera_id = {};  // which frame it was: the camera's numbering
@@ -37,16 +42,19 @@ struct DetectionsFrame {
   bool operator==(const DetectionsFrame&) const = default;
 };
 struct TrialStarted {
+  static constexpr std::string_view kKind = "trial_started";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   std::int64_t trial_id = 0;  // 0: the next one
   int round = 1;
   bool operator==(const TrialStarted&) const = default;
 };
 struct TrialStopped {
+  static constexpr std::string_view kKind = "trial_stopped";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   bool operator==(const TrialStopped&) const = default;
 };
 struct RunStarted {
+  static constexpr std::string_view kKind = "run_started";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   std::int64_t trial_id = 0;  // 0: the current trial
   int round = 1;
@@ -55,17 +63,20 @@ struct RunStarted {
   bool operator==(const RunStarted& o) const;
 };
 struct RunStopped {
+  static constexpr std::string_view kKind = "run_stopped";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   std::optional<double> run_time_s = std::nullopt;  // the clock's, when the clock sent it
   bool operator==(const RunStopped&) const = default;
 };
 struct RoundSet {
+  static constexpr std::string_view kKind = "round_set";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   int round = 1;
   bool operator==(const RoundSet&) const = default;
 };
 // An operator's +1/-1, audited by its reason and who sent it.
 struct ManualScore {
+  static constexpr std::string_view kKind = "manual_score";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   int delta = 0;
   std::string reason;
@@ -74,6 +85,7 @@ struct ManualScore {
 };
 // Parts back to Unassigned and the score to 0, the run goes on.
 struct ResetRun {
+  static constexpr std::string_view kKind = "reset_run";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   std::string by;
   bool operator==(const ResetRun&) const = default;
@@ -82,6 +94,7 @@ struct ResetRun {
 // tick during the run also says its run time at t_ns: the run's start
 // follows it when they disagree (one source of run time).
 struct Tick {
+  static constexpr std::string_view kKind = "tick";  // in the journal and on the wire
   std::int64_t t_ns = 0;
   std::optional<double> run_time_s = std::nullopt;
   bool operator==(const Tick&) const = default;
@@ -95,7 +108,7 @@ struct Change {
   ChangeBody body;
 };
 
-std::string change_kind(const Change& change);  // "detections", "run_started", ...
+std::string change_kind(const Change& change);  // the change's kKind: "detections", ...
 std::int64_t change_time_ns(const Change& change);
 
 // ---- State ----------------------------------------------------------------
@@ -135,7 +148,9 @@ struct RunRecord {
   std::int64_t stopped_ns = 0;
   bool operator==(const RunRecord&) const = default;
 };
-// Higher score, then more parts delivered, then the shorter time.
+// Higher score, then the rules' tie-break in order (rules.json "tie_break").
+bool better_run(const RunRecord& a, const RunRecord& b, const std::vector<TieBreak>& tie_break);
+// With the shipped tie-break: more parts delivered, then the shorter time.
 bool better_run(const RunRecord& a, const RunRecord& b);
 
 struct State {
@@ -171,11 +186,47 @@ struct Context {
   const Rules& rules;
 };
 
+// ---- Events: what a change caused ---------------------------------------
+
+enum class EventType {
+  PartSeen,           // a drawn part seen for the first time in the run
+  Placement,          // placed at the right machine: processing starts (a point)
+  WrongPlacement,     // at a machine that does not take its type, or not final when delivered
+  Processed,          // the machine's delay ended: the part has its new type
+  ProcessingAborted,  // taken off the machine before the delay ended
+  Delivered,          // a final part in the outgoing warehouse (a point)
+  TrialStarted,
+  TrialStopped,
+  RunStarted,
+  RunStopped,
+  RoundSet,
+  ManualScore,
+  RunReset,
+  RunTimeFollowed,  // the run's start moved to agree with the clock's run time
+};
+const char* to_string(EventType type);  // the wire's names: "part_seen", "placement", ...
+// A run's result is final or corrected by this event (the journal records the run).
+bool settles_run(EventType type);
+
+struct Event {
+  EventType type = EventType::PartSeen;
+  double run_time_s = 0;
+  std::optional<int> part_id;
+  std::optional<std::string> zone;
+  int points = 0;
+  std::optional<std::string> reason;
+  Json detail = Json::object();  // the audit trail: what and which frame
+  bool operator==(const Event&) const = default;
+};
+
+// The wire form (seq and stamp_ns left for the publisher).
+proto::RefereeEvent to_proto(const Event& event);
+
 struct Applied {
   State state;
-  std::vector<proto::RefereeEvent> events;  // seq and stamp_ns left for the publisher
-  bool changed = false;                     // state differs from the input
-  std::optional<std::string> rejected;      // why a command was refused (state unchanged)
+  std::vector<Event> events;
+  bool changed = false;                 // state differs from the input
+  std::optional<std::string> rejected;  // why a command was refused (state unchanged)
 };
 
 Applied apply(const State& state, const Change& change, const Context& context);

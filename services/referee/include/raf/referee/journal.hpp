@@ -19,8 +19,7 @@
 #include <vector>
 
 #include "raf/referee/engine.hpp"
-
-struct sqlite3;
+#include "raf/sqlite.hpp"
 
 namespace raf::referee {
 
@@ -43,14 +42,13 @@ class Journal {
   // FILE.replaced-STAMP) and a new journal is made in its place.
   static Result<std::unique_ptr<Journal>> open(const std::filesystem::path& file,
                                                int snapshot_every = 50, bool start_new = false);
-  ~Journal();
   Journal(const Journal&) = delete;
   Journal& operator=(const Journal&) = delete;
 
   // Appends the change, the state after it and its events; returns the
   // change's journal sequence number. Durable when it returns.
   Result<std::uint64_t> append(const Change& change, const State& after,
-                               const std::vector<proto::RefereeEvent>& events);
+                               const std::vector<Event>& events);
 
   struct Recovered {
     State state;
@@ -66,12 +64,13 @@ class Journal {
   const std::string& repair_note() const { return repair_note_; }
 
  private:
-  Journal(sqlite3* db, int snapshot_every) : db_(db), snapshot_every_(snapshot_every) {}
+  Journal(sqlite::Database db, int snapshot_every)
+      : db_(std::move(db)), snapshot_every_(snapshot_every) {}
   Status exec(const std::string& sql) const;
   Status record_run(const RunRecord& run);
   Status record_trial(const State& after, const Change& change);
 
-  sqlite3* db_ = nullptr;
+  sqlite::Database db_;
   int snapshot_every_ = 50;
   std::uint64_t last_seq_ = 0;
   int since_snapshot_ = 0;

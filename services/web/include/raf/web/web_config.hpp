@@ -8,6 +8,7 @@
 
 #include "raf/json_file.hpp"
 #include "raf/result.hpp"
+#include "raf/rules.hpp"
 
 namespace raf::web {
 
@@ -53,6 +54,7 @@ std::string connect_from_bind(const std::string& bind);
 
 // Parses services.json (the whole document) and, optionally, rules.json.
 // Errors name the key, e.g. "web.http_port: must be 1..65535".
-Result<WebConfig> parse_web_config(const Json& services, const Json* rules = nullptr);
+Result<WebConfig> parse_web_config(const Json& services, const Rules& rules = Rules{},
+                                   const std::string& where = "services.json");
 
 }  // namespace raf::web
