@@ -1,6 +1,6 @@
 # raf_common: configuration model (field, parts), JSON file reading, Result.
 # Pure: no sockets. raf_runtime: flags, logging, signals, time.
-add_library(raf_common src/json_file.cpp src/field.cpp src/rules.cpp)
+add_library(raf_common src/json_file.cpp src/field.cpp src/rules.cpp src/time_source.cpp)
 target_include_directories(raf_common PUBLIC include)
 target_link_libraries(raf_common PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE raf_warnings)
 
@@ -11,7 +11,7 @@ target_link_libraries(raf_sqlite PUBLIC SQLite::SQLite3 PRIVATE raf_warnings)
 
 add_library(raf_runtime src/runtime.cpp)
 target_include_directories(raf_runtime PUBLIC include)
-target_link_libraries(raf_runtime PUBLIC spdlog::spdlog CLI11::CLI11 PRIVATE raf_warnings)
+target_link_libraries(raf_runtime PUBLIC raf_common spdlog::spdlog CLI11::CLI11 PRIVATE raf_warnings)
 target_compile_definitions(raf_runtime PRIVATE RAF_VERSION="${PROJECT_VERSION}"
                                                RAF_SOURCE_CONFIG_DIR="${RAF_SOURCE_DIR}/config")
 if(TARGET PkgConfig::SYSTEMD)

@@ -6,6 +6,7 @@
 
 #include <fstream>
 
+#include "raf/referee/history.hpp"
 #include "raf/referee/journal.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
@@ -286,3 +287,29 @@ TEST(Journal, AnEmptyOrForeignFileIsRefusedUnlessANewJournalIsAskedFor) {
 }
 
 }  // namespace
+
+// The history's best runs follow the rules' ranking, whichever it is.
+TEST(History, BestRunsFollowTheRulesTieBreak) {
+  using raf::referee::RunRecord;
+  // Same score: run 1 delivered more, run 2 was faster.
+  const RunRecord more{7, 2, 1, 5, 3, 200, 0, 0}, faster{7, 2, 2, 5, 2, 150, 0, 0};
+  const std::vector<raf::referee::TrialRow> trials = {
+      {7, 2, 1, 2, {{more, false}, {faster, false}}}};
+  const auto shipped = summarize(trials, raf::Rules{}.tie_break);
+  EXPECT_TRUE(shipped.trials[0].runs[0].best_of_trial);
+  EXPECT_FALSE(shipped.trials[0].runs[1].best_of_trial);
+  EXPECT_EQ(shipped.best_per_round.at(2).run, 1);
+  const auto time_first =
+      summarize(trials, {raf::TieBreak::TimeAsc, raf::TieBreak::DeliveredPartsDesc});
+  EXPECT_TRUE(time_first.trials[0].runs[1].best_of_trial);
+  EXPECT_EQ(time_first.best_per_round.at(2).run, 2);
+
+  const raf::Json j = history_to_json(time_first);
+  EXPECT_EQ(j["best_per_round"][0]["run"], 2);
+  EXPECT_EQ(j["best_per_round"][0]["round"], 2);
+  EXPECT_EQ(j["trials"][0]["runs"][1]["best"], true);
+  const std::string text = history_to_text(time_first);
+  EXPECT_NE(text.find("run 2 round 2: score 5, delivered 2, 150.0 s  <- best"), std::string::npos)
+      << text;
+  EXPECT_NE(text.find("round 2: trial 7 run 2, score 5"), std::string::npos) << text;
+}

@@ -136,11 +136,12 @@ ClockService::ClockService(ClockConfig rules, ServiceConfig service, SlotLayout 
       service_(std::move(service)),
       layout_(std::move(layout)),
       options_(options),
+      time_(*options.time),
       boot_id_(current_boot_id()),
       ctx_(1) {}
 
 TimeAnchor ClockService::anchor_now() const {
-  return {wall_ns(), mono_ns(), boot_id_};
+  return {time_.wall_ns(), time_.mono_ns(), boot_id_};
 }
 
 Status ClockService::resume_from_journal() {
@@ -156,7 +157,7 @@ Status ClockService::resume_from_journal() {
   const auto& entry = **last;
   Recovered r = recover(entry.after, entry.at, anchor_now());
   state_ = r.state;
-  const auto now = mono_ns();
+  const auto now = time_.mono_ns();
   spdlog::warn(
       "resumed from journal {} (row {}, after '{}'): trial {} {}, round {}, run {} {}, "
       "trial left {:.1f} s, run time {:.1f} s; {}",
@@ -216,7 +217,7 @@ int ClockService::run() {
     apply_change(Tick{});
     poll_once();
     broadcast_if_due();
-    if (mono_ns() >= next_tick_mono_) publish_tick();
+    if (time_.mono_ns() >= next_tick_mono_) publish_tick();
   }
   spdlog::info("raf-clock: stopping ({} robot requests, {} errors, {} datagrams)",
                counters_.robot_requests, counters_.robot_errors, counters_.datagrams_sent);
@@ -225,7 +226,8 @@ int ClockService::run() {
 }
 
 void ClockService::poll_once() {
-  const std::int64_t until_broadcast = std::max<std::int64_t>(0, next_broadcast_mono_ - mono_ns());
+  const std::int64_t until_broadcast =
+      std::max<std::int64_t>(0, next_broadcast_mono_ - time_.mono_ns());
   const auto timeout = std::chrono::milliseconds(std::clamp<std::int64_t>(
       until_broadcast / kMsNs, 0, 100));  // <= 100 ms: a stop is seen quickly
   zmq::pollitem_t items[] = {{commands_->socket().handle(), 0, ZMQ_POLLIN, 0},
@@ -261,7 +263,7 @@ void ClockService::read_referee() {
     }
     ++counters_.referee_states;
     referee_ = std::move(*d.value);
-    referee_seen_mono_ = mono_ns();
+    referee_seen_mono_ = time_.mono_ns();
   }
 }
 
@@ -284,11 +286,11 @@ void ClockService::read_robots() {
     auto dg = robot_udp_->receive(std::chrono::milliseconds(0), 2048);
     if (!dg) return;
     ++counters_.robot_requests;
-    if (!robot_budget_.allow(dg->from.address, mono_ns())) {
+    if (!robot_budget_.allow(dg->from.address, time_.mono_ns())) {
       ++counters_.robot_throttled;
       continue;
     }
-    auto answer = answer_robot(dg->data, robot_view(mono_ns()),
+    auto answer = answer_robot(dg->data, robot_view(time_.mono_ns()),
                                clock_.config().rules.robot_protocol, dg->truncated);
     if (answer.is_error()) {
       ++counters_.robot_errors;
@@ -301,7 +303,7 @@ void ClockService::read_robots() {
 }
 
 std::optional<std::string> ClockService::apply_change(const Change& change) {
-  const std::int64_t now = mono_ns();
+  const std::int64_t now = time_.mono_ns();
   Outcome out = clock_.apply(state_, change, now);
   if (out.error) return out.error;
   if (!out.changed()) return std::nullopt;
@@ -317,19 +319,19 @@ std::optional<std::string> ClockService::apply_change(const Change& change) {
 }
 
 void ClockService::publish_event(const ClockEvent& event) {
-  proto::ClockRun m = make_run_message(clock_, state_, event, mono_ns());
+  proto::ClockRun m = make_run_message(clock_, state_, event, time_.mono_ns());
   m.seq = ++run_seq_;
-  m.stamp_ns = wall_ns();
+  m.stamp_ns = time_.wall_ns();
   send_topic_message(*pub_, proto::ClockRun::kTopic, proto::encode(m));
   spdlog::info("clock.run {}: trial {} round {} run {} ({}){}", m.event, m.trial_id, m.round, m.run,
                event.reason, m.draw.empty() ? "" : " draw " + Clock::incoming_letters(state_));
 }
 
 void ClockService::publish_tick() {
-  const std::int64_t now = mono_ns();
+  const std::int64_t now = time_.mono_ns();
   proto::ClockRun m = make_run_message(clock_, state_, std::nullopt, now);
   m.seq = ++run_seq_;
-  m.stamp_ns = wall_ns();
+  m.stamp_ns = time_.wall_ns();
   send_topic_message(*pub_, proto::ClockRun::kTopic, proto::encode(m));
   next_tick_mono_ = now + kTickPeriodNs;
   notify::status(fmt::format("trial {} round {} {}, run {} {}", state_.trial_id, state_.round,
@@ -338,7 +340,7 @@ void ClockService::publish_tick() {
 }
 
 void ClockService::broadcast_if_due() {
-  const std::int64_t now = mono_ns();
+  const std::int64_t now = time_.mono_ns();
   const auto display = make_display_state(clock_, state_, referee_, now);
   const std::string key = content_key(display);
   if (now < next_broadcast_mono_ && key == last_display_key_) return;
@@ -356,7 +358,7 @@ void ClockService::broadcast_if_due() {
 void ClockService::broadcast(const proto::ClockState& display) {
   proto::ClockState d = display;
   d.seq = ++display_seq_;
-  d.stamp_ns = wall_ns();
+  d.stamp_ns = time_.wall_ns();
   auto bytes = encode_datagram(d);
   if (!bytes) {
     spdlog::error("display datagram not sent: {}", bytes.error().message);
@@ -460,13 +462,13 @@ proto::CommandReply ClockService::handle_command(const proto::CommandRequest& r)
     if (auto why = apply_change(*change)) {
       spdlog::info("command {} refused: {}", r.command, *why);
       auto reply = make_error_reply(r.id, *why);
-      reply.result = status_json(mono_ns());
+      reply.result = status_json(time_.mono_ns());
       return reply;
     }
     spdlog::info("command {} done", r.command);
   }
   auto reply = make_reply(r);
-  reply.result = status_json(mono_ns());
+  reply.result = status_json(time_.mono_ns());
   return reply;
 }
 

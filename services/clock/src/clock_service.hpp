@@ -17,6 +17,7 @@
 #include "raf/proto/clock.hpp"
 #include "raf/proto/referee.hpp"
 #include "raf/source_budget.hpp"
+#include "raf/time_source.hpp"
 #include "raf/udp.hpp"
 #include "raf/zmq_util.hpp"
 
@@ -27,6 +28,8 @@ struct ServiceOptions {
   std::optional<std::uint64_t> seed;  // --seed: overrides services.json clock.draw_seed
   std::string fixed_draw;             // --fixed-draw: the same types every run (rehearsals)
   std::string journal;                // --journal: overrides clock.journal
+  // Where the service's time comes from (tests give a ManualTime).
+  const TimeSource* time = &system_time();
 };
 
 struct Counters {
@@ -78,6 +81,7 @@ class ClockService {
   ServiceConfig service_;
   SlotLayout layout_;
   ServiceOptions options_;
+  const TimeSource& time_;
   std::string boot_id_;
 
   ClockState state_;

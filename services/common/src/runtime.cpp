@@ -1,6 +1,7 @@
 #include "raf/runtime.hpp"
 
 #include "raf/notify.hpp"
+#include "raf/time_source.hpp"
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -92,15 +93,11 @@ void request_shutdown() {
 }
 
 std::int64_t wall_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
+  return system_time().wall_ns();
 }
 
 std::int64_t mono_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return system_time().mono_ns();
 }
 
 const char* version() {

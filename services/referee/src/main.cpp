@@ -11,10 +11,11 @@
 
 #include "raf/command_server.hpp"
 #include "raf/json_file.hpp"
+#include "raf/referee/history.hpp"
 #include "raf/referee/journal.hpp"
 #include "raf/referee/replay.hpp"
+#include "raf/referee/service.hpp"
 #include "raf/runtime.hpp"
-#include "service.hpp"
 
 namespace {
 
@@ -136,13 +137,7 @@ int run_replay(const Flags& flags, const Loaded& cfg) {
   return 0;
 }
 
-std::string fmt_seconds(double s) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.1f", s);
-  return buf;
-}
-
-int run_history(const std::string& journal_file, bool as_json) {
+int run_history(const std::string& journal_file, bool as_json, const Rules& rules) {
   if (!std::filesystem::exists(journal_file)) {
     spdlog::error("{}: no journal (the referee has not run with it yet)", journal_file);
     return 1;
@@ -157,56 +152,11 @@ int run_history(const std::string& journal_file, bool as_json) {
     spdlog::error("{}", trials.error().message);
     return 1;
   }
-  std::map<int, RunRecord> best_per_round;
-  for (const auto& t : *trials) {
-    for (const auto& r : t.runs) {
-      auto it = best_per_round.find(r.run.round);
-      if (it == best_per_round.end() || better_run(r.run, it->second)) {
-        best_per_round[r.run.round] = r.run;
-      }
-    }
-  }
+  const History history = summarize(std::move(*trials), rules.tie_break);
   if (as_json) {
-    Json out = {{"trials", Json::array()}, {"best_per_round", Json::array()}};
-    for (const auto& t : *trials) {
-      Json runs = Json::array();
-      for (const auto& r : t.runs) {
-        runs.push_back({{"round", r.run.round},
-                        {"run", r.run.run},
-                        {"score", r.run.score},
-                        {"delivered", r.run.delivered},
-                        {"time_s", r.run.time_s},
-                        {"best", r.best_of_trial}});
-      }
-      out["trials"].push_back({{"trial_id", t.trial_id}, {"round", t.round}, {"runs", runs}});
-    }
-    for (const auto& [round, r] : best_per_round) {
-      out["best_per_round"].push_back({{"round", round},
-                                       {"trial_id", r.trial_id},
-                                       {"run", r.run},
-                                       {"score", r.score},
-                                       {"delivered", r.delivered},
-                                       {"time_s", r.time_s}});
-    }
-    std::cout << out.dump(2) << "\n";
-    return 0;
-  }
-  for (const auto& t : *trials) {
-    std::cout << "trial " << t.trial_id << " (round " << t.round << ")"
-              << (t.stopped_ns == 0 ? " running or interrupted" : "") << "\n";
-    if (t.runs.empty()) std::cout << "  no finished run\n";
-    for (const auto& r : t.runs) {
-      std::cout << "  run " << r.run.run << " round " << r.run.round << ": score " << r.run.score
-                << ", delivered " << r.run.delivered << ", " << fmt_seconds(r.run.time_s) << " s"
-                << (r.best_of_trial ? "  <- best" : "") << "\n";
-    }
-  }
-  std::cout << "best run per round:\n";
-  if (best_per_round.empty()) std::cout << "  none yet\n";
-  for (const auto& [round, r] : best_per_round) {
-    std::cout << "  round " << round << ": trial " << r.trial_id << " run " << r.run << ", score "
-              << r.score << ", delivered " << r.delivered << ", " << fmt_seconds(r.time_s)
-              << " s\n";
+    std::cout << history_to_json(history).dump(2) << "\n";
+  } else {
+    std::cout << history_to_text(history);
   }
   return 0;
 }
@@ -276,7 +226,7 @@ int main(int argc, char** argv) {
   }
   options.zmq = *zmq;
   if (!flags.replay.empty()) return run_replay(flags, *cfg);
-  if (*history) return run_history(journal, flags.history_json);
+  if (*history) return run_history(journal, flags.history_json, cfg->rules);
 
   options.journal = journal;
   options.new_journal = flags.new_journal;

@@ -1,4 +1,4 @@
-#include "service.hpp"
+#include "raf/referee/service.hpp"
 
 #include <spdlog/spdlog.h>
 
@@ -141,20 +141,22 @@ std::vector<proto::DrawnPart> draw_arg(const Json& args) {
   return draw;
 }
 
-class Service {
+}  // namespace
+
+class RefereeService::Impl {
  public:
-  Service(const ServiceOptions& options, const Field& field, const Rules& rules)
+  Impl(const ServiceOptions& options, const Field& field, const Rules& rules, zmq::context_t& zctx,
+       const TimeSource& time)
       : options_(options),
         ctx_{field, rules},
+        zctx_(zctx),
+        time_(time),
         cameras_(options.frame_time),
         clock_time_(clock_mapper_settings()) {}
 
   int run() {
-    if (!open()) return 1;
-    publish_state();
     notify::ready(
         fmt::format("commands on {}, state on {}", commands_->endpoint(), options_.pub_bind));
-    auto last_publish = mono_ns();
     while (!shutdown_requested()) {
       notify::watchdog();
       try {
@@ -163,11 +165,6 @@ class Service {
         // EINTR from a stop signal ends a wait early; anything else is logged.
         if (e.num() != EINTR) spdlog::warn("zmq: {}", e.what());
       }
-      tick_machines();
-      if (mono_ns() - last_publish >= static_cast<std::int64_t>(options_.state_republish_s * 1e9)) {
-        publish_state();  // for late joiners
-        last_publish = mono_ns();
-      }
     }
     spdlog::info("stopping: journal at {}, score {}", state_.journal_seq, state_.score());
     notify::stopping(
@@ -175,25 +172,27 @@ class Service {
     return 0;
   }
 
- private:
-  bool open() {
+  void poll_once(std::chrono::milliseconds timeout) {
+    serve(timeout);
+    tick_machines();
+    const auto republish_ns = static_cast<std::int64_t>(options_.state_republish_s * 1e9);
+    if (time_.mono_ns() - last_publish_ns_ >= republish_ns) publish_state();  // for late joiners
+  }
+
+  const State& state() const { return state_; }
+
+  Status open() {
     auto journal = Journal::open(options_.journal, 50, options_.new_journal);
-    if (!journal) {
-      spdlog::error("{}", journal.error().message);
-      return false;
-    }
+    if (!journal) return journal.error();
     journal_ = std::move(*journal);
     if (!journal_->repair_note().empty()) spdlog::error("{}", journal_->repair_note());
     auto recovered = journal_->recover(ctx_);
-    if (!recovered) {
-      spdlog::error("{}", recovered.error().message);
-      return false;
-    }
+    if (!recovered) return recovered.error();
     state_ = recovered->state;
     // The referee's time is its monotonic clock; after a reboot that clock
     // starts again lower, so it goes on from the journal's last time instead
     // (the clock's run time re-anchors the run at its next tick).
-    time_base_ns_ = std::max<std::int64_t>(0, state_.now_ns - mono_ns());
+    time_base_ns_ = std::max<std::int64_t>(0, state_.now_ns - time_.mono_ns());
     spdlog::info("journal {}: {} changes, resumed trial {} round {} run {} ({}), score {}",
                  options_.journal.string(), recovered->last_seq, state_.trial_id, state_.round,
                  state_.run, state_.run_active ? "running" : "stopped", state_.score());
@@ -210,23 +209,21 @@ class Service {
       pub_.set(zmq::sockopt::xpub_verbose, 1);
       pub_.bind(options_.pub_bind);
     } catch (const zmq::error_t& e) {
-      spdlog::error("referee sockets: {}", e.what());
-      return false;
+      return make_error(std::string("referee sockets: ") + e.what());
     }
     CommandServerOptions cmd{options_.cmd_bind, options_.zmq, options_.curve};
     auto server = CommandServer::create(zctx_, cmd);
-    if (!server) {
-      spdlog::error("{}", server.error().message);
-      return false;
-    }
+    if (!server) return server.error();
     commands_ = std::move(*server);
     spdlog::info("referee: detections {} clock {} pub {} commands {}{}",
                  options_.detections_connect, options_.clock_connect, options_.pub_bind,
                  commands_->endpoint(), options_.curve ? " (CurveZMQ)" : "");
-    return true;
+    publish_state();
+    return Ok{};
   }
 
-  void poll_once(std::chrono::milliseconds timeout) {
+ private:
+  void serve(std::chrono::milliseconds timeout) {
     zmq::pollitem_t items[] = {{det_.handle(), 0, ZMQ_POLLIN, 0},
                                {clock_.handle(), 0, ZMQ_POLLIN, 0},
                                {commands_->socket().handle(), 0, ZMQ_POLLIN, 0},
@@ -267,7 +264,7 @@ class Service {
   }
 
   // The referee's own time: monotonic, never another host's.
-  std::int64_t now() const { return mono_ns() + time_base_ns_; }
+  std::int64_t now() const { return time_.mono_ns() + time_base_ns_; }
 
   void on_detections(const TopicMessage& m) {
     const auto received = now();
@@ -377,7 +374,7 @@ class Service {
 
   void publish_event(proto::RefereeEvent e) {
     e.seq = ++event_seq_;
-    e.stamp_ns = wall_ns();
+    e.stamp_ns = time_.wall_ns();
     spdlog::info("event {}: part {} zone {} points {}{}", e.type, e.part_id.value_or(0),
                  e.zone.value_or("-"), e.points, e.reason ? " (" + *e.reason + ")" : "");
     send_topic_message(pub_, proto::RefereeEvent::kTopic, proto::encode(e));
@@ -385,14 +382,15 @@ class Service {
 
   proto::RefereeState state_message() const {
     auto msg = to_proto(state_);
-    msg.cameras = cameras_.status(wall_ns() - now());
+    msg.cameras = cameras_.status(time_.wall_ns() - now());
     return msg;
   }
 
   void publish_state() {
+    last_publish_ns_ = time_.mono_ns();
     auto msg = state_message();
     msg.seq = ++state_seq_;
-    msg.stamp_ns = wall_ns();
+    msg.stamp_ns = time_.wall_ns();
     send_topic_message(pub_, proto::RefereeState::kTopic, proto::encode(msg));
     notify::status(fmt::format("trial {} round {} run {} {}, score {}", state_.trial_id,
                                state_.round, state_.run, state_.run_active ? "running" : "stopped",
@@ -459,7 +457,8 @@ class Service {
   Context ctx_;
   State state_;
   std::unique_ptr<Journal> journal_;
-  zmq::context_t zctx_;
+  zmq::context_t& zctx_;
+  const TimeSource& time_;
   zmq::socket_t det_, clock_, pub_;
   std::unique_ptr<CommandServer> commands_;
   BadInput bad_;
@@ -467,14 +466,42 @@ class Service {
   StampMapper clock_time_;  // the clock's own monotonic stamps in the referee's time
   std::vector<proto::ClockRun> clock_held_;
   std::int64_t time_base_ns_ = 0;
+  std::int64_t last_publish_ns_ = 0;
   std::uint64_t state_seq_ = 0, event_seq_ = 0;
 };
 
-}  // namespace
+RefereeService::RefereeService(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+RefereeService::~RefereeService() = default;
+
+Result<std::unique_ptr<RefereeService>> RefereeService::open(const ServiceOptions& options,
+                                                             const Field& field, const Rules& rules,
+                                                             zmq::context_t& zmq_context,
+                                                             const TimeSource& time) {
+  auto impl = std::make_unique<Impl>(options, field, rules, zmq_context, time);
+  if (auto opened = impl->open(); !opened) return opened.error();
+  return std::unique_ptr<RefereeService>(new RefereeService(std::move(impl)));
+}
+
+void RefereeService::poll_once(std::chrono::milliseconds timeout) {
+  impl_->poll_once(timeout);
+}
+
+int RefereeService::run() {
+  return impl_->run();
+}
+
+const State& RefereeService::state() const {
+  return impl_->state();
+}
 
 int run_service(const ServiceOptions& options, const Field& field, const Rules& rules) {
-  Service service(options, field, rules);
-  return service.run();
+  zmq::context_t zctx;
+  auto service = RefereeService::open(options, field, rules, zctx);
+  if (!service) {
+    spdlog::error("{}", service.error().message);
+    return 1;
+  }
+  return (*service)->run();
 }
 
 }  // namespace raf::referee

@@ -36,7 +36,8 @@ void install_shutdown_handlers();
 bool shutdown_requested();
 void request_shutdown();
 
-// Wall clock for stamps on the wire, monotonic clock for durations.
+// The system's time (system_time() in time_source.hpp), for mains and tools;
+// services take a TimeSource instead, so that tests can drive them.
 std::int64_t wall_ns();
 std::int64_t mono_ns();
 
