@@ -188,11 +188,24 @@ def make_config(out, ports, speed):
     clk["broadcast"] = {"mode": "unicast", "address": "127.0.0.1", "port": ports["display"],
                         "targets": [{"address": "127.0.0.1", "port": ports["display"]}], "rate_hz": 10}
     clk["robot_udp_bind"] = "127.0.0.1"
+    # Keys of the run's own (raf-ctl keygen --setup below): every command is authenticated and
+    # every display datagram signed, as at a venue.
+    services["auth"] = {"keys_dir": str(out / "keys"), "insecure": False}
+    services["mechatag"]["operator_bind"] = f"tcp://127.0.0.1:{free_tcp_port()}"
     (cfg / "services.json").write_text(json.dumps(services, indent=2))
     rules = json.loads((cfg / "rules.json").read_text())
     rules["robot_protocol"]["port"] = ports["robot"]
     (cfg / "rules.json").write_text(json.dumps(rules, indent=2))
     return cfg
+
+
+def make_keys(cfg):
+    """The keys folder of services.json auth.keys_dir, its missing keys made (the servers', the clock's
+    signing key, the operator's and raf-web's)."""
+    r = subprocess.run([*program("raf-ctl"), "--config", str(cfg), "keygen", "--setup"],
+                       capture_output=True, text=True, timeout=startup_s(30))
+    if r.returncode != 0:
+        raise DemoFailed(f"raf-ctl keygen --setup failed: {r.stdout}{r.stderr}")
 
 
 def read_jsonl(path):
@@ -365,6 +378,7 @@ def run(args):
     if args.image:
         CONTAINERS.update(image=args.image, mounts=sorted({str(out), str(ROOT / "config"), str(scenario.parent)}))
         log(f"demo: each program in its own container of {args.image} (host network)")
+    make_keys(cfg)
     stack = Stack(out)
     try:
         stack.start("referee", [*program("raf-referee"), "--config", cfg,

@@ -7,6 +7,15 @@ detecting when it cannot finish in time, and ``busy`` when its queue is full.
 A reply that never comes is a ``MechaTagTimeout`` after the client's own
 timeout, so a controller's loop never blocks on a lost reply.
 
+Detection is open to robots. ``configure`` changes how the service answers
+everyone, so it takes an operator's key: connect to the service's operators'
+endpoint (services.json ``mechatag.operator_bind``) with a client key of the
+keys folder that ``raf-ctl keygen --setup`` makes::
+
+    keys = load_curve_keys("var/keys", client="operator")
+    with MechaTagClient("tcp://127.0.0.1:5572", curve=keys) as operator:
+        operator.configure({"min_confidence": 0.2})
+
 Only pyzmq (Debian: python3-zmq) and the standard library::
 
     from raf_mechatag_client import MechaTagClient
@@ -130,14 +139,36 @@ def intrinsics_payload(fx: float, fy: float, cx: float, cy: float,
     return {"fx": fx, "fy": fy, "cx": cx, "cy": cy, "dist": list(dist)}
 
 
+@dataclass
+class CurveKeys:
+    """A client's CurveZMQ key pair and the server's public key (Z85 text)."""
+    public: str
+    secret: str
+    server_public: str
+
+
+def load_curve_keys(keys_dir, client: str = "operator", server: str = "mechatag") -> CurveKeys:
+    """The keys folder's clients/CLIENT.key and servers/SERVER.pub (raf-ctl keygen --setup)."""
+    from pathlib import Path
+    folder = Path(keys_dir)
+    pair = json.loads((folder / "clients" / f"{client}.key").read_text())
+    server_public = (folder / "servers" / f"{server}.pub").read_text().strip()
+    return CurveKeys(pair["public"], pair["secret"], server_public)
+
+
 class MechaTagClient:
-    """Requests to raf-mechatag; replies matched by request id."""
+    """Requests to raf-mechatag; replies matched by request id. With ``curve``
+    the connection is CurveZMQ, as the operators' endpoint wants."""
 
     def __init__(self, endpoint: str = "tcp://127.0.0.1:5571", name: str = "py",
-                 context: Optional[zmq.Context] = None):
+                 context: Optional[zmq.Context] = None, curve: Optional[CurveKeys] = None):
         self._context = context or zmq.Context.instance()
         self._socket = self._context.socket(zmq.DEALER)
         self._socket.setsockopt(zmq.LINGER, 0)
+        if curve is not None:
+            self._socket.curve_publickey = curve.public.encode()
+            self._socket.curve_secretkey = curve.secret.encode()
+            self._socket.curve_serverkey = curve.server_public.encode()
         self._socket.connect(endpoint)
         self._name = name
         self._seq = 0

@@ -1,8 +1,9 @@
 """raf_mechatag_client against a running raf-mechatag (started here on a free
 loopback port): status, configure, detect from the simulated camera, an
 independent ray-traced image with its calibration (centres against its truth),
-expired deadlines, busy under a flood, bad input, and the client's own timeout
-when no service answers.
+expired deadlines, busy under a flood, bad input, configure only with an
+operator's key on the operators' endpoint, and the client's own timeout when
+no service answers.
 
     RAF_MECHATAG_BIN=build/services/mechatag/raf-mechatag \
     RAF_SOURCE_DIR=. python3 clients/python/test_raf_mechatag_client.py
@@ -12,6 +13,7 @@ import json
 import math
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
@@ -22,6 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import raf_mechatag_client as mt  # noqa: E402
+import zmq  # noqa: E402
 
 SOURCE = Path(os.environ.get("RAF_SOURCE_DIR", Path(__file__).resolve().parents[2]))
 BINARY = os.environ.get("RAF_MECHATAG_BIN", str(SOURCE / "build/services/mechatag/raf-mechatag"))
@@ -46,17 +49,45 @@ def calibration(path: Path) -> dict:
     return mt.intrinsics_payload(k[0], k[4], k[2], k[5], data("distortion_coefficients"))
 
 
+def write_key_pair(pair_file: Path, public_file: Path) -> None:
+    """A CurveZMQ key pair in the keys folder's format (what raf-ctl keygen writes)."""
+    public, secret = zmq.curve_keypair()
+    pair_file.write_text(json.dumps({"public": public.decode(), "secret": secret.decode()}))
+    public_file.write_text(public.decode() + "\n")
+
+
+def config_with_keys(work: Path, operator_endpoint: str) -> Path:
+    """The shipped config with a keys folder of its own: MechaTag's server key and one operator."""
+    cfg = work / "config"
+    shutil.copytree(SOURCE / "config", cfg)
+    keys = work / "keys"
+    (keys / "servers").mkdir(parents=True)
+    (keys / "clients").mkdir()
+    write_key_pair(keys / "servers" / "mechatag.key", keys / "servers" / "mechatag.pub")
+    write_key_pair(keys / "clients" / "operator.key", keys / "clients" / "operator.pub")
+    services = json.loads((cfg / "services.json").read_text())
+    services["auth"] = {"keys_dir": str(keys), "insecure": False}
+    services["mechatag"]["operator_bind"] = operator_endpoint
+    (cfg / "services.json").write_text(json.dumps(services))
+    return cfg
+
+
 class ServiceTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.port = free_port()
         cls.endpoint = f"tcp://127.0.0.1:{cls.port}"
+        cls.operator_endpoint = f"tcp://127.0.0.1:{free_port()}"
+        cls.work = Path(tempfile.mkdtemp(prefix="mechatag_py_"))
+        cfg = config_with_keys(cls.work, cls.operator_endpoint)
         cls.log = tempfile.NamedTemporaryFile(prefix="mechatag_py_", suffix=".log", delete=False)
         cls.proc = subprocess.Popen(
-            [BINARY, "--config", str(SOURCE / "config"), "--bind", cls.endpoint,
+            [BINARY, "--config", str(cfg), "--bind", cls.endpoint,
              "--camera", "sim:PTI", "--workers", "1"],
             stdout=subprocess.DEVNULL, stderr=cls.log)
         cls.client = mt.MechaTagClient(cls.endpoint, name="pytest")
+        cls.operator = mt.MechaTagClient(cls.operator_endpoint, name="op",
+                                         curve=mt.load_curve_keys(cls.work / "keys", "operator"))
         until = time.monotonic() + 20
         while True:  # the service is up when it answers status
             try:
@@ -70,12 +101,14 @@ class ServiceTest(unittest.TestCase):
     @classmethod
     def tearDownClass(cls):
         cls.client.close()
+        cls.operator.close()
         cls.proc.terminate()
         try:
             cls.proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             cls.proc.kill()
         os.unlink(cls.log.name)
+        shutil.rmtree(cls.work, ignore_errors=True)
 
     def test_status(self):
         reply = self.client.status()
@@ -124,11 +157,27 @@ class ServiceTest(unittest.TestCase):
         self.assertTrue(all(s in ("ok", "busy") for s in statuses), statuses)
 
     def test_configure_refuses_a_bad_key_and_takes_a_good_one(self):
-        bad = self.client.configure({"no_such_parameter": 1})
+        bad = self.operator.configure({"no_such_parameter": 1})
         self.assertEqual(bad.status, "error")
         self.assertIn("no_such_parameter", bad.error or "")
-        good = self.client.configure({"min_confidence": 0.1})
+        good = self.operator.configure({"min_confidence": 0.1})
         self.assertEqual(good.status, "ok", good.error)
+
+    def test_configure_needs_an_operator_key(self):
+        # A robot's plain connection: refused, and nothing changed.
+        before = self.client.status().info["detector"]
+        refused = self.client.configure({"min_area_px": 1e12})
+        self.assertEqual(refused.status, "error")
+        self.assertIn("operator key", refused.error or "")
+        self.assertEqual(self.client.status().info["detector"], before)
+        # A key that is not in the keys folder cannot even connect.
+        public, secret = zmq.curve_keypair()
+        stranger_keys = mt.CurveKeys(public.decode(), secret.decode(),
+                                     (self.work / "keys" / "servers" / "mechatag.pub").read_text().strip())
+        with mt.MechaTagClient(self.operator_endpoint, name="x", curve=stranger_keys) as stranger:
+            with self.assertRaises(mt.MechaTagTimeout):
+                stranger.configure({"min_area_px": 1e12}, timeout_s=1.0)
+        self.assertEqual(self.client.status().info["detector"], before)
 
     def test_bad_input_is_an_error_not_a_crash(self):
         self.client.send_raw(b"{not json")

@@ -3,7 +3,7 @@
 add_library(raf_clock src/config.cpp src/clock.cpp src/robot_protocol.cpp src/display_state.cpp
                       src/recovery.cpp src/display.cpp)
 target_include_directories(raf_clock PUBLIC include)
-target_link_libraries(raf_clock PUBLIC raf_common raf_proto PRIVATE raf_warnings)
+target_link_libraries(raf_clock PUBLIC raf_common raf_proto raf_signing PRIVATE raf_warnings)
 
 # raf_clock_journal: the SQLite journal.
 add_library(raf_clock_journal src/journal.cpp)

@@ -14,7 +14,13 @@ if(TARGET PkgConfig::SYSTEMD)
   target_compile_definitions(raf_runtime PRIVATE RAF_HAVE_SYSTEMD=1)
 endif()
 
-# raf_net: the ZeroMQ and UDP helpers every service's main uses.
-add_library(raf_net src/zmq_util.cpp src/udp.cpp src/command_server.cpp)
+# raf_net: the ZeroMQ and UDP helpers every service's main uses, the keys
+# (auth) and the datagram signatures (libsodium, which libzmq uses too).
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+add_library(raf_signing src/signing.cpp)
+target_include_directories(raf_signing PUBLIC include)
+target_link_libraries(raf_signing PUBLIC raf_common PRIVATE PkgConfig::SODIUM raf_warnings)
+add_library(raf_net src/zmq_util.cpp src/udp.cpp src/command_server.cpp src/auth.cpp)
 target_include_directories(raf_net PUBLIC include)
-target_link_libraries(raf_net PUBLIC PkgConfig::ZMQ raf_common raf_proto Threads::Threads PRIVATE raf_warnings)
+target_link_libraries(raf_net PUBLIC PkgConfig::ZMQ raf_common raf_proto raf_signing
+                      Threads::Threads PRIVATE spdlog::spdlog raf_warnings)

@@ -94,6 +94,8 @@ struct TestRig {
                       {"port", to_port},
                       {"targets", {{{"address", "127.0.0.1"}, {"port", to_port}}}},
                       {"rate_hz", 10}};
+    // These tests are about the clock, not its keys (tests/auth covers them).
+    services["auth"] = {{"insecure", true}};
     std::ofstream(config() / "services.json") << services.dump(1);
     Json rules = raf::load_json_file(config() / "rules.json").value();
     rules["robot_protocol"]["port"] = robot_port;

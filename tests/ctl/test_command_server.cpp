@@ -156,7 +156,7 @@ TEST(CommandServerCurve, AllowedKeyIsServedUnknownKeyIsRefused) {
   auto operator_keys = raf::make_curve_keypair();
   auto stranger_keys = raf::make_curve_keypair();
   ASSERT_TRUE(server_keys && operator_keys && stranger_keys);
-  ServerFixture server(raf::CurveServerOptions{*server_keys, {operator_keys->public_z85}});
+  ServerFixture server(raf::CurveServerOptions{*server_keys, {operator_keys->public_z85}, {}});
 
   auto ok = raf::send_command(server.endpoint(), request("c1", "status"), 2000ms,
                               raf::CurveClientOptions{*operator_keys, server_keys->public_z85});

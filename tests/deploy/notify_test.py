@@ -114,6 +114,7 @@ def check_service(name, out):
     ports = {k: demo.free_tcp_port() for k in ("camera", "referee_pub", "referee_cmd", "clock_pub", "clock_cmd")}
     ports.update(display=demo.free_udp_port(), robot=demo.free_udp_port())
     cfg = demo.make_config(work, ports, 1.0)
+    demo.make_keys(cfg)
     listener = Listener(work / "notify.sock")
     period = watchdog_s(name)
     stall_after_s = STALL_AFTER_PERIODS * period

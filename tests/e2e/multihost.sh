@@ -50,8 +50,11 @@ s["referee"]["detections_connect"] = "tcp://10.251.0.1:5551"
 s["referee"]["journal"] = f"{work}/referee.sqlite"
 s["clock"]["journal"] = f"{work}/clock.sqlite"
 s["clock"]["broadcast"].update(mode="broadcast", address="10.251.0.255", port=44833)
+s["auth"] = {"keys_dir": f"{work}/keys", "insecure": False}
 json.dump(s, open(p, "w"), indent=2)
 PY
+# The site's keys: commands authenticated, display datagrams signed.
+"$(bin raf-ctl)" --config "$WORK/config" keygen --setup >/dev/null
 SCENARIO="$SRC/config/scenarios/round3.json"
 DELAY=$(python3 -c "import json;print(json.load(open('$SCENARIO'))['timing']['machine_processing_delay_s']/$SPEED)")
 DWELL=$(python3 -c "import json;print(json.load(open('$SRC/config/rules.json'))['placement_dwell_s']/$SPEED)")

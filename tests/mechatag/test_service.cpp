@@ -28,6 +28,7 @@ struct Service {
     o.bind = "tcp://127.0.0.1:*";
     o.queue_capacity = capacity;
     o.max_message_bytes = 4 * 1024 * 1024;
+    o.configure_open = true;  // configure's keys: tests/auth
     auto camera = mechatag::make_grabber("sim:PBI", doc);
     EXPECT_TRUE(camera.ok());
     server = std::make_unique<mechatag::MechaTagServer>(o, config, std::move(*camera));

@@ -73,7 +73,8 @@ class Rig {
                                      "--dwell-s",
                                      std::to_string(1.0 / kSpeed),
                                      "--log-level",
-                                     "warn"};
+                                     "warn",
+                                     "--insecure"};  // tests/auth covers the keys
     argv.insert(argv.end(), extra_.begin(), extra_.end());
     referee_ = std::make_unique<Process>(argv, dir_.path() / "referee.log");
   }

@@ -109,6 +109,7 @@ async function writeConfig(dir) {
     mode: 'unicast', address: '127.0.0.1', port: p.display, targets: [{ address: '127.0.0.1', port: p.display }], rate_hz: 10,
   };
   services.web.token_file = path.join(dir, 'operator.token');
+  services.auth = { insecure: true }; // the page, not the keys (tests/auth covers those)
   fs.writeFileSync(path.join(dir, 'services.json'), JSON.stringify(services, null, 2));
   const rules = JSON.parse(fs.readFileSync(path.join(dir, 'rules.json')));
   rules.robot_protocol.port = p.robot;

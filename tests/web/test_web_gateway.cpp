@@ -369,7 +369,7 @@ class CurveReferee {
     CommandServerOptions o;
     o.bind = "tcp://127.0.0.1:0";
     auto stranger = make_curve_keypair();
-    o.curve = CurveServerOptions{*server, {admit_web ? web->public_z85 : stranger->public_z85}};
+    o.curve = CurveServerOptions{*server, {admit_web ? web->public_z85 : stranger->public_z85}, {}};
     auto created = CommandServer::create(ctx_, o);
     EXPECT_TRUE(created.ok());
     server_ = std::move(*created);

@@ -243,6 +243,8 @@ class WebGatewayTest : public ::testing::Test {
       s["web"]["token_file"] = (config_dir_ / "token").string();
     }
     for (const auto& [k, v] : options.web_overrides.items()) s["web"][k] = v;
+    // Unsigned test datagrams and plain command sockets (tests/auth covers the keys).
+    s["auth"] = {{"insecure", true}};
     std::ofstream(config_dir_ / "services.json") << s.dump(2);
   }
 

@@ -315,7 +315,7 @@ int main(int argc, char** argv) {
   auto settings = load_camera_settings(*services, (config / "services.json").string());
   if (!settings) {
     std::cerr << settings.error().message << "\n";
-    return 1;
+    return 2;  // a configuration error, like the other services
   }
   if (o.source.empty())
     o.source = "sim:" + (config / "scenarios" / "paper-static-binned.json").string();

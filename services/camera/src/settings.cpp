@@ -15,7 +15,12 @@ Result<CameraServiceSettings> load_camera_settings(const Json& services, const s
     const double max_err = r.number_or("reprojection_error_max_px", 3.0);
     s.pipeline.extrinsics.max_marker_error_px = max_err;
     s.pipeline.extrinsics.max_rms_px = max_err;
-    if (s.pipeline.extrinsics.min_markers < 1) r.fail("min_field_markers: must be >= 1");
+    if (s.pipeline.extrinsics.min_markers < 1 || s.pipeline.extrinsics.min_markers > 1000)
+      r.at("min_field_markers").fail("must be 1..1000");
+    if (!(max_err > 0 && max_err <= 1000))
+      r.at("reprojection_error_max_px").fail("must be above 0 and at most 1000 (pixels)");
+    if (s.pub_bind.empty()) r.at("pub_bind").fail("must not be empty");
+    if (s.pipeline.camera_id.empty()) r.at("camera_id").fail("must not be empty");
     if (r.has("detector")) {
       auto d = r.at("detector");
       auto& ds = s.pipeline.detector;
@@ -35,7 +40,8 @@ Result<CameraServiceSettings> load_camera_settings(const Json& services, const s
       ds.change.threshold = d.number_or("change_threshold", ds.change.threshold);
       ds.change.background_time_constant_s =
           d.number_or("background_time_constant_s", ds.change.background_time_constant_s);
-      if (ds.full_search_max_width < 0) d.at("full_search_max_width").fail("must be >= 0");
+      if (ds.full_search_max_width < 0 || ds.full_search_max_width > 100'000)
+        d.at("full_search_max_width").fail("must be 0..100000 (pixels; 0: no decimation)");
       if (!(ds.full_search_interval_ms > 0 && ds.full_search_interval_ms <= 60'000))
         d.at("full_search_interval_ms").fail("must be > 0 and at most 60000");
       if (!(ds.roi_margin >= 0 && ds.roi_margin <= 5)) d.at("roi_margin").fail("must be 0 to 5");

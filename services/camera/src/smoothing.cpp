@@ -55,6 +55,15 @@ Result<SmoothingSettings> SmoothingSettings::from_json(const Json& j) {
       s.process_noise_mm_s2 = k.number_or("process_noise_mm_s2", s.process_noise_mm_s2);
       s.measurement_noise_mm = k.number_or("measurement_noise_mm", s.measurement_noise_mm);
     }
+    if (s.reacquire_after < 0 || s.reacquire_after > 1000)
+      r.at("reacquire_after").fail("must be 0..1000 (frames)");
+    if (!(s.forget_after_s > 0 && s.forget_after_s <= 3600))
+      r.at("forget_after_s").fail("must be above 0 and at most 3600 (seconds)");
+    if (!(s.process_noise_mm_s2 > 0 && s.process_noise_mm_s2 <= 1e9))
+      r.at("kalman").fail("process_noise_mm_s2: must be above 0 and at most 1e9");
+    if (!(s.measurement_noise_mm > 0 && s.measurement_noise_mm <= 1e6))
+      r.at("kalman").fail("measurement_noise_mm: must be above 0 and at most 1e6");
+    if (!(s.high_bound_mm <= 1e6)) r.fail("high_bound_mm: must be at most 1e6");
     if (!(s.low_bound_mm > 0 && s.high_bound_mm > s.low_bound_mm))
       r.fail("bounds: need 0 < low_bound_mm < high_bound_mm");
     if (!(s.alpha_stationary > 0 && s.alpha_stationary <= 1 && s.alpha_moving > 0 &&

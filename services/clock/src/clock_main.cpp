@@ -21,6 +21,8 @@ int main(int argc, char** argv) {
                  "the random draw");
   app.add_option("--journal", options.journal,
                  "Journal file (default: services.json clock.journal)");
+  app.add_flag("--insecure", options.insecure,
+               "Without keys: commands open to anyone, display datagrams unsigned (tests only)");
   CLI11_PARSE(app, argc, argv);
   if (!raf::setup_logging(common.log_level)) {
     std::cerr << "unknown log level '" << common.log_level << "'\n";

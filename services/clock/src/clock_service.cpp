@@ -37,18 +37,35 @@ std::string content_key(proto::ClockState d) {
   return proto::encode(d);
 }
 
-Result<std::optional<CurveServerOptions>> load_curve(const std::filesystem::path& config_dir,
+// The command socket's keys: the clock section's own files when it names
+// them, else the keys folder (raf/auth.hpp).
+Result<std::optional<CurveServerOptions>> load_curve(const ServiceOptions& options,
                                                      const ServiceConfig& s) {
-  if (s.curve_server_keys.empty()) return std::optional<CurveServerOptions>{};
+  const auto& config_dir = options.config_dir;
+  if (s.curve_server_keys.empty()) {
+    auto services = load(config_dir / "services.json");
+    if (!services) return services.error();
+    return command_auth(*services, "clock", options.insecure);
+  }
   auto keys = load_key_pair(resolve(config_dir, s.curve_server_keys));
   if (!keys) return keys.error();
-  CurveServerOptions curve{*keys, {}};
+  CurveServerOptions curve{*keys, {}, {}};
   if (!s.curve_allowed_clients.empty()) {
     auto allowed = load_public_keys(resolve(config_dir, s.curve_allowed_clients));
     if (!allowed) return allowed.error();
     curve.allowed_clients = *allowed;
   }
   return std::optional<CurveServerOptions>{curve};
+}
+
+// The clock's key for signing the display datagrams (nullopt: insecure, and
+// the datagrams go unsigned, which displays refuse unless insecure too).
+Result<std::optional<SigningKey>> load_display_key(const ServiceOptions& options) {
+  auto services = load(options.config_dir / "services.json");
+  if (!services) return services.error();
+  auto auth = auth_settings(*services, options.insecure, "the display datagrams are unsigned,");
+  if (!auth) return auth.error();
+  return clock_signing_key(*auth);
 }
 
 // The command's arguments, refusing keys it does not take (a typo must not
@@ -115,6 +132,9 @@ Result<ClockService::Parsed> ClockService::parse_config(const ServiceOptions& op
 Status ClockService::check_config(const ServiceOptions& options) {
   auto parsed = parse_config(options);
   if (!parsed) return parsed.error();
+  // The keys are configuration too: missing ones are said before anything starts.
+  if (auto curve = load_curve(options, parsed->service); !curve) return curve.error();
+  if (auto key = load_display_key(options); !key) return key.error();
   return Ok{};
 }
 
@@ -177,8 +197,12 @@ Status ClockService::open_sockets() {
     return make_error("clock ZeroMQ sockets (" + service_.pub_bind + ", " +
                       service_.referee_connect + "): " + e.what());
   }
-  auto curve = load_curve(options_.config_dir, service_);
+  auto curve = load_curve(options_, service_);
   if (!curve) return curve.error();
+  if (auto key = load_display_key(options_); key)
+    display_key_ = *key;
+  else
+    return key.error();
   CommandServerOptions cmd{service_.cmd_bind, zmq_, *curve};
   auto server = CommandServer::create(ctx_, cmd);
   if (!server) return server.error();
@@ -356,11 +380,13 @@ void ClockService::broadcast(const proto::ClockState& display) {
   proto::ClockState d = display;
   d.seq = ++display_seq_;
   d.stamp_ns = wall_ns();
-  auto bytes = encode_datagram(d);
+  auto bytes = encode_datagram(d, display_key_ ? kSignatureTrailerBytes : 0);
   if (!bytes) {
     spdlog::error("display datagram not sent: {}", bytes.error().message);
     return;
   }
+  // Signed, so that nobody else on the network can show a display anything.
+  if (display_key_) *bytes = sign_datagram(kClockDisplayDomain, *bytes, *display_key_);
   for (const auto& to : service_.broadcast.destinations()) {
     if (auto st = display_udp_->send_to({to.address, to.port}, *bytes); !st) {
       ++counters_.datagram_send_errors;
@@ -414,6 +440,7 @@ Json ClockService::status_json(std::int64_t now) const {
           {"display",
            {{"seq", display_seq_},
             {"sent", counters_.datagrams_sent},
+            {"signed", display_key_.has_value()},
             {"send_errors", counters_.datagram_send_errors}}},
           {"journal", service_.journal}};
 }

@@ -9,6 +9,7 @@
 #include <string>
 #include <zmq.hpp>
 
+#include "raf/auth.hpp"
 #include "raf/clock/clock.hpp"
 #include "raf/clock/config.hpp"
 #include "raf/clock/journal.hpp"
@@ -27,6 +28,7 @@ struct ServiceOptions {
   std::optional<std::uint64_t> seed;  // --seed: overrides services.json clock.draw_seed
   std::string fixed_draw;             // --fixed-draw: the same types every run (rehearsals)
   std::string journal;                // --journal: overrides clock.journal
+  bool insecure = false;              // --insecure: commands open, datagrams unsigned
 };
 
 struct Counters {
@@ -92,6 +94,7 @@ class ClockService {
   std::optional<zmq::socket_t> referee_sub_;
   std::optional<UdpSocket> robot_udp_;
   std::optional<UdpSocket> display_udp_;
+  std::optional<SigningKey> display_key_;  // nullopt: insecure, datagrams unsigned
 
   std::uint64_t run_seq_ = 0;
   std::uint64_t display_seq_ = 0;

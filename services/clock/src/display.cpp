@@ -61,19 +61,38 @@ std::string center(const std::string& s, int width) {
 
 }  // namespace
 
-bool DatagramFilter::offer(const proto::ClockState& d) {
+bool DatagramFilter::offer(const proto::ClockState& d, std::int64_t now_ns) {
   if (latest_) {
     const bool newer_seq = d.seq > latest_->seq;
     const bool restarted = d.seq < latest_->seq && d.stamp_ns > latest_->stamp_ns;
     if (!newer_seq && !restarted) {
-      ++stale_;
-      return false;
+      if (!stale_since_ns_) stale_since_ns_ = now_ns;
+      if (now_ns - *stale_since_ns_ < resync_ns_) {
+        ++stale_;
+        return false;
+      }
+      ++resyncs_;  // what is held is not being confirmed: the sender moved on
+    } else if (newer_seq) {
+      missing_ += d.seq - latest_->seq - 1;
     }
-    if (newer_seq) missing_ += d.seq - latest_->seq - 1;
   }
+  stale_since_ns_.reset();
   latest_ = d;
   ++accepted_;
   return true;
+}
+
+Result<proto::ClockState> read_display_datagram(std::string_view bytes,
+                                                const std::optional<VerifyKey>& key) {
+  std::string_view payload = bytes;
+  if (key) {
+    const auto v = verify_datagram(kClockDisplayDomain, bytes, *key);
+    if (v.signature != Signature::Valid) return make_error(std::string(to_string(v.signature)));
+    payload = v.payload;
+  }
+  auto d = proto::decode<proto::ClockState>(std::string(payload), proto::kClockDatagramMaxBytes);
+  if (!d) return make_error(d.error->message());
+  return std::move(*d.value);
 }
 
 DisplayView make_view(const std::optional<proto::ClockState>& latest, double age_s,

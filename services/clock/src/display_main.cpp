@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "raf/auth.hpp"
 #include "raf/clock/config.hpp"
 #include "raf/clock/display.hpp"
 #include "raf/json_file.hpp"
@@ -26,7 +27,24 @@ struct Options {
   double timeout_s = 3.0;
   double silence_s = 2.0;
   int interval_ms = 100;
+  std::string clock_key;  // the clock's public signing key (default: the keys folder's)
+  bool insecure = false;  // accept unsigned datagrams
 };
+
+// The key this display verifies with: --clock-key when given, else the keys
+// folder's (services.json auth); nullopt when insecure.
+raf::Result<std::optional<raf::VerifyKey>> display_verify_key(const raf::Json& services_root,
+                                                              const Options& o) {
+  if (!o.clock_key.empty() && !o.insecure) {
+    auto key = raf::load_verify_key(o.clock_key);
+    if (!key) return key.error();
+    return std::optional<raf::VerifyKey>{*key};
+  }
+  auto auth =
+      raf::auth_settings(services_root, o.insecure, "this display believes unsigned datagrams:");
+  if (!auth) return auth.error();
+  return raf::clock_verify_key(*auth);
+}
 
 int terminal_width() {
   winsize w{};
@@ -63,6 +81,11 @@ int main(int argc, char** argv) {
   app.add_option("--interval-ms", o.interval_ms, "Redraw interval")
       ->check(CLI::Range(10, 5000))
       ->capture_default_str();
+  app.add_option(
+      "--clock-key", o.clock_key,
+      "The clock's public signing key (default: the keys folder's servers/clock.sign.pub)");
+  app.add_flag("--insecure", o.insecure,
+               "Believe unsigned datagrams (a clock run with --insecure)");
   CLI11_PARSE(app, argc, argv);
   if (!raf::setup_logging(common.log_level)) {
     std::cerr << "unknown log level '" << common.log_level << "'\n";
@@ -78,6 +101,11 @@ int main(int argc, char** argv) {
   if (!cfg) {
     spdlog::critical("{}", cfg.error().message);
     return 1;
+  }
+  auto verify = display_verify_key(*services, o);
+  if (!verify) {
+    spdlog::critical("raf-clock-display: {}", verify.error().message);
+    return 2;
   }
   const std::uint16_t port = o.port >= 0 ? static_cast<std::uint16_t>(o.port) : cfg->broadcast.port;
   if (o.group.empty() && cfg->broadcast.mode == raf::clock::BroadcastMode::Multicast)
@@ -108,13 +136,12 @@ int main(int argc, char** argv) {
     for (int n = 0; n < 64; ++n, wait = std::chrono::milliseconds(0)) {
       auto dg = socket->receive(wait, 2048);
       if (!dg) break;
-      auto d =
-          raf::proto::decode<raf::proto::ClockState>(dg->data, raf::proto::kClockDatagramMaxBytes);
+      auto d = raf::clock::read_display_datagram(dg->data, *verify);
       if (!d) {
-        if (bad++ == 0) spdlog::warn("dropped a bad datagram: {}", d.error->message());
+        if (bad++ == 0) spdlog::warn("dropped a datagram (counted): {}", d.error().message);
         continue;
       }
-      if (filter.offer(*d.value)) last_mono = raf::mono_ns();
+      if (filter.offer(*d, raf::mono_ns())) last_mono = raf::mono_ns();
       if (o.once) break;
     }
     const double age = filter.latest() ? seconds_since(last_mono) : 1e9;

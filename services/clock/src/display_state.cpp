@@ -63,10 +63,10 @@ proto::ClockState make_display_state(const Clock& clock, const ClockState& s,
   return d;
 }
 
-Result<std::string> encode_datagram(const proto::ClockState& state) {
+Result<std::string> encode_datagram(const proto::ClockState& state, std::size_t reserve) {
   std::string bytes = proto::encode(state);
-  if (bytes.size() >= proto::kClockDatagramMaxBytes)
-    return make_error("clock datagram of " + std::to_string(bytes.size()) +
+  if (bytes.size() + reserve >= proto::kClockDatagramMaxBytes)
+    return make_error("clock datagram of " + std::to_string(bytes.size() + reserve) +
                       " bytes reaches the limit of " +
                       std::to_string(proto::kClockDatagramMaxBytes));
   return bytes;

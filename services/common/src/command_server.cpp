@@ -57,17 +57,25 @@ std::string salvage_id(const std::string& body) {
 
 // One ZAP reply (RFC 27): version, request id, status code and text, user
 // id, metadata.
-void send_zap_reply(zmq::socket_t& zap, const std::string& request_id, bool allowed) {
+// The user id is the key's name: libzmq gives it to every message of the
+// connection as its "User-Id" property.
+void send_zap_reply(zmq::socket_t& zap, const std::string& request_id, const std::string* user_id) {
   const auto more = zmq::send_flags::sndmore;
   zap.send(zmq::buffer(std::string("1.0")), more);
   zap.send(zmq::buffer(request_id), more);
-  zap.send(zmq::buffer(std::string(allowed ? "200" : "400")), more);
-  zap.send(zmq::buffer(std::string(allowed ? "OK" : "client key not allowed")), more);
-  zap.send(zmq::const_buffer("", 0), more);
+  zap.send(zmq::buffer(std::string(user_id ? "200" : "400")), more);
+  zap.send(zmq::buffer(std::string(user_id ? "OK" : "client key not allowed")), more);
+  zap.send(zmq::buffer(user_id ? *user_id : std::string()), more);
   zap.send(zmq::const_buffer("", 0), zmq::send_flags::none);
 }
 
 }  // namespace
+
+std::string client_name(const CurveServerOptions& curve, const std::string& public_z85) {
+  auto it = curve.client_names.find(public_z85);
+  if (it != curve.client_names.end() && !it->second.empty()) return it->second;
+  return "key:" + public_z85.substr(0, 8);
+}
 
 bool is_z85_key(const std::string& text) {
   static const std::string alphabet =
@@ -165,12 +173,9 @@ proto::CommandReply make_error_reply(const std::string& id, const std::string& e
 }
 
 CommandServer::CommandServer(zmq::context_t& ctx, const CommandServerOptions& options)
-    : ctx_(ctx), socket_(make_socket(ctx, zmq::socket_type::router, options.zmq)) {}
+    : socket_(make_socket(ctx, zmq::socket_type::router, options.zmq)) {}
 
-CommandServer::~CommandServer() {
-  stop_zap_.store(true);
-  if (zap_thread_.joinable()) zap_thread_.join();
-}
+CommandServer::~CommandServer() = default;
 
 Result<std::unique_ptr<CommandServer>> CommandServer::create(zmq::context_t& ctx,
                                                              const CommandServerOptions& options) {
@@ -180,17 +185,12 @@ Result<std::unique_ptr<CommandServer>> CommandServer::create(zmq::context_t& ctx
     // A peer that vanishes must not make a reply block or throw.
     server->socket_.set(zmq::sockopt::router_mandatory, false);
     if (options.curve) {
-      std::vector<std::string> allowed;
-      for (const auto& key : options.curve->allowed_clients) {
-        auto binary = z85_to_binary(key);
-        if (!binary) return make_error("allowed client key is not Z85: " + key);
-        allowed.push_back(*binary);
-      }
-      if (!zmq_has("curve")) return make_error("libzmq was built without CURVE support");
-      server->run_zap(std::move(allowed));
-      server->socket_.set(zmq::sockopt::curve_server, true);
-      server->socket_.set(zmq::sockopt::curve_secretkey, options.curve->server_keys.secret_z85);
-      server->socket_.set(zmq::sockopt::zap_domain, "raf");
+      auto zap = ZapHandler::start(ctx, *options.curve);
+      if (!zap) return zap.error();
+      server->zap_ = std::move(*zap);
+      server->stats_.authenticated = true;
+      server->stats_.allowed_clients = server->zap_->allowed();
+      ZapHandler::make_curve_server(server->socket_, *options.curve);
     }
     server->socket_.bind(options.bind);
   } catch (const zmq::error_t& e) {
@@ -199,42 +199,70 @@ Result<std::unique_ptr<CommandServer>> CommandServer::create(zmq::context_t& ctx
   return server;
 }
 
-void CommandServer::run_zap(std::vector<std::string> allowed_binary_keys) {
-  // Bound here, before the command socket accepts anyone, so that no
-  // connection is ever let through unauthenticated.
-  zmq::socket_t zap(ctx_, zmq::socket_type::rep);
-  zap.set(zmq::sockopt::linger, 0);
-  zap.bind(kZapEndpoint);
-  zap_thread_ =
-      std::thread(&CommandServer::zap_loop, this, std::move(zap), std::move(allowed_binary_keys));
+Result<std::unique_ptr<ZapHandler>> ZapHandler::start(zmq::context_t& ctx,
+                                                      const CurveServerOptions& curve) {
+  std::vector<Key> keys;
+  for (const auto& key : curve.allowed_clients) {
+    auto binary = z85_to_binary(key);
+    if (!binary) return make_error("allowed client key is not Z85: " + key);
+    keys.push_back({*binary, client_name(curve, key)});
+  }
+  if (!zmq_has("curve")) return make_error("libzmq was built without CURVE support");
+  try {
+    // Bound here, before any Curve socket accepts anyone, so that no
+    // connection is ever let through unauthenticated.
+    zmq::socket_t zap(ctx, zmq::socket_type::rep);
+    zap.set(zmq::sockopt::linger, 0);
+    zap.bind(kZapEndpoint);
+    return std::unique_ptr<ZapHandler>(new ZapHandler(std::move(zap), std::move(keys)));
+  } catch (const zmq::error_t& e) {
+    return make_error(std::string("ZAP handler ") + kZapEndpoint + ": " + e.what());
+  }
 }
 
-void CommandServer::zap_loop(zmq::socket_t zap, std::vector<std::string> keys) {
+void ZapHandler::make_curve_server(zmq::socket_t& socket, const CurveServerOptions& curve) {
+  socket.set(zmq::sockopt::curve_server, true);
+  socket.set(zmq::sockopt::curve_secretkey, curve.server_keys.secret_z85);
+  socket.set(zmq::sockopt::zap_domain, "raf");
+}
+
+ZapHandler::ZapHandler(zmq::socket_t zap, std::vector<Key> keys)
+    : zap_(std::move(zap)), keys_(std::move(keys)) {
+  thread_ = std::thread(&ZapHandler::loop, this);
+}
+
+ZapHandler::~ZapHandler() {
+  stop_.store(true);
+  if (thread_.joinable()) thread_.join();
+}
+
+void ZapHandler::loop() {
   // Stop signals belong to the service's main loop, not to this thread.
   sigset_t all;
   sigfillset(&all);
   pthread_sigmask(SIG_BLOCK, &all, nullptr);
-  while (!stop_zap_.load()) {
-    zmq::pollitem_t item{zap.handle(), 0, ZMQ_POLLIN, 0};
+  while (!stop_.load()) {
+    zmq::pollitem_t item{zap_.handle(), 0, ZMQ_POLLIN, 0};
     try {
       if (zmq::poll(&item, 1, std::chrono::milliseconds(100)) <= 0) continue;
+      std::vector<std::string> frames;
+      do {
+        zmq::message_t msg;
+        if (!zap_.recv(msg, zmq::recv_flags::dontwait)) break;
+        frames.emplace_back(msg.to_string());
+      } while (zap_.get(zmq::sockopt::rcvmore));
+      // version, request id, domain, address, identity, mechanism, credentials...
+      const std::string request_id = frames.size() > 1 ? frames[1] : "";
+      const std::string* name = nullptr;
+      if (frames.size() >= 7 && frames[0] == "1.0" && frames[5] == "CURVE") {
+        for (const auto& key : keys_)
+          if (key.binary == frames[6]) name = &key.name;
+      }
+      if (!name) denied_.fetch_add(1);
+      send_zap_reply(zap_, request_id, name);
     } catch (const zmq::error_t&) {
       continue;
     }
-    std::vector<std::string> frames;
-    do {
-      zmq::message_t msg;
-      if (!zap.recv(msg, zmq::recv_flags::dontwait)) break;
-      frames.emplace_back(msg.to_string());
-    } while (zap.get(zmq::sockopt::rcvmore));
-    // version, request id, domain, address, identity, mechanism, credentials...
-    const std::string request_id = frames.size() > 1 ? frames[1] : "";
-    bool allowed = false;
-    if (frames.size() >= 7 && frames[0] == "1.0" && frames[5] == "CURVE") {
-      for (const auto& key : keys) allowed = allowed || key == frames[6];
-    }
-    if (!allowed) denied_.fetch_add(1);
-    send_zap_reply(zap, request_id, allowed);
   }
 }
 
@@ -244,11 +272,14 @@ std::string CommandServer::endpoint() const {
 
 CommandServerStats CommandServer::stats() const {
   auto s = stats_;
-  s.denied = denied_.load();
+  s.denied = zap_ ? zap_->denied() : 0;
   return s;
 }
 
-std::string CommandServer::answer(const std::string& body, const Handler& handler) {
+std::string CommandServer::answer(const std::string& body, const Handler& handler,
+                                  const std::string& user_id) {
+  // Only the ZAP handler names a peer: with Curve off nobody is anybody.
+  caller_ = user_id.empty() || !stats_.authenticated ? Caller{} : Caller{user_id, true};
   proto::CommandReply reply;
   auto decoded = proto::decode<proto::CommandRequest>(body);
   if (!decoded) {
@@ -262,6 +293,10 @@ std::string CommandServer::answer(const std::string& body, const Handler& handle
       reply = make_error_reply(decoded.value->id, std::string("command failed: ") + e.what());
     }
     reply.id = decoded.value->id;
+    if (decoded.value->command == "status" && reply.ok && reply.result.is_object())
+      reply.result["auth"] = {{"mode", stats_.authenticated ? "curve" : "insecure"},
+                              {"caller", caller_.name},
+                              {"allowed_clients", stats_.allowed_clients}};
   }
   reply.seq = ++reply_seq_;
   if (reply.stamp_ns <= 0) reply.stamp_ns = now_wall_ns();
@@ -276,7 +311,7 @@ int CommandServer::serve(std::chrono::milliseconds timeout, const Handler& handl
     while (answered < max_batch) {
       auto request = recv_router_request(socket_, wait);
       if (!request) break;
-      const auto reply = answer(request->body, handler);
+      const auto reply = answer(request->body, handler, request->user_id);
       if (!send_router_reply(socket_, *request, reply)) ++stats_.failed_replies;
       ++answered;
       wait = std::chrono::milliseconds(0);

@@ -62,12 +62,17 @@ bool wait_readable(zmq::socket_t& socket, std::chrono::milliseconds timeout) {
   return zmq::poll(&item, 1, timeout) > 0;
 }
 
-// Reads every frame of one message (a message is delivered whole or not at all).
-std::vector<std::string> recv_all_frames(zmq::socket_t& socket) {
+// Reads every frame of one message (a message is delivered whole or not at
+// all); `user_id`, when given, gets the connection's authenticated name.
+std::vector<std::string> recv_all_frames(zmq::socket_t& socket, std::string* user_id = nullptr) {
   std::vector<std::string> frames;
   do {
     zmq::message_t msg;
     if (!socket.recv(msg, zmq::recv_flags::dontwait)) break;
+    if (user_id && frames.empty()) {
+      const char* name = zmq_msg_gets(msg.handle(), "User-Id");
+      *user_id = name ? name : "";
+    }
     frames.emplace_back(msg.to_string());
   } while (socket.get(zmq::sockopt::rcvmore));
   return frames;
@@ -92,9 +97,9 @@ Received recv_topic_message(zmq::socket_t& socket, std::chrono::milliseconds tim
 std::optional<RouterRequest> recv_router_request(zmq::socket_t& socket,
                                                  std::chrono::milliseconds timeout) {
   if (!wait_readable(socket, timeout)) return std::nullopt;
-  auto frames = recv_all_frames(socket);
-  if (frames.size() < 2) return std::nullopt;
   RouterRequest req;
+  auto frames = recv_all_frames(socket, &req.user_id);
+  if (frames.size() < 2) return std::nullopt;
   req.routing_id = frames.front();
   req.has_delimiter = frames.size() >= 3 && frames[1].empty();
   req.body = frames.back();

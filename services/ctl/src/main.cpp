@@ -1,7 +1,11 @@
 // raf-ctl: the operators' command line for the referee's and the clock's
 // command sockets.
-//   raf-ctl [--referee EP] [--clock EP] [--key FILE --referee-key FILE --clock-key FILE]
-//           <command> [args]
+//   raf-ctl [--referee EP] [--clock EP] [--as NAME | --key FILE --referee-key FILE
+//           --clock-key FILE | --insecure] <command> [args]
+//   raf-ctl keygen --setup [--client NAME...]   the keys folder (raf/auth.hpp)
+// Commands are sent with the client key clients/NAME.key of the keys folder
+// (services.json auth.keys_dir; NAME "operator" unless --as), which the
+// services journal as the operator.
 // Trial, run and round commands go to the clock (which publishes clock.run,
 // which the referee follows); --to referee sends them to the referee
 // directly (no clock running). score and reset-run go to the referee;
@@ -12,6 +16,7 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "raf/auth.hpp"
 #include "raf/command_server.hpp"
 #include "raf/json_file.hpp"
 #include "raf/runtime.hpp"
@@ -25,6 +30,10 @@ struct Flags {
   CommonOptions common;
   std::string referee, clock;
   std::string key, referee_key, clock_key;
+  std::string as = "operator";
+  bool insecure = false;
+  bool keygen_setup = false;
+  std::vector<std::string> keygen_clients;
   std::string to;  // "", "referee" or "clock"
   int timeout_ms = 2000;
   // command arguments
@@ -43,6 +52,21 @@ std::string connect_endpoint(const std::string& bind) {
   return bind.substr(0, star) + "://127.0.0.1:" + bind.substr(star + 5);
 }
 
+// services.json's auth section; a bad one is reported and the defaults kept
+// (the command then fails on the missing keys, naming them).
+AuthSettings auth_settings(const Flags& flags) {
+  AuthSettings auth;
+  if (auto doc = load_json_file(find_config_dir() / "services.json"); doc) {
+    auto parsed = AuthSettings::parse(*doc);
+    if (parsed)
+      auth = *parsed;
+    else
+      std::cerr << "raf-ctl: services.json: " << parsed.error().message << "\n";
+  }
+  if (flags.insecure) auth.insecure = true;
+  return auth;
+}
+
 std::string default_endpoint(const std::string& service, const char* fallback) {
   auto doc = load_json_file(find_config_dir() / "services.json");
   if (!doc || !doc->contains(service)) return fallback;
@@ -54,7 +78,7 @@ std::string default_endpoint(const std::string& service, const char* fallback) {
 Result<std::optional<CurveClientOptions>> curve_for(const Flags& flags,
                                                     const std::string& server_key_file,
                                                     const char* which) {
-  if (flags.key.empty()) return std::optional<CurveClientOptions>{};
+  if (flags.key.empty()) return client_curve(auth_settings(flags), which, flags.as);
   if (server_key_file.empty()) {
     return make_error(std::string("--key needs --") + which +
                       "-key FILE (the server's public key) too");
@@ -101,7 +125,25 @@ bool send(const Flags& flags, const Target& target, const std::string& command, 
   return reply->ok;
 }
 
+// The keys folder's missing keys: the servers', the clock's signing key, and
+// the clients' (operator and web unless --client is given).
+int keygen_setup(const Flags& flags) {
+  const auto auth = auth_settings(flags);
+  const auto clients = flags.keygen_clients.empty() ? kDefaultClientNames : flags.keygen_clients;
+  auto made = KeyFolder(auth.keys_dir).make_missing(clients);
+  if (!made) {
+    std::cerr << "raf-ctl keygen: " << made.error().message << "\n";
+    return 1;
+  }
+  for (const auto& f : *made) std::cout << "made " << f.string() << "\n";
+  std::cout << "keys in " << auth.keys_dir.string() << ": " << made->size()
+            << " made, the rest kept"
+            << "\n";
+  return 0;
+}
+
 int keygen(const Flags& flags) {
+  if (flags.keygen_setup) return keygen_setup(flags);
   auto keys = make_curve_keypair();
   if (!keys) {
     std::cerr << "raf-ctl keygen: " << keys.error().message << "\n";
@@ -141,7 +183,11 @@ int main(int argc, char** argv) {
   add_common_options(app, f.common);
   app.add_option("--referee", f.referee, "Referee command endpoint (default from services.json)");
   app.add_option("--clock", f.clock, "Clock command endpoint (default from services.json)");
-  app.add_option("--key", f.key, "Your key pair (raf-ctl keygen) for CurveZMQ servers");
+  app.add_option("--as", f.as, "Your client key's name in the keys folder (clients/NAME.key)")
+      ->capture_default_str();
+  app.add_flag("--insecure", f.insecure,
+               "Send without keys (only to services started with --insecure)");
+  app.add_option("--key", f.key, "Your key pair file, instead of the keys folder's");
   app.add_option("--referee-key", f.referee_key, "The referee's public key file (with --key)");
   app.add_option("--clock-key", f.clock_key, "The clock's public key file (with --key)");
   app.add_option("--to", f.to, "Send trial/run/round/status commands only to this service")
@@ -169,6 +215,11 @@ int main(int argc, char** argv) {
   app.add_subcommand("status", "Show the referee's and the clock's state");
   auto* keygen_cmd = app.add_subcommand("keygen", "Make a CurveZMQ key pair");
   keygen_cmd->add_option("--out", f.keygen_out, "Write PREFIX.key and PREFIX.pub (default: print)");
+  keygen_cmd->add_flag("--setup", f.keygen_setup,
+                       "Make the keys folder's missing keys (services.json auth.keys_dir): the "
+                       "servers', the clock's signing key and the clients'");
+  keygen_cmd->add_option("--client", f.keygen_clients,
+                         "With --setup: the clients to make keys for (default: operator, web)");
 
   // "-1" would read as an option: pass "score -1" on as "score --delta=-1".
   std::vector<std::string> args(argv + 1, argv + argc);

@@ -101,7 +101,8 @@ int run_detect(const std::vector<std::string>& images, const std::string& intrin
 
 int run_service(const std::filesystem::path& config_dir,
                 const raf::mechatag::MechaTagConfig& config, const Json& mechatag_doc,
-                const std::string& bind_override, const std::string& camera_override, int workers) {
+                const std::string& bind_override, const std::string& camera_override, int workers,
+                bool insecure) {
   auto services = raf::load_json_file(config_dir / "services.json");
   if (!services) {
     spdlog::error("{}", services.error().message);
@@ -114,6 +115,10 @@ int run_service(const std::filesystem::path& config_dir,
   }
   raf::mechatag::ServerOptions options = section->options;
   if (!bind_override.empty()) options.bind = bind_override;
+  if (auto st = raf::mechatag::load_operator_auth(*services, insecure, options); !st) {
+    spdlog::error("{}", st.error().message);
+    return 2;
+  }
   options.workers = workers;
   const std::string spec = camera_override.empty() ? section->camera : camera_override;
   auto camera = raf::mechatag::make_grabber(spec, mechatag_doc);
@@ -142,7 +147,9 @@ int main(int argc, char** argv) {
   raf::add_common_options(app, common);
   std::string bind, camera_spec;
   int workers = 1;
+  bool insecure = false;
   app.add_option("--bind", bind, "ROUTER endpoint (default: services.json mechatag.router_bind)");
+  app.add_flag("--insecure", insecure, "Anyone may configure, without a key (tests only)");
   app.add_option("--camera", camera_spec,
                  "sim[:CASE], files:DIR or aravis:NAME (default: services.json)");
   app.add_option("--workers", workers, "Detection threads")
@@ -173,5 +180,5 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (*detect) return run_detect(images, intrinsics_file, *config);
-  return run_service(config_dir, *config, *doc, bind, camera_spec, workers);
+  return run_service(config_dir, *config, *doc, bind, camera_spec, workers, insecure);
 }

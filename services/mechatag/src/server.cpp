@@ -1,5 +1,7 @@
 #include "raf/mechatag/server.hpp"
 
+#include "raf/auth.hpp"
+
 #include <spdlog/spdlog.h>
 
 #include "raf/mechatag/codec.hpp"
@@ -81,6 +83,7 @@ Result<ServiceSection> parse_service_section(const Json& services) {
   if (!section.is_object()) return make_error("mechatag: expected an object");
   try {
     o.bind = string_setting(section, "router_bind", o.bind);
+    o.operator_bind = string_setting(section, "operator_bind", o.operator_bind);
     out.camera = string_setting(section, "camera", out.camera);
     o.queue_capacity = bounded_integer(section, "queue_capacity", 1, 1024, o.queue_capacity);
     o.max_message_bytes = bounded_integer(section, "max_request_bytes", 1024,
@@ -92,6 +95,21 @@ Result<ServiceSection> parse_service_section(const Json& services) {
     return make_error(e.key + ": " + e.reason);
   }
   return out;
+}
+
+Status load_operator_auth(const Json& services, bool insecure_flag, ServerOptions& options) {
+  auto auth = auth_settings(services, insecure_flag, "MechaTag's configure is");
+  if (!auth) return auth.error();
+  options.configure_open = auth->insecure;
+  if (auth->insecure) return Ok{};
+  auto curve = server_curve(*auth, "mechatag");
+  if (!curve) {
+    spdlog::warn("raf-mechatag: configure is refused (robots still detect): {}",
+                 curve.error().message);
+    return Ok{};
+  }
+  options.operator_curve = *curve;
+  return Ok{};
 }
 
 proto::MechaTagReply make_reply(const std::string& request_id, const std::string& status,
@@ -128,6 +146,7 @@ Status MechaTagServer::start() {
     router_->set(zmq::sockopt::router_mandatory, 0);
     router_->bind(options_.bind);
     endpoint_ = router_->get(zmq::sockopt::last_endpoint);
+    if (auto st = bind_operator_endpoint(); !st) return st;
     inproc_ = "inproc://mechatag-replies-" + std::to_string(reinterpret_cast<std::uintptr_t>(this));
     replies_in_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::pull);
     replies_in_->set(zmq::sockopt::linger, 0);
@@ -141,6 +160,26 @@ Status MechaTagServer::start() {
     workers_.emplace_back([this, i] { worker_loop(i); });
   spdlog::info("raf-mechatag: ROUTER on {}, {} worker(s), queue {}, camera {}", endpoint_,
                workers_.size(), options_.queue_capacity, camera_ ? camera_->describe() : "none");
+  return Ok{};
+}
+
+// The socket's options apply to the binds made after them: `bind` stays
+// open (NULL mechanism, no ZAP), this endpoint is Curve with the allow-list.
+Status MechaTagServer::bind_operator_endpoint() {
+  if (!options_.operator_curve || options_.operator_bind.empty()) return Ok{};
+  auto zap = ZapHandler::start(ctx_, *options_.operator_curve);
+  if (!zap) return zap.error();
+  zap_ = std::move(*zap);
+  ZapHandler::make_curve_server(*router_, *options_.operator_curve);
+  try {
+    router_->bind(options_.operator_bind);
+  } catch (const zmq::error_t& e) {
+    return make_error("mechatag: cannot bind the operators' endpoint " + options_.operator_bind +
+                      ": " + e.what());
+  }
+  operator_endpoint_ = router_->get(zmq::sockopt::last_endpoint);
+  spdlog::info("raf-mechatag: operators (configure) on {} with {} client key(s)",
+               operator_endpoint_, zap_->allowed());
   return Ok{};
 }
 
@@ -284,7 +323,20 @@ void MechaTagServer::handle(const RouterRequest& from) {
   }
   const auto& req = *decoded.value;
   if (req.op == "status") return reply_now(from, status_reply(req.request_id));
-  if (req.op == "configure") return reply_now(from, configure_reply(req));
+  if (req.op == "configure") {
+    // Robots detect; changing how every later request is answered takes an
+    // operator's key (the ZAP handler named the connection).
+    if (from.user_id.empty() && !options_.configure_open) {
+      auto r = make_reply(req.request_id, "error", ++seq_);
+      r.error =
+          "configure needs an operator key: send it to the operators' endpoint "
+          "(services.json mechatag.operator_bind) with a client key of the keys folder";
+      return reply_now(from, r);
+    }
+    spdlog::info("raf-mechatag: configure by {}: {}",
+                 from.user_id.empty() ? "unauthenticated" : from.user_id, req.config.dump());
+    return reply_now(from, configure_reply(req));
+  }
   if (req.op == "detect_image" && !req.image) {
     auto r = make_reply(req.request_id, "error", ++seq_);
     r.error = "image: detect_image needs an image";

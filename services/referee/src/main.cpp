@@ -9,6 +9,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "raf/auth.hpp"
 #include "raf/command_server.hpp"
 #include "raf/json_file.hpp"
 #include "raf/referee/journal.hpp"
@@ -28,6 +29,7 @@ struct Flags {
   std::string detections, clock, pub, cmd;
   std::string curve_key;
   std::vector<std::string> allow;
+  bool insecure = false;
   std::optional<double> machine_delay_s, dwell_s;
   std::string replay;
   int round = 0;
@@ -83,12 +85,13 @@ double republish_s(const Json& referee) {
   return s;
 }
 
-Result<std::optional<CurveServerOptions>> curve_options(const Flags& flags, const Json& referee) {
+Result<std::optional<CurveServerOptions>> curve_options(const Flags& flags, const Json& referee,
+                                                        const Json& services) {
   const auto key_file = pick(flags.curve_key, referee, "curve_server_key", "");
-  if (key_file.empty()) return std::optional<CurveServerOptions>{};
+  if (key_file.empty()) return command_auth(services, "referee", flags.insecure);
   auto keys = load_key_pair(key_file);
   if (!keys) return keys.error();
-  CurveServerOptions curve{*keys, {}};
+  CurveServerOptions curve{*keys, {}, {}};
   auto allow = flags.allow;
   if (allow.empty() && referee.contains("curve_allow") && referee["curve_allow"].is_string()) {
     allow.push_back(referee["curve_allow"].get<std::string>());
@@ -229,6 +232,7 @@ int main(int argc, char** argv) {
   app.add_option("--curve-key", flags.curve_key,
                  "Server key pair file (raf-ctl keygen): turns CurveZMQ on for commands");
   app.add_option("--allow", flags.allow, "File of allowed client public keys (repeatable)");
+  app.add_flag("--insecure", flags.insecure, "Commands open to anyone, without keys (tests only)");
   app.add_option("--machine-delay-s", flags.machine_delay_s,
                  "Machine processing delay (default: rules.json)");
   app.add_option("--dwell-s", flags.dwell_s, "Placement dwell (default: rules.json)");
@@ -288,10 +292,10 @@ int main(int argc, char** argv) {
     }
     options.frame_time.max_age_ns = static_cast<std::int64_t>(age.get<double>() * 1e9);
   }
-  auto curve = curve_options(flags, referee);
+  auto curve = curve_options(flags, referee, cfg->services);
   if (!curve) {
     spdlog::error("{}", curve.error().message);
-    return 1;
+    return 2;
   }
   options.curve = *curve;
   install_shutdown_handlers();

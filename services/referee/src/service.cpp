@@ -403,7 +403,9 @@ class Service {
     auto reply = make_reply(r);
     const auto& args = r.args;
     const auto t = now();
-    const std::string by = string_arg(args, "by").empty() ? "operator" : string_arg(args, "by");
+    // The operator is the name of the key the command came with, never what
+    // the request says.
+    const std::string by = commands_->caller().name;
     std::optional<ChangeBody> body;
     if (r.command == "status") {
       reply.result = proto::to_json_doc(state_message());

@@ -387,10 +387,22 @@ void Gateway::handle_message_safely(const TopicMessage& m) {
 
 void Gateway::handle_datagram(const std::string& data) {
   const auto now = mono_ns();
+  std::string_view payload = data;
+  if (options_.clock_display_key) {
+    // Only the clock's datagrams: anyone on the network can send one.
+    const auto v = verify_datagram(kClockDisplayDomain, data, *options_.clock_display_key);
+    if (v.signature != Signature::Valid) {
+      std::lock_guard lock(view_mutex_);
+      view_.on_bad_message(Source::ClockUdp, to_string(v.signature));
+      log_bad_once("clock_udp signature", to_string(v.signature));
+      return;
+    }
+    payload = v.payload;
+  }
   std::lock_guard lock(view_mutex_);
-  publish(
-      decode_into<proto::ClockState>(view_, Source::ClockUdp, data, proto::kClockDatagramMaxBytes,
-                                     [&](const auto& v) { return view_.on_clock_state(v, now); }));
+  publish(decode_into<proto::ClockState>(
+      view_, Source::ClockUdp, std::string(payload), proto::kClockDatagramMaxBytes,
+      [&](const auto& v) { return view_.on_clock_state(v, now); }));
 }
 
 void Gateway::run_subscriber() {

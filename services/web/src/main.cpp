@@ -9,6 +9,7 @@
 #include <sstream>
 #include <thread>
 
+#include "raf/auth.hpp"
 #include "raf/field.hpp"
 #include "raf/json_file.hpp"
 #include "raf/notify.hpp"
@@ -25,6 +26,7 @@ struct Flags {
   std::string www_dir;
   int port = -1;  // -1: from the config
   std::string bind;
+  bool insecure = false;
 };
 
 // A relative token file is looked up from the working directory, like the
@@ -42,11 +44,14 @@ raf::Result<std::string> read_token(const std::string& path) {
 
 // Curve options for one command socket: none unless raf-web has a key pair
 // and the server's public key is known.
+// Curve options for one command socket: web.curve_client_key and the
+// server's key when the config names them, else the keys folder's client
+// key "web" (raf/auth.hpp); none when insecure.
 raf::Result<std::optional<raf::CurveClientOptions>> curve_for(const raf::web::WebConfig& c,
                                                               const std::string& server_key,
-                                                              const char* name) {
-  if (c.curve_client_key.empty() || server_key.empty())
-    return std::optional<raf::CurveClientOptions>{};
+                                                              const char* name,
+                                                              const raf::AuthSettings& auth) {
+  if (c.curve_client_key.empty() || server_key.empty()) return raf::client_curve(auth, name, "web");
   auto mine = raf::load_key_pair(c.curve_client_key);
   if (!mine) return raf::make_error("web.curve_client_key: " + mine.error().message);
   auto theirs = raf::load_public_keys(server_key);
@@ -79,12 +84,19 @@ raf::Result<raf::web::GatewayOptions> load_options(const Flags& flags) {
   o.zmq = *zmq;
   o.www_dir = raf::web::find_www_dir(flags.www_dir.empty() ? o.config.www_dir : flags.www_dir);
   o.field = raf::web::field_view(*field, *parts);
-  auto referee_curve = curve_for(o.config, o.config.referee_server_key, "referee");
+  auto auth = raf::auth_settings(*services, flags.insecure,
+                                 "raf-web sends commands without a key and believes unsigned "
+                                 "clock datagrams:");
+  if (!auth) return auth.error();
+  auto referee_curve = curve_for(o.config, o.config.referee_server_key, "referee", *auth);
   if (!referee_curve) return referee_curve.error();
   o.referee_curve = *referee_curve;
-  auto clock_curve = curve_for(o.config, o.config.clock_server_key, "clock");
+  auto clock_curve = curve_for(o.config, o.config.clock_server_key, "clock", *auth);
   if (!clock_curve) return clock_curve.error();
   o.clock_curve = *clock_curve;
+  auto display_key = raf::clock_verify_key(*auth);
+  if (!display_key) return display_key.error();
+  o.clock_display_key = *display_key;
   std::string token_file = flags.token_file.empty() ? o.config.token_file : flags.token_file;
   if (!token_file.empty()) {
     auto token = read_token(token_file);
@@ -107,6 +119,8 @@ int main(int argc, char** argv) {
                  "Folder of the static pages (default: found like --config)");
   app.add_option("--port", flags.port, "HTTP port (default: web.http_port; 0 picks a free one)");
   app.add_option("--bind", flags.bind, "HTTP address (default: web.http_bind)");
+  app.add_flag("--insecure", flags.insecure,
+               "No keys: commands sent plain, unsigned clock datagrams believed (tests only)");
   CLI11_PARSE(app, argc, argv);
   if (!raf::setup_logging(flags.common.log_level)) {
     std::cerr << "unknown log level '" << flags.common.log_level << "'\n";

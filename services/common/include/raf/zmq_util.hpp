@@ -56,6 +56,9 @@ struct RouterRequest {
   std::string routing_id;
   bool has_delimiter = false;
   std::string body;
+  // The peer's name as the ZAP handler authenticated it (ZeroMQ's "User-Id"
+  // property); empty on a connection without authentication.
+  std::string user_id;
 };
 
 std::optional<RouterRequest> recv_router_request(zmq::socket_t& socket,

@@ -9,24 +9,40 @@
 #include <vector>
 
 #include "raf/proto/clock.hpp"
+#include "raf/signing.hpp"
 
 namespace raf::clock {
 
 // Keeps the newest datagram: a higher seq, or a newer stamp (the clock
 // restarted and counts from 1 again). Counts what it dropped and the gaps.
+// What it holds cannot pin it: when for `resync_ns` every datagram offered
+// was older than the one held (a clock restarted with its host's clock set
+// back, or a datagram from the future), the next one is taken as it comes.
 class DatagramFilter {
  public:
-  // True when `d` is newer than what is held (and is then held).
-  bool offer(const proto::ClockState& d);
+  explicit DatagramFilter(std::int64_t resync_ns = 1'000'000'000) : resync_ns_(resync_ns) {}
+  // True when `d` is newer than what is held (and is then held); `now_ns`
+  // is the receiver's monotonic time.
+  bool offer(const proto::ClockState& d, std::int64_t now_ns);
+  bool offer(const proto::ClockState& d) { return offer(d, 0); }
   const std::optional<proto::ClockState>& latest() const { return latest_; }
   std::uint64_t accepted() const { return accepted_; }
   std::uint64_t stale() const { return stale_; }
   std::uint64_t missing() const { return missing_; }  // seq numbers never seen
+  std::uint64_t resyncs() const { return resyncs_; }
 
  private:
+  std::int64_t resync_ns_;
   std::optional<proto::ClockState> latest_;
-  std::uint64_t accepted_ = 0, stale_ = 0, missing_ = 0;
+  std::optional<std::int64_t> stale_since_ns_;  // first refusal since the last take
+  std::uint64_t accepted_ = 0, stale_ = 0, missing_ = 0, resyncs_ = 0;
 };
+
+// A received display datagram: its signature checked with `key` (nullopt:
+// insecure, unsigned datagrams are taken), then decoded. An error says why
+// it was dropped: unsigned, a bad signature, or what did not decode.
+Result<proto::ClockState> read_display_datagram(std::string_view bytes,
+                                                const std::optional<VerifyKey>& key);
 
 struct DisplayView {
   std::optional<proto::ClockState> state;  // nullopt: nothing received yet

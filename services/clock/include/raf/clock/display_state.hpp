@@ -23,8 +23,9 @@ proto::ClockState make_display_state(const Clock& clock, const ClockState& s,
                                      std::int64_t now_mono_ns);
 
 // The datagram's bytes; an error (never a datagram too large to arrive
-// whole) when it would reach proto::kClockDatagramMaxBytes.
-Result<std::string> encode_datagram(const proto::ClockState& state);
+// whole) when they and `reserve` more (a signature) would reach
+// proto::kClockDatagramMaxBytes.
+Result<std::string> encode_datagram(const proto::ClockState& state, std::size_t reserve = 0);
 
 // A clock.run message for one event (or a "tick" when event is nullopt); the
 // draw rides on run_started and on ticks while a run is active.

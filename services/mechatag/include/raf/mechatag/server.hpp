@@ -10,11 +10,13 @@
 #include <deque>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 #include <zmq.hpp>
 
+#include "raf/command_server.hpp"
 #include "raf/mechatag/detector.hpp"
 #include "raf/mechatag/grabber.hpp"
 #include "raf/zmq_util.hpp"
@@ -38,18 +40,32 @@ struct ServerOptions {
   int client_backlog = 2;
   std::size_t max_pixels = 4096 * 4096;
   ZmqSettings zmq;
+  // The operators' endpoint on the same ROUTER: CurveZMQ with the allowed
+  // client keys (raf/auth.hpp). Only a request that came through it may
+  // `configure`; robots detect on `bind`, without keys. Without
+  // operator_curve there is no such endpoint and configure is refused,
+  // unless configure_open (insecure: anyone may configure on `bind`).
+  std::string operator_bind = "tcp://*:5572";
+  std::optional<CurveServerOptions> operator_curve;
+  bool configure_open = false;
   // stop(): how long requests being detected may take to be answered.
   std::chrono::milliseconds stop_grace{500};
 };
 
 // The "mechatag" section of services.json (router_bind, queue_capacity,
-// max_request_bytes, queue_budget_bytes, client_backlog, camera) and its
+// max_request_bytes, queue_budget_bytes, client_backlog, camera, operator_bind) and its
 // "zmq" object, every value type- and range-checked; the error names the key.
 struct ServiceSection {
   ServerOptions options;
   std::string camera = "sim";
 };
 Result<ServiceSection> parse_service_section(const Json& services);
+
+// The operators' endpoint from services.json's auth and the keys folder: with
+// keys, operator_curve; insecure (the flag or auth.insecure), configure_open;
+// secure without keys, neither (configure is refused, warned about). An
+// error only for a bad auth section.
+Status load_operator_auth(const Json& services, bool insecure_flag, ServerOptions& options);
 
 struct ServerCounters {
   std::atomic<std::uint64_t> requests{0}, ok{0}, errors{0}, busy{0}, expired{0};
@@ -69,7 +85,8 @@ class MechaTagServer {
   // answered when done (their detection takes tens of ms) or, past
   // ServerOptions::stop_grace, "error"; then every thread is joined.
   void stop();
-  std::string endpoint() const { return endpoint_; }  // as bound (tcp://...:port)
+  std::string endpoint() const { return endpoint_; }                    // as bound (tcp://...:port)
+  std::string operator_endpoint() const { return operator_endpoint_; }  // empty: none
   const ServerCounters& counters() const { return counters_; }
 
  private:
@@ -78,6 +95,7 @@ class MechaTagServer {
     proto::MechaTagRequest request;
     std::size_t bytes = 0;  // the request's size, counted against the budget
   };
+  Status bind_operator_endpoint();
   void router_loop();
   bool forward_replies();  // false: none was waiting
   void answer_queued_stopping();
@@ -99,7 +117,9 @@ class MechaTagServer {
   zmq::context_t ctx_{1};
   std::unique_ptr<zmq::socket_t> router_;
   std::unique_ptr<zmq::socket_t> replies_in_;
+  std::unique_ptr<ZapHandler> zap_;  // before the context goes
   std::string endpoint_;
+  std::string operator_endpoint_;
   std::string inproc_;
 
   std::mutex queue_mutex_;

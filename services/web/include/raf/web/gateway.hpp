@@ -14,6 +14,7 @@
 
 #include "raf/command_server.hpp"
 #include "raf/result.hpp"
+#include "raf/signing.hpp"
 #include "raf/udp.hpp"
 #include "raf/web/live_view.hpp"
 #include "raf/web/sse.hpp"
@@ -37,6 +38,9 @@ struct GatewayOptions {
   Json field;                     // served at /api/field (see field_view)
   // CurveZMQ for the command sockets; nullopt: plain connections.
   std::optional<CurveClientOptions> referee_curve, clock_curve;
+  // The clock's public signing key: datagrams that do not verify with it are
+  // dropped and counted. nullopt: insecure, unsigned datagrams are taken.
+  std::optional<VerifyKey> clock_display_key;
 };
 
 class Gateway {
