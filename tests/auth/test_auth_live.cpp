@@ -12,6 +12,7 @@
 
 #include "../clock/harness.hpp"
 #include "raf/auth.hpp"
+#include "raf/proto/clock.hpp"
 #include "raf/proto/referee.hpp"
 #include "raf/signing.hpp"
 #include "raf/zmq_util.hpp"
@@ -297,7 +298,11 @@ TEST(AuthLive, SpoofedDisplayDatagramsAreDroppedByTheDisplayAndRafWeb) {
   const std::string dump = h.dump();
   EXPECT_EQ(dump.find("\"score\":99"), std::string::npos) << dump;
   // The forgeries are counted, and the real datagrams keep coming.
-  EXPECT_NE(dump.find("bad signature"), std::string::npos) << dump;
+  const Json& udp = h["sources"]["clock_udp"];
+  EXPECT_GE(udp["bad"].get<int>(), 50) << dump;
+  EXPECT_GE(udp["messages"].get<int>(), 20) << dump;
+  const std::string last_error = udp["last_error"];
+  EXPECT_TRUE(last_error == "unsigned" || last_error == "bad signature") << dump;
   auto snapshot = http.Get("/api/snapshot");
   ASSERT_TRUE(snapshot && snapshot->status == 200);
   EXPECT_EQ(snapshot->body.find("\"score\":99"), std::string::npos);

@@ -4,6 +4,9 @@ raf_test(test_clock_logic SOURCES test_clock_logic.cpp test_clock_protocol.cpp
 raf_test(test_clock_integration SOURCES test_clock_integration.cpp
          LIBS raf_net raf_proto raf_common LABELS integration TIMEOUT 120)
 add_dependencies(test_clock_integration raf-clock raf-clock-display)
+if(TARGET raf-ctl)
+  add_dependencies(test_clock_integration raf-ctl)  # the keys of the no-arguments start
+endif()
 
 # With the real referee and raf-ctl, when they are part of this build.
 if(TARGET raf-referee AND TARGET raf-ctl)

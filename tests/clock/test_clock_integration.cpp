@@ -517,6 +517,10 @@ TEST(ClockProcess, StartsWithNoArgumentsOnTheShippedConfig) {
   const fs::path cwd =
       fs::temp_directory_path() / ("raf_clock_noargs_" + std::to_string(::getpid()));
   fs::create_directories(cwd);
+  // The setup step first: the shipped config wants keys (var/keys from here).
+  const auto keys = shell("cd '" + cwd.string() + "' && '" + std::string(RAF_BINARY_DIR) +
+                          "/services/ctl/raf-ctl' keygen --setup 2>&1");
+  ASSERT_NE(keys.find("6 made"), std::string::npos) << keys;
   pid_t pid = ::fork();
   if (pid == 0) {
     if (::chdir(cwd.c_str()) != 0) ::_exit(126);
@@ -529,7 +533,8 @@ TEST(ClockProcess, StartsWithNoArgumentsOnTheShippedConfig) {
   }
   const bool answered = eventually([] { return socat_ask(44832, "PING") == "PONG"; }, 5);
   // The shipped broadcast reaches a display started with no arguments either.
-  const std::string display = shell("'" + bin("raf-clock-display") + "' --once --timeout 3");
+  const std::string display =
+      shell("cd '" + cwd.string() + "' && '" + bin("raf-clock-display") + "' --once --timeout 3");
   EXPECT_NE(display.find("signal: ok"), std::string::npos) << display;
   EXPECT_NE(display.find("time_left: 10:00"), std::string::npos) << display;
   const auto t = Clock::now();

@@ -796,7 +796,7 @@ TEST(RefereeLive, AnEmptyJournalIsRefusedAndNewJournalStartsANewOne) {
   std::ofstream(journal).close();
   const auto refused = raf::test::run_capture(
       "timeout 20 " + raf::test::binary("services/referee/raf-referee") + " --journal " +
-      journal.string() + " --pub tcp://127.0.0.1:0 --cmd tcp://127.0.0.1:0 2>&1");
+      journal.string() + " --pub tcp://127.0.0.1:0 --cmd tcp://127.0.0.1:0 --insecure 2>&1");
   EXPECT_EQ(refused.exit_code, 1) << refused.out;
   EXPECT_NE(refused.out.find("is empty (0 bytes)"), std::string::npos) << refused.out;
   EXPECT_NE(refused.out.find("--new-journal"), std::string::npos) << refused.out;

@@ -69,9 +69,11 @@ std::vector<std::string> recv_all_frames(zmq::socket_t& socket, std::string* use
   do {
     zmq::message_t msg;
     if (!socket.recv(msg, zmq::recv_flags::dontwait)) break;
-    if (user_id && frames.empty()) {
+    // A ROUTER makes the routing id frame itself, without the connection's
+    // properties: the peer's own frames carry them.
+    if (user_id) {
       const char* name = zmq_msg_gets(msg.handle(), "User-Id");
-      *user_id = name ? name : "";
+      if (name && *name) *user_id = name;
     }
     frames.emplace_back(msg.to_string());
   } while (socket.get(zmq::sockopt::rcvmore));

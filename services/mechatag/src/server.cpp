@@ -353,7 +353,7 @@ void MechaTagServer::handle(const RouterRequest& from) {
       full = "queue full (" + std::to_string(queued_bytes_) + " bytes of requests waiting, " +
              "budget " + std::to_string(options_.queue_budget_bytes) + ")";
     } else {
-      RouterRequest to{from.routing_id, from.has_delimiter, ""};
+      RouterRequest to{from.routing_id, from.has_delimiter, "", from.user_id};
       queue_.push_back(Job{std::move(to), req, bytes});
       queued_bytes_ += bytes;
       queue_cv_.notify_one();
