@@ -184,6 +184,15 @@ Json Gateway::health_json() {
 
 void Gateway::setup_routes() {
   auto& s = *http_;
+  // httplib 0.11 cuts every answer to a Range header, a 404's JSON and the
+  // API's too, under status 200: "Range: bytes=-1" made /api/health answer
+  // "}" (found by the fuzz_http mutations). Nothing here is worth a range,
+  // the pages are small, so none is served.
+  s.set_pre_routing_handler([](const httplib::Request& req, httplib::Response&) {
+    // httplib's own Request object, not const where it lives.
+    const_cast<httplib::Request&>(req).ranges.clear();
+    return httplib::Server::HandlerResponse::Unhandled;
+  });
   s.Get("/events", [this](const auto& req, auto& res) { serve_events(req, res); });
   s.Post("/api/command", [this](const auto& req, auto& res) { serve_command(req, res); });
   s.Get("/api/auth", [this](const auto& req, auto& res) { serve_auth(req, res); });
