@@ -184,6 +184,15 @@ Json Gateway::health_json() {
 
 void Gateway::setup_routes() {
   auto& s = *http_;
+  // httplib 0.11 cuts every answer to a Range header, a 404's JSON and the
+  // API's too, under status 200: "Range: bytes=-1" made /api/health answer
+  // "}" (found by the fuzz_http mutations). Nothing here is worth a range,
+  // the pages are small, so none is served.
+  s.set_pre_routing_handler([](const httplib::Request& req, httplib::Response&) {
+    // httplib's own Request object, not const where it lives.
+    const_cast<httplib::Request&>(req).ranges.clear();
+    return httplib::Server::HandlerResponse::Unhandled;
+  });
   s.Get("/events", [this](const auto& req, auto& res) { serve_events(req, res); });
   s.Post("/api/command", [this](const auto& req, auto& res) { serve_command(req, res); });
   s.Get("/api/auth", [this](const auto& req, auto& res) { serve_auth(req, res); });
@@ -387,10 +396,22 @@ void Gateway::handle_message_safely(const TopicMessage& m) {
 
 void Gateway::handle_datagram(const std::string& data) {
   const auto now = mono_ns();
+  std::string_view payload = data;
+  if (options_.clock_display_key) {
+    // Only the clock's datagrams: anyone on the network can send one.
+    const auto v = verify_datagram(kClockDisplayDomain, data, *options_.clock_display_key);
+    if (v.signature != Signature::Valid) {
+      std::lock_guard lock(view_mutex_);
+      view_.on_bad_message(Source::ClockUdp, to_string(v.signature));
+      log_bad_once("clock_udp signature", to_string(v.signature));
+      return;
+    }
+    payload = v.payload;
+  }
   std::lock_guard lock(view_mutex_);
-  publish(
-      decode_into<proto::ClockState>(view_, Source::ClockUdp, data, proto::kClockDatagramMaxBytes,
-                                     [&](const auto& v) { return view_.on_clock_state(v, now); }));
+  publish(decode_into<proto::ClockState>(
+      view_, Source::ClockUdp, std::string(payload), proto::kClockDatagramMaxBytes,
+      [&](const auto& v) { return view_.on_clock_state(v, now); }));
 }
 
 void Gateway::run_subscriber() {
