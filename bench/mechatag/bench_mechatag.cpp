@@ -177,8 +177,9 @@ double percentile(std::vector<double> v, double q) {
 // the same images for the speed ratio. Fills `md`; returns whether every case
 // met the targets (all holes within 2 px, mean <= 0.2 px, no wrong answer).
 // The realism check: per case, the rim statistics of the simulator's plates
-// ([0], noiseless) and of the development sample's ([1], clean).
-using Realism = std::map<std::string, std::array<std::vector<mechatag::dev::RimStats>, 2>>;
+// ([0], noiseless), of the development sample's ([1], clean) and of the
+// simulator's hard plates ([2], noiseless: RenderOptions::hard).
+using Realism = std::map<std::string, std::array<std::vector<mechatag::dev::RimStats>, 3>>;
 
 struct DevBlock {
   std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;  // clean, noisy
@@ -265,7 +266,9 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
         std::cerr << t.image << (noisy ? " noise" : " clean") << " found=" << r.found
                   << " rec=" << s.recognised << " wrong=" << s.wrong << " err=" << s.max_error_px
                   << " conf=" << r.confidence << " seed=" << r.seed << " " << r.failure << " "
-                  << r.times.total_ms << " ms\n";
+                  << r.times.total_ms << " ms (pre " << r.times.preprocess_ms << ", loop "
+                  << r.times.loop_ms << ", rims " << r.times.subpixel_ms << ", pose "
+                  << r.times.pose_ms << ")\n";
       if (verbose && r.found)
         for (int h = 0; h < 2; ++h) {
           const auto& d = r.holes[h];
@@ -287,11 +290,14 @@ void realism_report(const Realism& realism, std::ostream& md) {
         "1.15-1.4 r and 0.55-0.8 r round the true rim), their contrast (face - inside) / face, "
         "the rim's gradient (median over 360 rays of the strongest |dI/dr| within 0.1 r of the "
         "rim, grey/px) and its spread round the hole (quartile range / median).\n\n"
-     << "| case | face sim / dev | inside sim / dev | contrast sim / dev | rim gradient sim / "
-        "dev | gradient spread sim / dev |\n|---|---|---|---|---|---|\n";
+     << "Three figures per cell: default sim / hard sim (`RenderOptions::hard`: directional "
+        "room light shadowed by the rim, PMMA face saturated by the ring light, optical blur "
+        "before clipping) / development sample.\n\n"
+     << "| case | face | inside | contrast | rim gradient | gradient spread |\n"
+        "|---|---|---|---|---|---|\n";
   for (const auto& [name, both] : realism) {
-    std::array<mechatag::dev::RimStats, 2> m{};
-    for (int k = 0; k < 2; ++k) {
+    std::array<mechatag::dev::RimStats, 3> m{};
+    for (int k = 0; k < 3; ++k) {
       for (const auto& s : both[k]) {
         m[k].face += s.face, m[k].inside += s.inside, m[k].contrast += s.contrast;
         m[k].gradient += s.gradient, m[k].gradient_spread += s.gradient_spread;
@@ -300,11 +306,14 @@ void realism_report(const Realism& realism, std::ostream& md) {
       m[k].face /= n, m[k].inside /= n, m[k].contrast /= n, m[k].gradient /= n;
       m[k].gradient_spread /= n;
     }
-    md << "| " << name << " | " << fmt(m[0].face, 0) << " / " << fmt(m[1].face, 0) << " | "
-       << fmt(m[0].inside, 0) << " / " << fmt(m[1].inside, 0) << " | " << fmt(m[0].contrast, 2)
-       << " / " << fmt(m[1].contrast, 2) << " | " << fmt(m[0].gradient, 1) << " / "
-       << fmt(m[1].gradient, 1) << " | " << fmt(m[0].gradient_spread, 2) << " / "
-       << fmt(m[1].gradient_spread, 2) << " |\n";
+    auto cell = [&](double mechatag::dev::RimStats::*f, int prec) {
+      return fmt(m[0].*f, prec) + " / " + fmt(m[2].*f, prec) + " / " + fmt(m[1].*f, prec);
+    };
+    md << "| " << name << " | " << cell(&mechatag::dev::RimStats::face, 0) << " | "
+       << cell(&mechatag::dev::RimStats::inside, 0) << " | "
+       << cell(&mechatag::dev::RimStats::contrast, 2) << " | "
+       << cell(&mechatag::dev::RimStats::gradient, 1) << " | "
+       << cell(&mechatag::dev::RimStats::gradient_spread, 2) << " |\n";
   }
 }
 
@@ -357,6 +366,61 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
   if (!failures.empty()) {
     md << "\nNot found or wrong:\n\n";
     for (const auto& f : failures) md << "- " << f << "\n";
+  }
+  return ok;
+}
+
+// The simulator's hard plates (RenderOptions::hard) with the development
+// sample's noise model (variance 0.5 I + 3): recognition, wrong answers and
+// centre error as the sample is scored.
+struct HardStats {
+  int images = 0, holes = 0, recognised = 0, wrong = 0;
+  std::vector<double> err;
+};
+
+void run_hard_plate(const mechatag::Detector& detector, const sim::PlateGeometry& geometry,
+                    const sim::PlateCase& c, const sim::PlateCamera& camera,
+                    const sim::SweepPoint& p, const mechatag::CameraIntrinsics& k,
+                    std::uint64_t seed, HardStats& st, Realism& realism) {
+  sim::RenderOptions o{4, 0, 0, seed};
+  o.hard = true;
+  const auto clean = sim::render_plate(geometry, c, camera, p.pose, o);
+  for (const auto& h : clean.truth.holes)
+    realism[c.name()][2].push_back(
+        mechatag::dev::rim_stats(clean.image, h.rim.center, (h.rim.a + h.rim.b) / 2));
+  o.read_noise = std::sqrt(3.0);
+  o.shot_noise = 0.5;
+  const auto img = sim::render_plate(geometry, c, camera, p.pose, o);
+  const auto r = detector.detect(img.image, k);
+  ++st.images;
+  st.holes += 2;
+  if (!r.found) return;
+  bool wrong = false;
+  for (int h = 0; h < 2; ++h) {
+    const double e = cv::norm(r.holes[h].center_px - img.truth.holes[h].center_px);
+    if (r.holes[h].role != img.truth.holes[h].role || e > mechatag::dev::kRecognisedPx) {
+      wrong = true;
+      continue;
+    }
+    ++st.recognised;
+    st.err.push_back(e);
+  }
+  st.wrong += wrong;
+}
+
+// Fills `md`; false when any hard plate was answered wrongly.
+bool hard_report(const std::map<std::string, HardStats>& hard, std::ostream& md) {
+  md << "\n## Hard simulator plates (the effects the development sample shows)\n\n"
+     << "The same poses rendered with `RenderOptions::hard` and the development sample's noise "
+        "model (variance 0.5 I + 3 grey levels^2), scored as the sample is.\n\n"
+     << "| case | images | RR % | wrong | centre err px (mean / max) |\n|---|---|---|---|---|\n";
+  bool ok = true;
+  for (const auto& [name, st] : hard) {
+    const double worst = st.err.empty() ? NAN : *std::max_element(st.err.begin(), st.err.end());
+    md << "| " << name << " | " << st.images << " | "
+       << fmt(100.0 * st.recognised / std::max(1, st.holes), 1) << " | " << st.wrong << " | "
+       << fmt(mean(st.err)) << " / " << fmt(worst) << " |\n";
+    ok = ok && st.wrong == 0;
   }
   return ok;
 }
@@ -418,6 +482,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> names;
   std::map<std::string, std::array<Stats, 3>> stats;  // ours, hough, blob
   Realism realism;
+  std::map<std::string, HardStats> hard;
   std::vector<double> ours_ms, hough_ms;
   std::uint64_t seed = 1;
   for (const auto& c : sim::PlateCase::all()) {
@@ -431,6 +496,8 @@ int main(int argc, char** argv) {
           for (const auto& h : img.truth.holes)
             realism[c.name()][0].push_back(
                 mechatag::dev::rim_stats(img.image, h.rim.center, (h.rim.a + h.rim.b) / 2));
+        if (noisy)
+          run_hard_plate(detector, geometry, c, camera, p, k, seed++, hard[c.name()], realism);
         std::optional<mechatag::MarkerPoseEstimate> pose;
         auto t0 = Clock::now();
         const Found ours = run_ours(detector, img.image, k, &pose);
@@ -488,6 +555,7 @@ int main(int argc, char** argv) {
   md << "\nTime per 1920x1200 image (median over all images, same run): ours " << fmt(ours_med, 2)
      << " ms, HoughCircles " << fmt(hough_med, 2) << " ms: ours is " << fmt(hough_med / ours_med, 1)
      << "x faster.\n";
+  const bool hard_ok = hard_report(hard, md);
   bool dev_ok = true;
   if (sample) {
     const auto block = run_dev_block(*config, *sample, verbose, realism);
@@ -497,7 +565,7 @@ int main(int argc, char** argv) {
   }
   std::cout << md.str();
   if (!report.empty()) std::ofstream(report) << md.str();
-  if (!dev_ok) return 1;
+  if (!dev_ok || !hard_ok) return 1;
   // Exit status for the --quick test: every case recognised in every image.
   for (const auto& n : names)
     if (stats[n][0].recognised < stats[n][0].images) return 1;

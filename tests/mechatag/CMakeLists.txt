@@ -32,3 +32,7 @@ if(RAF_SYSTEM_PYTHON3)
 else()
   message(WARNING "no /usr/bin/python3: test_mechatag_python_client is not added")
 endif()
+
+# The realism check: the simulator's hard plates against the development sample.
+raf_test(test_mechatag_realism SOURCES test_realism.cpp
+         LIBS raf_sim_plate raf_mechatag_devsample LABELS unit TIMEOUT 300)

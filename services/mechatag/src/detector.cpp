@@ -317,6 +317,25 @@ struct RefinedHole {
   std::vector<cv::Point2d> edge_points;
 };
 
+// A hole from its robust fit: the ellipse, the inliers as its rim, their
+// shape figures, and every edge point (for the wall-aware pass).
+RefinedHole refined_from_fit(const RobustEllipseFit& fit, std::vector<cv::Point2d> rim) {
+  RefinedHole out;
+  HoleDetection& h = out.detection;
+  const EllipseParams& e = fit.ellipse;
+  h.ellipse = e;
+  h.center_px = h.ellipse_center_px = e.center;
+  for (std::size_t i = 0; i < rim.size(); ++i)
+    if (fit.inlier[i]) h.rim_points.push_back(rim[i]);
+  h.area_px = e.area();
+  h.eccentricity = e.eccentricity();
+  h.circularity = polygon_circularity(h.rim_points, e.center);
+  h.fit_rms_px = fit.rms_px;
+  h.coverage = sector_coverage(h.rim_points, e.center);
+  out.edge_points = std::move(rim);
+  return out;
+}
+
 EllipseParams ellipse_of_contour(const std::vector<cv::Point>& contour, double scale) {
   std::vector<cv::Point2f> pts;
   for (const auto& q : contour)
@@ -347,19 +366,7 @@ std::optional<RefinedHole> refine_hole(const cv::Mat& gray, const Blob& blob, do
     e = fit->ellipse;
     band = p.edge_band_px;
   }
-  RefinedHole out;
-  HoleDetection& h = out.detection;
-  h.ellipse = e;
-  h.center_px = h.ellipse_center_px = e.center;
-  for (std::size_t i = 0; i < rim.size(); ++i)
-    if (fit->inlier[i]) h.rim_points.push_back(rim[i]);
-  h.area_px = e.area();
-  h.eccentricity = e.eccentricity();
-  h.circularity = polygon_circularity(h.rim_points, e.center);
-  h.fit_rms_px = fit->rms_px;
-  h.coverage = sector_coverage(h.rim_points, e.center);
-  out.edge_points = std::move(rim);
-  return out;
+  return refined_from_fit(*fit, std::move(rim));
 }
 
 // --- the rim along rays (second seeds) --------------------------------------
@@ -390,6 +397,21 @@ double ellipse_radius(const EllipseParams& e, double theta) {
   return 1.0 / std::sqrt(c * c + s * s);
 }
 
+// The offset (-0.5..0.5) of a peak at the middle of three samples, by a parabola.
+double subsample_peak(double a, double b, double c) {
+  const double denom = a - 2 * b + c;
+  return denom < 0 ? std::clamp((a - c) / (2 * denom), -0.5, 0.5) : 0.0;
+}
+
+// The sample in [from, to] where sign * d2 is largest (the profile bends most
+// that way).
+int strongest_bend(const std::vector<double>& d2, double sign, int from, int to) {
+  int best = from;
+  for (int j = from; j <= to; ++j)
+    if (sign * d2[j] > sign * d2[best]) best = j;
+  return best;
+}
+
 // Rim points of a hole near `e`: one ray a pixel of circumference, sampled
 // every half pixel from (1 - band) to (1 + band) of the ellipse's radius,
 // smoothed along the rim (tangential sigma) more than across it; on each ray
@@ -398,7 +420,8 @@ double ellipse_radius(const EllipseParams& e, double theta) {
 // inside it a wall, a cone's ring or a crescent of shade may make edges of
 // either polarity.
 std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipseParams& e,
-                                            double band, const DetectorParams& p) {
+                                            double band, const DetectorParams& p,
+                                            double& noise_sigma) {
   constexpr double kStep = 0.5;
   const double reach = e.a * (1 + band) + 4;
   const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(std::floor(e.center.x - reach)),
@@ -433,17 +456,24 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
   cv::GaussianBlur(padded, padded, cv::Size(0, 0), p.rim_radial_sigma_px / kStep,
                    p.rim_tangential_sigma_px, cv::BORDER_REPLICATE);
   polar = padded.rowRange(pad, pad + rays);
+  // The image's noise round the hole, measured once per hole (its first pass).
+  if (noise_sigma <= 0) noise_sigma = image_noise_sigma(roi);
   const double threshold =
-      p.rim_noise_k * image_noise_sigma(roi) *
+      p.rim_noise_k * noise_sigma *
       derivative_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
-  std::vector<cv::Point2d> out;
-  std::vector<double> d(samples);
+  // Per ray: the outermost edge (or, with rim_face_knee, where the face ends
+  // on it), as a distance along the ray.
+  std::vector<int> ray_of;
+  std::vector<double> where, blur;
+  std::vector<bool> knee_ray;
+  std::vector<double> d(samples), d2(samples);
   for (int i = 0; i < rays; ++i) {
     const float* row = polar.ptr<float>(i);
     double strongest = 0;
     for (int j = 1; j + 1 < samples; ++j) {
-      d[j] = std::abs(row[j + 1] - row[j - 1]) / (2 * kStep);
-      strongest = std::max(strongest, d[j]);
+      d[j] = (row[j + 1] - row[j - 1]) / (2 * kStep);
+      d2[j] = (row[j + 1] - 2 * row[j] + row[j - 1]) / (kStep * kStep);
+      strongest = std::max(strongest, std::abs(d[j]));
     }
     const double floor_level = std::max(threshold, strongest / 3);
     if (strongest < threshold) continue;
@@ -451,16 +481,52 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
     // peak (not the run's first local maximum: noise makes those on the
     // edge's outer flank) to a sub-sample parabola.
     int j = samples - 2;
-    while (j >= 1 && d[j] < floor_level) --j;
+    while (j >= 1 && std::abs(d[j]) < floor_level) --j;
     if (j < 2) continue;
+    const int run_end = j;
     int peak = j;
-    for (; j >= 1 && d[j] >= floor_level; --j)
-      if (d[j] > d[peak]) peak = j;
+    for (; j >= 1 && std::abs(d[j]) >= floor_level; --j)
+      if (std::abs(d[j]) > std::abs(d[peak])) peak = j;
     if (peak >= samples - 2 || peak <= 1) continue;  // the band cut the edge
-    const double denom = d[peak - 1] - 2 * d[peak] + d[peak + 1];
-    const double eta =
-        denom < 0 ? std::clamp((d[peak - 1] - d[peak + 1]) / (2 * denom), -0.5, 0.5) : 0;
-    const double s = start[i] + (peak + eta) * kStep;
+    // A bend is a second derivative: far noisier than the edge's peak, so a
+    // weak edge (less than rim_knee_min_snr times the noise floor) keeps its peak.
+    if (!p.rim_face_knee || strongest < p.rim_knee_min_snr * threshold) {
+      const double a = std::abs(d[peak - 1]), b = std::abs(d[peak]), c = std::abs(d[peak + 1]);
+      ray_of.push_back(i);
+      where.push_back(start[i] + (peak + subsample_peak(a, b, c)) * kStep);
+      knee_ray.push_back(false);
+      continue;
+    }
+    // The face's end: the strongest bend of the profile onto the face
+    // between the edge's peak and 3 px beyond the run; the edge's other
+    // bend within 3 px inside the peak.
+    const double sign = d[peak] > 0 ? 1.0 : -1.0;
+    const int reach = static_cast<int>(3 / kStep);
+    const int outer = strongest_bend(d2, -sign, peak, std::min(samples - 2, run_end + reach));
+    const int inner = strongest_bend(d2, sign, std::max(1, peak - reach), peak);
+    if (outer <= 1 || outer >= samples - 2) continue;
+    const double knee =
+        outer + subsample_peak(-sign * d2[outer - 1], -sign * d2[outer], -sign * d2[outer + 1]);
+    const double inner_knee =
+        inner + subsample_peak(sign * d2[inner - 1], sign * d2[inner], sign * d2[inner + 1]);
+    ray_of.push_back(i);
+    where.push_back(start[i] + knee * kStep);
+    knee_ray.push_back(true);
+    blur.push_back((knee - inner_knee) * kStep / 2);
+  }
+  // The edge's blur: a clean step's two bends are one blur sigma either side
+  // of it; rays where the rim's edge merges with an inner one have farther
+  // bends, so the lower quartile is taken.
+  double sigma = 0;
+  if (p.rim_face_knee && !blur.empty()) {
+    std::nth_element(blur.begin(), blur.begin() + blur.size() / 4, blur.end());
+    sigma = std::max(0.3, blur[blur.size() / 4]);
+  }
+  std::vector<cv::Point2d> out;
+  out.reserve(where.size());
+  for (std::size_t k = 0; k < where.size(); ++k) {
+    const int i = ray_of[k];
+    const double s = where[k] - (knee_ray[k] ? sigma : 0.0);
     out.push_back({e.center.x + s * cos_t[i], e.center.y + s * sin_t[i]});
   }
   return out;
@@ -472,28 +538,20 @@ std::optional<RefinedHole> refine_hole_on_rays(const cv::Mat& gray, EllipseParam
                                                const DetectorParams& p) {
   std::optional<RobustEllipseFit> fit;
   std::vector<cv::Point2d> rim;
-  double band = 0.25;
+  double band = 0.25, noise = 0;
   for (int pass = 0; pass <= p.refine_passes + 1; ++pass) {
-    rim = rim_points_on_rays(gray, e, band, p);
+    rim = rim_points_on_rays(gray, e, band, p, noise);
     if (rim.size() < 16) return std::nullopt;
     fit = fit_ellipse_robust(rim, p.robust_k);
     if (!fit || fit->ellipse.b < 3) return std::nullopt;
-    e = fit->ellipse;
+    const EllipseParams& f = fit->ellipse;
+    const double moved = cv::norm(f.center - e.center) + std::abs(f.a - e.a) + std::abs(f.b - e.b);
+    e = f;
+    // Rays round a fit that no longer moves would find the same points.
+    if (pass >= 1 && moved < 0.05) break;
     band = std::max(0.06, (p.edge_band_px + 1) / e.a);
   }
-  RefinedHole out;
-  HoleDetection& h = out.detection;
-  h.ellipse = e;
-  h.center_px = h.ellipse_center_px = e.center;
-  for (std::size_t i = 0; i < rim.size(); ++i)
-    if (fit->inlier[i]) h.rim_points.push_back(rim[i]);
-  h.area_px = e.area();
-  h.eccentricity = e.eccentricity();
-  h.circularity = polygon_circularity(h.rim_points, e.center);
-  h.fit_rms_px = fit->rms_px;
-  h.coverage = sector_coverage(h.rim_points, e.center);
-  out.edge_points = std::move(rim);
-  return out;
+  return refined_from_fit(*fit, std::move(rim));
 }
 
 struct SeedPair {
@@ -916,7 +974,9 @@ CameraIntrinsics CameraIntrinsics::from_defaults(const CameraDefaults& c) {
 }
 
 Detector::Detector(MechaTagConfig config)
-    : config_(std::move(config)), loop_hint_(std::make_shared<std::atomic<int>>(kNoLoopHint)) {}
+    : config_(std::move(config)),
+      loop_hint_(std::make_shared<std::atomic<int>>(kNoLoopHint)),
+      circles_first_(std::make_shared<std::atomic<bool>>(false)) {}
 
 namespace {
 
@@ -976,18 +1036,14 @@ DetectionResult Detector::detect(const cv::Mat& image,
   const double scale = static_cast<double>(gray.cols) / coarse.cols;
   r.times.preprocess_ms = ms_since(t0);
 
-  auto t = Clock::now();
-  LoopOutcome loop = run_loops(coarse, scale, config_, *loop_hint_, r);
-  r.times.loop_ms = ms_since(t);
-  r.threshold = loop.threshold;
   // When no candidate passes, the reply gives the first refused one's reason.
-  std::string failure = loop.pair ? "" : "no hole pair passed the evaluation";
+  std::string failure;
   auto done = [&](DetectionResult out) {
     out.times.total_ms = ms_since(t0);
     if (!out.found) {
       out.holes.clear();
       out.pose.reset();
-      out.failure = failure;
+      out.failure = failure.empty() ? "no hole pair passed the evaluation" : failure;
     }
     return out;
   };
@@ -1010,36 +1066,57 @@ DetectionResult Detector::detect(const cv::Mat& image,
     r.confidence = std::max(r.confidence, c.confidence);
     return false;
   };
+  // A seed pair's rims along rays, polarity-free.
+  auto on_rays = [&](const SeedPair& s, const char* seed) {
+    const auto t_rays = Clock::now();
+    auto holes =
+        ordered(refine_hole_on_rays(gray, s.small, p), refine_hole_on_rays(gray, s.large, p));
+    return consider(std::move(holes), ms_since(t_rays), seed);
+  };
+  // Circles voted on the reduced image, their rims along rays.
+  bool circles_tried = false;
+  auto on_circles = [&] {
+    circles_tried = true;
+    const auto t_vote = Clock::now();
+    const double focal = intrinsics ? intrinsics->K(0, 0) : config_.camera.focal_px;
+    const auto seeds = circle_seed_pairs(coarse, scale, focal, config_.marker, p);
+    r.times.loop_ms += ms_since(t_vote);
+    for (const auto& s : seeds)
+      if (on_rays(s, "circles")) return true;
+    return false;
+  };
+  // Frames from one camera change little: when the circles found the marker
+  // last time (the loop's contours did not), they are tried first, before the
+  // loop's climb through its thresholds finds nothing again.
+  if (p.circle_seeds && circles_first_->load(std::memory_order_relaxed)) {
+    if (on_circles()) return done(r);
+    circles_first_->store(false, std::memory_order_relaxed);
+  }
 
-  // The paper's loop found a pair: its rims by the gradient maxima round the
-  // contours' ellipses.
-  if (loop.pair && p.contour_rims) {
-    t = Clock::now();
+  auto t = Clock::now();
+  LoopOutcome loop = run_loops(coarse, scale, config_, *loop_hint_, r);
+  r.times.loop_ms += ms_since(t);
+  r.threshold = loop.threshold;
+  // The loop's pair by the gradient maxima round its contours' ellipses.
+  auto on_contours = [&] {
+    const auto t_contours = Clock::now();
     auto small = refine_hole(gray, loop.pair->small, scale, p);
     auto large = refine_hole(gray, loop.pair->large, scale, p);
     std::optional<std::array<RefinedHole, 2>> holes;
     if (small && large) holes = std::array<RefinedHole, 2>{std::move(*small), std::move(*large)};
-    if (consider(std::move(holes), ms_since(t), "contours")) return done(r);
+    return consider(std::move(holes), ms_since(t_contours), "contours");
+  };
+  if (loop.pair) {
+    const SeedPair from_loop{ellipse_of_contour(loop.pair->small.contour, scale),
+                             ellipse_of_contour(loop.pair->large.contour, scale)};
+    if (p.rays_first && p.circle_seeds && on_rays(from_loop, "loop rays")) return done(r);
+    if (p.contour_rims && on_contours()) return done(r);
+    if (!p.rays_first && p.circle_seeds && on_rays(from_loop, "loop rays")) return done(r);
   }
-  if (!p.circle_seeds) return done(r);
-  // Otherwise the rims along rays, polarity-free, from the loop's pair and
-  // then from circles voted on the reduced image.
-  std::vector<SeedPair> seeds;
-  if (loop.pair)
-    seeds.push_back({ellipse_of_contour(loop.pair->small.contour, scale),
-                     ellipse_of_contour(loop.pair->large.contour, scale)});
-  t = Clock::now();
-  const double focal = intrinsics ? intrinsics->K(0, 0) : config_.camera.focal_px;
-  for (auto& s : circle_seed_pairs(coarse, scale, focal, config_.marker, p))
-    seeds.push_back(std::move(s));
-  r.times.loop_ms += ms_since(t);
-  for (std::size_t i = 0; i < seeds.size(); ++i) {
-    t = Clock::now();
-    auto holes = ordered(refine_hole_on_rays(gray, seeds[i].small, p),
-                         refine_hole_on_rays(gray, seeds[i].large, p));
-    const bool from_loop = loop.pair && i == 0;
-    if (consider(std::move(holes), ms_since(t), from_loop ? "loop rays" : "circles"))
-      return done(r);
+  if (!p.circle_seeds || circles_tried) return done(r);
+  if (on_circles()) {
+    circles_first_->store(true, std::memory_order_relaxed);
+    return done(r);
   }
   return done(r);
 }

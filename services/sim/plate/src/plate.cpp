@@ -4,6 +4,7 @@
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
 
 namespace raf::sim {
@@ -37,9 +38,13 @@ struct Photometry {
   double gain = 210;         // grey levels per unit radiance
   double background = 0.05;  // the table around the plate
   double behind = 0.04;      // what is seen through a through hole
+  // Hard plates: a directional part of the room light (toward the light,
+  // plate frame: -z is up out of the face), shadowed by the rim inside a hole.
+  double key = 0;
+  cv::Vec3d key_dir{0, 0, -1};
 };
 
-Photometry photometry_for(const PlateCase& c) {
+Photometry photometry_for(const PlateCase& c, bool hard) {
   Photometry p;
   if (c.material == PlateMaterial::Steel) {
     p.albedo_top = 0.30;
@@ -61,6 +66,21 @@ Photometry photometry_for(const PlateCase& c) {
     p.ring = 0.7;
     p.sheen = 0;
     p.gain = c.material == PlateMaterial::Steel ? 150 : 200;
+  }
+  if (hard) {
+    if (c.ring_light) {
+      // The coaxial light is bright enough to clip a white face: what is left
+      // of a hole is how much darker than clipped white its frosted inside is.
+      if (c.material == PlateMaterial::Pmma) p.gain = 250;
+    } else {
+      // Room light from above and to the side: half of it diffuse, the other
+      // half from one direction, so that inside a hole one wall is lit and the
+      // other is in the rim's shadow.
+      p.key = 0.5 * p.ambient;
+      p.ambient *= 0.5;
+      p.interior_fill *= 0.5;
+      p.key_dir = cv::normalize(cv::Vec3d(0.55, -0.3, -1.0));
+    }
   }
   return p;
 }
@@ -100,8 +120,9 @@ struct HoleGeom {
 // The scene in the plate frame: one ray per sample.
 class Scene {
  public:
-  Scene(const PlateGeometry& g, const PlateCase& c, const PlateCamera& cam, const PlatePose& pose)
-      : geo_(g), case_(c), cam_(cam), ph_(photometry_for(c)) {
+  Scene(const PlateGeometry& g, const PlateCase& c, const PlateCamera& cam, const PlatePose& pose,
+        bool hard)
+      : geo_(g), case_(c), cam_(cam), ph_(photometry_for(c, hard)) {
     Rt_ = pose.R.t();
     origin_ = -(Rt_ * pose.t_mm);
     cone_k_ = std::tan(deg2rad(g.drill_point_deg / 2));
@@ -154,12 +175,15 @@ class Scene {
     const double tex = 1.0 + ph_.texture * (2.0 * brushed(p[0], p[1]) - 1.0);
     double nl = 0;
     const double ring = ring_irradiance(p, n, &nl);
-    const double diffuse = ph_.albedo_top * tex * (room_light(p) + ring * nl);
+    const double diffuse =
+        ph_.albedo_top * tex *
+        (room_light(p) + ring * nl + ph_.key * std::max(0.0, n.dot(ph_.key_dir)));
     const double specular = ring * ph_.spec_strength * tex * std::pow(nl, ph_.spec_exp);
     return diffuse + specular + ph_.sheen * tex;
   }
 
-  double interior_surface(const cv::Vec3d& p, const cv::Vec3d& n, double r, bool wall) const {
+  double interior_surface(const cv::Vec3d& p, const cv::Vec3d& n, double r, bool wall,
+                          int hole) const {
     const double z = std::max(0.0, p[2]);
     const double up = (1.0 - n[2]) / 2.0;  // share of the hemisphere above the face's normal
     const double sky = r * r / (r * r + z * z);
@@ -169,7 +193,25 @@ class Scene {
     const double ring = ring_irradiance(p, n, &nl);
     // In a blind hole the bright cone lights the wall too (interreflection).
     const double bounce = wall && case_.kind == HoleKind::Blind ? ph_.bounce : 0.0;
-    return ph_.albedo_interior * (room_light(p) * (fill + 0.2 * bounce) + ring * (nl + bounce));
+    const double key = ph_.key > 0 ? ph_.key * key_light(p, n, hole) : 0.0;
+    return ph_.albedo_interior *
+           (room_light(p) * (fill + 0.2 * bounce) + ring * (nl + bounce) + key);
+  }
+
+  // The directional room light on a point inside hole `hole` with normal n:
+  // lit when it faces the light and the way to the light leaves the hole
+  // through its opening rather than through the wall (the rim's shadow).
+  double key_light(const cv::Vec3d& p, const cv::Vec3d& n, int hole) const {
+    const double facing = n.dot(ph_.key_dir);
+    if (facing <= 0 || ph_.key_dir[2] >= 0) return 0;
+    const HoleGeom& h = holes_[hole];
+    const cv::Vec2d q(p[0] - h.c[0], p[1] - h.c[1]), l(ph_.key_dir[0], ph_.key_dir[1]);
+    const double a = l.dot(l);
+    if (a < 1e-12) return facing;
+    // The farther root of |q + s l| = r: where the way to the light meets the wall.
+    const double b = 2 * q.dot(l), c = q.dot(q) - h.r * h.r;
+    const double s = (-b + std::sqrt(std::max(0.0, b * b - 4 * a * c))) / (2 * a);
+    return p[2] + s * ph_.key_dir[2] <= 0 ? facing : 0.0;
   }
 
   Hit interior(int hole, const cv::Vec2d& q, const cv::Vec3d& d, const cv::Vec3d& p) const {
@@ -189,7 +231,7 @@ class Scene {
       const cv::Vec3d hit = p + s_wall * d;
       cv::Vec2d radial(hit[0] - h.c[0], hit[1] - h.c[1]);
       radial /= std::max(1e-12, cv::norm(radial));
-      return {interior_surface(hit, cv::Vec3d(-radial[0], -radial[1], 0), h.r, true), base};
+      return {interior_surface(hit, cv::Vec3d(-radial[0], -radial[1], 0), h.r, true, hole), base};
     }
     if (case_.kind == HoleKind::Through) return {ph_.behind, base + 2};
     return cone(hole, q, d, p);
@@ -225,7 +267,7 @@ class Scene {
     radial = rho > 1e-12 ? radial / rho : cv::Vec2d(0, 0);
     cv::Vec3d n(-radial[0], -radial[1], -cone_k_);
     n /= cv::norm(n);
-    return {interior_surface(hit, n, h.r, false), 2 + 3 * hole + 1};
+    return {interior_surface(hit, n, h.r, false, hole), 2 + 3 * hole + 1};
   }
 
   const PlateGeometry& geo_;
@@ -431,8 +473,8 @@ PlateImage render_plate(const PlateGeometry& geometry, const PlateCase& which,
   auto cancelled = [cancel] { return cancel && cancel->load(std::memory_order_relaxed); };
   PlateImage out;
   out.truth = plate_truth(geometry, which, camera, pose);
-  const Scene scene(geometry, which, camera, pose);
-  const double gain = photometry_for(which).gain;
+  const Scene scene(geometry, which, camera, pose, options.hard);
+  const double gain = photometry_for(which, options.hard).gain;
   cv::Mat levels(camera.height, camera.width, CV_32F);
   cv::Mat ids(camera.height, camera.width, CV_32S);
   cv::parallel_for_(cv::Range(0, camera.height), [&](const cv::Range& rows) {
@@ -457,6 +499,10 @@ PlateImage render_plate(const PlateGeometry& geometry, const PlateCase& which,
         levels.at<float>(y, x) = static_cast<float>(gain * sum / (n * n));
       }
   });
+  // The lens blurs radiance; the sensor clips afterwards (a saturated face's
+  // edge is then not where its clipped grey crosses half way).
+  if (options.hard && options.optical_blur_px > 0)
+    cv::GaussianBlur(levels, levels, cv::Size(0, 0), options.optical_blur_px);
   add_noise(levels, options);
   levels.convertTo(out.image, CV_8U);  // rounds and saturates
   return out;

@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
   double read_noise = 0, shot_noise = 0;
   std::uint64_t seed = 1;
   int supersample = 8;
+  bool hard = false;
   app.add_option("--out", out_dir, "Output folder")->capture_default_str();
   app.add_option("--cases", cases, "Comma-separated cases")->capture_default_str();
   app.add_option("--sweeps", sweeps, "Comma-separated sweeps: distance, x, y, z")
@@ -50,6 +51,9 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "Noise seed")->capture_default_str();
   app.add_option("--supersample", supersample, "Samples per pixel side at edges")
       ->capture_default_str();
+  app.add_flag("--hard", hard,
+               "The hard effects: directional room light shadowed by the rim, PMMA saturated by "
+               "the ring light, optical blur before the sensor clips");
   CLI11_PARSE(app, argc, argv);
   if (!raf::setup_logging(common.log_level)) return 2;
   raf::install_shutdown_handlers();
@@ -81,6 +85,7 @@ int main(int argc, char** argv) {
         continue;
       if (raf::shutdown_requested()) return 130;
       raf::sim::RenderOptions options{supersample, read_noise, shot_noise, seed + index++};
+      options.hard = hard;
       auto img = raf::sim::render_plate(*geometry, *which, camera, point.pose, options);
       img.truth.sweep = point.sweep;
       img.truth.sweep_value = point.value;

@@ -92,6 +92,19 @@ struct DetectorParams {
   double rim_radial_sigma_px = 1.0;
   double rim_tangential_sigma_px = 3.0;
   double rim_noise_k = 4.0;
+  // Where on that edge the rim is: the edge's peak is pulled inwards by what
+  // lies just inside the rim (a wall band whose far edge merges with the
+  // rim's, a lit spot seen through the hole, a crescent of shade), outwards
+  // by a low-contrast soft ramp; the face's own end is not. With
+  // rim_face_knee the rim is where the face's plateau ends (the outermost
+  // extremum of the second derivative across the edge) moved in by the blur
+  // of the edge (half the distance between the edge's two knees, the lower
+  // quartile over the hole's rays: rays where nothing merges).
+  bool rim_face_knee = true;
+  double rim_knee_min_snr = 3.0;
+  // The rims along rays from the loop's pair first; the contour rims (with
+  // the wall-aware pose) only when those fail the checks.
+  bool rays_first = true;
   // The checks a reply must pass to say found (else found: false, the reason).
   double min_rim_coverage = 0.4;  // share of 5-degree sectors with rim points, per hole
   double max_rim_rms_px = 0.5;    // ellipse fit residual, per hole

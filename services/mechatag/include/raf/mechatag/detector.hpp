@@ -81,6 +81,8 @@ class Detector {
   MechaTagConfig config_;
   // The last successful loop: its threshold, or -threshold - 1 for the CLAHE loop.
   std::shared_ptr<std::atomic<int>> loop_hint_;
+  // The circles seeded the last found marker (the loop did not): try them first.
+  std::shared_ptr<std::atomic<bool>> circles_first_;
 };
 
 proto::MechaTagResult to_proto(const DetectionResult& r);

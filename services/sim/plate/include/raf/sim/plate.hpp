@@ -77,6 +77,14 @@ struct RenderOptions {
   double read_noise = 0;   // grey levels (sigma); 0 with shot_noise 0: noiseless
   double shot_noise = 0;   // variance per grey level of signal (photon noise)
   std::uint64_t seed = 1;  // the noise's seed: same seed, same bytes
+  // The effects an independent ray tracer shows and the default plates are
+  // kind about: the room light has a directional part from above and to the
+  // side whose light the rim shadows inside a hole (a blind hole's inside is a
+  // crescent of light and shade, not a dark disc), the ring light saturates a
+  // PMMA face (the hole is a faint grey disc on a clipped white face), and the
+  // lens blurs the radiance before the sensor clips it (optical_blur_px).
+  bool hard = false;
+  double optical_blur_px = 1.0;  // Gaussian sigma of the lens's blur, hard plates only
 };
 
 // An ellipse: centre, semi-axes a >= b (px), angle of the a axis from +x (deg).
