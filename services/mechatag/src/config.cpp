@@ -97,6 +97,8 @@ const std::map<std::string, ParamField>& param_fields() {
       {"rim_tangential_sigma_px",
        field<double>(&P::rim_tangential_sigma_px, [](double v) { return v >= 0.3 && v <= 20; })},
       {"rim_noise_k", field<double>(&P::rim_noise_k, pos)},
+      {"rim_low_contrast_factor",
+       field<double>(&P::rim_low_contrast_factor, [](double v) { return v >= 1 && v <= 10; })},
       {"rim_face_knee", field<bool>(&P::rim_face_knee, [](bool) { return true; })},
       {"rim_knee_min_snr", field<double>(&P::rim_knee_min_snr, nonneg)},
       {"rays_first", field<bool>(&P::rays_first, [](bool) { return true; })},

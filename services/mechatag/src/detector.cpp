@@ -1066,12 +1066,22 @@ DetectionResult Detector::detect(const cv::Mat& image,
     r.confidence = std::max(r.confidence, c.confidence);
     return false;
   };
-  // A seed pair's rims along rays, polarity-free.
+  // A seed pair's rims along rays, polarity-free; when they fail the checks,
+  // once more smoothed along the rim rim_low_contrast_factor times as much (a
+  // faint grey disc under noise: a few grey levels of edge against a noise
+  // sigma of ten).
+  DetectorParams smoother = p;
+  smoother.rim_tangential_sigma_px *= p.rim_low_contrast_factor;
+  const DetectorParams& smooth = smoother;
   auto on_rays = [&](const SeedPair& s, const char* seed) {
-    const auto t_rays = Clock::now();
-    auto holes =
-        ordered(refine_hole_on_rays(gray, s.small, p), refine_hole_on_rays(gray, s.large, p));
-    return consider(std::move(holes), ms_since(t_rays), seed);
+    for (const DetectorParams* q : {&p, &smooth}) {
+      const auto t_rays = Clock::now();
+      auto holes =
+          ordered(refine_hole_on_rays(gray, s.small, *q), refine_hole_on_rays(gray, s.large, *q));
+      if (consider(std::move(holes), ms_since(t_rays), seed)) return true;
+      if (p.rim_low_contrast_factor <= 1) break;
+    }
+    return false;
   };
   // Circles voted on the reduced image, their rims along rays.
   bool circles_tried = false;

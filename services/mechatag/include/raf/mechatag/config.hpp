@@ -79,7 +79,7 @@ struct DetectorParams {
   // camera's focal length, the hole sizes and the working range.
   bool circle_seeds = true;
   bool contour_rims = true;  // the loop's pair refined round its contours first
-  double hough_canny = 40;   // Canny's high threshold inside HoughCircles
+  double hough_canny = 20;   // Canny's high threshold inside HoughCircles (faint discs: low)
   double hough_votes = 10;   // accumulator threshold (reduced image)
   int max_seed_pairs = 4;
   double min_distance_mm = 100;  // working range: seeds' radii and the pose's check
@@ -92,6 +92,7 @@ struct DetectorParams {
   double rim_radial_sigma_px = 1.0;
   double rim_tangential_sigma_px = 3.0;
   double rim_noise_k = 4.0;
+  double rim_low_contrast_factor = 3.0;  // a failed pair is retried smoothed this much more
   // Where on that edge the rim is: the edge's peak is pulled inwards by what
   // lies just inside the rim (a wall band whose far edge merges with the
   // rim's, a lit spot seen through the hole, a crescent of shade), outwards
