@@ -41,7 +41,7 @@ Measured measure() {
   auto sample = mechatag::dev::load(mechatag::dev::default_dir());
   EXPECT_TRUE(sample) << (sample ? "" : sample.error().message);
   if (!sample) return out;
-  std::map<std::string, std::vector<RimStats>> dev, sim, hard;
+  std::map<std::string, std::vector<RimStats>> dev, sim, hard_sim;
   for (const auto& t : sample->images) {
     const cv::Mat img = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
     for (const auto& h : t.holes)
@@ -60,12 +60,12 @@ Measured measure() {
         o.hard = hard;
         const auto img = sim::render_plate(geometry, c, camera, pose, o);
         for (const auto& h : img.truth.holes)
-          (hard ? hard : sim)[c.name()].push_back(
+          (hard ? hard_sim : sim)[c.name()].push_back(
               mechatag::dev::rim_stats(img.image, h.rim.center, (h.rim.a + h.rim.b) / 2));
       }
   for (auto& [name, v] : dev) out.dev[name] = mean_of(v);
   for (auto& [name, v] : sim) out.sim[name] = mean_of(v);
-  for (auto& [name, v] : hard) out.hard[name] = mean_of(v);
+  for (auto& [name, v] : hard_sim) out.hard[name] = mean_of(v);
   return out;
 }
 

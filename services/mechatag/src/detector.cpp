@@ -412,6 +412,26 @@ int strongest_bend(const std::vector<double>& d2, double sign, int from, int to)
   return best;
 }
 
+// The outermost local maximum of sign * d2 in [from, to] above `floor` (the
+// last bend onto the face: a wall band or a lit spot just inside the rim make
+// a stronger bend further in), else the strongest.
+int outermost_bend(const std::vector<double>& d2, double sign, int from, int to, double floor) {
+  const int strongest = strongest_bend(d2, sign, from, to);
+  const double level = std::max(floor, sign * d2[strongest] / 6);
+  for (int j = to; j > from; --j)
+    if (sign * d2[j] >= level && sign * d2[j] >= sign * d2[j - 1] &&
+        (j + 1 >= static_cast<int>(d2.size()) || sign * d2[j] > sign * d2[j + 1]))
+      return j;
+  return strongest;
+}
+
+// The standard deviation of the second radial derivative of unit white noise
+// after the anisotropic Gaussian (as derivative_noise_factor).
+double bend_noise_factor(double sigma_r, double sigma_t) {
+  const double r = std::sqrt(sigma_r * sigma_r + 0.16), t = std::sqrt(sigma_t * sigma_t + 0.16);
+  return std::sqrt(3.0 / (16 * CV_PI * std::pow(r, 5) * t));
+}
+
 // Rim points of a hole near `e`: one ray a pixel of circumference, sampled
 // every half pixel from (1 - band) to (1 + band) of the ellipse's radius,
 // smoothed along the rim (tangential sigma) more than across it; on each ray
@@ -461,6 +481,8 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
   const double threshold =
       p.rim_noise_k * noise_sigma *
       derivative_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
+  const double bend_threshold = p.rim_noise_k * noise_sigma *
+                                bend_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
   // Per ray: the outermost edge (or, with rim_face_knee, where the face ends
   // on it), as a distance along the ray.
   std::vector<int> ray_of;
@@ -502,7 +524,8 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
     // bend within 3 px inside the peak.
     const double sign = d[peak] > 0 ? 1.0 : -1.0;
     const int reach = static_cast<int>(3 / kStep);
-    const int outer = strongest_bend(d2, -sign, peak, std::min(samples - 2, run_end + reach));
+    const int outer =
+        outermost_bend(d2, -sign, peak, std::min(samples - 2, run_end + reach), bend_threshold);
     const int inner = strongest_bend(d2, sign, std::max(1, peak - reach), peak);
     if (outer <= 1 || outer >= samples - 2) continue;
     const double knee =
