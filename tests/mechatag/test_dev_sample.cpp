@@ -21,12 +21,14 @@ struct Floors {
   double max_mean_px;  // mean centre error over recognised holes, with noise
 };
 
-// Committed from this session's run (REPORT.md): every case but PBI finds
-// every hole; PBI (a saturated PMMA face where a hole is a faint grey disc,
-// with noise) often answers not found, never wrongly.
+// Committed from this session's run (REPORT.md; noise: PTNI 0.14, PTI 0.12,
+// steel 0.08-0.10 px): every hole of every case but PBI is found; PBI (a
+// saturated PMMA face where a hole is a faint grey disc, noise sigma 11)
+// finds 3 of 4 and answers the fourth not found, never wrongly. The blind
+// PMMA holes are not yet within 0.2 px with the noise (PBNI 0.37, PBI 0.46).
 const std::map<std::string, Floors> kFloors = {
-    {"PTNI", {1.0, 0.45}}, {"PTI", {1.0, 0.45}}, {"PBNI", {1.0, 0.5}}, {"PBI", {0.25, 0.6}},
-    {"STNI", {1.0, 0.3}},  {"STI", {1.0, 0.2}},  {"SBNI", {1.0, 0.2}}, {"SBI", {1.0, 0.2}},
+    {"PTNI", {1.0, 0.2}},  {"PTI", {1.0, 0.2}},  {"PBNI", {1.0, 0.45}}, {"PBI", {0.75, 0.55}},
+    {"STNI", {1.0, 0.15}}, {"STI", {1.0, 0.15}}, {"SBNI", {1.0, 0.15}}, {"SBI", {1.0, 0.15}},
 };
 
 TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {

@@ -5,6 +5,7 @@
 // tolerances; the default plates are kinder, and the test says where.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
@@ -25,7 +26,15 @@ RimStats mean_of(const std::vector<RimStats>& v) {
     m.gradient += s.gradient, m.gradient_spread += s.gradient_spread;
   }
   const double n = std::max<std::size_t>(1, v.size());
-  m.face /= n, m.inside /= n, m.contrast /= n, m.gradient /= n, m.gradient_spread /= n;
+  m.face /= n, m.inside /= n, m.contrast /= n, m.gradient /= n;
+  // The spread is a ratio to the median gradient, which is ~0 round a hole
+  // whose face and inside both clip: its median over the holes, not its mean.
+  std::vector<double> spreads;
+  for (const auto& s : v) spreads.push_back(s.gradient_spread);
+  if (!spreads.empty()) {
+    std::nth_element(spreads.begin(), spreads.begin() + spreads.size() / 2, spreads.end());
+    m.gradient_spread = spreads[spreads.size() / 2];
+  }
   return m;
 }
 
@@ -86,4 +95,33 @@ TEST(Realism, PrintsTheTable) {
                 d.gradient, s.gradient_spread, h.gradient_spread, d.gradient_spread);
   }
 }
+// Every case of the hard plates within committed bounds of the sample:
+// contrast within 0.25, rim gradient within a factor 2.5.
+TEST(Realism, HardPlatesMatchTheSamplePerCase) {
+  const auto& m = measured();
+  ASSERT_EQ(m.dev.size(), 8u);
+  for (const auto& [name, d] : m.dev) {
+    const auto& h = m.hard.at(name);
+    EXPECT_NEAR(h.contrast, d.contrast, 0.25) << name;
+    EXPECT_LT(std::abs(std::log(h.gradient / d.gradient)), std::log(2.5))
+        << name << ": rim gradient " << h.gradient << " against " << d.gradient;
+  }
+}
+
+// The effects by name: a saturated PMMA face where the blind hole is a faint
+// grey disc (PBI: the default plates show a dark disc), and a blind hole's
+// crescent under the side light (PBNI: the rim's gradient comes and goes round
+// the hole; the default plates' is even).
+TEST(Realism, TheEffectsTheDefaultPlatesLack) {
+  const auto& m = measured();
+  ASSERT_EQ(m.dev.size(), 8u);
+  EXPECT_LT(m.dev.at("PBI").contrast, 0.15);
+  EXPECT_LT(m.hard.at("PBI").contrast, 0.15);
+  EXPECT_GT(m.sim.at("PBI").contrast, 0.3);
+  EXPECT_GE(m.hard.at("PBI").face, 254.5);  // clipped
+  EXPECT_GT(m.dev.at("PBNI").gradient_spread, 0.8);
+  EXPECT_GT(m.hard.at("PBNI").gradient_spread, 0.8);
+  EXPECT_LT(m.sim.at("PBNI").gradient_spread, 0.4);
+}
+
 }  // namespace

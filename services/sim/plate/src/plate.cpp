@@ -71,7 +71,7 @@ Photometry photometry_for(const PlateCase& c, bool hard) {
     if (c.ring_light) {
       // The coaxial light is bright enough to clip a white face: what is left
       // of a hole is how much darker than clipped white its frosted inside is.
-      if (c.material == PlateMaterial::Pmma) p.gain = 250;
+      if (c.material == PlateMaterial::Pmma) p.gain = 350;
     } else {
       // Room light from above and to the side: half of it diffuse, the other
       // half from one direction, so that inside a hole one wall is lit and the
