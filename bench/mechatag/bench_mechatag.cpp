@@ -289,7 +289,8 @@ void realism_report(const Realism& realism, std::ostream& md) {
         "the clean development images: the face's and the hole's inside median grey (annuli "
         "1.15-1.4 r and 0.55-0.8 r round the true rim), their contrast (face - inside) / face, "
         "the rim's gradient (median over 360 rays of the strongest |dI/dr| within 0.1 r of the "
-        "rim, grey/px) and its spread round the hole (quartile range / median).\n\n"
+        "rim, grey/px) and its spread round the hole (quartile range / median; the median over the "
+        "holes).\n\n"
      << "Three figures per cell: default sim / hard sim (`RenderOptions::hard`: directional "
         "room light shadowed by the rim, PMMA face saturated by the ring light, optical blur "
         "before clipping) / development sample.\n\n"
@@ -304,7 +305,11 @@ void realism_report(const Realism& realism, std::ostream& md) {
       }
       const double n = std::max<std::size_t>(1, both[k].size());
       m[k].face /= n, m[k].inside /= n, m[k].contrast /= n, m[k].gradient /= n;
-      m[k].gradient_spread /= n;
+      // The spread is a ratio to the median gradient, ~0 round a hole whose
+      // face and inside both clip: its median over the holes.
+      std::vector<double> spreads;
+      for (const auto& s : both[k]) spreads.push_back(s.gradient_spread);
+      m[k].gradient_spread = median(spreads);
     }
     auto cell = [&](double mechatag::dev::RimStats::*f, int prec) {
       return fmt(m[0].*f, prec) + " / " + fmt(m[2].*f, prec) + " / " + fmt(m[1].*f, prec);

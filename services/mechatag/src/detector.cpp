@@ -519,9 +519,9 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
       knee_ray.push_back(false);
       continue;
     }
-    // The face's end: the strongest bend of the profile onto the face
-    // between the edge's peak and 3 px beyond the run; the edge's other
-    // bend within 3 px inside the peak.
+    // The face's end: the outermost significant bend of the profile onto
+    // the face between the edge's peak and 3 px beyond the run; the edge's
+    // other bend (the strongest within 3 px inside the peak) gives its blur.
     const double sign = d[peak] > 0 ? 1.0 : -1.0;
     const int reach = static_cast<int>(3 / kStep);
     const int outer =
