@@ -21,7 +21,7 @@ struct Floors {
   double max_mean_px;  // mean centre error over recognised holes, with noise
 };
 
-// Committed from this session's run (REPORT.md; noise: PTNI 0.14, PTI 0.12,
+// Committed from the run (REPORT.md; noise: PTNI 0.14, PTI 0.12,
 // steel 0.08-0.10 px): every hole of every case but PBI is found; PBI (a
 // saturated PMMA face where a hole is a faint grey disc, noise sigma 11)
 // finds 3 of 4 and answers the fourth not found, never wrongly. The blind
