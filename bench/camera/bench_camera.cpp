@@ -14,9 +14,10 @@
 //
 //   bench_camera [--quick | --check] [--only SUBSTRING] [--config DIR]
 //
-// Frames are rendered one by one (not timed); each goes through the
-// pipeline, then, on every k-th, through plain detectMarkers, so that both
-// are timed under the same load of the shared machine. Before plain runs the
+// Frames are rendered one by one and converted to grey (not timed); each
+// goes through the pipeline, then, on every k-th, through plain
+// detectMarkers, so that both are timed from the same grey frame under the
+// same load of the shared machine. Before plain runs the
 // pipeline's background full search is waited for, so that plain never
 // shares the cores with it. --check is the ctest (short windows; exit 1 when
 // a target is not met); the targets are ratios in the same run.
@@ -130,6 +131,7 @@ struct Case {
 struct Outcome {
   Tally pipeline, plain, pipeline_on_plain_frames;
   DetectorStats stats;
+  double pose_ms = 0, parts_ms = 0;  // summed over the measured frames
 };
 
 Outcome run_case(const Case& c, const Field& field, const PartsConfig& parts,
@@ -150,10 +152,15 @@ Outcome run_case(const Case& c, const Field& field, const PartsConfig& parts,
       pipeline->detector().wait_for_background_search();
       warm = pipeline->detector().stats();
     }
+    // Both are timed from the grey frame (a camera's Y plane), converted untimed.
+    cv::Mat gray;
+    cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
     const auto t0 = Clock::now();
-    const auto d = pipeline->process(f.image, i, f.truth.t_capture_ns);
+    const auto d = pipeline->process(gray, i, f.truth.t_capture_ns);
     const double ms = ms_since(t0);
     if (i < c.first) continue;
+    out.pose_ms += pipeline->last_times().pose_ms;
+    out.parts_ms += pipeline->last_times().parts_ms;
     std::set<int> placed;
     for (const auto& p : d.parts) placed.insert(p.id);
     std::vector<std::pair<int, cv::Point2d>> reported;
@@ -165,8 +172,6 @@ Outcome run_case(const Case& c, const Field& field, const PartsConfig& parts,
     if ((i - c.first) % c.plain_every != 0) continue;
     out.pipeline_on_plain_frames.add(ms, truth, placed, wrong);
     pipeline->detector().wait_for_background_search();
-    cv::Mat gray;
-    cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
     std::vector<std::vector<cv::Point2f>> corners;
     std::vector<int> ids;
     const auto p0 = Clock::now();
@@ -189,10 +194,10 @@ Outcome run_case(const Case& c, const Field& field, const PartsConfig& parts,
   out.stats.background_full_search_ms -= warm.background_full_search_ms;
   out.stats.region_searches -= warm.region_searches;
   out.stats.region_fraction -= warm.region_fraction;
-  out.stats.change_ms -= warm.change_ms;
-  out.stats.tracked_ms -= warm.tracked_ms;
-  out.stats.region_ms -= warm.region_ms;
-  out.stats.full_ms -= warm.full_ms;
+  out.stats.carried -= warm.carried;
+  out.stats.tracked -= warm.tracked;
+  out.stats.times -= warm.times;
+  out.stats.background_times -= warm.background_times;
   return out;
 }
 
@@ -291,6 +296,13 @@ int main(int argc, char** argv) {
   app.add_flag("--sync", sync,
                "Run the scheduled full search in the frame that is due instead of on a worker "
                "thread (to compare the two)");
+  bool no_carry = false, no_since_searched = false;
+  app.add_flag("--no-carry", no_carry,
+               "Search every tracked marker again in every frame (unchanged ones are kept "
+               "otherwise)");
+  app.add_flag("--no-since-searched", no_since_searched,
+               "Search the cells changed against the background or the previous frame instead of "
+               "those changed since they were last searched");
   app.add_option("--only", only, "Only the cases whose name contains this");
   app.add_option("--config", config, "Configuration folder");
   CLI11_PARSE(app, argc, argv);
@@ -350,11 +362,14 @@ int main(int argc, char** argv) {
     // and is judged in judge() above.
   }
 
-  std::printf("machine: %u threads (nproc), %s; OpenCV %s, %d OpenCV threads%s\n",
+  std::printf("machine: %u threads (nproc), %s; OpenCV %s, %d OpenCV threads%s%s%s\n",
               std::thread::hardware_concurrency(), cpu_model().c_str(), CV_VERSION,
-              cv::getNumThreads(), sync ? "; full search in the frame (--sync)" : "");
+              cv::getNumThreads(), sync ? "; full search in the frame (--sync)" : "",
+              no_carry ? "; --no-carry" : "", no_since_searched ? "; --no-since-searched" : "");
   DetectorSettings ds;
   ds.full_search_in_background = !sync;
+  ds.carry_unchanged = !no_carry;
+  ds.change.since_searched = !no_since_searched;
   Json report = Json::array();
   bool all_ok = true;
   for (const auto& c : cases) {
@@ -365,29 +380,32 @@ int main(int argc, char** argv) {
     all_ok = all_ok && v.ok;
     const double speedup = o.plain.mean() / std::max(1e-9, o.pipeline.mean());
     const double n = std::max(1, o.stats.frames);
+    const StageTimes& t = o.stats.times;
+    const StageTimes& bg = o.stats.background_times;
+    const double nb = std::max(1, o.stats.background_full_searches);
     std::printf(
         "\n%s: %lld frames (plain on %zu)\n"
         "  plain detectMarkers  %8.1f ms mean %8.1f p99  found %5.1f %% (%d/%d)  false ids %d\n"
         "  pipeline             %8.1f ms mean %8.1f p99  found %5.1f %% (%d/%d)  false ids %d"
         "  (on plain's frames %5.1f %%)\n"
-        "  speed-up x%.1f; full searches in the frame %d, on the worker %d (%.0f ms each), "
-        "region searches in %d frames (%.1f %% of the frame each)\n"
-        "  pipeline steps per frame: change %.1f ms, tracked %.1f, regions %.1f, full in the "
-        "frame %.1f; the rest (pose, parts) %.1f\n"
+        "  speed-up x%.1f; full searches in the frame %d, on the worker %d (%.0f ms each: "
+        "aruco %.0f, rescue %.0f, refine %.0f), region searches in %d frames (%.1f %% of the "
+        "frame each); tracked markers per frame: %.1f kept unchanged, %.1f searched again\n"
+        "  stage times per frame, ms: change %.1f, unchanged check %.1f, tracked %.1f, "
+        "regions %.1f, full in the frame %.1f (of these: aruco %.1f, rescue %.1f, refine "
+        "%.1f); pose %.1f, parts %.1f; the rest %.1f\n"
         "  targets: %s%s%s%s\n",
         c.name.c_str(), static_cast<long long>(c.frames), o.plain.ms.size(), o.plain.mean(),
         o.plain.p99(), 100 * o.plain.rate(), o.plain.found, o.plain.expected, o.plain.false_ids,
         o.pipeline.mean(), o.pipeline.p99(), 100 * o.pipeline.rate(), o.pipeline.found,
         o.pipeline.expected, o.pipeline.false_ids, 100 * o.pipeline_on_plain_frames.rate(), speedup,
-        o.stats.full_searches, o.stats.background_full_searches,
-        o.stats.background_full_searches
-            ? o.stats.background_full_search_ms / o.stats.background_full_searches
-            : 0.0,
-        o.stats.region_searches,
+        o.stats.full_searches, o.stats.background_full_searches, bg.total_ms / nb, bg.aruco_ms / nb,
+        bg.rescue_ms / nb, bg.refine_ms / nb, o.stats.region_searches,
         o.stats.region_searches ? 100 * o.stats.region_fraction / o.stats.region_searches : 0.0,
-        o.stats.change_ms / n, o.stats.tracked_ms / n, o.stats.region_ms / n, o.stats.full_ms / n,
-        o.pipeline.mean() -
-            (o.stats.change_ms + o.stats.tracked_ms + o.stats.region_ms + o.stats.full_ms) / n,
+        double(o.stats.carried) / n, double(o.stats.tracked) / n, t.change_ms / n, t.carried_ms / n,
+        t.tracked_ms / n, t.region_ms / n, t.full_ms / n, t.aruco_ms / n, t.rescue_ms / n,
+        t.refine_ms / n, o.pose_ms / n, o.parts_ms / n,
+        o.pipeline.mean() - (t.total_ms + o.pose_ms + o.parts_ms) / n,
         v.ok ? "met" : "NOT met: ", v.why.c_str(),
         v.open.empty() ? "" : "; open, not asserted: ", v.open.c_str());
     std::fflush(stdout);

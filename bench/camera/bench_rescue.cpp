@@ -49,8 +49,8 @@ void dump_crop(const fs::path& dir, const cv::Mat& gray, const sim::PartTruth& p
   cv::imwrite((dir / (name + ".png")).string(), big);
 }
 
-int hard_set(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict, int frames,
-             const std::string& dump) {
+int hard_set(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict,
+             hard::FullSearches& det, int frames, const std::string& dump) {
   sim::FieldRenderer renderer(load_field(config / "field.json").value(),
                               load_parts(config / "parts.json").value());
   const int cells = dict->markerSize + 2;
@@ -66,18 +66,13 @@ int hard_set(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict,
       std::fprintf(stderr, "error: %s\n", s.error().message.c_str());
       return 1;
     }
-    DetectorSettings ds;
-    ds.tracking = false;
-    DetectorSettings no_rescue = ds;
-    no_rescue.rescue = false;
-    MarkerDetector det(dict, ds), det_without(dict, no_rescue);
     for (std::int64_t i = 0; i < std::min<std::int64_t>(frames, s->frame_count()); ++i) {
       const sim::SimFrame f = renderer.render(*s, i);
       cv::Mat gray;
       cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
       const auto a = timed([&] { return hard::plain_detect(gray, dict); }, t_plain);
-      const auto b = timed([&] { return det_without.detect(gray, 0); }, t_without);
-      const auto c = timed([&] { return det.detect(gray, 0); }, t_with);
+      const auto b = timed([&] { return det.without.detect(gray, 0).markers; }, t_without);
+      const auto c = timed([&] { return det.with.detect(gray, 0).markers; }, t_with);
       ++n;
       hard::score(f.truth, a, cells, plain);
       hard::score(f.truth, b, cells, without);
@@ -131,7 +126,7 @@ int hard_set(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict,
 
 // The rescue's cost on frames where it finds nothing new: the same frames
 // through the full search with and without it, alternating.
-int normal_frames(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& dict, int frames) {
+int normal_frames(const fs::path& config, hard::FullSearches& det, int frames) {
   sim::FieldRenderer renderer(load_field(config / "field.json").value(),
                               load_parts(config / "parts.json").value());
   std::printf("\nnormal frames: full search with the rescue vs without, interleaved\n");
@@ -143,11 +138,6 @@ int normal_frames(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& 
       std::fprintf(stderr, "error: %s\n", s.error().message.c_str());
       return 1;
     }
-    DetectorSettings ds;
-    ds.tracking = false;
-    DetectorSettings no_rescue = ds;
-    no_rescue.rescue = false;
-    MarkerDetector det(dict, ds), det_without(dict, no_rescue);
     double t_with = 0, t_without = 0;
     std::size_t m_with = 0, m_without = 0;
     const std::int64_t step = std::max<std::int64_t>(1, s->frame_count() / frames);
@@ -158,11 +148,11 @@ int normal_frames(const fs::path& config, const cv::Ptr<cv::aruco::Dictionary>& 
       cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
       // Alternate which goes first, so that neither always has warm caches.
       if (n % 2) {
-        m_with += timed([&] { return det.detect(gray, 0); }, t_with).size();
-        m_without += timed([&] { return det_without.detect(gray, 0); }, t_without).size();
+        m_with += timed([&] { return det.with.detect(gray, 0).markers; }, t_with).size();
+        m_without += timed([&] { return det.without.detect(gray, 0).markers; }, t_without).size();
       } else {
-        m_without += timed([&] { return det_without.detect(gray, 0); }, t_without).size();
-        m_with += timed([&] { return det.detect(gray, 0); }, t_with).size();
+        m_without += timed([&] { return det.without.detect(gray, 0).markers; }, t_without).size();
+        m_with += timed([&] { return det.with.detect(gray, 0).markers; }, t_with).size();
       }
     }
     std::printf("| %s (%dx%d, %d frames) | %.1f ms | %.1f ms | x%.3f | %zu / %zu |\n", name,
@@ -184,6 +174,8 @@ int main(int argc, char** argv) {
   const fs::path config = fs::path(RAF_SOURCE_DIR) / "config";
   const auto dict =
       dictionary_by_name(load_field(config / "field.json").value().dictionary).value();
-  if (int rc = hard_set(config, dict, quick ? 3 : 6, dump)) return rc;
-  return normal_frames(config, dict, quick ? 2 : 6);
+  // A full search on every frame keeps no state between frames: one pair for every set.
+  hard::FullSearches det(dict);
+  if (int rc = hard_set(config, dict, det, quick ? 3 : 6, dump)) return rc;
+  return normal_frames(config, det, quick ? 2 : 6);
 }

@@ -114,6 +114,20 @@ inline void score(const sim::FrameTruth& truth, const std::vector<DetectedMarker
   }
 }
 
+// The detector's full search on every frame, with and without the rescue:
+// what reading rejected candidates again adds and costs.
+struct FullSearches {
+  static DetectorSettings settings(bool rescue) {
+    DetectorSettings s;
+    s.tracking = false;
+    s.rescue = rescue;
+    return s;
+  }
+  explicit FullSearches(const cv::Ptr<cv::aruco::Dictionary>& dict)
+      : with(dict, settings(true)), without(dict, settings(false)) {}
+  MarkerDetector with, without;
+};
+
 // Plain cv::aruco::detectMarkers (default parameters) on the whole frame.
 inline std::vector<DetectedMarker> plain_detect(const cv::Mat& gray,
                                                 const cv::Ptr<cv::aruco::Dictionary>& dict) {

@@ -305,7 +305,7 @@ TEST(MarkerRescue, RealPhotosLoseNothing) {
       s.rescue = rescue;
       MarkerDetector det(dd, s);
       std::set<int> ids;
-      for (const auto& m : det.detect(g, 0)) ids.insert(m.id);
+      for (const auto& m : det.detect(g, 0).markers) ids.insert(m.id);
       return ids;
     };
     std::vector<std::vector<cv::Point2f>> corners;

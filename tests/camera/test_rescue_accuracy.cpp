@@ -24,19 +24,15 @@ TEST(RescueAccuracy, HardSetFoundRateAndNoFalseIds) {
   for (const hard::Pose& pose : hard::poses()) {
     auto s = hard::scenario(config, pose);
     ASSERT_TRUE(s.ok()) << s.error().message;
-    DetectorSettings ds;
-    ds.tracking = false;  // a full search on every frame: what the rescue adds to it
-    DetectorSettings no_rescue = ds;
-    no_rescue.rescue = false;
-    MarkerDetector det(dict, ds), det_without(dict, no_rescue);
+    hard::FullSearches det(dict);
     hard::Score p, w, r;
     for (std::int64_t i = 0; i < s->frame_count(); ++i) {
       const sim::SimFrame f = renderer.render(*s, i);
       cv::Mat gray;
       cv::cvtColor(f.image, gray, cv::COLOR_BGR2GRAY);
       hard::score(f.truth, hard::plain_detect(gray, dict), cells, p);
-      hard::score(f.truth, det_without.detect(gray, 0), cells, w);
-      hard::score(f.truth, det.detect(gray, 0), cells, r);
+      hard::score(f.truth, det.without.detect(gray, 0).markers, cells, w);
+      hard::score(f.truth, det.with.detect(gray, 0).markers, cells, r);
     }
     std::printf("  eye (%.0f, %.0f, %.0f): plain %d/%d, detector %d/%d, with rescue %d/%d\n",
                 pose.eye[0], pose.eye[1], pose.eye[2], p.found, p.measurable, w.found, w.measurable,

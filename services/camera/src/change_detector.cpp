@@ -31,12 +31,14 @@ double median_gain(const cv::Mat& grid, const cv::Mat& background) {
 void ChangeDetector::reset() {
   background_.release();
   previous_.release();
+  searched_.release();
   frame_size_ = {};
   t_last_ns_ = 0;
 }
 
 Changes ChangeDetector::update(const cv::Mat& gray, std::int64_t t_ns) {
   const int factor = std::max(1, int(std::ceil(double(gray.cols) / settings_.grid_width)));
+  factor_ = factor;
   const cv::Size grid_size(std::max(1, gray.cols / factor), std::max(1, gray.rows / factor));
   // An exact integer factor: OpenCV's fast box average (a fractional one
   // costs ten times more); the few columns and rows left over are ignored.
@@ -49,6 +51,7 @@ Changes ChangeDetector::update(const cv::Mat& gray, std::int64_t t_ns) {
   if (background_.empty() || gray.size() != frame_size_ || t_ns < t_last_ns_) {
     background_ = grid.clone();
     previous_ = grid.clone();
+    searched_ = grid.clone();
     frame_size_ = gray.size();
     t_last_ns_ = t_ns;
     out.first = true;
@@ -72,10 +75,16 @@ Changes ChangeDetector::update(const cv::Mat& gray, std::int64_t t_ns) {
     return out;
   }
 
-  // One cell of growth joins the cells of one object and covers a marker
-  // edge that changed by less than the threshold.
+  // To search: the cells that differ from when they were last searched
+  // (with the frame's gain against them divided out). One cell of growth
+  // joins the cells of one object and covers a marker edge that changed by
+  // less than the threshold.
+  cv::Mat from_searched, pending;
+  cv::absdiff(grid, searched_ * median_gain(grid, searched_), from_searched);
+  cv::threshold(from_searched, pending, settings_.threshold, 255, cv::THRESH_BINARY);
+  pending.convertTo(pending, CV_8U);
   cv::Mat grown, labels, stats, centroids;
-  cv::dilate(changed, grown, cv::Mat());
+  cv::dilate(settings_.since_searched ? pending : changed, grown, cv::Mat());
   const int n = cv::connectedComponentsWithStats(grown, labels, stats, centroids, 8, CV_32S);
   const double sx = factor, sy = factor;
   const cv::Rect frame(0, 0, gray.cols, gray.rows);
@@ -105,6 +114,24 @@ Changes ChangeDetector::update(const cv::Mat& gray, std::int64_t t_ns) {
   previous_ = grid;
   t_last_ns_ = t_ns;
   return out;
+}
+
+void ChangeDetector::mark_searched(const std::vector<cv::Rect>& areas, int margin) {
+  if (searched_.empty()) return;
+  const cv::Rect grid(0, 0, searched_.cols, searched_.rows);
+  for (const auto& a : areas) {
+    // Whole cells only.
+    const int x0 = (a.x + margin + factor_ - 1) / factor_,
+              y0 = (a.y + margin + factor_ - 1) / factor_;
+    const int x1 = (a.x + a.width - margin) / factor_, y1 = (a.y + a.height - margin) / factor_;
+    if (x1 <= x0 || y1 <= y0) continue;
+    const cv::Rect cells = cv::Rect(x0, y0, x1 - x0, y1 - y0) & grid;
+    if (cells.area() > 0) previous_(cells).copyTo(searched_(cells));
+  }
+}
+
+void ChangeDetector::mark_all_searched() {
+  if (!previous_.empty()) searched_ = previous_.clone();
 }
 
 }  // namespace raf::camera

@@ -61,19 +61,94 @@ struct Tile {
   double scale;
 };
 
-cv::Mat make_mosaic(const cv::Mat& gray, const std::vector<Tile>& tiles, int height, int gap) {
-  int width = 0;
-  for (const auto& t : tiles) width = std::max(width, t.placed.x + t.placed.width + gap);
-  cv::Mat mosaic(height, width, CV_8UC1, cv::Scalar(128));
-  for (const auto& t : tiles) {
-    cv::Mat dst = mosaic(t.placed);
+// The regions (each with its scale) placed in rows of a mosaic, `gap` px
+// apart and from its edges: tallest first, each row as wide as the widest
+// region or `min_row_width`, a new row when the next does not fit. One
+// mosaic and one detectMarkers call: per-call overhead (allocation, thread
+// start-up) would otherwise dominate for dozens of small regions.
+struct Mosaic {
+  std::vector<Tile> tiles;
+  cv::Mat image;
+};
+
+Mosaic make_mosaic(const cv::Mat& gray, std::vector<std::pair<cv::Rect, double>> regions,
+                   int min_row_width, int gap) {
+  Mosaic out;
+  std::vector<cv::Size> sizes;
+  int row_width = min_row_width;
+  for (const auto& [r, scale] : regions) {
+    sizes.emplace_back(std::max(1, int(std::lround(r.width * scale))),
+                       std::max(1, int(std::lround(r.height * scale))));
+    row_width = std::max(row_width, sizes.back().width + 2 * gap);
+  }
+  std::vector<std::size_t> order(regions.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return sizes[a].height > sizes[b].height; });
+  int x = gap, y = gap, row_height = 0, width = 0;
+  for (const std::size_t i : order) {
+    if (x + sizes[i].width + gap > row_width && x > gap)
+      x = gap, y += row_height + gap, row_height = 0;
+    out.tiles.push_back({regions[i].first, cv::Rect(cv::Point(x, y), sizes[i]), regions[i].second});
+    x += sizes[i].width + gap;
+    row_height = std::max(row_height, sizes[i].height);
+    width = std::max(width, x);
+  }
+  if (out.tiles.empty()) return out;
+  out.image = cv::Mat(y + row_height + gap, width, CV_8UC1, cv::Scalar(128));
+  for (const auto& t : out.tiles) {
+    cv::Mat dst = out.image(t.placed);
     if (t.scale < 1.0)
       cv::resize(gray(t.source), dst, t.placed.size(), 0, 0, cv::INTER_AREA);
     else
       gray(t.source).copyTo(dst);
   }
-  return mosaic;
+  return out;
 }
+
+// Adds the wall time of its scope to one of a StageTimes' fields.
+class StageTimer {
+ public:
+  StageTimer(StageTimes& times, double StageTimes::*field)
+      : times_(times), field_(field), start_(std::chrono::steady_clock::now()) {}
+  ~StageTimer() { times_.*field_ += ms_since(start_); }
+  StageTimer(const StageTimer&) = delete;
+  StageTimer& operator=(const StageTimer&) = delete;
+
+ private:
+  StageTimes& times_;
+  double StageTimes::*field_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+// The box whose pixels stand for a tracked marker: its corners' bounds and
+// the start of the quiet zone around them (a move shows on its edges).
+cv::Rect reference_box(const DetectedMarker& m, const cv::Size& frame) {
+  const cv::Rect2d b = bounds(m);
+  const double grow = 2 + 0.05 * side_px(m);
+  return cv::Rect(cv::Point(int(std::floor(b.x - grow)), int(std::floor(b.y - grow))),
+                  cv::Point(int(std::ceil(b.x + b.width + grow)),
+                            int(std::ceil(b.y + b.height + grow)))) &
+         cv::Rect(cv::Point(0, 0), frame);
+}
+
+}  // namespace
+
+StageTimes& StageTimes::operator+=(const StageTimes& o) {
+  change_ms += o.change_ms, carried_ms += o.carried_ms, tracked_ms += o.tracked_ms;
+  region_ms += o.region_ms, full_ms += o.full_ms, total_ms += o.total_ms;
+  aruco_ms += o.aruco_ms, rescue_ms += o.rescue_ms, refine_ms += o.refine_ms;
+  return *this;
+}
+
+StageTimes& StageTimes::operator-=(const StageTimes& o) {
+  change_ms -= o.change_ms, carried_ms -= o.carried_ms, tracked_ms -= o.tracked_ms;
+  region_ms -= o.region_ms, full_ms -= o.full_ms, total_ms -= o.total_ms;
+  aruco_ms -= o.aruco_ms, rescue_ms -= o.rescue_ms, refine_ms -= o.refine_ms;
+  return *this;
+}
+
+namespace {
 
 // Markers found in a mosaic, back in frame pixels; one per id and place.
 std::vector<DetectedMarker> markers_from_mosaic(std::vector<DetectedMarker> in_mosaic,
@@ -111,6 +186,7 @@ struct MarkerDetector::Worker {
   std::int64_t result_t_ns = 0;
   int searches = 0;
   double ms = 0;
+  StageTimes times;
   std::thread thread;
 };
 
@@ -172,71 +248,129 @@ DetectorStats MarkerDetector::stats() const {
     std::lock_guard lock(worker_->mutex);
     s.background_full_searches = worker_->searches;
     s.background_full_search_ms = worker_->ms;
+    s.background_times = worker_->times;
   }
   return s;
 }
 
-std::vector<DetectedMarker> MarkerDetector::detect(const cv::Mat& gray, std::int64_t t_ns) {
+Detection MarkerDetector::finish(Detection d, std::chrono::steady_clock::time_point start) {
+  d.times.total_ms = ms_since(start);
+  last_full_ = d.full_search;
+  stats_.times += d.times;
+  stats_.carried += d.carried;
+  return d;
+}
+
+Detection MarkerDetector::detect(const cv::Mat& gray, std::int64_t t_ns) {
+  const auto start = std::chrono::steady_clock::now();
   ++stats_.frames;
-  last_full_ = true;
+  Detection d;
+  d.full_search = true;
   if (settings_.plain) {
-    auto found = detect_in(gray, plain_params_);
-    if (settings_.subpixel) refine_corners(gray, found);
+    {
+      StageTimer timer(d.times, &StageTimes::full_ms);
+      d.markers = detect_in(gray, plain_params_, d.times);
+      if (settings_.subpixel) refine_corners(gray, d.markers, d.times);
+    }
     ++stats_.full_searches;
-    return found;
+    return finish(std::move(d), start);
   }
   if (!settings_.tracking) {
     ++stats_.full_searches;
-    return full_search(gray);
+    {
+      StageTimer timer(d.times, &StageTimes::full_ms);
+      d.markers = full_search(gray, d.times);
+    }
+    return finish(std::move(d), start);
   }
   if (t_last_ns_ && t_ns < *t_last_ns_) reset();  // a new recording, a loop
   t_last_ns_ = t_ns;
   adopt_background_result();
-  auto step = std::chrono::steady_clock::now();
-  const Changes changes = changes_.update(gray, t_ns);
-  stats_.change_ms += ms_since(step);
+  Changes changes;
+  {
+    StageTimer timer(d.times, &StageTimes::change_ms);
+    changes = changes_.update(gray, t_ns);
+  }
   const bool moved = changes.camera_moved(changes_.settings()) || !t_last_full_ns_;
   const bool due = t_last_full_ns_ &&
                    double(t_ns - *t_last_full_ns_) * 1e-6 >= settings_.full_search_interval_ms;
   const bool background =
       settings_.full_search_in_background && std::thread::hardware_concurrency() > 1;
 
-  std::optional<std::vector<DetectedMarker>> found;
-  if (!moved && !(due && !background)) found = track(gray, t_ns, changes);
+  std::optional<Found> found;
+  if (!moved && !(due && !background)) found = track(gray, t_ns, changes, d.times);
   if (!found) {
-    step = std::chrono::steady_clock::now();
-    found = full_search(gray);
-    stats_.full_ms += ms_since(step);
+    found.emplace();
+    {
+      StageTimer timer(d.times, &StageTimes::full_ms);
+      found->markers = full_search(gray, d.times);
+    }
     ++stats_.full_searches;
+    changes_.mark_all_searched();
     t_last_full_ns_ = t_ns;
     if (moved) t_view_ns_ = t_ns;
-    update_tracks(*found, t_ns, moved);
-    return *found;
+    update_tracks(gray, *found, t_ns, moved);
+    d.markers = std::move(found->markers);
+    return finish(std::move(d), start);
   }
-  last_full_ = false;
-  update_tracks(*found, t_ns, false);
+  d.full_search = false;
+  d.carried = int(found->carried.size());
+  update_tracks(gray, *found, t_ns, false);
   if (due) start_background_search(gray, t_ns);
-  return *found;
+  d.markers = std::move(found->markers);
+  return finish(std::move(d), start);
+}
+
+// Whether a tracked marker's pixels are as when a search last found it: no
+// 5 x 5 box mean of their difference beyond the change threshold. Noise
+// (sigma ~5 grey levels a pixel on the simulator's frames, a fifth of that
+// in the box) stays below it; the marker moving by a third of a pixel (its
+// edges' contrast times the shift, over the box), a shadow or a robot's edge
+// over it, a change of exposure do not.
+bool MarkerDetector::unchanged(const cv::Mat& gray, const Track& t) const {
+  if (t.reference.empty()) return false;
+  cv::Mat diff;
+  cv::subtract(gray(t.reference_box), t.reference, diff, cv::noArray(), CV_16S);
+  cv::blur(diff, diff, cv::Size(5, 5), cv::Point(-1, -1), cv::BORDER_REPLICATE);
+  double lo = 0, hi = 0;
+  cv::minMaxLoc(diff, &lo, &hi);
+  return std::max(-lo, hi) <= settings_.change.threshold;
 }
 
 // Tracking, changed regions and lost markers; nullopt when the frame needs a
 // full search instead (most tracked markers gone, or regions as large as
 // the frame).
-std::optional<std::vector<DetectedMarker>> MarkerDetector::track(const cv::Mat& gray,
-                                                                 std::int64_t t_ns,
-                                                                 const Changes& changes) {
-  std::vector<DetectedMarker> previous;
+std::optional<MarkerDetector::Found> MarkerDetector::track(const cv::Mat& gray, std::int64_t t_ns,
+                                                           const Changes& changes,
+                                                           StageTimes& times) {
+  Found found;
+  std::vector<DetectedMarker> search_again;
   double largest_side = 0;
-  for (const auto& [id, t] : tracks_) {
-    if (t.seen_last_frame) previous.push_back(t.marker);
-    largest_side = std::max(largest_side, side_px(t.marker));
+  std::size_t previous = 0;
+  {
+    StageTimer timer(times, &StageTimes::carried_ms);
+    for (const auto& [id, t] : tracks_) {
+      largest_side = std::max(largest_side, side_px(t.marker));
+      if (!t.seen_last_frame) continue;
+      ++previous;
+      if (settings_.carry_unchanged && unchanged(gray, t)) {
+        found.markers.push_back(t.marker);
+        found.carried.push_back(id);
+      } else {
+        search_again.push_back(t.marker);
+      }
+    }
+    // Their corners measured again on this frame (as tracking would), from
+    // where they were: a sub-threshold drift is followed.
+    if (settings_.subpixel) refine_corners(gray, found.markers, times);
   }
-  std::vector<DetectedMarker> found;
-  auto step = std::chrono::steady_clock::now();
-  if (!previous.empty()) found = tracked_search(gray, previous);
-  stats_.tracked_ms += ms_since(step);
-  if (previous.size() >= 4 &&
-      double(found.size()) < settings_.min_tracked_fraction * double(previous.size()))
+  stats_.tracked += long(search_again.size());
+  if (!search_again.empty()) {
+    StageTimer timer(times, &StageTimes::tracked_ms);
+    for (auto& m : tracked_search(gray, search_again, times)) found.markers.push_back(m);
+  }
+  if (previous >= 4 &&
+      double(found.markers.size()) < settings_.min_tracked_fraction * double(previous))
     return std::nullopt;
 
   // A marker that appeared changed as a whole (its black border and cells
@@ -246,7 +380,7 @@ std::optional<std::vector<DetectedMarker>> MarkerDetector::track(const cv::Mat& 
   const cv::Rect frame(0, 0, gray.cols, gray.rows);
   const int grow =
       std::max(12, int(std::ceil(0.5 * (largest_side > 0 ? largest_side : 0.03 * gray.cols))));
-  std::vector<cv::Rect> regions = lost_regions(t_ns, found, gray.size());
+  std::vector<cv::Rect> regions = lost_regions(t_ns, found.markers, changes, gray.size());
   for (const auto& r : changes.regions)
     regions.push_back(cv::Rect(r.x - grow, r.y - grow, r.width + 2 * grow, r.height + 2 * grow) &
                       frame);
@@ -257,21 +391,24 @@ std::optional<std::vector<DetectedMarker>> MarkerDetector::track(const cv::Mat& 
   if (regions.empty()) return found;
   ++stats_.region_searches;
   stats_.region_fraction += area / double(frame.area());
-  step = std::chrono::steady_clock::now();
-  const auto in_regions = region_search(gray, regions);
-  stats_.region_ms += ms_since(step);
-  for (const auto& m : in_regions) {
-    const bool known = std::any_of(found.begin(), found.end(),
+  StageTimer timer(times, &StageTimes::region_ms);
+  for (const auto& m : region_search(gray, regions, times)) {
+    const bool known = std::any_of(found.markers.begin(), found.markers.end(),
                                    [&](const DetectedMarker& f) { return f.id == m.id; });
-    if (!known) found.push_back(m);
+    if (!known) found.markers.push_back(m);
   }
+  changes_.mark_searched(regions, grow);
   return found;
 }
 
 // Where each marker not found in this frame would be: its last corners moved
-// by its last velocity, grown with the time since it was seen.
+// by its last velocity, grown with the time since it was seen. One lost
+// before the previous frame is searched only where the image changed since
+// the last search there (in pixels as they were when searched it was not
+// found, and it would not be found again).
 std::vector<cv::Rect> MarkerDetector::lost_regions(std::int64_t t_ns,
                                                    const std::vector<DetectedMarker>& found,
+                                                   const Changes& changes,
                                                    const cv::Size& frame) const {
   std::vector<cv::Rect> regions;
   for (const auto& [id, t] : tracks_) {
@@ -294,20 +431,35 @@ std::vector<cv::Rect> MarkerDetector::lost_regions(std::int64_t t_ns,
         cv::Point(int(std::floor(b.x - grow)), int(std::floor(b.y - grow))),
         cv::Point(int(std::ceil(b.x + b.width + grow)), int(std::ceil(b.y + b.height + grow))));
     const cv::Rect inside = r & cv::Rect(cv::Point(0, 0), frame);
-    if (inside.area() > 0) regions.push_back(inside);
+    const bool changed = std::any_of(changes.regions.begin(), changes.regions.end(),
+                                     [&](const cv::Rect& c) { return (c & inside).area() > 0; });
+    if (inside.area() > 0 && (t.seen_last_frame || changed || !settings_.change.since_searched))
+      regions.push_back(inside);
   }
   return regions;
 }
 
-void MarkerDetector::update_tracks(const std::vector<DetectedMarker>& found, std::int64_t t_ns,
+// A marker found by a search takes this frame's pixels as its reference; a
+// carried one keeps the reference of the search that last found it, so that
+// a slow drift adds up against it instead of passing frame by frame.
+void MarkerDetector::update_tracks(const cv::Mat& gray, const Found& found, std::int64_t t_ns,
                                    bool forget_lost) {
   if (forget_lost) tracks_.clear();  // a new view: old positions mean nothing
   std::map<int, Track> before;
   before.swap(tracks_);
-  for (const auto& m : found) {
+  for (const auto& m : found.markers) {
     if (tracks_.count(m.id)) continue;  // a second marker with one id: keep the first
-    Track t{m, {}, t_ns, true};
+    Track t{m, {}, t_ns, true, {}, {}};
     const auto old = before.find(m.id);
+    const bool carried =
+        std::find(found.carried.begin(), found.carried.end(), m.id) != found.carried.end();
+    if (carried && old != before.end()) {
+      t.reference_box = old->second.reference_box;
+      t.reference = old->second.reference;
+    } else if (settings_.carry_unchanged) {
+      t.reference_box = reference_box(m, gray.size());
+      if (t.reference_box.area() > 0) t.reference = gray(t.reference_box).clone();
+    }
     if (old != before.end() && old->second.seen_last_frame && t_ns > old->second.t_seen_ns) {
       const float dt_s = float(double(t_ns - old->second.t_seen_ns) * 1e-9);
       const cv::Point2f c_now = (m.corners[0] + m.corners[2]) * 0.5f;
@@ -315,13 +467,13 @@ void MarkerDetector::update_tracks(const std::vector<DetectedMarker>& found, std
           (old->second.marker.corners[0] + old->second.marker.corners[2]) * 0.5f;
       t.velocity_px_s = (c_now - c_then) / dt_s;
     }
-    tracks_[m.id] = t;
+    tracks_[m.id] = std::move(t);
   }
   for (auto& [id, t] : before) {
     if (tracks_.count(id)) continue;
     if (double(t_ns - t.t_seen_ns) * 1e-9 > settings_.lost_search_s) continue;
     t.seen_last_frame = false;
-    tracks_[id] = t;
+    tracks_[id] = std::move(t);
   }
 }
 
@@ -342,7 +494,7 @@ void MarkerDetector::adopt_background_result() {
   for (const auto& m : result) {
     auto it = tracks_.find(m.id);
     if (it != tracks_.end() && it->second.seen_last_frame) continue;
-    tracks_[m.id] = Track{m, {}, t_result, true};
+    tracks_[m.id] = Track{m, {}, t_result, true, {}, {}};  // no reference: searched again
   }
 }
 
@@ -360,15 +512,15 @@ void MarkerDetector::start_background_search(const cv::Mat& gray, std::int64_t t
         w.job.release();
         lock.unlock();
         const auto start = std::chrono::steady_clock::now();
-        auto markers = full_search(image);
-        const double ms =
-            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-                .count();
+        StageTimes times;
+        auto markers = full_search(image, times);
+        times.full_ms = times.total_ms = ms_since(start);
         lock.lock();
         w.result = std::move(markers);
         w.result_t_ns = t;
         ++w.searches;
-        w.ms += ms;
+        w.ms += times.total_ms;
+        w.times += times;
         w.busy = false;
         w.idle.notify_all();
       }
@@ -389,8 +541,9 @@ double MarkerDetector::full_search_scale(const cv::Mat& gray) const {
 }
 
 std::vector<DetectedMarker> MarkerDetector::detect_in(
-    const cv::Mat& image, const cv::Ptr<cv::aruco::DetectorParameters>& params,
+    const cv::Mat& image, const cv::Ptr<cv::aruco::DetectorParameters>& params, StageTimes& times,
     std::vector<Quad>* rejected) const {
+  StageTimer timer(times, &StageTimes::aruco_ms);
   std::vector<std::vector<cv::Point2f>> corners, rejected_corners;
   std::vector<int> ids;
   if (rejected)
@@ -410,7 +563,8 @@ std::vector<DetectedMarker> MarkerDetector::detect_in(
 
 // The rejected candidates (full-resolution px) read again on the full frame.
 void MarkerDetector::add_rescued(const cv::Mat& gray, const std::vector<Quad>& rejected,
-                                 std::vector<DetectedMarker>& found) {
+                                 std::vector<DetectedMarker>& found, StageTimes& times) {
+  StageTimer timer(times, &StageTimes::rescue_ms);
   std::vector<Quad> found_corners;
   std::vector<int> found_ids;
   for (const auto& m : found) {
@@ -423,38 +577,33 @@ void MarkerDetector::add_rescued(const cv::Mat& gray, const std::vector<Quad>& r
   }
 }
 
-std::vector<DetectedMarker> MarkerDetector::full_search(const cv::Mat& gray) {
-  const int max_w = settings_.full_search_max_width;
-  const double scale = (max_w > 0 && gray.cols > max_w) ? double(max_w) / gray.cols : 1.0;
+std::vector<DetectedMarker> MarkerDetector::full_search(const cv::Mat& gray, StageTimes& times) {
+  const double scale = full_search_scale(gray);
   std::vector<DetectedMarker> found;
   std::vector<Quad> rejected;
   std::vector<Quad>* want_rejected = settings_.rescue ? &rejected : nullptr;
   if (scale < 1.0) {
     cv::Mat small;
     cv::resize(gray, small, cv::Size(), scale, scale, cv::INTER_AREA);
-    found = detect_in(small, full_params_, want_rejected);
+    found = detect_in(small, full_params_, times, want_rejected);
     for (auto& m : found)
       for (auto& p : m.corners) p = unscale(p, scale, {0, 0});
     for (auto& q : rejected)
       for (auto& p : q) p = unscale(p, scale, {0, 0});
   } else {
-    found = detect_in(gray, full_params_, want_rejected);
+    found = detect_in(gray, full_params_, times, want_rejected);
   }
-  if (settings_.rescue) add_rescued(gray, rejected, found);
-  if (settings_.subpixel) refine_corners(gray, found);
+  if (settings_.rescue) add_rescued(gray, rejected, found, times);
+  if (settings_.subpixel) refine_corners(gray, found, times);
   return found;
 }
 
-// The regions around the previous markers are scaled so that each marker
-// is ~32 px wide and packed into one mosaic, searched with a single
-// detectMarkers call: per-call overhead (allocation, thread start-up) would
-// otherwise dominate for dozens of small regions.
+// The regions around the previous markers, each scaled so that its marker
+// is ~32 px wide, in one mosaic.
 std::vector<DetectedMarker> MarkerDetector::tracked_search(
-    const cv::Mat& gray, const std::vector<DetectedMarker>& previous) {
+    const cv::Mat& gray, const std::vector<DetectedMarker>& previous, StageTimes& times) const {
   const cv::Rect image_rect(0, 0, gray.cols, gray.rows);
-  std::vector<Tile> tiles;
-  const int gap = 6, row_width = 1024;
-  int x = gap, y = gap, row_height = 0;
+  std::vector<std::pair<cv::Rect, double>> regions;
   double smallest = 1e9;  // the smallest marker side in the mosaic, px
   for (const auto& m : previous) {
     const double side = side_px(m);
@@ -467,66 +616,54 @@ std::vector<DetectedMarker> MarkerDetector::tracked_search(
     if (r.area() <= 0) continue;
     const double scale = std::min(1.0, kTrackedSidePx / std::max(1.0, side));
     smallest = std::min(smallest, side * scale);
-    const cv::Size size(std::max(1, int(std::lround(r.width * scale))),
-                        std::max(1, int(std::lround(r.height * scale))));
-    if (x + size.width + gap > row_width && x > gap) x = gap, y += row_height + gap, row_height = 0;
-    tiles.push_back({r, cv::Rect(cv::Point(x, y), size), scale});
-    x += size.width + gap;
-    row_height = std::max(row_height, size.height);
+    regions.emplace_back(r, scale);
   }
-  if (tiles.empty()) return {};
-  const cv::Mat mosaic = make_mosaic(gray, tiles, y + row_height + gap, gap);
+  const Mosaic mosaic = make_mosaic(gray, std::move(regions), 1024, 6);
+  if (mosaic.tiles.empty()) return {};
   // The perimeter gate follows the smallest marker expected (it may have
   // shrunk a little since the last frame), not the mosaic's size.
   auto params = cv::makePtr<cv::aruco::DetectorParameters>(*roi_params_);
-  params->minMarkerPerimeterRate = 0.6 * 4 * smallest / std::max(mosaic.cols, mosaic.rows);
-  auto found = markers_from_mosaic(detect_in(mosaic, params), tiles);
-  if (settings_.subpixel) refine_corners(gray, found);
+  params->minMarkerPerimeterRate =
+      0.6 * 4 * smallest / std::max(mosaic.image.cols, mosaic.image.rows);
+  auto found = markers_from_mosaic(detect_in(mosaic.image, params, times), mosaic.tiles);
+  if (settings_.subpixel) refine_corners(gray, found, times);
   return found;
 }
 
 // Changed and lost regions are searched as the full search would search
-// them: at its scale, with its parameters, all packed into one mosaic and
-// one detectMarkers call.
+// them: at its scale, with its parameters, in one mosaic.
 std::vector<DetectedMarker> MarkerDetector::region_search(const cv::Mat& gray,
-                                                          const std::vector<cv::Rect>& regions) {
+                                                          const std::vector<cv::Rect>& regions,
+                                                          StageTimes& times) const {
   const double scale = full_search_scale(gray);
   // At an integer decimation, crops start on the decimated grid so that
   // their pixels are the full search's pixels.
   const int step = std::max(1, int(std::lround(1.0 / scale)));
   const bool integer_step = std::abs(1.0 / scale - step) < 1e-9;
   const cv::Rect image_rect(0, 0, gray.cols, gray.rows);
-  std::vector<Tile> tiles;
-  const int gap = 8;
-  int row_width = 1024;
-  for (const auto& r : regions) row_width = std::max(row_width, int(r.width * scale) + 2 * gap + 1);
-  int x = gap, y = gap, row_height = 0;
+  std::vector<std::pair<cv::Rect, double>> scaled;
   for (cv::Rect r : regions) {
     if (integer_step && step > 1) {
       const int x0 = r.x - r.x % step, y0 = r.y - r.y % step;
       r = cv::Rect(x0, y0, r.width + r.x - x0, r.height + r.y - y0) & image_rect;
     }
-    const cv::Size size(std::max(1, int(std::lround(r.width * scale))),
-                        std::max(1, int(std::lround(r.height * scale))));
-    if (x + size.width + gap > row_width && x > gap) x = gap, y += row_height + gap, row_height = 0;
-    tiles.push_back({r, cv::Rect(cv::Point(x, y), size), scale});
-    x += size.width + gap;
-    row_height = std::max(row_height, size.height);
+    scaled.emplace_back(r, scale);
   }
-  if (tiles.empty()) return {};
-  const cv::Mat mosaic = make_mosaic(gray, tiles, y + row_height + gap, gap);
+  const Mosaic mosaic = make_mosaic(gray, std::move(scaled), 1024, 8);
+  if (mosaic.tiles.empty()) return {};
   // The full search's smallest marker, in pixels, as a share of the mosaic.
   auto params = cv::makePtr<cv::aruco::DetectorParameters>(*full_params_);
   params->minMarkerPerimeterRate = full_params_->minMarkerPerimeterRate *
                                    std::max(gray.cols, gray.rows) * scale /
-                                   std::max(mosaic.cols, mosaic.rows);
-  auto found = markers_from_mosaic(detect_in(mosaic, params), tiles);
-  if (settings_.subpixel) refine_corners(gray, found);
+                                   std::max(mosaic.image.cols, mosaic.image.rows);
+  auto found = markers_from_mosaic(detect_in(mosaic.image, params, times), mosaic.tiles);
+  if (settings_.subpixel) refine_corners(gray, found, times);
   return found;
 }
 
-void MarkerDetector::refine_corners(const cv::Mat& gray,
-                                    std::vector<DetectedMarker>& markers) const {
+void MarkerDetector::refine_corners(const cv::Mat& gray, std::vector<DetectedMarker>& markers,
+                                    StageTimes& times) const {
+  StageTimer timer(times, &StageTimes::refine_ms);
   const cv::TermCriteria criteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01);
   for (auto& m : markers) {
     // The window stays within one cell of the marker so that the inner

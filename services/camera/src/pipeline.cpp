@@ -21,6 +21,10 @@ std::int64_t now_ns() {
       .count();
 }
 
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
 }  // namespace
 
 Result<std::unique_ptr<CameraPipeline>> CameraPipeline::create(Field field, PartsConfig parts,
@@ -68,7 +72,10 @@ proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t fra
   if (image.channels() == 4) cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
   const Intrinsics& k = intrinsics_for(gray.size());
 
-  const auto markers = detector_.detect(gray, t_capture_ns);
+  const Detection detection = detector_.detect(gray, t_capture_ns);
+  last_times_ = {};
+  last_times_.detection = detection.times;
+  const std::vector<DetectedMarker>& markers = detection.markers;
   if (settings_.report_markers) {
     for (const auto& m : markers) {
       const FieldMarker* fm = field_.marker(m.id);
@@ -81,7 +88,10 @@ proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t fra
     }
   }
 
-  if (auto pose = extrinsics_.estimate(markers, k)) {
+  auto step = std::chrono::steady_clock::now();
+  const auto pose = extrinsics_.estimate(markers, k);
+  last_times_.pose_ms = ms_since(step);
+  if (pose) {
     out.pose_valid = true;
     proto::CameraPose cp;
     const cv::Vec3d position = pose->position_mm();
@@ -91,11 +101,12 @@ proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t fra
     cp.markers_used = pose->markers_used;
     cp.markers_rejected = pose->markers_rejected;
     out.camera_pose = cp;
+    step = std::chrono::steady_clock::now();
     add_parts(markers, *pose, k, t_capture_ns, out);
+    last_times_.parts_ms = ms_since(step);
   }
   out.stamp_ns = now_ns();
-  out.processing_ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  out.processing_ms = last_times_.total_ms = ms_since(start);
   return out;
 }
 

@@ -1,8 +1,14 @@
 // Where a static camera's image changed: a decimated running average of the
 // frame (the background, adapting to slow changes of light) and the previous
-// frame, both compared with the new one on a coarse grid. New and moved
-// markers appear where the image changed, so the detector searches there in
-// the same frame instead of waiting for a whole-frame search.
+// frame, both compared with the new one on a coarse grid, tell whether the
+// camera moved. New and moved markers appear where the image changed, so
+// the detector searches there in the same frame instead of waiting for a
+// whole-frame search; the regions to search are the cells that differ from
+// what they were when a search last covered them (against the background, a
+// part put down would be searched again in every frame for seconds; against
+// the previous frame alone, a slow change would never show). A search finds
+// the same in the same pixels, so what was searched and has not changed
+// since needs no search.
 #pragma once
 
 #include <cstdint>
@@ -31,12 +37,18 @@ struct ChangeSettings {
   // More than this fraction of the cells changed: the camera moved (or the
   // light switched); the caller searches the whole frame.
   double moved_fraction = 0.35;
+  // The regions to search are the cells changed since a search last covered
+  // them; false: the cells changed against the background or the previous
+  // frame (searched again in every frame until the background absorbs them).
+  bool since_searched = true;
 };
 
 struct Changes {
-  bool first = false;             // no background yet (first frame, new size, time went back)
-  double changed_fraction = 0;    // of the grid's cells
-  std::vector<cv::Rect> regions;  // changed areas in frame pixels (connected cells, one cell grown)
+  bool first = false;           // no background yet (first frame, new size, time went back)
+  double changed_fraction = 0;  // of the grid's cells
+  // Areas in frame pixels whose cells differ from when a search last covered
+  // them (connected cells, one cell grown).
+  std::vector<cv::Rect> regions;
   bool camera_moved(const ChangeSettings& s) const {
     return first || changed_fraction > s.moved_fraction;
   }
@@ -47,6 +59,12 @@ class ChangeDetector {
   explicit ChangeDetector(ChangeSettings settings = {}) : settings_(settings) {}
   // gray: CV_8UC1 full frame; t_ns: its capture time. Updates the background.
   Changes update(const cv::Mat& gray, std::int64_t t_ns);
+  // The last frame was searched in these areas (frame px), in full: the
+  // cells more than `margin` px inside them (a marker near an area's edge
+  // may reach out of it) now stand as searched with that frame's values.
+  void mark_searched(const std::vector<cv::Rect>& areas, int margin);
+  // The last frame had a whole-frame search.
+  void mark_all_searched();
   void reset();
   const ChangeSettings& settings() const { return settings_; }
 
@@ -54,6 +72,8 @@ class ChangeDetector {
   ChangeSettings settings_;
   cv::Mat background_;  // CV_32F, grid size
   cv::Mat previous_;    // CV_32F, grid size
+  cv::Mat searched_;    // CV_32F, grid size: each cell when a search last covered it
+  int factor_ = 1;      // frame px per cell
   cv::Size frame_size_;
   std::int64_t t_last_ns_ = 0;
 };

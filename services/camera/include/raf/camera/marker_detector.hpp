@@ -30,6 +30,7 @@
 
 #include <array>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <map>
@@ -64,6 +65,13 @@ struct DetectorSettings {
   // beside the tracking; false: in the frame that is due (that frame then
   // takes a full search's time).
   bool full_search_in_background = true;
+  // A tracked marker whose pixels (its box and a little around it) differ
+  // nowhere by more than the change threshold (`change.threshold`, after a
+  // 3 x 3 box average) from when a search last found it is kept where it
+  // was, without a search: it has not moved by more than ~0.2 px (an edge
+  // of the marker's contrast moving that far changes its pixels by more).
+  // false: every tracked marker is searched again in every frame.
+  bool carry_unchanged = true;
   // A tracked region is the marker's box grown by this many marker sizes on each side.
   double roi_margin = 0.4;
   // A lost marker is searched around its predicted position (its last one
@@ -85,6 +93,33 @@ struct DetectorSettings {
   bool rescue = true;
 };
 
+// Where one frame's detection time went, ms of wall time in the frame (the
+// worker's full search is not in it: see DetectorStats). The stages add up
+// to total_ms but for bookkeeping; the last three are parts of the others
+// (every cv::aruco::detectMarkers call, every reading of rejected
+// candidates, every cornerSubPix), to see what a stage is made of.
+struct StageTimes {
+  double change_ms = 0;   // the change detector
+  double carried_ms = 0;  // checking which tracked markers' pixels did not change
+  double tracked_ms = 0;  // the tracked markers that changed, searched again
+  double region_ms = 0;   // changed and lost regions
+  double full_ms = 0;     // a full search in the frame
+  double total_ms = 0;
+  double aruco_ms = 0;   // of the above: inside cv::aruco::detectMarkers
+  double rescue_ms = 0;  // ... reading rejected candidates again
+  double refine_ms = 0;  // ... cornerSubPix on the full frame
+  StageTimes& operator+=(const StageTimes& o);
+  StageTimes& operator-=(const StageTimes& o);
+};
+
+// One frame's markers and how they were found.
+struct Detection {
+  std::vector<DetectedMarker> markers;
+  StageTimes times;
+  bool full_search = false;  // a whole-frame search in this frame
+  int carried = 0;           // tracked markers kept without a search (their pixels unchanged)
+};
+
 // What the detector did, for tests, the benchmark and the logs.
 struct DetectorStats {
   int frames = 0;
@@ -93,8 +128,10 @@ struct DetectorStats {
   double background_full_search_ms = 0;  // their summed wall time
   int region_searches = 0;               // frames with a changed or lost region searched
   double region_fraction = 0;            // summed fraction of the frame those regions covered
-  // Summed wall time of each step in the frame, ms.
-  double change_ms = 0, tracked_ms = 0, region_ms = 0, full_ms = 0;
+  long carried = 0;                      // tracked markers kept without a search, summed
+  long tracked = 0;                      // tracked markers searched again, summed
+  StageTimes times;                      // summed over the frames
+  StageTimes background_times;           // the worker's full searches, summed
 };
 
 class MarkerDetector {
@@ -106,7 +143,7 @@ class MarkerDetector {
 
   // gray: CV_8UC1 full-resolution image; t_capture_ns: its capture time
   // (a time earlier than the previous frame's starts again, as after reset()).
-  std::vector<DetectedMarker> detect(const cv::Mat& gray, std::int64_t t_capture_ns);
+  Detection detect(const cv::Mat& gray, std::int64_t t_capture_ns);
   // Forget the tracked markers and the background (the next frame does a full search).
   void reset();
   // Blocks until the worker's full search (if one runs) is done; its result
@@ -127,30 +164,45 @@ class MarkerDetector {
     cv::Point2f velocity_px_s{};  // from its last two sightings
     std::int64_t t_seen_ns = 0;
     bool seen_last_frame = false;
+    // The pixels around it when a search last found it there (empty: it
+    // must be searched again, as after a worker's result from an older frame).
+    cv::Rect reference_box;
+    cv::Mat reference;
+  };
+  // One frame's markers; `carried`: the ids kept without a search.
+  struct Found {
+    std::vector<DetectedMarker> markers;
+    std::vector<int> carried;
   };
   struct Worker;
 
-  std::vector<DetectedMarker> full_search(const cv::Mat& gray);
+  std::vector<DetectedMarker> full_search(const cv::Mat& gray, StageTimes& times);
   std::vector<DetectedMarker> tracked_search(const cv::Mat& gray,
-                                             const std::vector<DetectedMarker>& previous);
+                                             const std::vector<DetectedMarker>& previous,
+                                             StageTimes& times) const;
   std::vector<DetectedMarker> region_search(const cv::Mat& gray,
-                                            const std::vector<cv::Rect>& regions);
+                                            const std::vector<cv::Rect>& regions,
+                                            StageTimes& times) const;
   // `rejected`, if given, receives the candidate quads that did not decode.
   std::vector<DetectedMarker> detect_in(const cv::Mat& image,
                                         const cv::Ptr<cv::aruco::DetectorParameters>& params,
+                                        StageTimes& times,
                                         std::vector<Quad>* rejected = nullptr) const;
   void add_rescued(const cv::Mat& gray, const std::vector<Quad>& rejected,
-                   std::vector<DetectedMarker>& found);
-  void refine_corners(const cv::Mat& gray, std::vector<DetectedMarker>& markers) const;
+                   std::vector<DetectedMarker>& found, StageTimes& times);
+  void refine_corners(const cv::Mat& gray, std::vector<DetectedMarker>& markers,
+                      StageTimes& times) const;
 
-  std::optional<std::vector<DetectedMarker>> track(const cv::Mat& gray, std::int64_t t_ns,
-                                                   const Changes& changes);
+  std::optional<Found> track(const cv::Mat& gray, std::int64_t t_ns, const Changes& changes,
+                             StageTimes& times);
+  bool unchanged(const cv::Mat& gray, const Track& t) const;
   std::vector<cv::Rect> lost_regions(std::int64_t t_ns, const std::vector<DetectedMarker>& found,
-                                     const cv::Size& frame) const;
-  void update_tracks(const std::vector<DetectedMarker>& found, std::int64_t t_ns, bool forget_lost);
+                                     const Changes& changes, const cv::Size& frame) const;
+  void update_tracks(const cv::Mat& gray, const Found& found, std::int64_t t_ns, bool forget_lost);
   void adopt_background_result();
   void start_background_search(const cv::Mat& gray, std::int64_t t_ns);
   double full_search_scale(const cv::Mat& gray) const;
+  Detection finish(Detection d, std::chrono::steady_clock::time_point start);
 
   cv::Ptr<cv::aruco::Dictionary> dictionary_;
   DetectorSettings settings_;

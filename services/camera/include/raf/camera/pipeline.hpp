@@ -16,6 +16,14 @@
 
 namespace raf::camera {
 
+// Where the last frame's time went, ms.
+struct PipelineTimes {
+  StageTimes detection;
+  double pose_ms = 0;   // the camera pose on the field markers
+  double parts_ms = 0;  // parts on their planes and smoothing
+  double total_ms = 0;  // the whole of process(), grey conversion included
+};
+
 struct PipelineSettings {
   std::string camera_id = "cam0";
   DetectorSettings detector;
@@ -40,6 +48,7 @@ class CameraPipeline {
   void set_intrinsics(Intrinsics intrinsics);
   const Intrinsics& intrinsics() const { return intrinsics_; }
   MarkerDetector& detector() { return detector_; }
+  const PipelineTimes& last_times() const { return last_times_; }
 
  private:
   CameraPipeline(Field field, PartsConfig parts, Intrinsics intrinsics, PipelineSettings settings,
@@ -57,6 +66,7 @@ class CameraPipeline {
   ExtrinsicsEstimator extrinsics_;
   PartSmoother smoother_;
   std::uint64_t seq_ = 0;
+  PipelineTimes last_times_;
 };
 
 }  // namespace raf::camera
