@@ -263,22 +263,16 @@ Verdict judge(const Case& c, const Outcome& o, int width) {
   v.require(o.pipeline.rate() >= 0.99, "found rate below 99 %");
   v.require(o.pipeline.false_ids <= o.plain.false_ids, "more false ids than plain");
   if (c.kind == "static") v.require(speedup >= (full ? 20 : 5), full ? "below x20" : "below x5");
-  // Open at 3280x2464 (x18-19 on a loaded machine): aimed at, not asserted.
-  // Open at 1640x1232 too (x4.0-6.4 across runs, x4.0 at 2 fps on an idle
-  // machine with the rescue in the full search): x5 aimed at, x3 asserted
-  // so that a regression still fails.
-  if (c.kind == "moving" && !full) {
-    v.require(speedup >= 3, "below x3");
-    v.aim(speedup >= 5, "below x5");
+  if (c.kind == "moving") v.require(speedup >= (full ? 20 : 5), full ? "below x20" : "below x5");
+  // At 3280x2464 the change detector and the unchanged-marker check alone
+  // take ~20 ms a frame on this machine, and the frames beside the worker's
+  // full search twice that: open, aimed at.
+  if (c.kind == "moving" && c.fps >= 30) {
+    const bool p99_ok = o.pipeline.p99() <= o.plain.mean() / (full ? 30 : 7);
+    const std::string what = "p99 above one 30 fps frame period (as a share of plain)";
+    full ? v.aim(p99_ok, what) : v.require(p99_ok, what);
   }
-  if (c.kind == "moving" && full) v.aim(speedup >= 20, "below x20");
-  // Open: the worker's full search shares the two cores with the frame.
-  if (c.kind == "moving" && c.fps >= 30)
-    v.aim(o.pipeline.p99() <= o.plain.mean() / (full ? 30 : 7),
-          "p99 above one 30 fps frame period (as a share of plain)");
-  // Open at 1640x1232: the full search there is not decimated (x1.3-1.6).
-  if (c.kind == "stills")
-    (full ? v.require(speedup >= 2, "below x2") : v.aim(speedup >= 2, "below x2"));
+  if (c.kind == "stills") v.require(speedup >= 2, "below x2");
   // The hard sim set (issue #12, the decoding half) is judged here:
   //   if (c.kind == "hard") v.require(found >= plain + 0.20 && false_ids == 0, ...);
   return v;
@@ -303,6 +297,9 @@ int main(int argc, char** argv) {
   app.add_flag("--no-since-searched", no_since_searched,
                "Search the cells changed against the background or the previous frame instead of "
                "those changed since they were last searched");
+  int full_width = DetectorSettings{}.full_search_max_width;
+  app.add_option("--full-search-max-width", full_width,
+                 "The full search's image at most this wide (the detector's default otherwise)");
   app.add_option("--only", only, "Only the cases whose name contains this");
   app.add_option("--config", config, "Configuration folder");
   CLI11_PARSE(app, argc, argv);
@@ -369,6 +366,7 @@ int main(int argc, char** argv) {
   DetectorSettings ds;
   ds.full_search_in_background = !sync;
   ds.carry_unchanged = !no_carry;
+  ds.full_search_max_width = full_width;
   ds.change.since_searched = !no_since_searched;
   Json report = Json::array();
   bool all_ok = true;

@@ -169,13 +169,16 @@ int main(int argc, char** argv) {
   bool quick = false;
   std::string dump;
   app.add_flag("--quick", quick, "fewer frames (3 per pose, 2 per normal scenario)");
+  int full_width = DetectorSettings{}.full_search_max_width;
+  app.add_option("--full-search-max-width", full_width,
+                 "The full search's image at most this wide (the detector's default otherwise)");
   app.add_option("--dump", dump, "write 4x crops of every measurable part marker to this folder");
   CLI11_PARSE(app, argc, argv);
   const fs::path config = fs::path(RAF_SOURCE_DIR) / "config";
   const auto dict =
       dictionary_by_name(load_field(config / "field.json").value().dictionary).value();
   // A full search on every frame keeps no state between frames: one pair for every set.
-  hard::FullSearches det(dict);
+  hard::FullSearches det(dict, full_width);
   if (int rc = hard_set(config, dict, det, quick ? 3 : 6, dump)) return rc;
   return normal_frames(config, det, quick ? 2 : 6);
 }

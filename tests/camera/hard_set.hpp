@@ -117,14 +117,16 @@ inline void score(const sim::FrameTruth& truth, const std::vector<DetectedMarker
 // The detector's full search on every frame, with and without the rescue:
 // what reading rejected candidates again adds and costs.
 struct FullSearches {
-  static DetectorSettings settings(bool rescue) {
+  static DetectorSettings settings(bool rescue, int max_width) {
     DetectorSettings s;
     s.tracking = false;
     s.rescue = rescue;
+    s.full_search_max_width = max_width;
     return s;
   }
-  explicit FullSearches(const cv::Ptr<cv::aruco::Dictionary>& dict)
-      : with(dict, settings(true)), without(dict, settings(false)) {}
+  explicit FullSearches(const cv::Ptr<cv::aruco::Dictionary>& dict,
+                        int max_width = DetectorSettings{}.full_search_max_width)
+      : with(dict, settings(true, max_width)), without(dict, settings(false, max_width)) {}
   MarkerDetector with, without;
 };
 

@@ -535,6 +535,21 @@ void MarkerDetector::start_background_search(const cv::Mat& gray, std::int64_t t
   worker_->wake.notify_one();
 }
 
+// Pixel noise (sigma 5-9 grey levels on a binned sensor) breaks the
+// smallest threshold window's image into speckle: contours by the
+// thousand to trace, and cells misread. A 3 x 3 Gaussian (sigma 0.8) takes
+// most of it away and keeps cells of 3 px; the decimated search has that
+// from the decimation. The rescue and cornerSubPix read the frame itself;
+// without the rescue, the smallest markers that cv::aruco reads on the frame
+// but not on the smoothed image would be lost, so it smooths only with it
+// (hard set: plain 59.9 %, smoothed without the rescue 48.6 %, with it 90.8 %).
+cv::Mat MarkerDetector::smoothed_for_search(const cv::Mat& image) const {
+  if (!settings_.full_search_smoothing || !settings_.rescue) return image;
+  cv::Mat smooth;
+  cv::GaussianBlur(image, smooth, cv::Size(3, 3), 0);
+  return smooth;
+}
+
 double MarkerDetector::full_search_scale(const cv::Mat& gray) const {
   const int max_w = settings_.full_search_max_width;
   return (max_w > 0 && gray.cols > max_w) ? double(max_w) / gray.cols : 1.0;
@@ -591,7 +606,7 @@ std::vector<DetectedMarker> MarkerDetector::full_search(const cv::Mat& gray, Sta
     for (auto& q : rejected)
       for (auto& p : q) p = unscale(p, scale, {0, 0});
   } else {
-    found = detect_in(gray, full_params_, times, want_rejected);
+    found = detect_in(smoothed_for_search(gray), full_params_, times, want_rejected);
   }
   if (settings_.rescue) add_rescued(gray, rejected, found, times);
   if (settings_.subpixel) refine_corners(gray, found, times);
@@ -656,7 +671,8 @@ std::vector<DetectedMarker> MarkerDetector::region_search(const cv::Mat& gray,
   params->minMarkerPerimeterRate = full_params_->minMarkerPerimeterRate *
                                    std::max(gray.cols, gray.rows) * scale /
                                    std::max(mosaic.image.cols, mosaic.image.rows);
-  auto found = markers_from_mosaic(detect_in(mosaic.image, params, times), mosaic.tiles);
+  const cv::Mat searched = scale < 1.0 ? mosaic.image : smoothed_for_search(mosaic.image);
+  auto found = markers_from_mosaic(detect_in(searched, params, times), mosaic.tiles);
   if (settings_.subpixel) refine_corners(gray, found, times);
   return found;
 }

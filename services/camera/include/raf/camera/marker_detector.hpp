@@ -4,17 +4,21 @@
 // Plain cv::aruco::detectMarkers thresholds and traces contours over every
 // pixel with three window sizes; on a 3280x2464 frame that costs seconds.
 // This detector does its whole-frame ("full") search on a decimated image
-// (the markers of the field are still >= ~20 px there) with two threshold
-// windows sized for that image, then refines the corners on the
-// full-resolution image with cornerSubPix. Between full searches, per frame:
+// (the markers of the field are still >= ~20 px there), or, at 1640 px and
+// less, on the frame smoothed by a 3 x 3 Gaussian (pixel noise would
+// otherwise make thousands of contours), with two threshold windows sized
+// for that image; it reads the rejected candidates again on the frame
+// (MarkerRescue) and refines the corners on the full-resolution image with
+// cornerSubPix. Between full searches, per frame:
 //
-//  - the markers of the previous frame are searched in small regions around
-//    them (one mosaic, one detectMarkers call);
-//  - where the image changed against a background that adapts to light
-//    (ChangeDetector) and around the predicted position of every marker
-//    that was lost, it searches with the full search's own scale and
-//    parameters, in the same frame: a part put down, uncovered or carried
-//    is found where it appears;
+//  - a marker of the previous frame whose pixels have not changed since a
+//    search last found it is kept there, its corners refined on the frame;
+//  - the others are searched in small regions around them (one mosaic, one
+//    detectMarkers call);
+//  - where the image changed since it was last searched (ChangeDetector)
+//    and around the predicted position of every marker that was lost, it
+//    searches with the full search's own scale and parameters, in the same
+//    frame: a part put down, uncovered or carried is found where it appears;
 //  - a camera that moved (most of the image changed) gets a full search in
 //    that frame;
 //  - a full search also runs on a schedule in capture time
@@ -57,6 +61,11 @@ struct DetectorSettings {
   bool plain = false;
   // Full searches run on an image at most this wide (0: never decimate).
   int full_search_max_width = 1700;
+  // A full search that is not decimated finds its candidates on the frame
+  // smoothed by a 3 x 3 Gaussian (the rescue and the corners read the frame
+  // itself): far fewer noise contours, cells read better. Only with the
+  // rescue, which reads back at full resolution what smoothing blurs.
+  bool full_search_smoothing = true;
   // false: a full search on every frame.
   bool tracking = true;
   // With tracking, a full search at least this often, in capture time.
@@ -202,6 +211,7 @@ class MarkerDetector {
   void adopt_background_result();
   void start_background_search(const cv::Mat& gray, std::int64_t t_ns);
   double full_search_scale(const cv::Mat& gray) const;
+  cv::Mat smoothed_for_search(const cv::Mat& image) const;
   Detection finish(Detection d, std::chrono::steady_clock::time_point start);
 
   cv::Ptr<cv::aruco::Dictionary> dictionary_;
