@@ -8,7 +8,10 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <random>
 #include <set>
 
 #include "marker_patch.hpp"
@@ -320,6 +323,78 @@ TEST(MarkerRescue, RealPhotosLoseNothing) {
     EXPECT_TRUE(ids_of(true, dict(cv::aruco::DICT_5X5_100)).empty()) << f;
   }
   EXPECT_GE(photos, 4);
+}
+
+// The tracking detector on the real photos with ArUco markers, as a camera
+// would see them: each photo as 12 frames at 30 fps, sensor noise (sigma 3)
+// on each, the last six shifted by 0.1 px more each frame. In every frame it
+// reports every id plain detectMarkers finds on that frame and no other id
+// of the photo's dictionary than the full search found, and a marker kept
+// because its pixels did not change (or searched again because they did)
+// has its corners where cornerSubPix puts plain's on that frame (within
+// 0.3 px on average; the shift adds up to 0.6 px).
+TEST(MarkerRescue, TrackingOnRealPhotosKeepsEveryMarkerAndFollowsAShift) {
+  const auto d6 = dict(cv::aruco::DICT_6X6_250);
+  const auto root = test::opencv_samples();
+  std::mt19937 rng(7);
+  int photos = 0;
+  long carried = 0, compared = 0;
+  double worst = 0;
+  for (const char* f :
+       {"charuco/img_00.jpg", "charuco/img_01.jpg", "charuco/img_02.jpg", "charuco/img_03.jpg",
+        "aruco/singlemarkersoriginal.jpg", "charuco/chocclusion_original.jpg"}) {
+    const cv::Mat photo = cv::imread((root / f).string(), cv::IMREAD_GRAYSCALE);
+    if (photo.empty()) continue;
+    ++photos;
+    MarkerDetector det(d6, DetectorSettings{});
+    std::set<int> first_ids;
+    for (int i = 0; i < 12; ++i) {
+      const double dx = i < 6 ? 0.0 : 0.1 * (i - 5);
+      cv::Mat frame;
+      const cv::Matx23d shift(1, 0, dx, 0, 1, 0);
+      cv::warpAffine(photo, frame, shift, photo.size(), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+      std::uniform_int_distribution<int> seed(0, 1 << 30);
+      cv::theRNG().state = std::uint64_t(seed(rng));
+      cv::Mat noise(frame.size(), CV_16S);
+      cv::randn(noise, 0, 3);
+      cv::Mat noisy;
+      frame.convertTo(noisy, CV_16S);
+      noisy += noise;
+      noisy.convertTo(frame, CV_8U);
+      const Detection d = det.detect(frame, std::int64_t(i) * 33'333'333);
+      std::vector<std::vector<cv::Point2f>> corners;
+      std::vector<int> ids;
+      cv::aruco::detectMarkers(frame, d6, corners, ids);
+      std::map<int, const DetectedMarker*> got;
+      for (const auto& m : d.markers) got[m.id] = &m;
+      if (i == 0)
+        for (const auto& m : d.markers) first_ids.insert(m.id);
+      for (const auto& m : d.markers)
+        EXPECT_TRUE(first_ids.count(m.id)) << f << " frame " << i << ": id " << m.id;
+      carried += d.carried;
+      for (std::size_t k = 0; k < ids.size(); ++k) {
+        const auto it = got.find(ids[k]);
+        EXPECT_NE(it, got.end()) << f << " frame " << i << ": plain's id " << ids[k] << " lost";
+        if (it == got.end()) continue;
+        const double side = cv::norm(corners[k][0] - corners[k][1]);
+        const int half = std::clamp(int(side / 10.0), 2, 6);
+        cv::cornerSubPix(
+            frame, corners[k], cv::Size(half, half), cv::Size(-1, -1),
+            cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+        double mean = 0;
+        for (int c = 0; c < 4; ++c) mean += cv::norm(it->second->corners[c] - corners[k][c]) / 4;
+        worst = std::max(worst, mean);
+        ++compared;
+        EXPECT_LT(mean, 0.3) << f << " frame " << i << " id " << ids[k];
+      }
+    }
+  }
+  std::printf(
+      "  %d photos x 12 frames: %ld markers compared with plain's, %ld kept unchanged, "
+      "worst mean corner offset %.3f px\n",
+      photos, compared, carried, worst);
+  EXPECT_GE(photos, 4);
+  EXPECT_GT(carried, 0);  // the unchanged markers were kept, not all searched again
 }
 
 }  // namespace
