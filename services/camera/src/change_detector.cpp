@@ -37,14 +37,29 @@ void ChangeDetector::reset() {
 }
 
 Changes ChangeDetector::update(const cv::Mat& gray, std::int64_t t_ns) {
-  const int factor = std::max(1, int(std::ceil(double(gray.cols) / settings_.grid_width)));
-  factor_ = factor;
-  const cv::Size grid_size(std::max(1, gray.cols / factor), std::max(1, gray.rows / factor));
   // An exact integer factor: OpenCV's fast box average (a fractional one
   // costs ten times more); the few columns and rows left over are ignored.
+  // A large factor is slow too (13 on an 8 MP frame: ~13 ms), so the frame
+  // is first halved (2 x 2 means, vectorised) while the factor would be 8
+  // or more: cells of 14 px instead of 13 there.
+  int halvings = 0;
+  int factor = std::max(1, int(std::ceil(double(gray.cols) / settings_.grid_width)));
+  while (factor >= 8) {
+    ++halvings;
+    factor = std::max(1, int(std::ceil(double(gray.cols >> halvings) / settings_.grid_width)));
+  }
+  const int cell = factor << halvings;
+  factor_ = cell;
+  const cv::Size grid_size(std::max(1, gray.cols / cell), std::max(1, gray.rows / cell));
+  cv::Mat src = gray(cv::Rect(0, 0, std::min(gray.cols, grid_size.width * cell),
+                              std::min(gray.rows, grid_size.height * cell)));
+  for (int h = 0; h < halvings; ++h) {
+    cv::Mat half;
+    cv::resize(src, half, cv::Size(src.cols / 2, src.rows / 2), 0, 0, cv::INTER_AREA);
+    src = half;
+  }
   cv::Mat small, grid;
-  cv::resize(gray(cv::Rect(0, 0, grid_size.width * factor, grid_size.height * factor)), small,
-             grid_size, 0, 0, cv::INTER_AREA);
+  cv::resize(src, small, grid_size, 0, 0, cv::INTER_AREA);
   small.convertTo(grid, CV_32F);
 
   Changes out;
@@ -86,7 +101,7 @@ Changes ChangeDetector::update(const cv::Mat& gray, std::int64_t t_ns) {
   cv::Mat grown, labels, stats, centroids;
   cv::dilate(settings_.since_searched ? pending : changed, grown, cv::Mat());
   const int n = cv::connectedComponentsWithStats(grown, labels, stats, centroids, 8, CV_32S);
-  const double sx = factor, sy = factor;
+  const double sx = cell, sy = cell;
   const cv::Rect frame(0, 0, gray.cols, gray.rows);
   for (int i = 1; i < n; ++i) {
     const cv::Rect cells(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),

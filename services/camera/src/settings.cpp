@@ -31,6 +31,9 @@ Result<CameraServiceSettings> load_camera_settings(const Json& services, const s
       ds.full_search_in_background =
           d.boolean_or("full_search_in_background", ds.full_search_in_background);
       ds.roi_margin = d.number_or("roi_margin", ds.roi_margin);
+      ds.carry_unchanged = d.boolean_or("carry_unchanged", ds.carry_unchanged);
+      ds.change.since_searched = d.boolean_or("search_since_searched", ds.change.since_searched);
+      ds.full_search_smoothing = d.boolean_or("full_search_smoothing", ds.full_search_smoothing);
       ds.lost_search_s = d.number_or("lost_search_s", ds.lost_search_s);
       ds.change.threshold = d.number_or("change_threshold", ds.change.threshold);
       ds.change.background_time_constant_s =

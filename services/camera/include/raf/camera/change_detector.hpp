@@ -19,7 +19,7 @@ namespace raf::camera {
 
 struct ChangeSettings {
   // The grid: the frame box-averaged to at most this many cells across
-  // (1640 px -> 7 px cells, 3280 -> 13 px): noise averages out, a marker
+  // (1640 px -> 7 px cells, 3280 -> 14 px): noise averages out, a marker
   // (>= 21 px) still covers several cells.
   int grid_width = 256;
   // A cell changed when it differs from the background or from the previous
