@@ -7,6 +7,7 @@
 // must score what it earned (8).
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -117,6 +118,8 @@ TEST(CameraReplay, Round3At2FpsEveryVisiblePartInEveryFrameAndScores8) {
     missed_before = missed;
     ++frames_seen;
   }
+  std::printf("  %d frames: %d of %d visible part observations reported; missed:%s\n", frames_seen,
+              reported, visible, misses.empty() ? " none" : misses.c_str());
   EXPECT_EQ(frames_seen, 320);
   EXPECT_GT(visible, 1000);
   EXPECT_GE(reported, 0.995 * visible) << "visible parts not reported (frame:id):" << misses;
@@ -130,6 +133,7 @@ TEST(CameraReplay, Round3At2FpsEveryVisiblePartInEveryFrameAndScores8) {
   ASSERT_EQ(referee.wait(std::chrono::minutes(2)), 0) << referee.err();
   const Json result = Json::parse(referee.out(), nullptr, false);
   ASSERT_TRUE(result.is_object()) << referee.out();
+  std::printf("  raf-referee --replay: score %s\n", result["score"].dump().c_str());
   EXPECT_EQ(result["score"], 8) << result.dump();
   EXPECT_EQ(result["delivered"], 4) << result.dump();
 }
