@@ -15,8 +15,6 @@ target_compile_definitions(bench_mechatag PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_D
 add_test(NAME bench_mechatag_quick COMMAND bench_mechatag --quick)
 set_tests_properties(bench_mechatag_quick PROPERTIES LABELS bench TIMEOUT 300)
 
-add_executable(mechatag_quick_probe quick_probe.cpp)
-target_link_libraries(mechatag_quick_probe PRIVATE raf_mechatag raf_sim_plate opencv_imgcodecs)
 
 # The bench writes its MechaTag report of the development sample: the report's
 # per-case figures must be the bench's own replies (32 images, none wrong).
