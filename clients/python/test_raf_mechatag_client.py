@@ -80,6 +80,7 @@ class ServiceTest(unittest.TestCase):
         cls.operator_endpoint = f"tcp://127.0.0.1:{free_port()}"
         cls.work = Path(tempfile.mkdtemp(prefix="mechatag_py_"))
         cfg = config_with_keys(cls.work, cls.operator_endpoint)
+        cls.config = cfg
         cls.log = tempfile.NamedTemporaryFile(prefix="mechatag_py_", suffix=".log", delete=False)
         cls.proc = subprocess.Popen(
             [BINARY, "--config", str(cfg), "--bind", cls.endpoint,
@@ -178,6 +179,25 @@ class ServiceTest(unittest.TestCase):
             with self.assertRaises(mt.MechaTagTimeout):
                 stranger.configure({"min_area_px": 1e12}, timeout_s=1.0)
         self.assertEqual(self.client.status().info["detector"], before)
+
+    def test_the_cpp_command_line_client_configures_with_an_operator_key(self):
+        # raf-mechatag-client, beside raf-mechatag: --as NAME takes the key from the keys folder.
+        cli = str(Path(BINARY).parent / "raf-mechatag-client")
+        common = [cli, "--config", str(self.config)]
+        change = '{"min_confidence": 0.05}'
+        plain = subprocess.run(common + ["--endpoint", self.endpoint, "configure", change],
+                               capture_output=True, text=True, timeout=20)
+        self.assertEqual(plain.returncode, 1, plain.stdout + plain.stderr)
+        self.assertIn("operator key", plain.stdout)
+        keyed = subprocess.run(common + ["--as", "operator", "--endpoint", self.operator_endpoint,
+                                         "configure", change],
+                               capture_output=True, text=True, timeout=20)
+        self.assertEqual(keyed.returncode, 0, keyed.stdout + keyed.stderr)
+        self.assertEqual(json.loads(keyed.stdout)["status"], "ok")
+        unknown = subprocess.run(common + ["--as", "nobody", "configure", change],
+                                 capture_output=True, text=True, timeout=20)
+        self.assertEqual(unknown.returncode, 2, unknown.stdout + unknown.stderr)
+        self.assertIn("nobody", unknown.stderr)
 
     def test_bad_input_is_an_error_not_a_crash(self):
         self.client.send_raw(b"{not json")

@@ -18,7 +18,7 @@ endif()
 # raf_mechatag_client: for robot controllers.
 add_library(raf_mechatag_client src/client.cpp)
 target_include_directories(raf_mechatag_client PUBLIC include)
-target_link_libraries(raf_mechatag_client PUBLIC raf_proto raf_runtime PkgConfig::ZMQ
+target_link_libraries(raf_mechatag_client PUBLIC raf_proto raf_net raf_runtime PkgConfig::ZMQ
                                           PRIVATE raf_warnings)
 
 add_executable(raf-mechatag src/main.cpp)

@@ -200,7 +200,7 @@ class Service {
   raf::proto::Detections process(const Frame& frame) {
     const std::int64_t shift = shift_.ns(frame.frame);
     auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns + shift);
-    det.stamp_ns += shift;
+    det.stamp_ns = raf::wall_ns() + shift;  // stamped at the edge, as it goes out
     last_frame_ = frame.frame;
     if (!frame.name.empty()) det.source_name = frame.name;
     return det;

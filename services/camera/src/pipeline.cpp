@@ -15,12 +15,6 @@ const char* kind_name(MarkerKind kind) {
   return kind == MarkerKind::Wall ? "wall" : "floor";
 }
 
-std::int64_t now_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
 double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -105,7 +99,8 @@ proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t fra
     add_parts(markers, *pose, k, t_capture_ns, out);
     last_times_.parts_ms = ms_since(step);
   }
-  out.stamp_ns = now_ns();
+  // stamp_ns, the time of publication, is the caller's to set: a library
+  // reads no clock (the capture time came in with the frame).
   out.processing_ms = last_times_.total_ms = ms_since(start);
   return out;
 }

@@ -4,9 +4,15 @@
 
 namespace raf::mechatag {
 
-MechaTagClient::MechaTagClient(const std::string& endpoint, std::string name)
+MechaTagClient::MechaTagClient(const std::string& endpoint, std::string name,
+                               const std::optional<CurveClientOptions>& curve)
     : socket_(ctx_, zmq::socket_type::dealer), name_(std::move(name)) {
   socket_.set(zmq::sockopt::linger, 0);
+  if (curve) {
+    socket_.set(zmq::sockopt::curve_serverkey, curve->server_public_z85);
+    socket_.set(zmq::sockopt::curve_publickey, curve->client_keys.public_z85);
+    socket_.set(zmq::sockopt::curve_secretkey, curve->client_keys.secret_z85);
+  }
   socket_.connect(endpoint);
 }
 

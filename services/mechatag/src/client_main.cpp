@@ -1,9 +1,13 @@
 // raf-mechatag-client: one request to raf-mechatag, the reply as JSON.
-//   raf-mechatag-client status | detect | detect-image FILE | configure JSON
+//   raf-mechatag-client [--as NAME] status | detect | detect-image FILE | configure JSON
+// With --as, the request goes with the operator key clients/NAME.key of the
+// keys folder (services.json auth.keys_dir) to the operators' endpoint,
+// where configure is accepted.
 #include <CLI/CLI.hpp>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
 
+#include "raf/auth.hpp"
 #include "raf/json_file.hpp"
 #include "raf/mechatag/client.hpp"
 #include "raf/mechatag/codec.hpp"
@@ -13,9 +17,11 @@ int main(int argc, char** argv) {
   CLI::App app("raf-mechatag-client: sends one request to raf-mechatag and prints the reply");
   raf::CommonOptions common;
   raf::add_common_options(app, common);
-  std::string endpoint = "tcp://127.0.0.1:5571", op, arg, encoding = "png";
+  std::string endpoint, op, arg, encoding = "png", as;
   int timeout_ms = 5000, deadline_ms = 0;
-  app.add_option("--endpoint", endpoint, "raf-mechatag's ROUTER")->capture_default_str();
+  app.add_option("--endpoint", endpoint,
+                 "raf-mechatag's endpoint (default: tcp://127.0.0.1:5571, or :5572 with --as)");
+  app.add_option("--as", as, "Send with the operator key clients/NAME.key (configure needs it)");
   app.add_option("--timeout-ms", timeout_ms, "How long to wait for the reply")
       ->capture_default_str();
   app.add_option("--deadline-ms", deadline_ms, "Deadline for the service (0: none)");
@@ -43,7 +49,21 @@ int main(int argc, char** argv) {
     }
     req.config = j;
   }
-  raf::mechatag::MechaTagClient client(endpoint, "cli");
+  std::optional<raf::CurveClientOptions> curve;
+  if (!as.empty()) {
+    const auto dir = raf::find_config_dir(common.config_dir);
+    auto services = raf::load_json_file(dir / "services.json");
+    auto auth = services ? raf::AuthSettings::parse(*services) : services.error();
+    auto key = auth ? raf::client_curve(*auth, "mechatag", as)
+                    : raf::Result<std::optional<raf::CurveClientOptions>>(auth.error());
+    if (!key) {
+      std::cerr << "--as " << as << ": " << key.error().message << "\n";
+      return 2;
+    }
+    curve = *key;
+  }
+  if (endpoint.empty()) endpoint = as.empty() ? "tcp://127.0.0.1:5571" : "tcp://127.0.0.1:5572";
+  raf::mechatag::MechaTagClient client(endpoint, "cli", curve);
   auto reply = client.call(req, std::chrono::milliseconds(timeout_ms));
   if (!reply) {
     std::cerr << reply.error().message << "\n";

@@ -8,6 +8,7 @@
 #include <string>
 #include <zmq.hpp>
 
+#include "raf/command_server.hpp"
 #include "raf/proto/mechatag.hpp"
 #include "raf/result.hpp"
 
@@ -15,7 +16,10 @@ namespace raf::mechatag {
 
 class MechaTagClient {
  public:
-  explicit MechaTagClient(const std::string& endpoint, std::string name = "client");
+  // `curve`: an operator's key, for the service's operators' endpoint
+  // (configure is accepted only there); robots detect without one.
+  explicit MechaTagClient(const std::string& endpoint, std::string name = "client",
+                          const std::optional<CurveClientOptions>& curve = std::nullopt);
 
   // Sends a request (seq, stamp and, when empty, request_id are filled in);
   // returns its request id.
