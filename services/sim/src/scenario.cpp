@@ -428,16 +428,12 @@ Result<Scenario> Scenario::from_json(const Json& j, const std::string& where,
                                      const fs::path& config_dir) {
   auto ctx = load_context(config_dir);
   if (!ctx) return ctx.error();
-  try {
+  return parse_json<Scenario>(j, where, [&](const JsonReader& r) {
     Scenario s;
     s.json_ = j;
-    s.impl_ = std::make_shared<const Impl>(parse_scenario(JsonReader(j, ""), *ctx));
+    s.impl_ = std::make_shared<const Impl>(parse_scenario(r, *ctx));
     return s;
-  } catch (const KeyError& e) {
-    return make_error(where + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
-  } catch (const Json::exception& e) {
-    return make_error(where + ": " + e.what());
-  }
+  });
 }
 
 double Scenario::fps() const {

@@ -109,13 +109,7 @@ nlohmann::json to_json(const FrameTruth& truth) {
 }
 
 Result<FrameTruth> frame_truth_from_json(const nlohmann::json& j) {
-  try {
-    return parse_truth(JsonReader(j, ""));
-  } catch (const KeyError& e) {
-    return make_error("ground truth: " + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
-  } catch (const Json::exception& e) {
-    return make_error(std::string("ground truth: ") + e.what());
-  }
+  return parse_json<FrameTruth>(j, "ground truth", parse_truth);
 }
 
 }  // namespace raf::sim

@@ -65,16 +65,18 @@ class JsonReader {
 };
 
 // The one place where a parse that throws KeyError (or a JSON type error)
-// becomes an Error "<where>: <key path>: <reason>". Every typed config and
-// every JSON document a service reads goes through it.
+// becomes an Error "<where>: <key path>: <reason>" (no "<where>: " when
+// `where` is empty: a section whose caller names the file). Every typed
+// config and every JSON document a service reads goes through it.
 template <class T, class Fn>
 Result<T> parse_json(const Json& document, const std::string& where, Fn&& parse) {
+  const std::string prefix = where.empty() ? "" : where + ": ";
   try {
     return parse(JsonReader(document, ""));
   } catch (const KeyError& e) {
-    return make_error(where + ": " + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
+    return make_error(prefix + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
   } catch (const Json::exception& e) {
-    return make_error(where + ": " + e.what());
+    return make_error(prefix + e.what());
   }
 }
 
