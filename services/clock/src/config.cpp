@@ -2,27 +2,13 @@
 
 #include <algorithm>
 #include <limits>
-#include <sstream>
 
+#include "raf/json_range.hpp"
 #include "raf/parse.hpp"
 
 namespace raf::clock {
 
 namespace {
-
-std::string shortest(double v) {
-  std::ostringstream out;
-  out << v;
-  return out.str();
-}
-
-// A number within [lo, hi] (JSON has no NaN; 1e308 is a number too).
-double bounded_number(const JsonReader& r, const std::string& key, double lo, double hi) {
-  const double v = r.number(key);
-  if (!(v >= lo && v <= hi))
-    r.at(key).fail("must be " + shortest(lo) + ".." + shortest(hi) + ", got " + shortest(v));
-  return v;
-}
 
 std::uint16_t parse_port(const JsonReader& r, const std::string& key) {
   int p = r.integer(key);

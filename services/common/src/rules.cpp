@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <limits>
-#include <sstream>
 
+#include "raf/json_range.hpp"
 #include "raf/parse.hpp"
 
 namespace raf {
@@ -12,20 +12,6 @@ namespace {
 
 // Rounds are numbered from 1; the rules have three, a league may have more.
 constexpr int kMaxRound = 1000;
-
-std::string shortest(double v) {
-  std::ostringstream out;
-  out << v;
-  return out.str();
-}
-
-// A required number within [lo, hi] (JSON has no NaN; 1e308 is a number too).
-double bounded(const JsonReader& r, const std::string& key, double lo, double hi) {
-  const double v = r.number(key);
-  if (!(v >= lo && v <= hi))
-    r.at(key).fail("must be " + shortest(lo) + ".." + shortest(hi) + ", got " + shortest(v));
-  return v;
-}
 
 int bounded_integer(const JsonReader& r, const std::string& key, int lo, int hi) {
   const int v = r.integer(key);
@@ -108,7 +94,7 @@ std::map<int, double> parse_spacing(const JsonReader& r) {
   std::map<int, double> out;
   for (const auto& [key, value] : r.json().items()) {
     (void)value;
-    out[round_key(r, key)] = bounded(r, key, 0, 3600);
+    out[round_key(r, key)] = bounded_number(r, key, 0, 3600);
   }
   return out;
 }
@@ -177,11 +163,11 @@ Rules parse(const JsonReader& r) {
   Rules rules;
   if (r.has("schema") && r.string("schema") != "raf.rules/1")
     r.at("schema").fail("expected \"raf.rules/1\"");
-  rules.trial_duration_s = bounded(r, "trial_duration_s", 1, 86400);
+  rules.trial_duration_s = bounded_number(r, "trial_duration_s", 1, 86400);
   rules.run_start_spacing_s = parse_spacing(r.at("run_start_spacing_s"));
-  rules.machine_processing_delay_s = bounded(r, "machine_processing_delay_s", 0, 3600);
-  rules.placement_dwell_s = bounded(r, "placement_dwell_s", 0, 60);
-  rules.placement_still_mm = bounded(r, "placement_still_mm", 0.1, 1000);
+  rules.machine_processing_delay_s = bounded_number(r, "machine_processing_delay_s", 0, 3600);
+  rules.placement_dwell_s = bounded_number(r, "placement_dwell_s", 0, 60);
+  rules.placement_still_mm = bounded_number(r, "placement_still_mm", 0.1, 1000);
   // The wire contract carries at most 16 parts a run.
   rules.parts_per_run = bounded_integer(r, "parts_per_run", 1, 16);
   if (r.has("incoming_part_ids")) {
