@@ -120,9 +120,12 @@ std::string one_line(std::string text) {
 // when a service notifies from more than one thread.
 class Notifier {
  public:
+  // Never destroyed: a thread may still notify while exit() runs the
+  // static destructors (a destroyed status string written to corrupts the
+  // heap).
   static Notifier& get() {
-    static Notifier instance;
-    return instance;
+    static Notifier* const instance = new Notifier;
+    return *instance;
   }
 
   void send(const std::string& message) {
