@@ -36,7 +36,6 @@
 
 #include "raf/camera/dictionary.hpp"
 #include "raf/camera/pipeline.hpp"
-#include "raf/camera/sim_intrinsics.hpp"
 #include "raf/sim/field_sim.hpp"
 
 namespace {
@@ -139,8 +138,7 @@ Outcome run_case(const Case& c, const Field& field, const PartsConfig& parts,
   sim::FieldRenderer renderer(field, parts);
   PipelineSettings ps;
   ps.detector = ds;
-  auto pipeline =
-      CameraPipeline::create(field, parts, to_intrinsics(c.scenario.intrinsics()), ps).value();
+  auto pipeline = CameraPipeline::create(field, parts, c.scenario.intrinsics(), ps).value();
   const auto plain_params = cv::aruco::DetectorParameters::create();
   Outcome out;
   DetectorStats warm;

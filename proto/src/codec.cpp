@@ -83,8 +83,8 @@ bool nesting_within_limit(std::string_view bytes) {
   return true;
 }
 
-DecodeError fail(DecodeError::Kind kind, std::string field, std::string reason) {
-  return DecodeError{kind, std::move(field), std::move(reason)};
+raf::Error fail(raf::ErrorCode code, const std::string& field, const std::string& reason) {
+  return raf::make_error(field + ": " + reason, code);
 }
 
 bool is_negative(const Json& j) {
@@ -97,49 +97,35 @@ bool same_integer(const Json& a, const Json& b) {
   return a.get<std::uint64_t>() == b.get<std::uint64_t>();
 }
 
-std::optional<DecodeError> compare_integers(const Json& original, const Json& kept,
-                                            const std::string& path) {
+raf::Status compare_integers(const Json& original, const Json& kept, const std::string& path) {
   if (original.is_number_integer()) {
     // A field of floating type holds any integer the schema allows; only an
     // integer field can wrap.
     if (kept.is_number_integer() && !same_integer(original, kept))
-      return fail(DecodeError::Kind::Invalid, path.empty() ? "(message)" : path,
+      return fail(raf::ErrorCode::Invalid, path.empty() ? "(message)" : path,
                   "integer " + original.dump() + " out of range");
-    return std::nullopt;
+    return raf::Ok{};
   }
   if (original.is_object() && kept.is_object()) {
     for (const auto& [key, value] : original.items()) {
       auto it = kept.find(key);
       if (it == kept.end()) continue;
-      if (auto err = compare_integers(value, *it, path.empty() ? key : path + "." + key))
-        return err;
+      if (auto ok = compare_integers(value, *it, path.empty() ? key : path + "." + key); !ok)
+        return ok;
     }
   } else if (original.is_array() && kept.is_array()) {
     for (std::size_t i = 0; i < original.size() && i < kept.size(); ++i)
-      if (auto err = compare_integers(original[i], kept[i], path + "[" + std::to_string(i) + "]"))
-        return err;
+      if (auto ok = compare_integers(original[i], kept[i], path + "[" + std::to_string(i) + "]");
+          !ok)
+        return ok;
   }
-  return std::nullopt;
+  return raf::Ok{};
 }
 
 }  // namespace
 
-std::optional<DecodeError> integers_out_of_range(const Json& original, const Json& reencoded) {
+raf::Status integers_kept(const Json& original, const Json& reencoded) {
   return compare_integers(original, reencoded, "");
-}
-
-const char* to_string(DecodeError::Kind kind) {
-  switch (kind) {
-    case DecodeError::Kind::Oversized:
-      return "oversized";
-    case DecodeError::Kind::NotJson:
-      return "not_json";
-    case DecodeError::Kind::WrongSchema:
-      return "wrong_schema";
-    case DecodeError::Kind::Invalid:
-      return "invalid";
-  }
-  return "?";
 }
 
 std::vector<std::string> schema_names() {
@@ -166,31 +152,29 @@ std::optional<SchemaId> peek_schema(const Json& doc) {
   return SchemaId{s.substr(0, slash), std::stoi(digits)};
 }
 
-std::optional<DecodeError> validate(const Json& doc, const SchemaId& expected) {
-  if (!doc.is_object())
-    return fail(DecodeError::Kind::Invalid, "(message)", "expected a JSON object");
+raf::Status validate(const Json& doc, const SchemaId& expected) {
+  if (!doc.is_object()) return fail(raf::ErrorCode::Invalid, "(message)", "expected a JSON object");
   auto got = peek_schema(doc);
   if (!got) {
-    return fail(DecodeError::Kind::WrongSchema, "schema",
+    return fail(raf::ErrorCode::Invalid, "schema",
                 doc.contains("schema") ? "not of the form name/major" : "missing");
   }
   if (got->name != expected.name) {
-    return fail(DecodeError::Kind::WrongSchema, "schema",
+    return fail(raf::ErrorCode::Invalid, "schema",
                 "expected " + expected.str() + ", got " + got->str());
   }
   if (got->major != expected.major) {
-    return fail(DecodeError::Kind::WrongSchema, "schema",
+    return fail(raf::ErrorCode::Invalid, "schema",
                 "unsupported major version " + std::to_string(got->major) + " (this build speaks " +
                     expected.str() + ")");
   }
   auto it = registry().find(expected.str());
   if (it == registry().end())
-    return fail(DecodeError::Kind::WrongSchema, "schema",
-                "no schema compiled for " + expected.str());
+    return fail(raf::ErrorCode::Invalid, "schema", "no schema compiled for " + expected.str());
   valijson::Validator validator(valijson::Validator::kStrongTypes);
   valijson::ValidationResults results;
   valijson::adapters::NlohmannJsonAdapter target(doc);
-  if (validator.validate(*it->second.schema, target, &results)) return std::nullopt;
+  if (validator.validate(*it->second.schema, target, &results)) return raf::Ok{};
   // The deepest error is the most specific one (valijson reports parents too).
   valijson::ValidationResults::Error best;
   std::size_t depth = 0;
@@ -201,28 +185,25 @@ std::optional<DecodeError> validate(const Json& doc, const SchemaId& expected) {
       best = e;
     }
   }
-  return fail(DecodeError::Kind::Invalid, field_path(best.context), best.description);
+  return fail(raf::ErrorCode::Invalid, field_path(best.context), best.description);
 }
 
 raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& expected,
-                                     std::size_t max_bytes, DecodeError* error_out) {
-  auto reject = [&](DecodeError err) -> raf::Result<Json> {
-    if (error_out) *error_out = err;
-    return raf::make_error(err.message());
-  };
+                                     std::size_t max_bytes) {
+  auto reject = [](raf::Error err) -> raf::Result<Json> { return err; };
   if (bytes.size() > max_bytes) {
-    return reject(fail(DecodeError::Kind::Oversized, "(message)",
+    return reject(fail(raf::ErrorCode::TooLarge, "(message)",
                        std::to_string(bytes.size()) + " bytes, more than the limit of " +
                            std::to_string(max_bytes)));
   }
   if (!nesting_within_limit(bytes)) {
-    return reject(fail(DecodeError::Kind::NotJson, "(message)",
+    return reject(fail(raf::ErrorCode::Invalid, "(message)",
                        "nested deeper than " + std::to_string(kMaxDepth) + " levels"));
   }
   Json doc = Json::parse(bytes, nullptr, /*allow_exceptions=*/false);
   if (doc.is_discarded())
-    return reject(fail(DecodeError::Kind::NotJson, "(message)", "not valid JSON"));
-  if (auto err = validate(doc, expected)) return reject(*err);
+    return reject(fail(raf::ErrorCode::Invalid, "(message)", "not valid JSON"));
+  if (auto ok = validate(doc, expected); !ok) return ok.error();
   return doc;
 }
 

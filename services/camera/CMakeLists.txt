@@ -14,7 +14,8 @@ add_library(raf_camera
   src/pipeline.cpp
   src/calibration.cpp
   src/view_selector.cpp
-  src/settings.cpp)
+  src/settings.cpp
+  src/service.cpp)
 target_include_directories(raf_camera PUBLIC include)
 target_link_libraries(raf_camera PUBLIC raf_common raf_proto ${OpenCV_LIBS} PRIVATE raf_warnings)
 target_include_directories(raf_camera SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

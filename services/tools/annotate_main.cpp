@@ -123,21 +123,21 @@ int main(int argc, char** argv) {
   while (std::getline(in, line)) {
     if (line.empty() || n++ % every != 0) continue;
     auto d = raf::proto::decode<raf::proto::Detections>(line);
-    if (!d || !d.value->source_name) {
+    if (!d || !d->source_name) {
       ++bad;
       continue;
     }
-    const fs::path src = fs::path(frames_dir) / *d.value->source_name;
+    const fs::path src = fs::path(frames_dir) / *d->source_name;
     cv::Mat img = cv::imread(src.string(), cv::IMREAD_COLOR);
     if (img.empty()) {
       std::cerr << src.string() << ": cannot read image\n";
       ++bad;
       continue;
     }
-    draw_markers(img, *d.value);
-    draw_zones_and_parts(img, *d.value, *field, *intr);
+    draw_markers(img, *d);
+    draw_zones_and_parts(img, *d, *field, *intr);
     const fs::path out =
-        fs::path(out_dir) / (fs::path(*d.value->source_name).stem().string() + "." + format);
+        fs::path(out_dir) / (fs::path(*d->source_name).stem().string() + "." + format);
     if (!cv::imwrite(out.string(), img, {cv::IMWRITE_JPEG_QUALITY, 85})) {
       std::cerr << out.string() << ": cannot write image\n";
       return 1;

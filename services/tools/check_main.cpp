@@ -90,16 +90,15 @@ bool check_message(const std::string& where, const std::string& text, CameraCloc
     std::cout << where << ": no readable \"schema\" field\n";
     return false;
   }
-  raf::proto::DecodeError err;
-  auto r = raf::proto::parse_and_validate(body, *id, raf::proto::kDefaultMaxBytes, &err);
-  std::cout << where << ": " << id->str() << ": " << (r ? "ok" : err.message()) << "\n";
+  auto r = raf::proto::parse_and_validate(body, *id);
+  std::cout << where << ": " << id->str() << ": " << (r ? "ok" : r.error().message) << "\n";
   if (!r) return false;
   if (id->str() == raf::proto::RefereeState::kSchema.str()) {
     if (auto s = raf::proto::decode<raf::proto::RefereeState>(body))
-      for (const auto& c : s.value->cameras) print_camera_clock(c);
+      for (const auto& c : s->cameras) print_camera_clock(c);
   } else if (recv_ns && id->str() == raf::proto::Detections::kSchema.str()) {
     if (auto d = raf::proto::decode<raf::proto::Detections>(body)) {
-      for (const auto& w : clocks.admit(*d.value, *recv_ns).warnings)
+      for (const auto& w : clocks.admit(*d, *recv_ns).warnings)
         std::cout << where << ": WARNING: " << w << "\n";
     }
   }

@@ -135,7 +135,7 @@ struct EventTap {
       auto got = raf::recv_topic_message(sub, 50ms);
       if (got.status != raf::RecvStatus::Ok) continue;
       auto e = raf::proto::decode<raf::proto::RefereeEvent>(got.message.body);
-      if (e) out.push_back(*e.value);
+      if (e) out.push_back(*e);
     }
     return out;
   }
@@ -241,6 +241,21 @@ class Spoofer {
   std::thread thread_;
 };
 
+// The port raf-web says it listens on (it binds port 0), or 0 after 15 s.
+int listening_port(const Process& web) {
+  int port = 0;
+  eventually(
+      [&] {
+        const auto log = web.log();
+        const auto at = log.find("listening on port ");
+        if (at == std::string::npos) return false;
+        port = std::stoi(log.substr(at + 18));
+        return true;
+      },
+      15);
+  return port;
+}
+
 TEST(AuthLive, SpoofedDisplayDatagramsAreDroppedByTheDisplayAndRafWeb) {
   SecureRig rig("spoof");
   ASSERT_NE(rig.keygen().find("made"), std::string::npos);
@@ -251,17 +266,8 @@ TEST(AuthLive, SpoofedDisplayDatagramsAreDroppedByTheDisplayAndRafWeb) {
   Process web({binary("web/raf-web"), "--config", rig.config().string(), "--port", "0", "--bind",
                "127.0.0.1"},
               rig.dir / "web.log");
-  int web_port = 0;
-  ASSERT_TRUE(eventually(
-      [&] {
-        const auto log = web.log();
-        const auto at = log.find("listening on port ");
-        if (at == std::string::npos) return false;
-        web_port = std::stoi(log.substr(at + 18));
-        return true;
-      },
-      15))
-      << web.log();
+  const int web_port = listening_port(web);
+  ASSERT_GT(web_port, 0) << web.log();
   // The real broadcast reaches the display first.
   std::optional<std::vector<std::string>> block;
   ASSERT_TRUE(eventually(
@@ -316,17 +322,8 @@ TEST(AuthLive, RafWebCommandsWithItsOwnKey) {
   Process web({binary("web/raf-web"), "--config", rig.config().string(), "--port", "0", "--bind",
                "127.0.0.1"},
               rig.dir / "web.log");
-  int web_port = 0;
-  ASSERT_TRUE(eventually(
-      [&] {
-        const auto log = web.log();
-        const auto at = log.find("listening on port ");
-        if (at == std::string::npos) return false;
-        web_port = std::stoi(log.substr(at + 18));
-        return true;
-      },
-      15))
-      << web.log();
+  const int web_port = listening_port(web);
+  ASSERT_GT(web_port, 0) << web.log();
   const auto clock_key = rig.key_of("operator", "clock");
   ASSERT_TRUE(eventually(
       [&] { return send(rig.cmd_endpoint(), request("status"), clock_key, 500ms).ok(); }, 10));

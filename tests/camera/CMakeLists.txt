@@ -9,6 +9,8 @@ raf_test(test_camera_sim_accuracy SOURCES test_sim_accuracy.cpp LIBS raf_camera 
 raf_test(test_camera_aravis SOURCES test_aravis.cpp LIBS raf_camera_io raf_camera raf_proto raf_net
          LABELS integration TIMEOUT 120 LOCK gige_fake_camera)
 add_dependencies(test_camera_aravis raf-camera)
+raf_test(test_camera_service SOURCES test_camera_service.cpp LIBS raf_camera_io raf_camera
+         LABELS unit TIMEOUT 60)
 raf_test(test_camera_sources SOURCES test_sources.cpp LIBS raf_camera_io raf_camera LABELS unit
          TIMEOUT 60)
 raf_test(test_camera_cli SOURCES test_camera_cli.cpp LIBS raf_camera_io raf_camera raf_proto raf_net

@@ -9,8 +9,8 @@
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
-#include "raf/camera/intrinsics.hpp"
 #include "raf/field.hpp"
+#include "raf/intrinsics_cv.hpp"
 
 namespace raf::camera::test {
 
@@ -26,9 +26,9 @@ struct SyntheticCamera {
 
 inline Intrinsics pinhole(int w, int h, double f) {
   Intrinsics k;
-  k.camera_matrix = (cv::Mat_<double>(3, 3) << f, 0, (w - 1) / 2.0, 0, f, (h - 1) / 2.0, 0, 0, 1);
-  k.dist_coeffs = cv::Mat::zeros(1, 5, CV_64F);
-  k.image_size = {w, h};
+  k.width = w, k.height = h;
+  k.fx = k.fy = f;
+  k.cx = (w - 1) / 2.0, k.cy = (h - 1) / 2.0;
   return k;
 }
 
@@ -74,7 +74,7 @@ inline void draw_marker(cv::Mat& image, const cv::Ptr<cv::aruco::Dictionary>& di
     obj.emplace_back(p[0], p[1], p[2]);
   }
   std::vector<cv::Point2d> img;
-  cv::projectPoints(obj, cam.rvec, cam.tvec, cam.k.camera_matrix, cam.k.dist_coeffs, img);
+  cv::projectPoints(obj, cam.rvec, cam.tvec, camera_matrix(cam.k), dist_coeffs(cam.k), img);
   // Shrink the tile to about its size in the image first (INTER_AREA
   // filters), so that the perspective warp does not alias.
   double longest = 0;
@@ -106,7 +106,7 @@ inline cv::Mat render(const Field& field, const std::vector<SyntheticPart>& part
                       double part_marker_mm, const SyntheticCamera& cam,
                       const std::vector<int>& extra_ids = {}) {
   auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_5X5_100);
-  cv::Mat image(cam.k.image_size, CV_8UC1, cv::Scalar(110));
+  cv::Mat image(image_size(cam.k), CV_8UC1, cv::Scalar(110));
   cv::Matx33d r;
   cv::Rodrigues(cam.rvec, r);
   for (const auto& m : field.markers) {

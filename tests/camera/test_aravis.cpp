@@ -59,8 +59,9 @@ std::unique_ptr<FrameSource> open_fake(std::unique_ptr<test::Process>& camera,
   // The fake camera needs a moment to listen.
   std::string err;
   for (int i = 0; i < 50; ++i) {
-    err = source->open();
-    if (err.empty()) return source;
+    auto opened = source->open();
+    if (opened) return source;
+    err = opened.error().message;
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   ADD_FAILURE() << "cannot open the fake camera: " << err;
@@ -140,9 +141,9 @@ TEST_F(AravisTest, ServiceOnALossyCameraPublishesCountsDropsAndLives) {
     } else if (r.message.topic == "camera.status") {
       auto st = proto::decode<proto::CameraStatus>(r.message.body);
       ASSERT_TRUE(st);
-      ok = ok || st.value->ok;
-      dropped = std::max(dropped, st.value->dropped);
-      frames = std::max(frames, st.value->frames);
+      ok = ok || st->ok;
+      dropped = std::max(dropped, st->dropped);
+      frames = std::max(frames, st->frames);
     }
   }
   std::printf("  detections received %d, status: frames %lld, dropped %lld\n", detections,

@@ -58,10 +58,10 @@ TEST(Calibration, ChessboardLeftImagesMatchOpenCVReference) {
   auto r = calibrate(views, size, s);
   ASSERT_TRUE(r.ok()) << r.error().message;
   const auto& k = r->intrinsics;
-  EXPECT_NEAR(k.fx(), 536.0, 5.36);
-  EXPECT_NEAR(k.fy(), 536.0, 5.36);
-  EXPECT_NEAR(k.cx(), 342.4, 3.0);
-  EXPECT_NEAR(k.cy(), 235.5, 3.0);
+  EXPECT_NEAR(k.fx, 536.0, 5.36);
+  EXPECT_NEAR(k.fy, 536.0, 5.36);
+  EXPECT_NEAR(k.cx, 342.4, 3.0);
+  EXPECT_NEAR(k.cy, 235.5, 3.0);
   EXPECT_LT(k.rms, 0.5);
   // left02 is the outlier view (1.2 px against 0.15-0.47 px): rejected, and
   // its error in the final model is still reported.
@@ -103,10 +103,10 @@ TEST(Calibration, ResidualsAndStandardDeviationsForTheReport) {
     EXPECT_EQ(r->parameters[i].name, names[i]);
     EXPECT_GT(r->parameters[i].std_dev, 0) << names[i];
   }
-  EXPECT_DOUBLE_EQ(r->parameters[0].value, r->intrinsics.fx());
+  EXPECT_DOUBLE_EQ(r->parameters[0].value, r->intrinsics.fx);
   // Twelve views of 54 corners pin the focal length to well under 1 % and
   // the principal point to a few pixels.
-  EXPECT_LT(r->parameters[0].std_dev, 0.01 * r->intrinsics.fx());
+  EXPECT_LT(r->parameters[0].std_dev, 0.01 * r->intrinsics.fx);
   EXPECT_LT(r->parameters[2].std_dev, 5.0);
   EXPECT_LT(r->parameters[3].std_dev, 5.0);
 }
@@ -141,8 +141,8 @@ TEST(Calibration, CharucoTutorialImages) {
   auto r = calibrate(views, size, s);
   ASSERT_TRUE(r.ok()) << r.error().message;
   EXPECT_LT(r->intrinsics.rms, 0.25);
-  EXPECT_NEAR(r->intrinsics.fx(), 456.5, 0.02 * 456.5);
-  EXPECT_NEAR(r->intrinsics.fy(), 460.2, 0.02 * 460.2);
+  EXPECT_NEAR(r->intrinsics.fx, 456.5, 0.02 * 456.5);
+  EXPECT_NEAR(r->intrinsics.fy, 460.2, 0.02 * 460.2);
 }
 
 TEST(Calibration, ChessboardNotFoundIsAnError) {
@@ -170,10 +170,10 @@ TEST(Calibrate, CommandLineWritesYamlAndJsonSummary) {
 
   auto k = load_intrinsics(out);
   ASSERT_TRUE(k.ok()) << k.error().message;
-  EXPECT_EQ(k->image_size, cv::Size(640, 480));
-  EXPECT_NEAR(k->fx(), j["fx"].get<double>(), 1e-9);
+  EXPECT_EQ(image_size(*k), cv::Size(640, 480));
+  EXPECT_NEAR(k->fx, j["fx"].get<double>(), 1e-9);
   EXPECT_NEAR(k->rms, j["rms"].get<double>(), 1e-9);
-  EXPECT_EQ(k->dist_coeffs.total(), 5u);
+  EXPECT_EQ(k->dist.size(), 5u);
 }
 
 TEST(Calibrate, BadBoardSpecIsAUsageError) {

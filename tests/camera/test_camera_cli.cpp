@@ -60,7 +60,7 @@ class CameraCli : public ::testing::Test {
       if (r.status != RecvStatus::Ok) continue;
       auto st = proto::decode<proto::CameraStatus>(r.message.body);
       EXPECT_TRUE(st);
-      if (st) seen.push_back(*st.value);
+      if (st) seen.push_back(*st);
     }
     EXPECT_EQ(p.wait(std::chrono::milliseconds(0)), -1);  // still alive
     EXPECT_EQ(p.stop(), 0);
@@ -87,8 +87,8 @@ TEST_F(CameraCli, OfflineJsonlOneLinePerFrameAndATruncatedFileIsNamed) {
   std::vector<proto::Detections> out;
   while (std::getline(lines, line)) {
     auto d = proto::decode<proto::Detections>(line);  // validated against the schema
-    ASSERT_TRUE(d) << d.error->message();
-    out.push_back(*d.value);
+    ASSERT_TRUE(d) << d.error().message;
+    out.push_back(*d);
     auto j = nlohmann::json::parse(line);
     for (const auto& part : j["parts"])
       for (const char* key : {"id", "x", "y", "z", "yaw_deg", "state"})
@@ -187,8 +187,8 @@ TEST_F(CameraCli, OfflineWithoutTimestampsUsesFps) {
   while (std::getline(in, line)) {
     auto d = proto::decode<proto::Detections>(line);
     ASSERT_TRUE(d);
-    stamps.push_back(d.value->t_capture_ns);
-    states.push_back(d.value->parts.at(0).state);
+    stamps.push_back(d->t_capture_ns);
+    states.push_back(d->parts.at(0).state);
   }
   EXPECT_EQ(stamps, (std::vector<std::int64_t>{0, 100'000'000, 200'000'000}));
   EXPECT_EQ(states[0], "new");  // smoothing on by default
@@ -211,8 +211,8 @@ TEST_F(CameraCli, LivePublishesDetectionsAndStopsOnSigterm) {
     if (r.status != RecvStatus::Ok) continue;
     if (r.message.topic == "detections") {
       auto d = proto::decode<proto::Detections>(r.message.body);
-      ASSERT_TRUE(d) << d.error->message();
-      EXPECT_TRUE(d.value->pose_valid);
+      ASSERT_TRUE(d) << d.error().message;
+      EXPECT_TRUE(d->pose_valid);
       ++detections;
     } else if (r.message.topic == "camera.status") {
       ASSERT_TRUE(proto::decode<proto::CameraStatus>(r.message.body));
@@ -225,6 +225,19 @@ TEST_F(CameraCli, LivePublishesDetectionsAndStopsOnSigterm) {
   p.signal(SIGTERM);
   EXPECT_EQ(p.wait(std::chrono::milliseconds(1500)), 0) << p.err();
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(1500));
+}
+
+// A stop while the service waits to retry a source: main leaves at once,
+// while the thread that enforces the one-second stop wakes. That thread
+// once wrote into the notifier's status string after exit() had destroyed
+// it (heap corruption at exit; under AddressSanitizer 4 runs in 20 of the
+// old binary reported a heap-use-after-free). Every stop must be exit 0.
+TEST_F(CameraCli, StopsCleanlyWhileWaitingToRetryASource) {
+  for (int i = 0; i < 6; ++i) {
+    const auto seen = live_statuses("images:" + (dir / "not-here").string(), 1 + i % 2);
+    ASSERT_FALSE(seen.empty());
+    EXPECT_FALSE(seen[0].ok);
+  }
 }
 
 TEST_F(CameraCli, LiveReportsAFailingSourceWithRetry) {
@@ -269,6 +282,12 @@ TEST_F(CameraCli, OutOfRangeNumbersAreUsageErrors) {
        "--max-frames: expected a number of frames >= 1"},
       {{"--source", "images:" + frames.string(), "--max-frames", "-5"},
        "--max-frames: expected a number of frames >= 1"},
+      // config/cameras.json: a profile that does not exist, one for another
+      // kind of source.
+      {{"--source", "images:" + frames.string(), "--camera", "pi-v9"},
+       "unknown camera profile 'pi-v9' (known: files, gige-1920,"},
+      {{"--source", "images:" + frames.string(), "--camera", "pi-v2-binned"},
+       "--camera pi-v2-binned: a camera for libcamera: sources, but --source is images:"},
   };
   for (const auto& c : cases) {
     std::vector<std::string> argv = {test::binary("raf-camera").string(), "--intrinsics",
@@ -302,7 +321,7 @@ TEST_F(CameraCli, TestStampOffsetMovesEveryStampAndStatusShowsIt) {
     for (std::string line; std::getline(lines, line);) {
       auto d = proto::decode<proto::Detections>(line);
       EXPECT_TRUE(d);
-      if (d) stamps.push_back(d.value->t_capture_ns);
+      if (d) stamps.push_back(d->t_capture_ns);
     }
     return stamps;
   };
@@ -333,11 +352,11 @@ TEST_F(CameraCli, TestStampOffsetMovesEveryStampAndStatusShowsIt) {
     if (r.message.topic == "detections") {
       auto d = proto::decode<proto::Detections>(r.message.body);
       ASSERT_TRUE(d);
-      stamp_ahead_ns = d.value->stamp_ns - wall_ns();
+      stamp_ahead_ns = d->stamp_ns - wall_ns();
     } else if (r.message.topic == "camera.status") {
       auto st = proto::decode<proto::CameraStatus>(r.message.body);
       ASSERT_TRUE(st) << r.message.body;
-      if (st.value->capture_age_ms) status = *st.value;
+      if (st->capture_age_ms) status = *st;
     }
   }
   ASSERT_TRUE(stamp_ahead_ns);

@@ -199,7 +199,7 @@ TEST_F(PipelineTest, PlanarPoseFromExactCornersIsExact) {
   std::vector<cv::Point3d> obj;
   for (auto& c : test::part_corners(p, 40)) obj.emplace_back(c[0], c[1], c[2]);
   std::vector<cv::Point2d> img;
-  cv::projectPoints(obj, cam.rvec, cam.tvec, k.camera_matrix, k.dist_coeffs, img);
+  cv::projectPoints(obj, cam.rvec, cam.tvec, camera_matrix(k), dist_coeffs(k), img);
   std::array<cv::Point2f, 4> corners;
   for (int i = 0; i < 4; ++i) corners[i] = img[i];
   auto pose = part_pose_on_plane(corners, k, cam.rvec, cam.tvec, 65, 40);

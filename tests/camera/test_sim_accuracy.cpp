@@ -7,7 +7,6 @@
 #include <cstdio>
 
 #include "raf/camera/pipeline.hpp"
-#include "raf/camera/sim_intrinsics.hpp"
 #include "raf/runtime.hpp"
 #include "raf/sim/field_sim.hpp"
 
@@ -56,11 +55,11 @@ class SimAccuracy : public ::testing::Test {
     sim::FieldRenderer renderer(field, parts);
     PipelineSettings ps;
     ps.smoothing_enabled = smoothing;
-    auto pipeline = CameraPipeline::create(field, parts, to_intrinsics(s.intrinsics()), ps).value();
+    auto pipeline = CameraPipeline::create(field, parts, s.intrinsics(), ps).value();
     Score score;
     for (std::int64_t i = 0; i < std::min(frames, s.frame_count()); ++i) {
       const sim::SimFrame f = renderer.render(s, i);
-      pipeline->set_intrinsics(to_intrinsics(f.truth.intrinsics));
+      pipeline->set_intrinsics(f.truth.intrinsics);
       const auto d = pipeline->process(f.image, i, f.truth.t_capture_ns);
       if (out) out->push_back(d);
       ++score.frames;

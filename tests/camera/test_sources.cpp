@@ -12,6 +12,12 @@
 namespace raf::camera {
 namespace {
 
+// The source's open() as the message the service shows ("" when it opened).
+std::string open_message(raf::camera::FrameSource& source) {
+  auto opened = source.open();
+  return opened ? "" : opened.error().message;
+}
+
 namespace fs = std::filesystem;
 
 void write_bytes(const fs::path& file, const std::vector<unsigned char>& bytes) {
@@ -36,7 +42,7 @@ TEST(ImageFolderSource, BadFilesAreNamedAndTheNextFileIsRead) {
 
   auto source = make_source("images:" + dir.path().string(), SourceOptions{});
   ASSERT_TRUE(source.ok());
-  ASSERT_EQ((*source)->open(), "");
+  ASSERT_EQ(open_message(**source), "");
   std::vector<std::string> events;
   Frame frame;
   for (int i = 0; i < 10; ++i) {
@@ -66,7 +72,7 @@ std::unique_ptr<FrameSource> libcamera_or_skip(const std::string& spec, std::str
   auto source = make_source(spec, SourceOptions{});
   EXPECT_TRUE(source.ok()) << source.error().message;
   if (!source) return nullptr;
-  err = (*source)->open();
+  err = open_message(**source);
   return std::move(*source);
 }
 
@@ -81,7 +87,7 @@ TEST(LibcameraSource, NoCameraHereIsAClearErrorNamingTheCamerasThatExist) {
   Frame frame;
   EXPECT_EQ(source->read(frame, 10), ReadStatus::Failed);
   // Reopening (the service's retry) asks the same camera manager again.
-  EXPECT_EQ(source->open(), err);
+  EXPECT_EQ(open_message(*source), err);
 }
 
 TEST(LibcameraSource, AnUnknownIdIsNamedWithTheCamerasThatExist) {

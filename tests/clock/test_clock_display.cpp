@@ -82,8 +82,8 @@ TEST(DisplayState, TheLargestDatagramFitsAndDecodes) {
   ASSERT_TRUE(bytes) << bytes.error().message;
   EXPECT_LT(bytes->size(), proto::kClockDatagramMaxBytes);
   auto back = proto::decode<proto::ClockState>(*bytes);
-  ASSERT_TRUE(back) << back.error->message();
-  EXPECT_EQ(back.value->parts.size(), 8u);
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_EQ(back->parts.size(), 8u);
 
   proto::ClockState huge = d;
   huge.incoming = std::string(2000, 'B');

@@ -203,8 +203,8 @@ TEST(ClockProcess, MalformedAndUnknownCommandsAreRefusedAndChangeNothing) {
   ASSERT_TRUE(dealer.recv(msg));
   auto reply = raf::proto::decode<raf::proto::CommandReply>(msg.to_string());
   ASSERT_TRUE(reply) << msg.to_string();
-  EXPECT_FALSE(reply.value->ok);
-  EXPECT_NE(reply.value->error->find("malformed request"), std::string::npos);
+  EXPECT_FALSE(reply->ok);
+  EXPECT_NE(reply->error->find("malformed request"), std::string::npos);
 
   struct Case {
     std::string command;
@@ -348,7 +348,7 @@ TEST(ClockProcess, ADisplayStartedMidRunShowsTheFullStateWithinOneSecond) {
     if (got.status != raf::RecvStatus::Ok) continue;
     auto d = raf::proto::decode<raf::proto::ClockRun>(got.message.body);
     ASSERT_TRUE(d) << got.message.body;
-    tick = *d.value;
+    tick = *d;
   }
   ASSERT_TRUE(tick);
   EXPECT_LT(seconds_since(sub_start), 1.5);  // ticks come every second (+ connect time)

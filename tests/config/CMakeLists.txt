@@ -1,1 +1,2 @@
-raf_test(test_config SOURCES test_field.cpp test_config_files.cpp test_rules.cpp LIBS raf_common raf_runtime LABELS unit)
+raf_test(test_config SOURCES test_field.cpp test_config_files.cpp test_rules.cpp
+         test_camera_profiles.cpp LIBS raf_common raf_runtime LABELS unit)

@@ -100,16 +100,16 @@ TEST(CommandServer, MalformedRequestsGetAnErrorAndNeverReachTheHandler) {
     ASSERT_FALSE(body.empty()) << "no reply to " << bytes;
     auto reply = raf::proto::decode<raf::proto::CommandReply>(body);
     ASSERT_TRUE(reply) << body;
-    EXPECT_FALSE(reply.value->ok);
-    ASSERT_TRUE(reply.value->error.has_value());
-    EXPECT_NE(reply.value->error->find("malformed"), std::string::npos) << *reply.value->error;
+    EXPECT_FALSE(reply->ok);
+    ASSERT_TRUE(reply->error.has_value());
+    EXPECT_NE(reply->error->find("malformed"), std::string::npos) << *reply->error;
   }
   EXPECT_EQ(server.calls(), 0);
   EXPECT_EQ(server.stats().malformed, bad.size());
   // The id survives when the request has one, so the client can match it.
   auto body = send_raw(server.endpoint(),
                        R"({"schema":"raf.command.request/1","seq":1,"stamp_ns":1,"id":"x7"})");
-  EXPECT_EQ(raf::proto::decode<raf::proto::CommandReply>(body).value->id, "x7");
+  EXPECT_EQ(raf::proto::decode<raf::proto::CommandReply>(body)->id, "x7");
   // And it still serves good requests afterwards.
   auto reply = raf::send_command(server.endpoint(), request("ok-1", "status"), 2000ms);
   ASSERT_TRUE(reply) << reply.error().message;

@@ -14,13 +14,13 @@ template <class T>
 void round_trip(std::string_view bytes) {
   const auto first = raf::proto::decode<T>(bytes);
   if (!first) {
-    if (!first.error) raf::fuzz::broken("a refused message carries no error");
+    if (first.error().message.empty()) raf::fuzz::broken("a refused message says nothing");
     return;
   }
-  const std::string encoded = raf::proto::encode(*first.value);
+  const std::string encoded = raf::proto::encode(*first);
   const auto second = raf::proto::decode<T>(encoded);
   if (!second) raf::fuzz::broken("an encoded message does not decode");
-  if (raf::proto::encode(*second.value) != encoded) raf::fuzz::broken("re-encoding changed it");
+  if (raf::proto::encode(*second) != encoded) raf::fuzz::broken("re-encoding changed it");
 }
 
 }  // namespace

@@ -23,6 +23,13 @@ std::string read_file(const fs::path& p) {
   return ss.str();
 }
 
+using raf::ErrorCode;
+
+// The field a decode error names: its message is "field: reason".
+std::string field_of(const raf::Error& e) {
+  return e.message.substr(0, e.message.find(": "));
+}
+
 fs::path examples_dir() {
   return fs::path(RAF_SOURCE_DIR) / "proto" / "examples";
 }
@@ -31,8 +38,8 @@ fs::path examples_dir() {
 template <class T>
 Json round_trip(const std::string& text) {
   auto d = decode<T>(text);
-  if (!d) throw std::runtime_error(d.error->message());
-  return to_json_doc(*d.value);
+  if (!d) throw std::runtime_error(d.error().message);
+  return to_json_doc(*d);
 }
 
 const std::map<std::string, std::function<Json(const std::string&)>>& typed() {
@@ -86,23 +93,23 @@ TEST(Codec, EveryExampleRoundTripsExactly) {
 TEST(Codec, RejectsNotJson) {
   auto d = decode<Detections>("{\"schema\": \"raf.detections/1\", ");
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->kind, DecodeError::Kind::NotJson);
-  EXPECT_EQ(d.error->message(), "(message): not valid JSON");
+  EXPECT_EQ(d.error().code, ErrorCode::Invalid);
+  EXPECT_EQ(d.error().message, "(message): not valid JSON");
 }
 
 TEST(Codec, RejectsAJsonValueThatIsNotAnObject) {
   auto d = decode<Detections>("[1, 2, 3]");
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->kind, DecodeError::Kind::Invalid);
-  EXPECT_NE(d.error->reason.find("object"), std::string::npos);
+  EXPECT_EQ(d.error().code, ErrorCode::Invalid);
+  EXPECT_NE(d.error().message.find("object"), std::string::npos);
 }
 
 TEST(Codec, RejectsWrongSchemaName) {
   auto d = decode<Detections>(example("referee.event"));
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->kind, DecodeError::Kind::WrongSchema);
-  EXPECT_EQ(d.error->field, "schema");
-  EXPECT_NE(d.error->reason.find("expected raf.detections/1, got raf.referee.event/1"),
+  EXPECT_EQ(d.error().code, ErrorCode::Invalid);
+  EXPECT_EQ(field_of(d.error()), "schema");
+  EXPECT_NE(d.error().message.find("expected raf.detections/1, got raf.referee.event/1"),
             std::string::npos);
 }
 
@@ -111,8 +118,8 @@ TEST(Codec, RejectsWrongMajorVersion) {
   j["schema"] = "raf.detections/2";
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->kind, DecodeError::Kind::WrongSchema);
-  EXPECT_NE(d.error->reason.find("unsupported major version 2"), std::string::npos);
+  EXPECT_EQ(d.error().code, ErrorCode::Invalid);
+  EXPECT_NE(d.error().message.find("unsupported major version 2"), std::string::npos);
 }
 
 TEST(Codec, RejectsMissingSchemaField) {
@@ -120,7 +127,7 @@ TEST(Codec, RejectsMissingSchemaField) {
   j.erase("schema");
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->message(), "schema: missing");
+  EXPECT_EQ(d.error().message, "schema: missing");
 }
 
 TEST(Codec, RejectsAMissingFieldAndNamesIt) {
@@ -128,8 +135,8 @@ TEST(Codec, RejectsAMissingFieldAndNamesIt) {
   j.erase("camera_id");
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->kind, DecodeError::Kind::Invalid);
-  EXPECT_NE(d.error->reason.find("camera_id"), std::string::npos) << d.error->message();
+  EXPECT_EQ(d.error().code, ErrorCode::Invalid);
+  EXPECT_NE(d.error().message.find("camera_id"), std::string::npos) << d.error().message;
 }
 
 TEST(Codec, RejectsAMistypedNestedFieldAndNamesItsPath) {
@@ -137,7 +144,7 @@ TEST(Codec, RejectsAMistypedNestedFieldAndNamesItsPath) {
   j["parts"][0]["x"] = "left";
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->field, "parts[0].x") << d.error->message();
+  EXPECT_EQ(field_of(d.error()), "parts[0].x") << d.error().message;
 }
 
 TEST(Codec, RejectsAnOutOfRangeEnum) {
@@ -145,7 +152,7 @@ TEST(Codec, RejectsAnOutOfRangeEnum) {
   j["parts"][2]["state"] = "Teleported";
   auto d = decode<RefereeState>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->field, "parts[2].state") << d.error->message();
+  EXPECT_EQ(field_of(d.error()), "parts[2].state") << d.error().message;
 }
 
 TEST(Codec, RejectsAWrongCornerCount) {
@@ -153,15 +160,15 @@ TEST(Codec, RejectsAWrongCornerCount) {
   j["markers"][0]["corners_px"].erase(0);
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->field, "markers[0].corners_px") << d.error->message();
+  EXPECT_EQ(field_of(d.error()), "markers[0].corners_px") << d.error().message;
 }
 
 TEST(Codec, RejectsOversizedMessagesBeforeParsing) {
   std::string big = example("detections");
   auto d = decode<Detections>(big, big.size() - 1);
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->kind, DecodeError::Kind::Oversized);
-  EXPECT_NE(d.error->reason.find("more than the limit"), std::string::npos);
+  EXPECT_EQ(d.error().code, ErrorCode::TooLarge);
+  EXPECT_NE(d.error().message.find("more than the limit"), std::string::npos);
   EXPECT_TRUE(decode<Detections>(big, big.size()));
 }
 
@@ -169,14 +176,14 @@ TEST(Codec, RejectsHostileNestingWithoutRecursingIntoIt) {
   std::string deep(100000, '[');
   auto d = decode<Detections>(deep);
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->kind, DecodeError::Kind::NotJson);
-  EXPECT_NE(d.error->reason.find("nested deeper"), std::string::npos);
+  EXPECT_EQ(d.error().code, ErrorCode::Invalid);
+  EXPECT_NE(d.error().message.find("nested deeper"), std::string::npos);
 }
 
 TEST(Codec, ClockExampleFitsOneDatagram) {
   auto d = decode<ClockState>(example("clock.state"));
   ASSERT_TRUE(d);
-  EXPECT_LT(encode(*d.value).size(), kClockDatagramMaxBytes);
+  EXPECT_LT(encode(*d).size(), kClockDatagramMaxBytes);
 }
 
 TEST(Codec, EncodedMessagesCarryTheirSchema) {
@@ -196,23 +203,23 @@ TEST(Codec, RejectsIntegersTheFieldCannotHoldInsteadOfWrappingThem) {
   j["parts"][0]["id"] = 4294967296LL + 41;
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(d.error->field, "parts[0].id") << d.error->message();
-  EXPECT_NE(d.error->reason.find("out of range"), std::string::npos) << d.error->message();
+  EXPECT_EQ(field_of(d.error()), "parts[0].id") << d.error().message;
+  EXPECT_NE(d.error().message.find("out of range"), std::string::npos) << d.error().message;
 
   Json run = Json::parse(example("clock.run"));
   run["trial_id"] = std::numeric_limits<std::uint64_t>::max();  // would be -1 as int64
   auto r = decode<ClockRun>(run.dump());
   ASSERT_FALSE(r);
-  EXPECT_EQ(r.error->field, "trial_id") << r.error->message();
+  EXPECT_EQ(field_of(r.error()), "trial_id") << r.error().message;
 
   Json state = Json::parse(example("referee.state"));
   state["score"] = 4294967297LL;  // would be +1
   auto s = decode<RefereeState>(state.dump());
   ASSERT_FALSE(s);
-  EXPECT_EQ(s.error->field, "score") << s.error->message();
+  EXPECT_EQ(field_of(s.error()), "score") << s.error().message;
 
   // The largest values that fit still decode, and floating fields take integers.
   run["trial_id"] = std::numeric_limits<std::int64_t>::max();
   run["run_time_s"] = 12;
-  EXPECT_TRUE(decode<ClockRun>(run.dump())) << decode<ClockRun>(run.dump()).error->message();
+  EXPECT_TRUE(decode<ClockRun>(run.dump())) << decode<ClockRun>(run.dump()).error().message;
 }

@@ -346,15 +346,15 @@ TEST(EngineProto, WireStateValidatesAgainstTheSchema) {
   msg.seq = 1;
   msg.stamp_ns = kT0;
   auto decoded = proto::decode<proto::RefereeState>(proto::encode(msg));
-  ASSERT_TRUE(decoded) << decoded.error->message();
-  EXPECT_EQ(decoded.value->score, 3);
-  EXPECT_EQ(decoded.value->parts.at(0).color, "White");  // 40 delivered
-  EXPECT_EQ(decoded.value->parts.at(2).color, "Green");  // 42 untouched
+  ASSERT_TRUE(decoded) << decoded.error().message;
+  EXPECT_EQ(decoded->score, 3);
+  EXPECT_EQ(decoded->parts.at(0).color, "White");  // 40 delivered
+  EXPECT_EQ(decoded->parts.at(2).color, "Green");  // 42 untouched
   for (auto e : out.events) {
     e.seq = 1;
     e.stamp_ns = kT0;
     auto ev = proto::decode<proto::RefereeEvent>(proto::encode(e));
-    EXPECT_TRUE(ev) << ev.error->message();
+    EXPECT_TRUE(ev) << ev.error().message;
   }
 }
 

@@ -83,7 +83,7 @@ class InProcessReferee : public ::testing::Test {
       auto got = recv_topic_message(states_, last ? 0ms : 2000ms);
       if (got.status != RecvStatus::Ok) break;
       auto s = proto::decode<proto::RefereeState>(got.message.body);
-      if (s) last = *s.value;
+      if (s) last = *s;
     }
     EXPECT_TRUE(last) << "no referee.state";
     return last.value_or(proto::RefereeState{});

@@ -158,14 +158,14 @@ class Rig {
       if (got.message.topic == raf::proto::RefereeEvent::kTopic) {
         auto e = raf::proto::decode<raf::proto::RefereeEvent>(got.message.body);
         EXPECT_TRUE(e) << got.message.body;
-        if (e) received_.events.push_back(*e.value);
+        if (e) received_.events.push_back(*e);
         continue;
       }
       auto s = raf::proto::decode<raf::proto::RefereeState>(got.message.body);
       EXPECT_TRUE(s) << got.message.body;
       if (!s) continue;
-      received_.states.push_back(*s.value);
-      if (match(*s.value)) return *s.value;
+      received_.states.push_back(*s);
+      if (match(*s)) return *s;
     }
     return std::nullopt;
   }
@@ -315,7 +315,7 @@ TEST(RefereeLive, ALateSubscriberGetsTheFullStateWithin1s) {
     auto got = raf::recv_topic_message(late, 20ms);
     if (got.status != raf::RecvStatus::Ok || got.message.topic != "referee.state") continue;
     auto s = raf::proto::decode<raf::proto::RefereeState>(got.message.body);
-    if (s) first = *s.value;
+    if (s) first = *s;
   }
   const auto waited =
       std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - t);
@@ -354,8 +354,8 @@ TEST(RefereeLive, BadMessagesAndMalformedCommandsChangeNothing) {
     ASSERT_TRUE(dealer.recv(m));
     auto reply = raf::proto::decode<raf::proto::CommandReply>(m.to_string());
     ASSERT_TRUE(reply) << m.to_string();
-    EXPECT_FALSE(reply.value->ok);
-    EXPECT_NE(reply.value->error.value_or("").find("malformed"), std::string::npos);
+    EXPECT_FALSE(reply->ok);
+    EXPECT_NE(reply->error.value_or("").find("malformed"), std::string::npos);
   }
   // Well-formed but wrong: error replies too.
   for (const auto& [name, args] :

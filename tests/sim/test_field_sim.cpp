@@ -55,7 +55,7 @@ nlohmann::json paper_parts() {
 
 std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
                                                            const std::array<cv::Point2d, 4>& c,
-                                                           const raf::sim::CameraIntrinsics& in);
+                                                           const raf::Intrinsics& in);
 
 struct Accuracy {
   int expected = 0;                // visible in the truth
@@ -236,7 +236,7 @@ double bilinear(const cv::Mat& g, cv::Point2d p) {
 // and projected back through the lens.
 std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
                                                            const std::array<cv::Point2d, 4>& c,
-                                                           const raf::sim::CameraIntrinsics& in) {
+                                                           const raf::Intrinsics& in) {
   const cv::Point2d centre = (c[0] + c[1] + c[2] + c[3]) * 0.25;
   std::array<cv::Vec4f, 4> lines;
   for (int e = 0; e < 4; ++e) {
@@ -265,7 +265,7 @@ std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
     if (edge.size() < 8) return std::nullopt;
     std::vector<cv::Point2f> undistorted;
     cv::undistortPoints(
-        edge, undistorted, in.camera_matrix(), in.dist_coeffs(), cv::noArray(), cv::noArray(),
+        edge, undistorted, camera_matrix(in), dist_coeffs(in), cv::noArray(), cv::noArray(),
         cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
     cv::fitLine(undistorted, lines[std::size_t(e)], cv::DIST_L2, 0, 1e-9, 1e-9);
   }
@@ -280,8 +280,8 @@ std::optional<std::array<cv::Point2d, 4>> edge_fit_corners(const cv::Mat& grey,
     corners3.emplace_back(l1[2] + s * l1[0], l1[3] + s * l1[1], 1.0);
   }
   std::vector<cv::Point2d> px;
-  cv::projectPoints(corners3, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), in.camera_matrix(),
-                    in.dist_coeffs(), px);
+  cv::projectPoints(corners3, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), camera_matrix(in),
+                    dist_coeffs(in), px);
   return std::array<cv::Point2d, 4>{px[0], px[1], px[2], px[3]};
 }
 
@@ -419,6 +419,7 @@ TEST(SimField, DistortedPaperCameraTruthMatchesTheImage) {
   auto s = Scenario::load(kConfig / "scenarios" / "paper-static-binned.json", kConfig);
   ASSERT_TRUE(s.ok()) << s.error().message;
   const SimFrame frame = make_renderer().render(*s, 0, true);
+  ASSERT_FALSE(frame.truth.intrinsics.dist.empty());
   ASSERT_NE(frame.truth.intrinsics.dist[0], 0.0);
   expect_truth_matches_image(frame, "distorted", 25);
   int parts_visible = 0;
@@ -698,7 +699,7 @@ TEST(SimField, CameraPoseAndProjectionAgree) {
   const cv::Vec3d eye = pose.position_mm();
   EXPECT_NEAR(eye[0], -850, 1e-9);
   EXPECT_NEAR(eye[2], 900, 1e-9);
-  raf::sim::CameraIntrinsics in;
+  raf::Intrinsics in{1640, 1232, 1357.1, 1357.1, 820, 616, {}, 0};
   const auto px = raf::sim::project_points(in, pose, {{0, 0, 0}, {0, 0, 100}});
   EXPECT_NEAR(px[0].x, in.cx, 1e-6);  // the target is at the principal point
   EXPECT_NEAR(px[0].y, in.cy, 1e-6);

@@ -211,7 +211,7 @@ std::optional<proto::CommandRequest> received(zmq::socket_t& router,
   if (from) *from = *req;
   auto decoded = proto::decode<proto::CommandRequest>(req->body);
   if (!decoded) return std::nullopt;
-  return *decoded.value;
+  return *decoded;
 }
 
 TEST_F(WebGatewayTest, CommandsAreForwardedOnlyWithTheOperatorToken) {

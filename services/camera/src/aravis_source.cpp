@@ -55,23 +55,23 @@ class AravisSource : public FrameSource {
   ~AravisSource() override { close(); }
   std::string describe() const override { return "aravis:" + name_; }
 
-  std::string open() override {
+  Status open() override {
     close();
     GError* error = nullptr;
     camera_ = arv_camera_new(name_.empty() ? nullptr : name_.c_str(), &error);
-    if (!camera_) return describe() + ": " + take_error(error);
+    if (!camera_) return make_error(describe() + ": " + take_error(error), ErrorCode::Unavailable);
     arv_camera_set_acquisition_mode(camera_, ARV_ACQUISITION_MODE_CONTINUOUS, &error);
-    if (error) return fail_open(error);
+    if (error) return make_error(fail_open(error), ErrorCode::Unavailable);
     const guint payload = arv_camera_get_payload(camera_, &error);
-    if (error) return fail_open(error);
+    if (error) return make_error(fail_open(error), ErrorCode::Unavailable);
     stream_ = arv_camera_create_stream(camera_, nullptr, nullptr, &error);
-    if (!stream_) return fail_open(error);
+    if (!stream_) return make_error(fail_open(error), ErrorCode::Unavailable);
     // A few buffers in flight: one being filled while we process another.
     for (int i = 0; i < 6; ++i) arv_stream_push_buffer(stream_, arv_buffer_new(payload, nullptr));
     arv_camera_start_acquisition(camera_, &error);
-    if (error) return fail_open(error);
+    if (error) return make_error(fail_open(error), ErrorCode::Unavailable);
     last_frame_ns_ = now_ns();
-    return "";
+    return Ok{};
   }
 
   ReadStatus read(Frame& frame, int timeout_ms) override {
@@ -185,7 +185,9 @@ namespace {
 class NoAravisSource : public FrameSource {
  public:
   std::string describe() const override { return "aravis"; }
-  std::string open() override { return "aravis: this build has no Aravis support"; }
+  Status open() override {
+    return make_error("aravis: this build has no Aravis support", ErrorCode::Config);
+  }
   ReadStatus read(Frame&, int) override { return ReadStatus::Failed; }
 };
 }  // namespace

@@ -91,18 +91,17 @@ nlohmann::json summary(const raf::camera::CalibrationResult& r, const Collected&
                        const std::string& out) {
   const auto& k = r.intrinsics;
   nlohmann::json j = {{"rms", k.rms},
-                      {"fx", k.fx()},
-                      {"fy", k.fy()},
-                      {"cx", k.cx()},
-                      {"cy", k.cy()},
+                      {"fx", k.fx},
+                      {"fy", k.fy},
+                      {"cx", k.cx},
+                      {"cy", k.cy},
                       {"views_used", r.views_used},
-                      {"image_width", k.image_size.width},
-                      {"image_height", k.image_size.height},
+                      {"image_width", k.width},
+                      {"image_height", k.height},
                       {"rejected_views", r.rejected},
                       {"views_not_found", c.not_found},
                       {"out", out}};
-  j["distortion_coefficients"] =
-      std::vector<double>(k.dist_coeffs.begin<double>(), k.dist_coeffs.end<double>());
+  j["distortion_coefficients"] = k.dist;
   for (const auto& v : r.views)
     j["per_view_errors"].push_back({{"name", v.name}, {"rms_px", v.rms_px}, {"used", v.used}});
   j.update(c.source_summary);
@@ -160,7 +159,7 @@ class LiveCollector {
     auto source = raf::camera::make_source(o_.spec, so);
     if (!source) return fail(source.error().message);
     source_ = std::move(*source);
-    if (auto err = source_->open(); !err.empty()) return fail(err);
+    if (auto opened = source_->open(); !opened) return fail(opened.error().message);
     raf::camera::Frame frame;
     while (!raf::shutdown_requested() && int(c_.views.size()) < o_.views &&
            frames_ != o_.max_frames) {

@@ -76,10 +76,8 @@ Solution solve(const std::vector<const CalibrationView*>& views, cv::Size size) 
   cv::Mat k, dist;
   s.intrinsics.rms = cv::calibrateCamera(object, image, size, k, dist, s.rvecs, s.tvecs,
                                          s.std_intrinsic, std_extrinsic, per_view, 0);
-  k.convertTo(s.intrinsics.camera_matrix, CV_64F);
-  dist.convertTo(s.intrinsics.dist_coeffs, CV_64F);
-  s.intrinsics.dist_coeffs = s.intrinsics.dist_coeffs.reshape(1, 1);
-  s.intrinsics.image_size = size;
+  const double rms = s.intrinsics.rms;
+  s.intrinsics = intrinsics_from(k, dist, size, rms);
   for (int i = 0; i < per_view.rows; ++i) s.per_view.push_back(per_view.at<double>(i));
   return s;
 }
@@ -89,7 +87,7 @@ Solution solve(const std::vector<const CalibrationView*>& views, cv::Size size) 
 void fill_residuals(const CalibrationView& v, const Intrinsics& k, const cv::Mat& rvec,
                     const cv::Mat& tvec, ViewError& e) {
   std::vector<cv::Point2f> projected;
-  cv::projectPoints(v.object_mm, rvec, tvec, k.camera_matrix, k.dist_coeffs, projected);
+  cv::projectPoints(v.object_mm, rvec, tvec, camera_matrix(k), dist_coeffs(k), projected);
   double sum = 0;
   e.image_px = v.image_px;
   e.residual_px.clear();
@@ -104,9 +102,8 @@ void fill_residuals(const CalibrationView& v, const Intrinsics& k, const cv::Mat
 std::vector<ParameterStd> parameters_of(const Solution& s) {
   static const char* const names[] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"};
   const auto& k = s.intrinsics;
-  std::vector<double> values = {k.fx(), k.fy(), k.cx(), k.cy()};
-  for (int i = 0; i < 5 && i < static_cast<int>(k.dist_coeffs.total()); ++i)
-    values.push_back(k.dist_coeffs.at<double>(i));
+  std::vector<double> values = {k.fx, k.fy, k.cx, k.cy};
+  for (std::size_t i = 0; i < 5 && i < k.dist.size(); ++i) values.push_back(k.dist[i]);
   std::vector<ParameterStd> out;
   for (std::size_t i = 0; i < values.size() && i < s.std_intrinsic.total(); ++i)
     out.push_back({names[i], values[i], s.std_intrinsic.at<double>(static_cast<int>(i))});
@@ -163,7 +160,7 @@ Result<CalibrationResult> calibrate(const std::vector<CalibrationView>& views, c
       e.rms_px = s.per_view[index];  // OpenCV's own figure (equal to the residuals' RMS)
     } else {
       cv::Mat rvec, tvec;
-      cv::solvePnP(v.object_mm, v.image_px, s.intrinsics.camera_matrix, s.intrinsics.dist_coeffs,
+      cv::solvePnP(v.object_mm, v.image_px, camera_matrix(s.intrinsics), dist_coeffs(s.intrinsics),
                    rvec, tvec);
       fill_residuals(v, s.intrinsics, rvec, tvec, e);
     }

@@ -12,11 +12,14 @@
 
 #include "raf/camera/intrinsics_io.hpp"
 #include "raf/camera/pipeline.hpp"
+#include "raf/camera/service.hpp"
 #include "raf/camera/settings.hpp"
 #include "raf/camera/sources.hpp"
+#include "raf/camera_profiles.hpp"
 #include "raf/notify.hpp"
 #include "raf/proto/detections.hpp"
 #include "raf/runtime.hpp"
+#include "raf/time_source.hpp"
 #include "raf/zmq_util.hpp"
 
 namespace {
@@ -28,6 +31,7 @@ struct Options {
   std::string intrinsics;
   std::string jsonl;
   std::string pub;
+  std::string camera_profile;
   bool no_smoothing = false;
   bool realtime = false;
   double speed = 0;
@@ -38,220 +42,102 @@ struct Options {
   std::int64_t test_stamp_step_at_frame = -1;
 };
 
-// Tests only: every stamp this camera makes moved as by a host clock that is
-// off (and steps by NTP at a given frame), so that tests can show that no
-// receiver takes a camera's clock for its own.
-struct TestStampShift {
-  double offset_s = 0, step_s = 0;
-  std::int64_t step_at_frame = -1;
-  bool active() const { return offset_s != 0 || step_at_frame >= 0; }
-  double seconds(std::int64_t frame) const {
-    return offset_s + (step_at_frame >= 0 && frame >= step_at_frame ? step_s : 0);
-  }
-  std::int64_t ns(std::int64_t frame) const {
-    return static_cast<std::int64_t>(std::llround(seconds(frame) * 1e9));
-  }
-};
-
-// The last frame's age at publication in this camera's own clock, and its
-// RFC 3550 jitter (for camera.status).
-struct CaptureAge {
-  std::optional<double> last_ms;
-  double jitter_ms = 0;
-  void add(std::int64_t age_ns) {
-    const double ms = static_cast<double>(age_ns) / 1e6;
-    if (last_ms) jitter_ms += (std::abs(ms - *last_ms) - jitter_ms) / 16.0;
-    last_ms = ms;
-  }
-};
-
-bool same_intrinsics(const Intrinsics& a, const Intrinsics& b) {
-  return a.image_size == b.image_size && cv::norm(a.camera_matrix, b.camera_matrix) < 1e-9 &&
-         a.dist_coeffs.total() == b.dist_coeffs.total() &&
-         cv::norm(a.dist_coeffs, b.dist_coeffs) < 1e-12;
-}
-
-// The simulator knows its own camera; other sources take --intrinsics.
-void adopt_source_intrinsics(const FrameSource& source, CameraPipeline& pipeline) {
-  if (auto k = source.intrinsics(); k && !same_intrinsics(*k, pipeline.intrinsics()))
-    pipeline.set_intrinsics(*k);
-}
-
-class Service {
+// The service's messages on the PUB socket; each status also goes to systemd.
+class Publisher final : public Output {
  public:
-  // Whether the pipeline's intrinsics hold for frames of this size (checked
-  // again only when the size or the intrinsics change).
-  raf::Status intrinsics_fit(cv::Size size) {
-    const auto& k = pipeline_->intrinsics();
-    if (size == checked_size_ && k.image_size == checked_for_) return raf::Ok{};
-    if (auto st = check_frame_size(k, size); !st) return st;
-    checked_size_ = size;
-    checked_for_ = k.image_size;
-    return raf::Ok{};
+  explicit Publisher(zmq::socket_t& pub) : pub_(pub) {}
+  void detections(const raf::proto::Detections& d) override {
+    raf::send_topic_message(pub_, raf::proto::Detections::kTopic, raf::proto::encode(d));
   }
-
-  Service(Options options, std::unique_ptr<FrameSource> source,
-          std::unique_ptr<CameraPipeline> pipeline, std::string camera_id)
-      : options_(std::move(options)),
-        shift_{options_.test_stamp_offset_s, options_.test_stamp_step_s,
-               options_.test_stamp_step_at_frame},
-        source_(std::move(source)),
-        pipeline_(std::move(pipeline)),
-        camera_id_(std::move(camera_id)) {}
-
-  // Offline: every frame of a finite source as one JSON line.
-  int run_offline() {
-    if (auto err = source_->open(); !err.empty()) {
-      std::cerr << err << "\n";
-      return 1;
-    }
-    std::ofstream file;
-    if (options_.jsonl != "-") {
-      file.open(options_.jsonl);
-      if (!file) {
-        std::cerr << options_.jsonl << ": cannot write\n";
-        return 1;
-      }
-    }
-    std::ostream& out = options_.jsonl == "-" ? std::cout : file;
-    Frame frame;
-    for (std::int64_t n = 0; !raf::shutdown_requested() && n != options_.max_frames;) {
-      const ReadStatus status = source_->read(frame, 100);
-      if (status == ReadStatus::End) break;
-      if (status == ReadStatus::Timeout) continue;
-      if (status == ReadStatus::Skipped) {
-        std::cerr << "error: " << source_->error() << "\n";
-        continue;
-      }
-      if (status == ReadStatus::Failed) {
-        std::cerr << "error: " << source_->error() << "\n";
-        return 1;
-      }
-      adopt_source_intrinsics(*source_, *pipeline_);
-      if (auto fits = intrinsics_fit(frame.image.size()); !fits) {
-        std::cerr << "error: " << fits.error().message << "\n";
-        return 1;
-      }
-      auto det = process(frame);
-      out << raf::proto::to_json_doc(det).dump() << "\n";
-      out.flush();
-      ++n;
-    }
-    return 0;
-  }
-
-  int run_live(zmq::socket_t& pub) {
-    std::int64_t backoff_ms = 100;
-    bool open = false;
-    auto next_status = std::chrono::steady_clock::now();
-    Frame frame;
-    for (std::int64_t n = 0; !raf::shutdown_requested() && n != options_.max_frames;) {
-      raf::notify::watchdog();
-      if (!open) {
-        const std::string err = source_->open();
-        if (err.empty()) {
-          open = true;
-          backoff_ms = 100;
-          spdlog::info("source {} open", source_->describe());
-          publish_status(pub, true, "source open");
-        } else {
-          spdlog::warn("{} (retry in {} ms)", err, backoff_ms);
-          publish_status(pub, false, err, backoff_ms);
-          sleep_ms(backoff_ms);
-          backoff_ms = std::min<std::int64_t>(backoff_ms * 2, 5000);
-          continue;
-        }
-      }
-      const ReadStatus status = source_->read(frame, 100);
-      if (status == ReadStatus::Ok) {
-        adopt_source_intrinsics(*source_, *pipeline_);
-        if (auto fits = intrinsics_fit(frame.image.size()); !fits) {
-          // Positions from intrinsics of another size would be wrong by
-          // hundreds of millimetres with a valid pose: publish none.
-          spdlog::error("{}", fits.error().message);
-          publish_status(pub, false, fits.error().message, 0);
-          return 1;
-        }
-        auto det = process(frame);
-        age_.add(det.stamp_ns - det.t_capture_ns);
-        raf::send_topic_message(pub, raf::proto::Detections::kTopic, raf::proto::encode(det));
-        ++frames_, ++n;
-      } else if (status == ReadStatus::Skipped) {
-        ++skipped_;
-        spdlog::warn("{}", source_->error());
-      } else if (status == ReadStatus::Failed) {
-        open = false;
-        spdlog::warn("{}", source_->error());
-        publish_status(pub, false, source_->error(), backoff_ms);
-      } else if (status == ReadStatus::End) {
-        spdlog::info("source {} ended after {} frames", source_->describe(), frames_);
-        publish_status(pub, true, "source ended");
-        break;
-      }
-      if (std::chrono::steady_clock::now() >= next_status) {
-        publish_status(pub, open, open ? "ok" : source_->error());
-        next_status = std::chrono::steady_clock::now() + std::chrono::seconds(1);
-      }
-    }
-    return 0;
+  void status(const raf::proto::CameraStatus& st) override {
+    raf::send_topic_message(pub_, raf::proto::CameraStatus::kTopic, raf::proto::encode(st));
+    raf::notify::status(st.source + ": " + st.message + ", " + std::to_string(st.frames) +
+                        " frames");
   }
 
  private:
-  raf::proto::Detections process(const Frame& frame) {
-    const std::int64_t shift = shift_.ns(frame.frame);
-    auto det = pipeline_->process(frame.image, frame.frame, frame.t_capture_ns + shift);
-    det.stamp_ns = raf::wall_ns() + shift;  // stamped at the edge, as it goes out
-    last_frame_ = frame.frame;
-    if (!frame.name.empty()) det.source_name = frame.name;
-    return det;
-  }
+  zmq::socket_t& pub_;
+};
 
-  void publish_status(zmq::socket_t& pub, bool ok, const std::string& message,
-                      std::optional<std::int64_t> retry_in_ms = std::nullopt) {
-    raf::proto::CameraStatus st;
-    st.seq = ++status_seq_;
-    st.stamp_ns = raf::wall_ns() + shift_.ns(last_frame_);
-    st.camera_id = camera_id_;
-    st.source = source_->describe();
-    st.ok = ok;
-    st.message = message;
-    st.frames = frames_;
-    st.dropped = std::max(skipped_, source_->dropped());
-    if (!ok) st.retry_in_ms = retry_in_ms;
-    st.capture_age_ms = age_.last_ms;
-    if (age_.last_ms) st.capture_jitter_ms = age_.jitter_ms;
-    if (shift_.active()) st.test_stamp_offset_s = shift_.seconds(last_frame_);
-    raf::send_topic_message(pub, raf::proto::CameraStatus::kTopic, raf::proto::encode(st));
-    raf::notify::status(st.source + ": " + message + ", " + std::to_string(frames_) + " frames");
+// Offline: one JSON line per frame.
+class JsonLines final : public Output {
+ public:
+  explicit JsonLines(std::ostream& out) : out_(out) {}
+  void detections(const raf::proto::Detections& d) override {
+    out_ << raf::proto::to_json_doc(d).dump() << "\n";
+    out_.flush();
   }
+  void status(const raf::proto::CameraStatus&) override {}
 
-  static void sleep_ms(std::int64_t ms) {
-    const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
-    while (!raf::shutdown_requested() && std::chrono::steady_clock::now() < until) {
-      raf::notify::watchdog();  // a retry waits up to 5 s: as long as the watchdog
-      std::this_thread::sleep_for(std::chrono::milliseconds(std::min<std::int64_t>(ms, 50)));
+ private:
+  std::ostream& out_;
+};
+
+// Waits, feeding the watchdog (a retry waits up to 5 s), until a stop.
+void sleep_ms(std::int64_t ms) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+  while (!raf::shutdown_requested() && std::chrono::steady_clock::now() < until) {
+    raf::notify::watchdog();
+    std::this_thread::sleep_for(std::chrono::milliseconds(std::min<std::int64_t>(ms, 50)));
+  }
+}
+
+int run_live(CameraService& service, zmq::socket_t& pub, std::int64_t max_frames) {
+  Publisher out(pub);
+  while (!raf::shutdown_requested() && service.frames() != max_frames) {
+    raf::notify::watchdog();
+    auto step = service.step(out);
+    if (!step) {
+      spdlog::error("{}", step.error().message);
+      return 1;
+    }
+    if (step->kind == Step::Kind::Retry) {
+      spdlog::warn("{} (retry in {} ms)", step->warning, step->retry_in_ms);
+      sleep_ms(step->retry_in_ms);
+      continue;
+    }
+    if (!step->warning.empty()) spdlog::warn("{}", step->warning);
+    if (step->kind == Step::Kind::Ended) {
+      spdlog::info("source {} ended after {} frames", service.source().describe(),
+                   service.frames());
+      break;
     }
   }
+  raf::notify::stopping(fmt::format("stopping after {} frames", service.frames()));
+  return 0;
+}
 
-  Options options_;
-  TestStampShift shift_;
-  CaptureAge age_;
-  std::int64_t last_frame_ = 0;
-  std::unique_ptr<FrameSource> source_;
-  std::unique_ptr<CameraPipeline> pipeline_;
-  cv::Size checked_size_, checked_for_;
-  std::string camera_id_;
-  std::int64_t frames_ = 0, skipped_ = 0;
-  std::uint64_t status_seq_ = 0;
-};
+int run_offline(CameraService& service, const std::string& jsonl, std::int64_t max_frames) {
+  std::ofstream file;
+  if (jsonl != "-") {
+    file.open(jsonl);
+    if (!file) {
+      std::cerr << jsonl << ": cannot write\n";
+      return 1;
+    }
+  }
+  JsonLines out(jsonl == "-" ? std::cout : file);
+  while (!raf::shutdown_requested() && service.frames() != max_frames) {
+    auto step = service.step_offline(out);
+    if (!step) {
+      std::cerr << "error: " << step.error().message << "\n";
+      return 1;
+    }
+    if (!step->warning.empty()) std::cerr << "error: " << step->warning << "\n";
+    if (step->kind == Step::Kind::Ended) break;
+  }
+  return 0;
+}
 
 // A frame may take longer than a second (an 8 MP simulator render, a
 // blocking device read): once a stop is requested the process gets 800 ms
-// to finish cleanly, then exits anyway (sockets have linger 0).
+// to finish cleanly, then exits anyway (sockets have linger 0). This thread
+// touches nothing that exit() destroys: main may be running the static
+// destructors when it wakes (it once wrote into the notifier's destroyed
+// status string, and the heap broke at exit).
 void stop_within_a_second() {
   std::thread([] {
     while (!raf::shutdown_requested()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    raf::notify::stopping("stopping");
     std::this_thread::sleep_for(std::chrono::milliseconds(800));
     std::_Exit(0);
   }).detach();
@@ -278,8 +164,14 @@ int main(int argc, char** argv) {
                  "capture times and skipping those the renderer cannot make in time")
       ->check(CLI::PositiveNumber);
   app.add_flag("--loop", o.loop, "images, video, sim: start again at the end");
-  app.add_option("--fps", o.fps, "images: frame rate for capture times without timestamps.txt")
-      ->check(CLI::PositiveNumber);
+  auto* fps_opt =
+      app.add_option("--fps", o.fps,
+                     "images: frame rate for capture times without timestamps.txt (default: "
+                     "the --camera profile's, else 30)")
+          ->check(CLI::PositiveNumber);
+  app.add_option("--camera", o.camera_profile,
+                 "A camera profile of config/cameras.json: its nominal intrinsics when there is "
+                 "no --intrinsics (a data sheet, not a calibration), its frame rate for --fps");
   app.add_option("--test-stamp-offset-s", o.test_stamp_offset_s,
                  "Tests only: add S seconds to every stamp, as a host whose clock is off");
   app.add_option("--test-stamp-step-s", o.test_stamp_step_s,
@@ -321,8 +213,34 @@ int main(int argc, char** argv) {
     o.source = "sim:" + (config / "scenarios" / "paper-static-binned.json").string();
   settings->pipeline.smoothing_enabled = !o.no_smoothing;
 
-  Intrinsics intrinsics;
-  if (!o.intrinsics.empty()) {
+  std::optional<raf::CameraProfile> profile;
+  if (!o.camera_profile.empty()) {
+    auto cameras = raf::load_json_file(config / "cameras.json");
+    auto p = cameras ? raf::camera_profile(*cameras, o.camera_profile)
+                     : raf::Result<raf::CameraProfile>(cameras.error());
+    if (!p) {
+      std::cerr << (config / "cameras.json").string() << ": " << p.error().message << "\n";
+      return 2;
+    }
+    const std::string kind = o.source.substr(0, o.source.find(':'));
+    if (kind != p->source_kind) {
+      std::cerr << "--camera " << p->name << ": a camera for " << p->source_kind
+                << ": sources, but --source is " << kind << ":\n";
+      return 2;
+    }
+    profile = *p;
+    if (fps_opt->count() == 0) o.fps = profile->fps;
+  }
+
+  raf::Intrinsics intrinsics;
+  if (o.intrinsics.empty() && profile && profile->intrinsics) {
+    intrinsics = *profile->intrinsics;
+    spdlog::warn(
+        "intrinsics: the nominal ones of camera profile {} (a data sheet, not a "
+        "calibration: positions may be off by centimetres; calibrate with raf-calibrate "
+        "and give --intrinsics)",
+        profile->name);
+  } else if (!o.intrinsics.empty()) {
     auto k = load_intrinsics(o.intrinsics);
     if (!k) {
       std::cerr << k.error().message << "\n";
@@ -330,7 +248,8 @@ int main(int argc, char** argv) {
     }
     intrinsics = *k;
   } else if (o.source.rfind("sim:", 0) != 0) {
-    std::cerr << "--intrinsics FILE is required for source " << o.source << "\n";
+    std::cerr << "--intrinsics FILE (or --camera PROFILE) is required for source " << o.source
+              << "\n";
     return 2;
   }
   SourceOptions so{o.fps, o.realtime, o.speed, o.loop, common.config_dir};
@@ -345,8 +264,9 @@ int main(int argc, char** argv) {
     std::cerr << pipeline.error().message << "\n";
     return 1;
   }
-  Service service(o, std::move(*source), std::move(*pipeline), camera_id);
-  if (!o.jsonl.empty()) return service.run_offline();
+  CameraService service(std::move(*source), std::move(*pipeline), camera_id, raf::system_time(),
+                        {o.test_stamp_offset_s, o.test_stamp_step_s, o.test_stamp_step_at_frame});
+  if (!o.jsonl.empty()) return run_offline(service, o.jsonl, o.max_frames);
 
   zmq::context_t ctx;
   auto zs = raf::ZmqSettings::parse(services->is_object() ? services->value("zmq", raf::Json())
@@ -365,5 +285,5 @@ int main(int argc, char** argv) {
   }
   spdlog::info("publishing detections on {}", endpoint);
   raf::notify::ready("detections on " + endpoint + ", source " + o.source);
-  return service.run_live(pub);
+  return run_live(service, pub, o.max_frames);
 }

@@ -3,7 +3,7 @@
 #include <array>
 #include <utility>
 
-#include "raf/camera/intrinsics.hpp"
+#include "raf/intrinsics_cv.hpp"
 
 namespace raf::camera {
 
@@ -44,24 +44,6 @@ Result<cv::Ptr<cv::aruco::Dictionary>> dictionary_by_name(const std::string& nam
   for (const auto& entry : kDictionaries)
     names += std::string(names.empty() ? "" : ", ") + entry.first;
   return make_error("unknown ArUco dictionary '" + name + "' (known: " + names + ")");
-}
-
-Intrinsics Intrinsics::scaled_to(cv::Size size) const {
-  Intrinsics out = *this;
-  out.camera_matrix = camera_matrix.clone();
-  if (image_size.width <= 0 || image_size.height <= 0 || size == image_size) {
-    out.image_size = size;
-    return out;
-  }
-  const double sx = double(size.width) / image_size.width;
-  const double sy = double(size.height) / image_size.height;
-  // Pixel centres: x' + 0.5 = s (x + 0.5).
-  out.camera_matrix.at<double>(0, 0) *= sx;
-  out.camera_matrix.at<double>(1, 1) *= sy;
-  out.camera_matrix.at<double>(0, 2) = (cx() + 0.5) * sx - 0.5;
-  out.camera_matrix.at<double>(1, 2) = (cy() + 0.5) * sy - 0.5;
-  out.image_size = size;
-  return out;
 }
 
 }  // namespace raf::camera

@@ -32,7 +32,7 @@ std::vector<double> marker_errors(const std::vector<std::array<cv::Point3d, 4>>&
   for (const auto& o : object) obj.insert(obj.end(), o.begin(), o.end());
   std::vector<cv::Point2d> projected;
   if (obj.empty()) return {};
-  cv::projectPoints(obj, rvec, tvec, k.camera_matrix, k.dist_coeffs, projected);
+  cv::projectPoints(obj, rvec, tvec, camera_matrix(k), dist_coeffs(k), projected);
   std::vector<double> errors(object.size());
   for (std::size_t m = 0; m < object.size(); ++m) {
     double sum = 0;
@@ -104,7 +104,7 @@ std::optional<PoseEstimate> ExtrinsicsEstimator::seeded_solve(const Corresponden
   std::vector<cv::Point3d> obj;
   std::vector<cv::Point2d> img;
   c.flatten(all, obj, img);
-  if (!cv::solvePnP(obj, img, k.camera_matrix, k.dist_coeffs, rvec, tvec, true,
+  if (!cv::solvePnP(obj, img, camera_matrix(k), dist_coeffs(k), rvec, tvec, true,
                     cv::SOLVEPNP_ITERATIVE))
     return std::nullopt;
   auto pose = refine_on_inliers(c, k, rvec, tvec);
@@ -130,7 +130,7 @@ std::optional<PoseEstimate> ExtrinsicsEstimator::fresh_solve(const Correspondenc
     const std::vector<cv::Point3d> local = {{-h, h, 0}, {h, h, 0}, {h, -h, 0}, {-h, -h, 0}};
     const std::vector<cv::Point2d> img(c.image[m].begin(), c.image[m].end());
     std::vector<cv::Mat> rvecs, tvecs;
-    cv::solvePnPGeneric(local, img, k.camera_matrix, k.dist_coeffs, rvecs, tvecs, false,
+    cv::solvePnPGeneric(local, img, camera_matrix(k), dist_coeffs(k), rvecs, tvecs, false,
                         cv::SOLVEPNP_IPPE_SQUARE);
     const cv::Matx33d field_from_local = to_cv(c.markers[m]->rotation());
     const cv::Vec3d centre(c.markers[m]->center_mm.x(), c.markers[m]->center_mm.y(),
@@ -176,7 +176,7 @@ std::optional<PoseEstimate> ExtrinsicsEstimator::refine_on_inliers(const Corresp
     inliers = std::move(next);
     if (settled) break;
     c.flatten(inliers, obj, img);
-    cv::solvePnPRefineLM(obj, img, k.camera_matrix, k.dist_coeffs, rvec, tvec);
+    cv::solvePnPRefineLM(obj, img, camera_matrix(k), dist_coeffs(k), rvec, tvec);
   }
   const auto errors = marker_errors(c.object, c.image, k, rvec, tvec);
   double sum = 0;

@@ -24,15 +24,15 @@ class ImageFolderSource : public FrameSource {
       : dir_(std::move(dir)), options_(options) {}
   std::string describe() const override { return "images:" + dir_.string(); }
 
-  std::string open() override {
+  Status open() override {
     auto files = list_images(dir_);
-    if (!files) return files.error().message;
+    if (!files) return files.error();
     auto stamps = load_timestamps(dir_);
-    if (!stamps) return stamps.error().message;
+    if (!stamps) return stamps.error();
     files_ = std::move(*files);
     stamps_ = std::move(*stamps);
     next_ = 0;
-    return "";
+    return Ok{};
   }
 
   ReadStatus read(Frame& frame, int /*timeout_ms*/) override {
@@ -76,18 +76,19 @@ class CaptureSource : public FrameSource {
       : kind_(std::move(kind)), target_(std::move(target)), options_(options) {}
   std::string describe() const override { return kind_ + ":" + target_; }
 
-  std::string open() override {
+  Status open() override {
     const int api = kind_ == "v4l2"  ? cv::CAP_V4L2
                     : kind_ == "gst" ? cv::CAP_GSTREAMER
                                      : cv::CAP_ANY;
     try {
       capture_.release();
-      if (!capture_.open(target_, api)) return describe() + ": cannot open";
+      if (!capture_.open(target_, api))
+        return make_error(describe() + ": cannot open", ErrorCode::Unavailable);
     } catch (const cv::Exception& e) {
-      return describe() + ": " + e.what();
+      return make_error(describe() + ": " + e.what(), ErrorCode::Unavailable);
     }
     start_ns_ = now_ns();
-    return "";
+    return Ok{};
   }
 
   ReadStatus read(Frame& frame, int /*timeout_ms*/) override {

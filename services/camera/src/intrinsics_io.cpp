@@ -101,27 +101,30 @@ Result<Intrinsics> load_intrinsics(const std::filesystem::path& file) {
     if (d.total() != 4 && d.total() != 5 && d.total() != 8 && d.total() != 12 && d.total() != 14)
       return make_error(file.string() + ": distortion_coefficients: " + std::to_string(d.total()) +
                         " values (OpenCV takes 4, 5, 8, 12 or 14)");
-    m.convertTo(k.camera_matrix, CV_64F);
-    d.convertTo(k.dist_coeffs, CV_64F);
-    k.dist_coeffs = k.dist_coeffs.reshape(1, 1);
-    if (!all_finite(k.camera_matrix))
+    m.convertTo(m, CV_64F);
+    d.convertTo(d, CV_64F);
+    if (!all_finite(m))
       return make_error(file.string() + ": camera_matrix: a value is not finite (NaN or inf)");
-    if (!all_finite(k.dist_coeffs))
+    if (!all_finite(d))
       return make_error(file.string() +
                         ": distortion_coefficients: a value is not finite (NaN or inf)");
+    if (std::abs(m.at<double>(0, 1)) > 1e-9 || m.at<double>(1, 0) != 0 || m.at<double>(2, 0) != 0 ||
+        m.at<double>(2, 1) != 0 || m.at<double>(2, 2) != 1)
+      return make_error(file.string() +
+                        ": camera_matrix: not [fx 0 cx; 0 fy cy; 0 0 1] (skew is not modelled)");
     const auto width = image_side(fs["image_width"]);
     const auto height = image_side(fs["image_height"]);
     if (!width || !height)
       return make_error(file.string() +
                         ": image_width/image_height: missing, or not an integer 1..65535");
-    k.image_size = {*width, *height};
+    double rms = 0;
     if (!fs["rms"].empty()) {
-      k.rms = static_cast<double>(fs["rms"]);
-      if (!std::isfinite(k.rms) || k.rms < 0)
+      rms = static_cast<double>(fs["rms"]);
+      if (!std::isfinite(rms) || rms < 0)
         return make_error(file.string() + ": rms: not a finite value >= 0");
     }
-    if (k.fx() <= 0 || k.fy() <= 0)
-      return make_error(file.string() + ": camera_matrix: fx, fy <= 0");
+    k = intrinsics_from(m, d, {*width, *height}, rms);
+    if (auto ok = k.valid(); !ok) return make_error(file.string() + ": " + ok.error().message);
   } catch (const cv::Exception& e) {
     return make_error(file.string() + ": " + e.what());
   }
@@ -129,19 +132,7 @@ Result<Intrinsics> load_intrinsics(const std::filesystem::path& file) {
 }
 
 Status check_frame_size(const Intrinsics& k, cv::Size frame) {
-  const cv::Size cal = k.image_size;
-  if (cal == frame) return Ok{};
-  // The same sensor binned (3280x2464 calibrated, 1640x1232 read): an exact
-  // integer factor on both sides keeps the calibration valid.
-  const bool binned = frame.width > 0 && frame.height > 0 && cal.width % frame.width == 0 &&
-                      cal.height % frame.height == 0 &&
-                      cal.width / frame.width == cal.height / frame.height;
-  if (binned) return Ok{};
-  return make_error("the intrinsics are for " + std::to_string(cal.width) + "x" +
-                    std::to_string(cal.height) + " images but the frames are " +
-                    std::to_string(frame.width) + "x" + std::to_string(frame.height) +
-                    ": calibrate at this size (raf-calibrate), or read the camera at the "
-                    "calibrated size or an exact binning of it");
+  return k.fits_frames(frame.width, frame.height);
 }
 
 Status save_intrinsics(const std::filesystem::path& file, const CalibrationResult& result) {
@@ -149,8 +140,9 @@ Status save_intrinsics(const std::filesystem::path& file, const CalibrationResul
     cv::FileStorage fs(file.string(), cv::FileStorage::WRITE);
     if (!fs.isOpened()) return make_error(file.string() + ": cannot write");
     const Intrinsics& k = result.intrinsics;
-    fs << "image_width" << k.image_size.width << "image_height" << k.image_size.height;
-    fs << "camera_matrix" << k.camera_matrix << "distortion_coefficients" << k.dist_coeffs;
+    fs << "image_width" << k.width << "image_height" << k.height;
+    fs << "camera_matrix" << cv::Mat(camera_matrix(k)) << "distortion_coefficients"
+       << dist_coeffs(k);
     fs << "rms" << k.rms << "views_used" << result.views_used;
     fs << "per_view_errors"
        << "[";

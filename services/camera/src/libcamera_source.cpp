@@ -93,26 +93,29 @@ class LibcameraSource : public FrameSource {
     return id_.empty() ? "libcamera (first camera)" : "libcamera:" + id_;
   }
 
-  std::string open() override {
+  Status open() override {
     close();
     if (!manager_) {
       // One camera manager per process (libcamera's rule); it lives as long
       // as the source, so that a camera plugged in later is seen on reopen.
       auto manager = std::make_unique<lc::CameraManager>();
       if (const int r = manager->start(); r < 0)
-        return describe() + ": camera manager does not start: " + std::strerror(-r);
+        return make_error(describe() + ": camera manager does not start: " + std::strerror(-r),
+                          ErrorCode::Unavailable);
       manager_ = std::move(manager);
     }
-    if (auto err = select_camera(); !err.empty()) return err;
+    if (auto err = select_camera(); !err.empty()) return make_error(err, ErrorCode::Unavailable);
     if (camera_->acquire() < 0) {
       camera_.reset();
-      return describe() + ": camera " + camera_id_ + " is busy (another process has it)";
+      return make_error(describe() + ": camera " + camera_id_ + " is busy (another process has it)",
+                        ErrorCode::Unavailable);
     }
     acquired_ = true;
-    if (auto err = configure(); !err.empty()) return fail_open(err);
-    if (auto err = start(); !err.empty()) return fail_open(err);
+    if (auto err = configure(); !err.empty())
+      return make_error(fail_open(err), ErrorCode::Unavailable);
+    if (auto err = start(); !err.empty()) return make_error(fail_open(err), ErrorCode::Unavailable);
     last_frame_ns_ = raf::mono_ns();
-    return "";
+    return Ok{};
   }
 
   ReadStatus read(Frame& frame, int timeout_ms) override {
@@ -339,9 +342,11 @@ namespace {
 class NoLibcameraSource : public FrameSource {
  public:
   std::string describe() const override { return "libcamera"; }
-  std::string open() override {
-    return "libcamera: this build has no libcamera support (pkg-config libcamera not found at "
-           "build time; gst:libcamerasrc ! ... ! appsink is the alternative)";
+  Status open() override {
+    return make_error(
+        "libcamera: this build has no libcamera support (pkg-config libcamera not found at "
+        "build time; gst:libcamerasrc ! ... ! appsink is the alternative)",
+        ErrorCode::Config);
   }
   ReadStatus read(Frame&, int) override { return ReadStatus::Failed; }
 };

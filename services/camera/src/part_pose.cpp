@@ -10,7 +10,7 @@ std::optional<PlanarPose> part_pose_on_plane(const std::array<cv::Point2f, 4>& c
                                              const cv::Vec3d& tvec, double height_mm,
                                              double marker_size_mm) {
   std::vector<cv::Point2d> distorted(corners_px.begin(), corners_px.end()), normalized;
-  cv::undistortPoints(distorted, normalized, k.camera_matrix, k.dist_coeffs);
+  cv::undistortPoints(distorted, normalized, camera_matrix(k), dist_coeffs(k));
   cv::Matx33d r;
   cv::Rodrigues(rvec, r);
   const cv::Matx33d rt = r.t();

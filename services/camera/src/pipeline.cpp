@@ -48,7 +48,7 @@ void CameraPipeline::set_intrinsics(Intrinsics intrinsics) {
 }
 
 const Intrinsics& CameraPipeline::intrinsics_for(cv::Size size) {
-  if (scaled_.image_size != size) scaled_ = intrinsics_.scaled_to(size);
+  if (image_size(scaled_) != size) scaled_ = intrinsics_.scaled_to(size.width, size.height);
   return scaled_;
 }
 

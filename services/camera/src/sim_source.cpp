@@ -13,7 +13,6 @@
 #include "raf/camera/sources.hpp"
 
 #ifdef RAF_HAVE_SIM
-#include "raf/camera/sim_intrinsics.hpp"
 #include "raf/runtime.hpp"
 #include "raf/sim/field_sim.hpp"
 #endif
@@ -30,20 +29,20 @@ class SimSource : public FrameSource {
       : scenario_path_(std::move(scenario)), options_(options) {}
   std::string describe() const override { return "sim:" + scenario_path_.string(); }
 
-  std::string open() override {
+  Status open() override {
     const auto dir = find_config_dir(options_.config_dir);
     auto scenario = sim::Scenario::load(scenario_path_, dir);
-    if (!scenario) return scenario.error().message;
+    if (!scenario) return scenario.error();
     auto field = load_field(dir / "field.json");
-    if (!field) return field.error().message;
+    if (!field) return field.error();
     auto parts = load_parts(dir / "parts.json");
-    if (!parts) return parts.error().message;
+    if (!parts) return parts.error();
     scenario_ = std::move(*scenario);
     renderer_ = std::make_unique<sim::FieldRenderer>(std::move(*field), std::move(*parts));
     next_ = 0;
     restart_clock();
-    intrinsics_ = to_intrinsics(scenario_->intrinsics());
-    return "";
+    intrinsics_ = scenario_->intrinsics();
+    return Ok{};
   }
 
   ReadStatus read(Frame& frame, int timeout_ms) override {
@@ -82,7 +81,7 @@ class SimSource : public FrameSource {
         speed > 0 ? wall_capture_ns
                   : rendered.truth.t_capture_ns +
                         std::int64_t(double(loops_ * scenario_->frame_count()) * period_ns);
-    intrinsics_ = to_intrinsics(rendered.truth.intrinsics);
+    intrinsics_ = rendered.truth.intrinsics;
     ++next_;
     return ReadStatus::Ok;
   }

@@ -37,44 +37,46 @@ void kalman_axis(double& p, double& v, double (&cov)[2][2], double z, double dt,
 
 }  // namespace
 
-Result<SmoothingSettings> SmoothingSettings::from_json(const Json& j) {
+SmoothingSettings read_smoothing(const JsonReader& r) {
   SmoothingSettings s;
-  try {
-    JsonReader r(j, "camera.smoothing");
-    s.method = r.string_or("method", s.method);
-    if (s.method != "iir" && s.method != "kalman" && s.method != "none")
-      r.fail("method: must be \"iir\", \"kalman\" or \"none\", not \"" + s.method + "\"");
-    s.low_bound_mm = r.number_or("low_bound_mm", s.low_bound_mm);
-    s.high_bound_mm = r.number_or("high_bound_mm", s.high_bound_mm);
-    s.alpha_stationary = r.number_or("alpha_stationary", s.alpha_stationary);
-    s.alpha_moving = r.number_or("alpha_moving", s.alpha_moving);
-    s.reacquire_after = r.integer_or("reacquire_after", s.reacquire_after);
-    s.forget_after_s = r.number_or("forget_after_s", s.forget_after_s);
-    if (r.has("kalman")) {
-      auto k = r.at("kalman");
-      s.process_noise_mm_s2 = k.number_or("process_noise_mm_s2", s.process_noise_mm_s2);
-      s.measurement_noise_mm = k.number_or("measurement_noise_mm", s.measurement_noise_mm);
-    }
-    if (s.reacquire_after < 0 || s.reacquire_after > 1000)
-      r.at("reacquire_after").fail("must be 0..1000 (frames)");
-    if (!(s.forget_after_s > 0 && s.forget_after_s <= 3600))
-      r.at("forget_after_s").fail("must be above 0 and at most 3600 (seconds)");
-    if (!(s.process_noise_mm_s2 > 0 && s.process_noise_mm_s2 <= 1e9))
-      r.at("kalman").fail("process_noise_mm_s2: must be above 0 and at most 1e9");
-    if (!(s.measurement_noise_mm > 0 && s.measurement_noise_mm <= 1e6))
-      r.at("kalman").fail("measurement_noise_mm: must be above 0 and at most 1e6");
-    if (!(s.high_bound_mm <= 1e6)) r.fail("high_bound_mm: must be at most 1e6");
-    if (!(s.low_bound_mm > 0 && s.high_bound_mm > s.low_bound_mm))
-      r.fail("bounds: need 0 < low_bound_mm < high_bound_mm");
-    if (!(s.alpha_stationary > 0 && s.alpha_stationary <= 1 && s.alpha_moving > 0 &&
-          s.alpha_moving <= 1))
-      r.fail("alpha_stationary and alpha_moving must be in (0, 1]");
-  } catch (const KeyError& e) {
-    return make_error(e.key + ": " + e.reason);
-  } catch (const Json::exception& e) {
-    return make_error(std::string("camera.smoothing: ") + e.what());
+  r.only_keys({"method", "low_bound_mm", "high_bound_mm", "alpha_stationary", "alpha_moving",
+               "reacquire_after", "forget_after_s", "kalman"});
+  s.method = r.string_or("method", s.method);
+  if (s.method != "iir" && s.method != "kalman" && s.method != "none")
+    r.at("method").fail("must be \"iir\", \"kalman\" or \"none\", not \"" + s.method + "\"");
+  s.low_bound_mm = r.number_or("low_bound_mm", s.low_bound_mm);
+  s.high_bound_mm = r.number_or("high_bound_mm", s.high_bound_mm);
+  s.alpha_stationary = r.number_or("alpha_stationary", s.alpha_stationary);
+  s.alpha_moving = r.number_or("alpha_moving", s.alpha_moving);
+  s.reacquire_after = r.integer_or("reacquire_after", s.reacquire_after);
+  s.forget_after_s = r.number_or("forget_after_s", s.forget_after_s);
+  if (r.has("kalman")) {
+    auto k = r.at("kalman");
+    k.only_keys({"process_noise_mm_s2", "measurement_noise_mm"});
+    s.process_noise_mm_s2 = k.number_or("process_noise_mm_s2", s.process_noise_mm_s2);
+    s.measurement_noise_mm = k.number_or("measurement_noise_mm", s.measurement_noise_mm);
   }
+  if (s.reacquire_after < 0 || s.reacquire_after > 1000)
+    r.at("reacquire_after").fail("must be 0..1000 (frames)");
+  if (!(s.forget_after_s > 0 && s.forget_after_s <= 3600))
+    r.at("forget_after_s").fail("must be above 0 and at most 3600 (seconds)");
+  if (!(s.process_noise_mm_s2 > 0 && s.process_noise_mm_s2 <= 1e9))
+    r.at("kalman").fail("process_noise_mm_s2: must be above 0 and at most 1e9");
+  if (!(s.measurement_noise_mm > 0 && s.measurement_noise_mm <= 1e6))
+    r.at("kalman").fail("measurement_noise_mm: must be above 0 and at most 1e6");
+  if (!(s.high_bound_mm <= 1e6)) r.fail("high_bound_mm: must be at most 1e6");
+  if (!(s.low_bound_mm > 0 && s.high_bound_mm > s.low_bound_mm))
+    r.fail("bounds: need 0 < low_bound_mm < high_bound_mm");
+  if (!(s.alpha_stationary > 0 && s.alpha_stationary <= 1 && s.alpha_moving > 0 &&
+        s.alpha_moving <= 1))
+    r.fail("alpha_stationary and alpha_moving must be in (0, 1]");
   return s;
+}
+
+Result<SmoothingSettings> SmoothingSettings::from_json(const Json& j) {
+  return parse_json<SmoothingSettings>(j, "", [](const JsonReader& root) {
+    return read_smoothing(JsonReader(root.json(), "camera.smoothing"));
+  });
 }
 
 Smoothed PartSmoother::update(int id, double x, double y, double yaw, std::int64_t t_ns) {

@@ -282,11 +282,11 @@ void ClockService::read_referee() {
     auto d = proto::decode<proto::RefereeState>(got.message.body);
     if (!d) {
       if (counters_.referee_bad_messages++ == 0)
-        spdlog::warn("referee: undecodable state dropped (counted): {}", d.error->message());
+        spdlog::warn("referee: undecodable state dropped (counted): {}", d.error().message);
       continue;
     }
     ++counters_.referee_states;
-    referee_ = std::move(*d.value);
+    referee_ = std::move(*d);
     referee_seen_mono_ = time_.mono_ns();
   }
 }

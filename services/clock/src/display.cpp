@@ -91,8 +91,8 @@ Result<proto::ClockState> read_display_datagram(std::string_view bytes,
     payload = v.payload;
   }
   auto d = proto::decode<proto::ClockState>(std::string(payload), proto::kClockDatagramMaxBytes);
-  if (!d) return make_error(d.error->message());
-  return std::move(*d.value);
+  if (!d) return make_error(d.error().message);
+  return std::move(*d);
 }
 
 DisplayView make_view(const std::optional<proto::ClockState>& latest, double age_s,

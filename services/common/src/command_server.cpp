@@ -284,16 +284,16 @@ std::string CommandServer::answer(const std::string& body, const Handler& handle
   auto decoded = proto::decode<proto::CommandRequest>(body);
   if (!decoded) {
     ++stats_.malformed;
-    reply = make_error_reply(salvage_id(body), "malformed request: " + decoded.error->message());
+    reply = make_error_reply(salvage_id(body), "malformed request: " + decoded.error().message);
   } else {
     ++stats_.requests;
     try {
-      reply = handler(*decoded.value);
+      reply = handler(*decoded);
     } catch (const std::exception& e) {
-      reply = make_error_reply(decoded.value->id, std::string("command failed: ") + e.what());
+      reply = make_error_reply(decoded->id, std::string("command failed: ") + e.what());
     }
-    reply.id = decoded.value->id;
-    if (decoded.value->command == "status" && reply.ok && reply.result.is_object())
+    reply.id = decoded->id;
+    if (decoded->command == "status" && reply.ok && reply.result.is_object())
       reply.result["auth"] = {{"mode", stats_.authenticated ? "curve" : "insecure"},
                               {"caller", caller_.name},
                               {"allowed_clients", stats_.allowed_clients}};
@@ -351,8 +351,8 @@ Result<proto::CommandReply> send_command(const std::string& endpoint,
       zmq::message_t msg;
       if (!socket.recv(msg, zmq::recv_flags::dontwait)) continue;
       auto reply = proto::decode<proto::CommandReply>(msg.to_string());
-      if (!reply) return make_error(endpoint + ": bad reply: " + reply.error->message());
-      if (reply.value->id == req.id) return *reply.value;
+      if (!reply) return make_error(endpoint + ": bad reply: " + reply.error().message);
+      if (reply->id == req.id) return *reply;
     }
     return make_error(endpoint + ": no reply within " + std::to_string(timeout.count()) +
                       " ms (server down, or the connection was refused: unknown Curve key?)");

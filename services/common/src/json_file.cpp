@@ -21,13 +21,13 @@ std::optional<std::int64_t> json_integer_in(const Json& value, std::int64_t lo, 
 
 Result<Json> load_json_file(const std::filesystem::path& path) {
   std::ifstream in(path);
-  if (!in) return make_error(path.string() + ": cannot open file");
+  if (!in) return make_error(path.string() + ": cannot open file", ErrorCode::NotFound);
   std::stringstream buffer;
   buffer << in.rdbuf();
   try {
     return Json::parse(buffer.str());
   } catch (const Json::parse_error& e) {
-    return make_error(path.string() + ": not valid JSON: " + e.what());
+    return make_error(path.string() + ": not valid JSON: " + e.what(), ErrorCode::Invalid);
   }
 }
 

@@ -44,7 +44,7 @@ std::optional<proto::MechaTagReply> MechaTagClient::receive(std::chrono::millise
       m = std::move(next);
     }
     auto reply = proto::decode<proto::MechaTagReply>(m.to_string());
-    if (reply) return *reply.value;
+    if (reply) return *reply;
     if (std::chrono::steady_clock::now() >= until) return std::nullopt;
   }
 }

@@ -76,8 +76,8 @@ class AravisGrabber : public FrameGrabber {
   std::string describe() const override { return "aravis:" + name_; }
   Result<cv::Mat> grab() override {
     if (!open_) {
-      const std::string err = source_->open();
-      if (!err.empty()) return make_error("aravis:" + name_ + ": " + err);
+      if (auto opened = source_->open(); !opened)
+        return make_error("aravis:" + name_ + ": " + opened.error().message, opened.error().code);
       open_ = true;
     }
     camera::Frame frame;

@@ -278,7 +278,7 @@ void MechaTagServer::router_loop() {
       auto r = make_reply("", "error", ++seq_);
       const auto decoded =
           proto::decode<proto::MechaTagRequest>(req->body, options_.max_message_bytes);
-      if (decoded) r.request_id = decoded.value->request_id;
+      if (decoded) r.request_id = decoded->request_id;
       r.error = "the service is stopping";
       reply_now(*req, r);
     }
@@ -312,16 +312,15 @@ void MechaTagServer::handle(const RouterRequest& from) {
       return reply_now(from, r);
     }
   }
-  proto::DecodeError err;
   const auto decoded = proto::decode<proto::MechaTagRequest>(from.body, options_.max_message_bytes);
   if (!decoded) {
     auto r = make_reply(salvage_request_id(from.body, options_.max_message_bytes), "error", ++seq_);
-    r.error = decoded.error ? decoded.error->message() : "undecodable request";
+    r.error = decoded.error().message;
     spdlog::debug("raf-mechatag: bad request: {}", *r.error);
     reply_now(from, r);
     return;
   }
-  const auto& req = *decoded.value;
+  const auto& req = *decoded;
   if (req.op == "status") return reply_now(from, status_reply(req.request_id));
   if (req.op == "configure") {
     // Robots detect; changing how every later request is answered takes an

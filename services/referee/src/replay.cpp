@@ -66,8 +66,8 @@ Result<RecordedFrame> parse_detections_line(const std::string& line) {
     doc["stamp_ns"] = stamped ? doc["t_capture_ns"] : Json(0);
   }
   auto decoded = proto::decode<proto::Detections>(doc.dump());
-  if (!decoded) return make_error(decoded.error->message());
-  out.detections = std::move(*decoded.value);
+  if (!decoded) return make_error(decoded.error().message);
+  out.detections = std::move(*decoded);
   return out;
 }
 

@@ -270,12 +270,12 @@ class RefereeService::Impl {
     const auto received = now();
     auto d = proto::decode<proto::Detections>(m.body, options_.zmq.max_message_bytes);
     if (!d) {
-      bad_.count(std::string("detections ") + proto::to_string(d.error->kind), d.error->message());
+      bad_.count(std::string("detections ") + to_string(d.error().code), d.error().message);
       return;
     }
-    auto admitted = cameras_.admit(*d.value, received);
+    auto admitted = cameras_.admit(*d, received);
     if (admitted.unknown_camera_refused) {
-      bad_.count("detections camera", "camera '" + d.value->camera_id + "': too many cameras");
+      bad_.count("detections camera", "camera '" + d->camera_id + "': too many cameras");
       return;
     }
     for (const auto& w : admitted.warnings) spdlog::warn("{}", w);
@@ -286,20 +286,20 @@ class RefereeService::Impl {
     const auto received = now();
     auto c = proto::decode<proto::ClockRun>(m.body, options_.zmq.max_message_bytes);
     if (!c) {
-      bad_.count(std::string("clock.run ") + proto::to_string(c.error->kind), c.error->message());
+      bad_.count(std::string("clock.run ") + to_string(c.error().code), c.error().message);
       return;
     }
-    if (c.value->mono_ns <= 0) {
+    if (c->mono_ns <= 0) {
       // A clock that does not send its own time: the message's receipt is its time.
-      on_clock_at(*c.value, received);
+      on_clock_at(*c, received);
       return;
     }
-    const auto decision = clock_time_.observe(received, c.value->mono_ns);
+    const auto decision = clock_time_.observe(received, c->mono_ns);
     const std::size_t drop = std::min(decision.drop_held, clock_held_.size());
     if (drop > 0) spdlog::warn("clock.run: {} message(s) with a wrong time dropped", drop);
     clock_held_.erase(clock_held_.begin(), clock_held_.begin() + static_cast<std::ptrdiff_t>(drop));
     if (decision.verdict == StampDecision::Verdict::Held) {
-      clock_held_.push_back(*c.value);
+      clock_held_.push_back(*c);
       return;
     }
     if (decision.jump_ns) {
@@ -311,7 +311,7 @@ class RefereeService::Impl {
       on_clock_at(clock_held_[i], release[i]);
     }
     clock_held_.clear();
-    on_clock_at(*c.value, decision.t_ns);
+    on_clock_at(*c, decision.t_ns);
   }
 
   // One clock message at `t_ns`, the referee's time of it.

@@ -7,14 +7,6 @@
 
 namespace raf::sim {
 
-cv::Mat CameraIntrinsics::camera_matrix() const {
-  return (cv::Mat_<double>(3, 3) << fx, 0, cx, 0, fy, cy, 0, 0, 1);
-}
-
-cv::Mat CameraIntrinsics::dist_coeffs() const {
-  return (cv::Mat_<double>(1, 5) << dist[0], dist[1], dist[2], dist[3], dist[4]);
-}
-
 cv::Vec3d CameraPose::position_mm() const {
   cv::Matx33d r;
   cv::Rodrigues(rvec, r);
@@ -36,24 +28,13 @@ CameraPose CameraPose::look_at(const cv::Vec3d& eye_mm, const cv::Vec3d& target_
   return pose;
 }
 
-std::vector<cv::Point2d> project_points(const CameraIntrinsics& intrinsics, const CameraPose& pose,
+std::vector<cv::Point2d> project_points(const Intrinsics& intrinsics, const CameraPose& pose,
                                         const std::vector<cv::Point3d>& points_mm) {
   std::vector<cv::Point2d> out;
   if (points_mm.empty()) return out;
-  cv::projectPoints(points_mm, pose.rvec, pose.tvec_mm, intrinsics.camera_matrix(),
-                    intrinsics.dist_coeffs(), out);
+  cv::projectPoints(points_mm, pose.rvec, pose.tvec_mm, camera_matrix(intrinsics),
+                    dist_coeffs(intrinsics), out);
   return out;
-}
-
-Result<CameraIntrinsics> camera_profile(const nlohmann::json& cameras_json,
-                                        const std::string& name) {
-  try {
-    JsonReader profiles = JsonReader(cameras_json, "").at("profiles");
-    if (!profiles.has(name)) return make_error("profiles: unknown camera profile '" + name + "'");
-    return read_intrinsics(profiles.at(name));
-  } catch (const KeyError& e) {
-    return make_error(e.key + ": " + e.reason);
-  }
 }
 
 }  // namespace raf::sim

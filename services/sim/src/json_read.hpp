@@ -13,8 +13,8 @@ namespace raf::sim {
 // [x, y, z]
 cv::Vec3d read_vec3(const JsonReader& r);
 // [k1, k2, p1, p2, k3]
-std::array<double, 5> read_dist(const JsonReader& r);
+std::vector<double> read_dist(const JsonReader& r);
 // {width_px, height_px, fx, fy, cx, cy} and, if present, "dist".
-CameraIntrinsics read_intrinsics(const JsonReader& r);
+Intrinsics read_intrinsics(const JsonReader& r);
 
 }  // namespace raf::sim

@@ -5,6 +5,12 @@
 
 namespace raf::sim {
 
+std::array<double, 5> lens_of(const Intrinsics& in) {
+  std::array<double, 5> k{};
+  for (std::size_t i = 0; i < k.size() && i < in.dist.size(); ++i) k[i] = in.dist[i];
+  return k;
+}
+
 cv::Vec2d distort_normalized(const std::array<double, 5>& k, const cv::Vec2d& p) {
   const double x = p[0], y = p[1];
   const double r2 = x * x + y * y;
@@ -37,15 +43,16 @@ bool undistort_normalized(const std::array<double, 5>& k, const cv::Vec2d& targe
   return cv::norm(distort_normalized(k, p) - target) < 1e-10;
 }
 
-RayGrid::RayGrid(const CameraIntrinsics& intr)
+RayGrid::RayGrid(const Intrinsics& intr)
     : intrinsics(intr), cols(intr.width + 1), rows(intr.height + 1) {
   xy.resize(std::size_t(cols) * std::size_t(rows));
+  const auto lens = lens_of(intr);
   cv::parallel_for_(cv::Range(0, rows), [&](const cv::Range& range) {
     for (int i = range.start; i < range.end; ++i) {
       for (int j = 0; j < cols; ++j) {
         const cv::Vec2d d((j - 0.5 - intr.cx) / intr.fx, (i - 0.5 - intr.cy) / intr.fy);
         cv::Vec2d u;
-        if (!undistort_normalized(intr.dist, d, u)) u = cv::Vec2d(NAN, NAN);
+        if (!undistort_normalized(lens, d, u)) u = cv::Vec2d(NAN, NAN);
         xy[std::size_t(i) * std::size_t(cols) + std::size_t(j)] =
             cv::Vec2f(float(u[0]), float(u[1]));
       }
@@ -65,8 +72,8 @@ RayGrid::RayGrid(const CameraIntrinsics& intr)
   }
 }
 
-bool RayGrid::same_camera(const CameraIntrinsics& o) const {
-  const CameraIntrinsics& c = intrinsics;
+bool RayGrid::same_camera(const Intrinsics& o) const {
+  const Intrinsics& c = intrinsics;
   return c.width == o.width && c.height == o.height && c.fx == o.fx && c.fy == o.fy &&
          c.cx == o.cx && c.cy == o.cy && c.dist == o.dist;
 }

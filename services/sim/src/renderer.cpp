@@ -325,7 +325,8 @@ std::optional<cv::Rect> image_bounds(const std::vector<cv::Vec3d>& pts, const Ca
   lo = {std::max(lo[0], grid.min_xy[0]), std::max(lo[1], grid.min_xy[1])};
   hi = {std::min(hi[0], grid.max_xy[0]), std::min(hi[1], grid.max_xy[1])};
   if (lo[0] > hi[0] || lo[1] > hi[1]) return std::nullopt;
-  const CameraIntrinsics& in = grid.intrinsics;
+  const Intrinsics& in = grid.intrinsics;
+  const auto lens = lens_of(in);
   double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
   constexpr int kSteps = 24;
   for (int k = 0; k <= kSteps; ++k) {
@@ -335,7 +336,7 @@ std::optional<cv::Rect> image_bounds(const std::vector<cv::Vec3d>& pts, const Ca
                                {lo[0], lo[1] + u * (hi[1] - lo[1])},
                                {hi[0], lo[1] + u * (hi[1] - lo[1])}};
     for (const auto& e : edge) {
-      const cv::Vec2d d = distort_normalized(in.dist, e);
+      const cv::Vec2d d = distort_normalized(lens, e);
       const double px = in.fx * d[0] + in.cx, py = in.fy * d[1] + in.cy;
       x0 = std::min(x0, px), y0 = std::min(y0, py), x1 = std::max(x1, px), y1 = std::max(y1, py);
     }
@@ -449,7 +450,7 @@ struct FieldRenderer::State {
   State(Field f, PartsConfig p)
       : field(std::move(f)), parts(std::move(p)), static_scene(field, parts) {}
 
-  std::shared_ptr<const RayGrid> grid_for(const CameraIntrinsics& in) {
+  std::shared_ptr<const RayGrid> grid_for(const Intrinsics& in) {
     std::lock_guard lock(mutex);
     if (!grid || !grid->same_camera(in)) {
       grid = std::make_shared<const RayGrid>(in);
@@ -480,7 +481,7 @@ bool point_seen(const Scene& scene, const cv::Vec3d& eye, const cv::Vec3d& p, co
   return hit.t > 1 - tolerance;
 }
 
-bool inside_image(const std::array<cv::Point2d, 4>& corners, const CameraIntrinsics& in) {
+bool inside_image(const std::array<cv::Point2d, 4>& corners, const Intrinsics& in) {
   for (const auto& c : corners)
     if (!(c.x >= 0 && c.y >= 0 && c.x <= in.width - 1 && c.y <= in.height - 1)) return false;
   return true;
@@ -546,7 +547,7 @@ std::optional<cv::Rect> object_bounds(const Scene& scene, std::size_t object,
                       pose, grid);
 }
 
-std::array<cv::Point2d, 4> project4(const CameraIntrinsics& in, const CameraPose& pose,
+std::array<cv::Point2d, 4> project4(const Intrinsics& in, const CameraPose& pose,
                                     const std::array<cv::Vec3d, 4>& c3) {
   std::vector<cv::Point3d> pts;
   for (const auto& c : c3) pts.emplace_back(c[0], c[1], c[2]);

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "json_read.hpp"
+#include "raf/camera_profiles.hpp"
 #include "raf/json_file.hpp"
 #include "scenario_impl.hpp"
 
@@ -85,12 +86,14 @@ double positive_up_to(const JsonReader& r, const std::string& key, double fallba
   return v;
 }
 
-CameraIntrinsics parse_intrinsics(const JsonReader& cam, const Context& ctx) {
-  CameraIntrinsics c;
+Intrinsics parse_intrinsics(const JsonReader& cam, const Context& ctx) {
+  Intrinsics c;
   if (cam.has("profile")) {
-    auto p = camera_profile(ctx.cameras, cam.string("profile"));
+    auto p = raf::camera_profile(ctx.cameras, cam.string("profile"));
     if (!p) cam.at("profile").fail(p.error().message);
-    c = *p;
+    if (!p->intrinsics)
+      cam.at("profile").fail("camera profile '" + p->name + "' has no intrinsics");
+    c = *p->intrinsics;
     if (cam.has("dist")) c.dist = read_dist(cam.at("dist"));
   } else {
     c = read_intrinsics(cam);
@@ -305,7 +308,7 @@ Photometry realistic_photometry() {
 }
 
 // "glare": [{"x_px", "y_px", "sigma_px", "gain"}], centres inside the image.
-std::vector<GlareSpot> parse_glare(const JsonReader& r, const CameraIntrinsics& in) {
+std::vector<GlareSpot> parse_glare(const JsonReader& r, const Intrinsics& in) {
   std::vector<GlareSpot> out;
   if (!r.has("glare")) return out;
   JsonReader list = r.at("glare");
@@ -323,7 +326,7 @@ std::vector<GlareSpot> parse_glare(const JsonReader& r, const CameraIntrinsics& 
   return out;
 }
 
-Photometry parse_photometry(const JsonReader& root, const CameraIntrinsics& in, double fps) {
+Photometry parse_photometry(const JsonReader& root, const Intrinsics& in, double fps) {
   if (!root.has("photometry")) return realistic_photometry();
   JsonReader r = root.at("photometry");
   if (r.json().is_string()) {
@@ -454,7 +457,7 @@ std::string Scenario::image_format() const {
 int Scenario::jpeg_quality() const {
   return impl_->jpeg_quality;
 }
-CameraIntrinsics Scenario::intrinsics() const {
+Intrinsics Scenario::intrinsics() const {
   return impl_->intrinsics;
 }
 

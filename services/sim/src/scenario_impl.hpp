@@ -104,7 +104,7 @@ struct Photometry {
 
 struct Scenario::Impl {
   std::string name;
-  CameraIntrinsics intrinsics;
+  Intrinsics intrinsics;
   Track<6> camera;  // eye xyz, target xyz (mm)
   std::vector<PartTrack> parts;
   std::vector<ClutterTrack> clutter;

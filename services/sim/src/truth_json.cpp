@@ -2,6 +2,7 @@
 #include "json_read.hpp"
 #include "raf/json_file.hpp"
 #include "raf/sim/field_sim.hpp"
+#include "raygrid.hpp"
 
 namespace raf::sim {
 
@@ -71,7 +72,7 @@ FrameTruth parse_truth(const JsonReader& r) {
 }  // namespace
 
 nlohmann::json to_json(const FrameTruth& truth) {
-  const CameraIntrinsics& in = truth.intrinsics;
+  const Intrinsics& in = truth.intrinsics;
   const cv::Vec3d pos = truth.camera.position_mm();
   Json j = {
       {"schema", "raf.sim.truth/1"},
@@ -84,7 +85,7 @@ nlohmann::json to_json(const FrameTruth& truth) {
         {"fy", in.fy},
         {"cx", in.cx},
         {"cy", in.cy},
-        {"dist", {in.dist[0], in.dist[1], in.dist[2], in.dist[3], in.dist[4]}}}},
+        {"dist", lens_of(in)}}},
       {"camera",
        {{"rvec", {truth.camera.rvec[0], truth.camera.rvec[1], truth.camera.rvec[2]}},
         {"tvec_mm", {truth.camera.tvec_mm[0], truth.camera.tvec_mm[1], truth.camera.tvec_mm[2]}},

@@ -64,11 +64,11 @@ std::vector<Update> decode_into(LiveView& view, Source source, const std::string
                                 std::size_t max_bytes, Apply&& apply) {
   auto decoded = proto::decode<T>(body, max_bytes);
   if (!decoded) {
-    view.on_bad_message(source, decoded.error->message());
-    log_bad_once(to_string(source), decoded.error->message());
+    view.on_bad_message(source, decoded.error().message);
+    log_bad_once(to_string(source), decoded.error().message);
     return {};
   }
-  return apply(*decoded.value);
+  return apply(*decoded);
 }
 
 }  // namespace

@@ -39,16 +39,10 @@ using Json = nlohmann::json;
 // Default ceiling for one message; sockets set the same as ZMQ_MAXMSGSIZE.
 inline constexpr std::size_t kDefaultMaxBytes = 8 * 1024 * 1024;
 
-// What went wrong, in the form "field: reason" (field is a dotted path, or
-// "(message)" when the whole message is at fault).
-struct DecodeError {
-  enum class Kind { Oversized, NotJson, WrongSchema, Invalid };
-  Kind kind = Kind::Invalid;
-  std::string field;
-  std::string reason;
-  std::string message() const { return field + ": " + reason; }
-};
-const char* to_string(DecodeError::Kind kind);
+// A message that does not decode is an Error whose message is
+// "field: reason" (field is a dotted path, or "(message)" when the whole
+// message is at fault) and whose code is TooLarge (over the size limit) or
+// Invalid (not JSON, another schema, a field the schema refuses).
 
 // "raf.detections/1" -> name "raf.detections", major 1.
 struct SchemaId {
@@ -62,13 +56,13 @@ std::vector<std::string> schema_names();
 // The schema document, e.g. for "raf.detections/1".
 const Json* schema_document(const std::string& schema_id);
 
-// Validates a parsed document against the named schema; nullopt when valid.
-std::optional<DecodeError> validate(const Json& doc, const SchemaId& expected);
+// Validates a parsed document against the named schema.
+raf::Status validate(const Json& doc, const SchemaId& expected);
 
 // Parses bytes and validates them: size, JSON, schema name and major version,
 // then the schema itself.
 raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& expected,
-                                     std::size_t max_bytes, DecodeError* error_out = nullptr);
+                                     std::size_t max_bytes = kDefaultMaxBytes);
 
 // Reads just the "schema" field, for routing a message before decoding it.
 std::optional<SchemaId> peek_schema(const Json& doc);
@@ -76,38 +70,22 @@ std::optional<SchemaId> peek_schema(const Json& doc);
 // Every integer of `original` that the typed value kept (`reencoded` is the
 // value encoded again): nlohmann's get<int>() truncates 4294967297 to 1, so
 // a number the struct's field cannot hold must be an error, not a wrap.
-// nullopt when every integer survived.
-std::optional<DecodeError> integers_out_of_range(const Json& original, const Json& reencoded);
+// Ok when every integer survived.
+raf::Status integers_kept(const Json& original, const Json& reencoded);
 
 // Typed decode: T must have `static inline const SchemaId kSchema` and
 // nlohmann from_json/to_json.
 template <class T>
-struct Decoded {
-  std::optional<T> value;
-  std::optional<DecodeError> error;
-  explicit operator bool() const { return value.has_value(); }
-};
-
-template <class T>
-Decoded<T> decode(std::string_view bytes, std::size_t max_bytes = kDefaultMaxBytes) {
-  Decoded<T> out;
-  DecodeError err;
-  auto doc = parse_and_validate(bytes, T::kSchema, max_bytes, &err);
-  if (!doc) {
-    out.error = err;
-    return out;
-  }
+raf::Result<T> decode(std::string_view bytes, std::size_t max_bytes = kDefaultMaxBytes) {
+  auto doc = parse_and_validate(bytes, T::kSchema, max_bytes);
+  if (!doc) return doc.error();
   try {
-    out.value = doc->template get<T>();
-    if (auto err = integers_out_of_range(*doc, Json(*out.value))) {
-      out.value.reset();
-      out.error = err;
-    }
+    T value = doc->template get<T>();
+    if (auto kept = integers_kept(*doc, Json(value)); !kept) return kept.error();
+    return value;
   } catch (const Json::exception& e) {
-    out.value.reset();
-    out.error = DecodeError{DecodeError::Kind::Invalid, "(message)", e.what()};
+    return raf::make_error(std::string("(message): ") + e.what(), raf::ErrorCode::Invalid);
   }
-  return out;
 }
 
 template <class T>

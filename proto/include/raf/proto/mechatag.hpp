@@ -5,7 +5,25 @@
 #include <array>
 #include <vector>
 
+#include "raf/intrinsics.hpp"
 #include "raf/proto/codec.hpp"
+
+namespace raf {
+
+// Found by argument-dependent lookup wherever a message holds an Intrinsics.
+inline void to_json(nlohmann::json& j, const Intrinsics& k) {
+  j = {{"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}, {"dist", k.dist}};
+}
+inline void from_json(const nlohmann::json& j, Intrinsics& k) {
+  k = Intrinsics{};
+  k.fx = j.value("fx", 0.0);
+  k.fy = j.value("fy", 0.0);
+  k.cx = j.value("cx", 0.0);
+  k.cy = j.value("cy", 0.0);
+  k.dist = j.value("dist", std::vector<double>{});
+}
+
+}  // namespace raf
 
 namespace raf::proto {
 
@@ -17,11 +35,9 @@ struct ImagePayload {
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(ImagePayload, encoding, width, height, data_b64)
 
-struct Intrinsics {
-  double fx = 0, fy = 0, cx = 0, cy = 0;
-  std::vector<double> dist;
-};
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Intrinsics, fx, fy, cx, cy, dist)
+// The camera model on the wire is the one raf::Intrinsics, as fx, fy, cx, cy
+// and dist: the request's image gives the size (to_json / from_json below).
+using Intrinsics = raf::Intrinsics;
 
 struct MechaTagRequest {
   static inline const SchemaId kSchema{"raf.mechatag.request", 1};

@@ -74,9 +74,10 @@ Result<T> parse_json(const Json& document, const std::string& where, Fn&& parse)
   try {
     return parse(JsonReader(document, ""));
   } catch (const KeyError& e) {
-    return make_error(prefix + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason);
+    return make_error(prefix + (e.key.empty() ? "(top level)" : e.key) + ": " + e.reason,
+                      ErrorCode::Invalid);
   } catch (const Json::exception& e) {
-    return make_error(prefix + e.what());
+    return make_error(prefix + e.what(), ErrorCode::Invalid);
   }
 }
 

@@ -8,9 +8,48 @@
 
 namespace raf {
 
+// What kind of failure: a main chooses its exit code from it, a caller
+// tells "try again" from "fix the input". The message says what to do.
+enum class ErrorCode {
+  Failed,       // an operation did not succeed (the message says why)
+  Config,       // a configuration file or option is wrong: fix it and restart
+  Invalid,      // an input (a message, a request, a file's content) is malformed
+  NotFound,     // a file, a camera, an id that does not exist
+  Unavailable,  // a device or peer that may come back: retry
+  TooLarge,     // an input over its limit
+  Refused,      // not allowed (a key, a role)
+};
+
 struct Error {
   std::string message;
+  ErrorCode code = ErrorCode::Failed;
 };
+
+inline const char* to_string(ErrorCode code) {
+  switch (code) {
+    case ErrorCode::Failed:
+      return "failed";
+    case ErrorCode::Config:
+      return "config";
+    case ErrorCode::Invalid:
+      return "invalid";
+    case ErrorCode::NotFound:
+      return "not_found";
+    case ErrorCode::Unavailable:
+      return "unavailable";
+    case ErrorCode::TooLarge:
+      return "too_large";
+    case ErrorCode::Refused:
+      return "refused";
+  }
+  return "failed";
+}
+
+// The process exit code for an error that ends a main: 2 for what the
+// operator must fix in the configuration or the command line, else 1.
+inline int exit_code(const Error& e) {
+  return e.code == ErrorCode::Config ? 2 : 1;
+}
 
 template <class T>
 class [[nodiscard]] Result {
@@ -39,8 +78,8 @@ class [[nodiscard]] Result {
 struct Ok {};
 using Status = Result<Ok>;
 
-inline Error make_error(std::string message) {
-  return Error{std::move(message)};
+inline Error make_error(std::string message, ErrorCode code = ErrorCode::Failed) {
+  return Error{std::move(message), code};
 }
 
 }  // namespace raf

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "raf/camera/intrinsics.hpp"
+#include "raf/intrinsics_cv.hpp"
 #include "raf/result.hpp"
 
 namespace raf::camera {

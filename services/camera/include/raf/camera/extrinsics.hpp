@@ -5,9 +5,9 @@
 #include <optional>
 #include <vector>
 
-#include "raf/camera/intrinsics.hpp"
 #include "raf/camera/marker_detector.hpp"
 #include "raf/field.hpp"
+#include "raf/intrinsics_cv.hpp"
 
 namespace raf::camera {
 

@@ -7,7 +7,8 @@
 #include <optional>
 #include <string>
 
-#include "raf/camera/intrinsics.hpp"
+#include "raf/intrinsics_cv.hpp"
+#include "raf/result.hpp"
 
 namespace raf::camera {
 
@@ -30,8 +31,8 @@ class FrameSource {
  public:
   virtual ~FrameSource() = default;
   virtual std::string describe() const = 0;
-  // Opens (or reopens after a failure); an error message or empty on success.
-  virtual std::string open() = 0;
+  // Opens (or reopens after a failure); the error says what to do about it.
+  virtual Status open() = 0;
   // Waits at most timeout_ms.
   virtual ReadStatus read(Frame& frame, int timeout_ms) = 0;
   virtual std::string error() const { return error_; }

@@ -8,7 +8,7 @@
 #include <string>
 
 #include "raf/camera/calibration.hpp"
-#include "raf/camera/intrinsics.hpp"
+#include "raf/intrinsics_cv.hpp"
 #include "raf/result.hpp"
 
 namespace raf::camera {

@@ -5,7 +5,7 @@
 #include <opencv2/core.hpp>
 #include <optional>
 
-#include "raf/camera/intrinsics.hpp"
+#include "raf/intrinsics_cv.hpp"
 
 namespace raf::camera {
 

@@ -8,10 +8,10 @@
 #include <string>
 
 #include "raf/camera/extrinsics.hpp"
-#include "raf/camera/intrinsics.hpp"
 #include "raf/camera/marker_detector.hpp"
 #include "raf/camera/smoothing.hpp"
 #include "raf/field.hpp"
+#include "raf/intrinsics_cv.hpp"
 #include "raf/proto/detections.hpp"
 
 namespace raf::camera {

@@ -33,6 +33,9 @@ struct SmoothingSettings {
   static Result<SmoothingSettings> from_json(const Json& j);
 };
 
+// camera.smoothing, strictly (unknown keys refused); throws KeyError.
+SmoothingSettings read_smoothing(const JsonReader& r);
+
 struct Smoothed {
   double x = 0, y = 0, yaw_deg = 0;
   std::string state;  // "new", "stationary", "moving", "invalid", "raw"

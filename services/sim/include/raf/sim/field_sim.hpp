@@ -14,19 +14,10 @@
 #include <vector>
 
 #include "raf/field.hpp"
+#include "raf/intrinsics_cv.hpp"
 #include "raf/result.hpp"
 
 namespace raf::sim {
-
-// OpenCV pinhole camera with distortion (k1, k2, p1, p2, k3).
-struct CameraIntrinsics {
-  int width = 1640;  // pixels
-  int height = 1232;
-  double fx = 1357.1, fy = 1357.1, cx = 820, cy = 616;
-  std::array<double, 5> dist{};
-  cv::Mat camera_matrix() const;  // 3x3 CV_64F
-  cv::Mat dist_coeffs() const;    // 1x5 CV_64F
-};
 
 // Camera extrinsics: x_cam = R * x_field + t (OpenCV's convention, mm).
 struct CameraPose {
@@ -58,7 +49,7 @@ struct MarkerTruth {
 struct FrameTruth {
   std::int64_t frame = 0;
   std::int64_t t_capture_ns = 0;  // scenario time since its start
-  CameraIntrinsics intrinsics;
+  Intrinsics intrinsics;
   CameraPose camera;
   std::vector<PartTruth> parts;
   std::vector<MarkerTruth> markers;
@@ -66,12 +57,8 @@ struct FrameTruth {
 nlohmann::json to_json(const FrameTruth& truth);
 Result<FrameTruth> frame_truth_from_json(const nlohmann::json& j);
 
-// Intrinsics of a named profile of config/cameras.json ("pi-v2-full", ...).
-Result<CameraIntrinsics> camera_profile(const nlohmann::json& cameras_json,
-                                        const std::string& name);
-
 // Projects field points (mm) with OpenCV's model (cv::projectPoints).
-std::vector<cv::Point2d> project_points(const CameraIntrinsics& intrinsics, const CameraPose& pose,
+std::vector<cv::Point2d> project_points(const Intrinsics& intrinsics, const CameraPose& pose,
                                         const std::vector<cv::Point3d>& points_mm);
 
 struct SimFrame {
@@ -100,7 +87,7 @@ class Scenario {
   std::int64_t t_capture_ns(std::int64_t frame_index) const;
   std::string image_format() const;  // "png" or "jpg"
   int jpeg_quality() const;          // for image_format() == "jpg"
-  CameraIntrinsics intrinsics() const;
+  Intrinsics intrinsics() const;
   const nlohmann::json& json() const { return json_; }
   struct Impl;
   std::shared_ptr<const Impl> impl() const { return impl_; }
