@@ -275,4 +275,37 @@ TEST(DetectorConfig, OverridesAreCheckedAndNamed) {
   EXPECT_FALSE(mechatag::parse_mechatag_config(bad, "x").ok());
 }
 
+// Every key of the file is one the service reads: a misspelt or a removed key
+// is refused by name, never a setting that silently does nothing.
+TEST(DetectorConfig, StrictKeysNamedInTheError) {
+  Fixture f;
+  EXPECT_DOUBLE_EQ(f.config.marker.drill_point_deg, 118.0);
+  auto refused = [&](Json doc, const std::string& name) {
+    const auto r = mechatag::parse_mechatag_config(doc, "mechatag.json");
+    EXPECT_FALSE(r.ok()) << name;
+    if (!r.ok()) {
+      EXPECT_NE(r.error().message.find(name), std::string::npos) << r.error().message;
+      EXPECT_NE(r.error().message.find("mechatag.json"), std::string::npos) << r.error().message;
+    }
+  };
+  auto removed = f.doc;
+  removed["camera"]["pixel_um"] = 5.86;
+  refused(removed, "camera.pixel_um");
+  auto misspelt = f.doc;
+  misspelt["marker"]["spacing"] = 15.0;
+  refused(misspelt, "marker.spacing");
+  auto top = f.doc;
+  top["detectors"] = Json::object();
+  refused(top, "detectors");
+  auto hole = f.doc;
+  hole["marker"]["holes"][0]["diameter"] = 8.0;
+  refused(hole, "marker.holes[0].diameter");
+  auto cone = f.doc;
+  cone["marker"]["drill_point_deg"] = 0.0;
+  refused(cone, "marker.drill_point_deg");
+  auto typed = f.doc;
+  typed["camera"]["focal_px"] = "2048";
+  refused(typed, "camera.focal_px");
+}
+
 }  // namespace

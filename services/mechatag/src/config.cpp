@@ -101,12 +101,14 @@ const std::map<std::string, ParamField>& param_fields() {
        field<double>(&P::rim_low_contrast_factor, [](double v) { return v >= 1 && v <= 10; })},
       {"rim_face_knee", field<bool>(&P::rim_face_knee, [](bool) { return true; })},
       {"rim_knee_min_snr", field<double>(&P::rim_knee_min_snr, nonneg)},
+      {"rim_faint_smoothing", field<bool>(&P::rim_faint_smoothing, [](bool) { return true; })},
       {"rays_first", field<bool>(&P::rays_first, [](bool) { return true; })},
       {"min_rim_coverage", field<double>(&P::min_rim_coverage, unit)},
       {"max_rim_rms_px", field<double>(&P::max_rim_rms_px, pos)},
       {"max_pose_rms_px", field<double>(&P::max_pose_rms_px, pos)},
       {"max_size_error", field<double>(&P::max_size_error, pos)},
       {"max_roundness", field<double>(&P::max_roundness, pos)},
+      {"max_centre_disagreement_px", field<double>(&P::max_centre_disagreement_px, pos)},
       {"min_confidence", field<double>(&P::min_confidence, unit)},
   };
   return fields;
@@ -139,42 +141,80 @@ Result<DetectorParams> apply_fields(DetectorParams p, const Json& changes,
 
 }  // namespace
 
-Result<MechaTagConfig> parse_mechatag_config(const Json& doc, const std::string& where) {
-  MechaTagConfig c;
-  try {
-    const JsonReader root(doc, "");
-    const auto marker = root.at("marker");
-    const auto holes = marker.at("holes");
-    if (holes.size() != 2) holes.fail("expected two holes");
-    for (std::size_t i = 0; i < 2; ++i) {
-      HoleSpec h{holes.at(i).string("role"), holes.at(i).number("diameter_mm")};
-      if (h.diameter_mm <= 0) holes.at(i).fail("diameter_mm must be > 0");
-      c.marker.holes.push_back(h);
-    }
-    std::sort(c.marker.holes.begin(), c.marker.holes.end(),
-              [](const HoleSpec& a, const HoleSpec& b) { return a.diameter_mm < b.diameter_mm; });
-    if (c.marker.holes[0].diameter_mm == c.marker.holes[1].diameter_mm)
-      holes.fail("the two holes must differ in diameter (their identity is the code)");
-    c.marker.spacing_mm = marker.number("spacing_mm");
-    c.marker.depth_mm = marker.number_or("depth_mm", 3.0);
-    if (c.marker.spacing_mm <= (c.marker.holes[0].diameter_mm + c.marker.holes[1].diameter_mm) / 2)
-      marker.fail("spacing_mm: the holes overlap");
-    if (root.has("camera")) {
-      const auto cam = root.at("camera");
-      c.camera.width_px = cam.integer_or("width_px", c.camera.width_px);
-      c.camera.height_px = cam.integer_or("height_px", c.camera.height_px);
-      c.camera.focal_px = cam.number_or("focal_px", c.camera.focal_px);
-      c.camera.working_distance_mm = cam.number_or("working_distance_mm", 150.0);
-    }
-  } catch (const KeyError& e) {
-    return make_error(where + ": " + e.key + ": " + e.reason);
+namespace {
+
+// A key a former config had: refused by name with where its setting went.
+void refuse_removed(const JsonReader& r, const char* key, const char* why) {
+  if (r.has(key)) r.at(key).fail(std::string("removed: ") + why);
+}
+
+MarkerSpec parse_marker(const JsonReader& marker) {
+  marker.only_keys({"holes", "spacing_mm", "depth_mm", "drill_point_deg"});
+  MarkerSpec m;
+  const auto holes = marker.at("holes");
+  if (holes.size() != 2) holes.fail("expected two holes");
+  for (std::size_t i = 0; i < 2; ++i) {
+    const auto hole = holes.at(i);
+    hole.only_keys({"role", "diameter_mm"});
+    HoleSpec h{hole.string("role"), hole.number("diameter_mm")};
+    if (!(h.diameter_mm > 0)) hole.at("diameter_mm").fail("must be > 0");
+    m.holes.push_back(h);
   }
+  std::sort(m.holes.begin(), m.holes.end(),
+            [](const HoleSpec& a, const HoleSpec& b) { return a.diameter_mm < b.diameter_mm; });
+  if (m.holes[0].diameter_mm == m.holes[1].diameter_mm)
+    holes.fail("the two holes must differ in diameter (their identity is the code)");
+  if (m.holes[0].role == m.holes[1].role) holes.fail("the two holes need different roles");
+  m.spacing_mm = marker.number("spacing_mm");
+  if (m.spacing_mm <= (m.holes[0].diameter_mm + m.holes[1].diameter_mm) / 2)
+    marker.at("spacing_mm").fail("the holes overlap");
+  m.depth_mm = marker.number_or("depth_mm", m.depth_mm);
+  if (!(m.depth_mm >= 0 && m.depth_mm <= 100)) marker.at("depth_mm").fail("expected 0..100 mm");
+  m.drill_point_deg = marker.number_or("drill_point_deg", m.drill_point_deg);
+  if (!(m.drill_point_deg > 0 && m.drill_point_deg <= 180))
+    marker.at("drill_point_deg").fail("expected a full cone angle in (0, 180] degrees");
+  return m;
+}
+
+CameraDefaults parse_camera(const JsonReader& cam) {
+  refuse_removed(cam, "pixel_um", "nothing used it; the lens is focal_px (pixels)");
+  cam.only_keys({"model", "width_px", "height_px", "focal_px", "working_distance_mm"});
+  CameraDefaults c;
+  (void)cam.string_or("model", "");  // a label for people; must be text
+  c.width_px = cam.integer_or("width_px", c.width_px);
+  c.height_px = cam.integer_or("height_px", c.height_px);
+  if (c.width_px < 16 || c.width_px > 16384) cam.at("width_px").fail("expected 16..16384");
+  if (c.height_px < 16 || c.height_px > 16384) cam.at("height_px").fail("expected 16..16384");
+  c.focal_px = cam.number_or("focal_px", c.focal_px);
+  if (!(c.focal_px > 0 && c.focal_px < 1e6)) cam.at("focal_px").fail("expected > 0");
+  c.working_distance_mm = cam.number_or("working_distance_mm", c.working_distance_mm);
+  if (!(c.working_distance_mm > 0 && c.working_distance_mm < 1e5))
+    cam.at("working_distance_mm").fail("expected > 0");
+  return c;
+}
+
+}  // namespace
+
+// Strict: every key is known (a misspelt one must not be a setting that
+// silently does nothing), and the errors name the key.
+Result<MechaTagConfig> parse_mechatag_config(const Json& doc, const std::string& where) {
+  auto parsed = parse_json<MechaTagConfig>(doc, where, [](const JsonReader& root) {
+    root.only_keys({"schema", "source", "marker", "camera", "detector"});
+    if (root.has("schema") && root.string("schema") != "raf.mechatag/1")
+      root.at("schema").fail("expected \"raf.mechatag/1\"");
+    (void)root.string_or("source", "");
+    MechaTagConfig c;
+    c.marker = parse_marker(root.at("marker"));
+    if (root.has("camera")) c.camera = parse_camera(root.at("camera"));
+    return c;
+  });
+  if (!parsed) return parsed;
   if (doc.contains("detector")) {
     auto p = apply_fields(DetectorParams{}, doc.at("detector"), where + ": detector");
     if (!p) return p.error();
-    c.detector = *p;
+    parsed->detector = *p;
   }
-  return c;
+  return parsed;
 }
 
 Result<MechaTagConfig> load_mechatag_config(const std::filesystem::path& file) {

@@ -439,9 +439,18 @@ double bend_noise_factor(double sigma_r, double sigma_t) {
 // third of the ray's strongest: beyond the top rim lies only the face, while
 // inside it a wall, a cone's ring or a crescent of shade may make edges of
 // either polarity.
+// A hole's state across its passes: the image's noise round it, measured on
+// the first pass, and the smoothing along the rim its later passes take.
+struct RayState {
+  double noise_sigma = 0;
+  std::optional<double> tangential_sigma_px;
+};
+
 std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipseParams& e,
-                                            double band, const DetectorParams& p,
-                                            double& noise_sigma) {
+                                            double band, const DetectorParams& p, RayState& state) {
+  double& noise_sigma = state.noise_sigma;
+  const bool first_pass = !state.tangential_sigma_px.has_value();
+  const double sigma_t = state.tangential_sigma_px.value_or(p.rim_tangential_sigma_px);
   constexpr double kStep = 0.5;
   const double reach = e.a * (1 + band) + 4;
   const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(std::floor(e.center.x - reach)),
@@ -470,19 +479,39 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
   cv::Mat polar;
   cv::remap(roi, polar, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
   // Rays wrap round: pad the angle axis from the other end before smoothing.
-  const int pad = static_cast<int>(std::ceil(3 * p.rim_tangential_sigma_px)) + 1;
+  const int pad = static_cast<int>(std::ceil(3 * sigma_t)) + 1;
   cv::Mat padded;
   cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
-  cv::GaussianBlur(padded, padded, cv::Size(0, 0), p.rim_radial_sigma_px / kStep,
-                   p.rim_tangential_sigma_px, cv::BORDER_REPLICATE);
+  cv::GaussianBlur(padded, padded, cv::Size(0, 0), p.rim_radial_sigma_px / kStep, sigma_t,
+                   cv::BORDER_REPLICATE);
   polar = padded.rowRange(pad, pad + rays);
   // The image's noise round the hole, measured once per hole (its first pass).
   if (noise_sigma <= 0) noise_sigma = image_noise_sigma(roi);
   const double threshold =
-      p.rim_noise_k * noise_sigma *
-      derivative_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
-  const double bend_threshold = p.rim_noise_k * noise_sigma *
-                                bend_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
+      p.rim_noise_k * noise_sigma * derivative_noise_factor(p.rim_radial_sigma_px, sigma_t);
+  const double bend_threshold =
+      p.rim_noise_k * noise_sigma * bend_noise_factor(p.rim_radial_sigma_px, sigma_t);
+  // A faint edge (rim_faint_smoothing): on most rays of the seed's wide band
+  // the strongest derivative is below the level where the edge's shape can be
+  // told from noise (rim_knee_min_snr times the floor). The noise of a
+  // derivative falls as the root of the smoothing along the rim, and that
+  // smoothing costs nothing on a rim the rays cross at right angles (the
+  // passes re-centre the rays, so the rim is a straight line in the polar
+  // image) as long as it spans a short arc: the later passes smooth
+  // rim_low_contrast_factor times as much, at most a sixth of a radian.
+  if (first_pass) {
+    int weak = 0;
+    for (int i = 0; i < rays; ++i) {
+      const float* row = polar.ptr<float>(i);
+      double strongest = 0;
+      for (int j = 1; j + 1 < samples; ++j)
+        strongest = std::max(strongest, std::abs(row[j + 1] - row[j - 1]) / (2 * kStep));
+      if (strongest < p.rim_knee_min_snr * threshold) ++weak;
+    }
+    const bool faint = p.rim_faint_smoothing && 2 * weak > rays;
+    state.tangential_sigma_px =
+        faint ? std::max(sigma_t, std::min(sigma_t * p.rim_low_contrast_factor, e.a / 6)) : sigma_t;
+  }
   // Per ray: the outermost edge (or, with rim_face_knee, where the face ends
   // on it), as a distance along the ray.
   std::vector<int> ray_of;
@@ -561,9 +590,10 @@ std::optional<RefinedHole> refine_hole_on_rays(const cv::Mat& gray, EllipseParam
                                                const DetectorParams& p) {
   std::optional<RobustEllipseFit> fit;
   std::vector<cv::Point2d> rim;
-  double band = 0.25, noise = 0;
+  double band = 0.25;
+  RayState state;
   for (int pass = 0; pass <= p.refine_passes + 1; ++pass) {
-    rim = rim_points_on_rays(gray, e, band, p, noise);
+    rim = rim_points_on_rays(gray, e, band, p, state);
     if (rim.size() < 16) return std::nullopt;
     fit = fit_ellipse_robust(rim, p.robust_k);
     if (!fit || fit->ellipse.b < 3) return std::nullopt;
@@ -964,6 +994,18 @@ Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2
   }
   v.check(std::abs(cv::norm(centres[1] - centres[0]) / marker.spacing_mm - 1), p.max_size_error,
           "hole spacing on the plate, relative error");
+  // Each reported centre against the pose's image of that hole's centre: the
+  // two circles of known sizes and spacing have four measurements more than
+  // the pose has freedoms, so a rim pulled off (half of it on a wall's edge,
+  // a shade's) shows as a centre the pose cannot place there.
+  const cv::Matx33d R = pose.R();
+  for (int h = 0; h < 2; ++h) {
+    const double x = (h == 0 ? -0.5 : 0.5) * marker.spacing_mm;
+    const cv::Vec3d c = k->K * (R * cv::Vec3d(x, 0, 0) + pose.tvec_mm);
+    const cv::Point2d at = redistort({c[0] / c[2], c[1] / c[2]}, *k);
+    v.check(cv::norm(at - r.holes[h].center_px), p.max_centre_disagreement_px,
+            r.holes[h].role + " hole: centre against the pose's image of it", " px");
+  }
   return v;
 }
 

@@ -20,6 +20,10 @@ struct MarkerSpec {
   std::vector<HoleSpec> holes;  // [small, large] after loading (sorted by diameter)
   double spacing_mm = 15;
   double depth_mm = 3;
+  // The full angle of a blind hole's drill-point cone (118 for a twist
+  // drill): the plate simulator renders the cone with it. The detector finds
+  // the top rim, which the cone does not change.
+  double drill_point_deg = 118;
   const HoleSpec& small() const { return holes[0]; }
   const HoleSpec& large() const { return holes[1]; }
 };
@@ -103,6 +107,11 @@ struct DetectorParams {
   // quartile over the hole's rays: rays where nothing merges).
   bool rim_face_knee = true;
   double rim_knee_min_snr = 3.0;
+  // A hole whose edge is below rim_knee_min_snr times the noise floor on most
+  // rays of its seed's band (a faint grey disc, a shaded blind hole) is
+  // smoothed along the rim rim_low_contrast_factor times as much in its later
+  // passes (at most a sixth of a radian of arc).
+  bool rim_faint_smoothing = true;
   // The rims along rays from the loop's pair first; the contour rims (with
   // the wall-aware pose) only when those fail the checks.
   bool rays_first = true;
@@ -112,7 +121,11 @@ struct DetectorParams {
   double max_pose_rms_px = 0.6;   // both rims against the circles of the pose
   double max_size_error = 0.03;   // rim radius and spacing on the plate, relative
   double max_roundness = 0.02;    // rms radius spread on the plate / radius
-  double min_confidence = 0.1;    // the least margin of the checks a reply needs
+  // Each reported centre against the pose's image of that hole's centre (the
+  // pose has six freedoms, the two rims ten measurements): half the 2 px
+  // within which an answer counts as right.
+  double max_centre_disagreement_px = 1.0;
+  double min_confidence = 0.1;  // the least margin of the checks a reply needs
 };
 
 struct MechaTagConfig {
