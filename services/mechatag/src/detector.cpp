@@ -618,6 +618,77 @@ EllipseParams circle(cv::Point2d c, double r) {
   return e;
 }
 
+// The grey level at a sub-pixel point (bilinear; the border replicated).
+double sample_at(const cv::Mat& f32, double x, double y) {
+  x = std::clamp(x, 0.0, f32.cols - 1.001);
+  y = std::clamp(y, 0.0, f32.rows - 1.001);
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  const double fx = x - x0, fy = y - y0;
+  const float* r0 = f32.ptr<float>(y0);
+  const float* r1 = f32.ptr<float>(y0 + 1);
+  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
+         fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
+}
+
+// A circle's edge contrast: the mean over its circumference of the grey one
+// pixel outside less one pixel inside (signed: a hole in a face is darker).
+double ring_contrast(const cv::Mat& f32, cv::Point2d c, double r) {
+  constexpr int kPoints = 64;
+  double sum = 0;
+  for (int k = 0; k < kPoints; ++k) {
+    const double t = 2 * CV_PI * k / kPoints, cx = std::cos(t), cy = std::sin(t);
+    sum += sample_at(f32, c.x + (r + 1) * cx, c.y + (r + 1) * cy) -
+           sample_at(f32, c.x + (r - 1) * cx, c.y + (r - 1) * cy);
+  }
+  return sum / kPoints;
+}
+
+// When the voting found one hole but not its partner (a faint grey disc whose
+// edge gave too few votes), the marker's geometry says where the partner can
+// be: the other hole's size, at the spacing scaled by the found one's radius,
+// in some direction. The direction (and, for tilt, a spacing a little short)
+// whose circle has the found hole's edge contrast most strongly is the
+// partner's seed; the checks on the refined rims decide whether it is one.
+std::vector<SeedPair> partner_seeds(const cv::Mat& blurred, const std::vector<cv::Vec3f>& circles,
+                                    double scale, const MarkerSpec& marker,
+                                    const DetectorParams& p) {
+  cv::Mat f;
+  blurred.convertTo(f, CV_32F);
+  const double ratio = marker.large().diameter_mm / marker.small().diameter_mm;
+  const double per_radius =
+      2 * marker.spacing_mm / (marker.small().diameter_mm + marker.large().diameter_mm);
+  const double half = (scale - 1) / 2;
+  const double cos_tilt = std::cos(p.max_tilt_deg * CV_PI / 180);
+  std::vector<SeedPair> out;
+  for (std::size_t i = 0; i < std::min<std::size_t>(2, circles.size()); ++i) {
+    const cv::Point2d c(circles[i][0], circles[i][1]);
+    const double r = circles[i][2];
+    const double own = ring_contrast(f, c, r);
+    for (const double partner_scale : {ratio, 1 / ratio}) {
+      const double rp = r * partner_scale;
+      double best = 0;
+      cv::Point2d best_c;
+      for (const double shorten : {1.0, 0.5 * (1 + cos_tilt)}) {
+        const double d = per_radius * (r + rp) * shorten;
+        for (int k = 0; k < 180; ++k) {
+          const double t = 2 * CV_PI * k / 180;
+          const cv::Point2d q(c.x + d * std::cos(t), c.y + d * std::sin(t));
+          const double contrast = ring_contrast(f, q, rp);
+          // The same polarity as the found hole, and the strongest.
+          if (contrast * own > 0 && std::abs(contrast) > std::abs(best))
+            best = contrast, best_c = q;
+        }
+      }
+      if (best == 0) continue;
+      const cv::Point2d a(c.x * scale + half, c.y * scale + half);
+      const cv::Point2d b(best_c.x * scale + half, best_c.y * scale + half);
+      out.push_back(partner_scale > 1 ? SeedPair{circle(a, r * scale), circle(b, rp * scale)}
+                                      : SeedPair{circle(b, rp * scale), circle(a, r * scale)});
+    }
+  }
+  return out;
+}
+
 // Circles on the reduced image (cv::HoughCircles: gradient voting, either
 // polarity), radii from the focal length, the hole sizes and the working
 // range; pairs whose spacing fits the marker's (to spacing_tolerance, tilt
@@ -657,6 +728,12 @@ std::vector<SeedPair> circle_seed_pairs(const cv::Mat& coarse, double scale, dou
     if (static_cast<int>(out.size()) >= p.max_seed_pairs) break;
     out.push_back(s);
   }
+  // No pair among the votes: the strongest circles' partners from the geometry.
+  if (out.empty() && p.partner_seeds)
+    for (const auto& s : partner_seeds(blurred, circles, scale, marker, p)) {
+      if (static_cast<int>(out.size()) >= p.max_seed_pairs) break;
+      out.push_back(s);
+    }
   return out;
 }
 
