@@ -74,6 +74,34 @@ TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
   }
 }
 
+// PBI/003 with the noise: the voting finds the small hole's circle and not
+// the faint large one's. Without partner seeds there is no candidate at all;
+// with them the large hole's seed is placed from the geometry and the refined
+// pair reaches the checks (which refuse it, the large rim being too short).
+TEST(DevSample, PartnerSeedFromTheMarkersGeometry) {
+  auto sample = mechatag::dev::load(mechatag::dev::default_dir());
+  ASSERT_TRUE(sample) << sample.error().message;
+  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
+  ASSERT_TRUE(doc);
+  auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
+  for (std::size_t i = 0; i < sample->images.size(); ++i) {
+    const auto& t = sample->images[i];
+    if (t.image != "PBI/003.png") continue;
+    const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
+    const cv::Mat img = mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i));
+    config.detector.partner_seeds = false;
+    const auto without = mechatag::Detector(config).detect(img, sample->calibration);
+    config.detector.partner_seeds = true;
+    const auto with = mechatag::Detector(config).detect(img, sample->calibration);
+    EXPECT_FALSE(without.found);
+    EXPECT_EQ(without.failure, "no hole pair passed the evaluation");
+    EXPECT_NE(with.failure, "no hole pair passed the evaluation") << with.failure;
+    EXPECT_FALSE(mechatag::dev::score(with, t).wrong);
+    return;
+  }
+  FAIL() << "PBI/003.png is not in the sample";
+}
+
 // The noise model as the README defines it: mean kept, variance 0.5 I + 3.
 TEST(DevSample, SensorNoiseMatchesTheModel) {
   for (int level : {0, 40, 128, 200}) {

@@ -660,7 +660,7 @@ std::vector<SeedPair> partner_seeds(const cv::Mat& blurred, const std::vector<cv
   const double half = (scale - 1) / 2;
   const double cos_tilt = std::cos(p.max_tilt_deg * CV_PI / 180);
   std::vector<SeedPair> out;
-  for (std::size_t i = 0; i < std::min<std::size_t>(2, circles.size()); ++i) {
+  for (std::size_t i = 0; i < std::min<std::size_t>(1, circles.size()); ++i) {
     const cv::Point2d c(circles[i][0], circles[i][1]);
     const double r = circles[i][2];
     const double own = ring_contrast(f, c, r);
@@ -728,7 +728,7 @@ std::vector<SeedPair> circle_seed_pairs(const cv::Mat& coarse, double scale, dou
     if (static_cast<int>(out.size()) >= p.max_seed_pairs) break;
     out.push_back(s);
   }
-  // No pair among the votes: the strongest circles' partners from the geometry.
+  // No pair among the votes: the strongest circle's partners from the geometry.
   if (out.empty() && p.partner_seeds)
     for (const auto& s : partner_seeds(blurred, circles, scale, marker, p)) {
       if (static_cast<int>(out.size()) >= p.max_seed_pairs) break;

@@ -86,8 +86,8 @@ struct DetectorParams {
   double hough_canny = 20;   // Canny's high threshold inside HoughCircles (faint discs: low)
   double hough_votes = 10;   // accumulator threshold (reduced image)
   int max_seed_pairs = 4;
-  // When no two voted circles make a pair: each of the strongest two with its
-  // partner placed by the marker's geometry (the other hole's size at the
+  // When no two voted circles make a pair: the strongest with its partner
+  // (either role) placed by the marker's geometry (the other hole's size at the
   // spacing, the direction where that circle's edge is strongest).
   bool partner_seeds = true;
   double min_distance_mm = 100;  // working range: seeds' radii and the pose's check
