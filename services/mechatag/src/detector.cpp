@@ -315,6 +315,7 @@ double sector_coverage(const std::vector<cv::Point2d>& pts, const cv::Point2d& c
 struct RefinedHole {
   HoleDetection detection;
   std::vector<cv::Point2d> edge_points;
+  double tangential_sigma_px = 0;  // the rays' smoothing along the rim, last pass
 };
 
 // A hole from its robust fit: the ellipse, the inliers as its rim, their
@@ -604,7 +605,9 @@ std::optional<RefinedHole> refine_hole_on_rays(const cv::Mat& gray, EllipseParam
     if (pass >= 1 && moved < 0.05) break;
     band = std::max(0.06, (p.edge_band_px + 1) / e.a);
   }
-  return refined_from_fit(*fit, std::move(rim));
+  RefinedHole out = refined_from_fit(*fit, std::move(rim));
+  out.tangential_sigma_px = state.tangential_sigma_px.value_or(p.rim_tangential_sigma_px);
+  return out;
 }
 
 struct SeedPair {
@@ -1220,8 +1223,13 @@ DetectionResult Detector::detect(const cv::Mat& image,
       const auto t_rays = Clock::now();
       auto holes =
           ordered(refine_hole_on_rays(gray, s.small, *q), refine_hole_on_rays(gray, s.large, *q));
+      // Faint holes were smoothed that much already: the retry would find
+      // the same rims.
+      const bool smoothed_enough =
+          holes && std::min((*holes)[0].tangential_sigma_px, (*holes)[1].tangential_sigma_px) >=
+                       smooth.rim_tangential_sigma_px;
       if (consider(std::move(holes), ms_since(t_rays), seed)) return true;
-      if (p.rim_low_contrast_factor <= 1) break;
+      if (p.rim_low_contrast_factor <= 1 || smoothed_enough) break;
     }
     return false;
   };
