@@ -433,13 +433,6 @@ double bend_noise_factor(double sigma_r, double sigma_t) {
   return std::sqrt(3.0 / (16 * CV_PI * std::pow(r, 5) * t));
 }
 
-// Rim points of a hole near `e`: one ray a pixel of circumference, sampled
-// every half pixel from (1 - band) to (1 + band) of the ellipse's radius,
-// smoothed along the rim (tangential sigma) more than across it; on each ray
-// the outermost local maximum of |d/dr| above k noise sigmas and above a
-// third of the ray's strongest: beyond the top rim lies only the face, while
-// inside it a wall, a cone's ring or a crescent of shade may make edges of
-// either polarity.
 // A hole's state across its passes: the image's noise round it, measured on
 // the first pass, and the smoothing along the rim its later passes take.
 struct RayState {
@@ -447,6 +440,13 @@ struct RayState {
   std::optional<double> tangential_sigma_px;
 };
 
+// Rim points of a hole near `e`: one ray a pixel of circumference, sampled
+// every half pixel from (1 - band) to (1 + band) of the ellipse's radius,
+// smoothed along the rim (tangential sigma) more than across it; on each ray
+// the outermost local maximum of |d/dr| above k noise sigmas and above a
+// third of the ray's strongest: beyond the top rim lies only the face, while
+// inside it a wall, a cone's ring or a crescent of shade may make edges of
+// either polarity.
 std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipseParams& e,
                                             double band, const DetectorParams& p, RayState& state) {
   double& noise_sigma = state.noise_sigma;
