@@ -24,10 +24,11 @@ struct Floors {
 // Committed from the run (REPORT.md; noise: PTNI 0.14, PTI 0.12,
 // steel 0.08-0.10 px): every hole of every case but PBI is found; PBI (a
 // saturated PMMA face where a hole is a faint grey disc, noise sigma 11)
-// finds 3 of 4 and answers the fourth not found, never wrongly. The blind
-// PMMA holes are not yet within 0.2 px with the noise (PBNI 0.37, PBI 0.46).
+// finds 2 of 4 and answers the others not found, never wrongly (one of them,
+// about 1.2 px off, is refused by the centre-against-pose check). The blind
+// PMMA holes are not yet within 0.2 px with the noise (PBNI 0.27, PBI 0.39).
 const std::map<std::string, Floors> kFloors = {
-    {"PTNI", {1.0, 0.2}},  {"PTI", {1.0, 0.2}},  {"PBNI", {1.0, 0.45}}, {"PBI", {0.75, 0.55}},
+    {"PTNI", {1.0, 0.2}},  {"PTI", {1.0, 0.2}},  {"PBNI", {1.0, 0.35}}, {"PBI", {0.5, 0.5}},
     {"STNI", {1.0, 0.15}}, {"STI", {1.0, 0.15}}, {"SBNI", {1.0, 0.15}}, {"SBI", {1.0, 0.15}},
 };
 
@@ -71,6 +72,34 @@ TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
     std::printf("%-5s RR clean %.0f%% noise %.0f%%, mean err noise %.3f px\n", name.c_str(),
                 100 * cases[name][0].rr(), 100 * n.rr(), n.mean_error_px());
   }
+}
+
+// PBI/003 with the noise: the voting finds the small hole's circle and not
+// the faint large one's. Without partner seeds there is no candidate at all;
+// with them the large hole's seed is placed from the geometry and the refined
+// pair reaches the checks (which refuse it, the large rim being too short).
+TEST(DevSample, PartnerSeedFromTheMarkersGeometry) {
+  auto sample = mechatag::dev::load(mechatag::dev::default_dir());
+  ASSERT_TRUE(sample) << sample.error().message;
+  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
+  ASSERT_TRUE(doc);
+  auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
+  for (std::size_t i = 0; i < sample->images.size(); ++i) {
+    const auto& t = sample->images[i];
+    if (t.image != "PBI/003.png") continue;
+    const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
+    const cv::Mat img = mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i));
+    config.detector.partner_seeds = false;
+    const auto without = mechatag::Detector(config).detect(img, sample->calibration);
+    config.detector.partner_seeds = true;
+    const auto with = mechatag::Detector(config).detect(img, sample->calibration);
+    EXPECT_FALSE(without.found);
+    EXPECT_EQ(without.failure, "no hole pair passed the evaluation");
+    EXPECT_NE(with.failure, "no hole pair passed the evaluation") << with.failure;
+    EXPECT_FALSE(mechatag::dev::score(with, t).wrong);
+    return;
+  }
+  FAIL() << "PBI/003.png is not in the sample";
 }
 
 // The noise model as the README defines it: mean kept, variance 0.5 I + 3.

@@ -315,6 +315,7 @@ double sector_coverage(const std::vector<cv::Point2d>& pts, const cv::Point2d& c
 struct RefinedHole {
   HoleDetection detection;
   std::vector<cv::Point2d> edge_points;
+  double tangential_sigma_px = 0;  // the rays' smoothing along the rim, last pass
 };
 
 // A hole from its robust fit: the ellipse, the inliers as its rim, their
@@ -432,6 +433,13 @@ double bend_noise_factor(double sigma_r, double sigma_t) {
   return std::sqrt(3.0 / (16 * CV_PI * std::pow(r, 5) * t));
 }
 
+// A hole's state across its passes: the image's noise round it, measured on
+// the first pass, and the smoothing along the rim its later passes take.
+struct RayState {
+  double noise_sigma = 0;
+  std::optional<double> tangential_sigma_px;
+};
+
 // Rim points of a hole near `e`: one ray a pixel of circumference, sampled
 // every half pixel from (1 - band) to (1 + band) of the ellipse's radius,
 // smoothed along the rim (tangential sigma) more than across it; on each ray
@@ -440,8 +448,10 @@ double bend_noise_factor(double sigma_r, double sigma_t) {
 // inside it a wall, a cone's ring or a crescent of shade may make edges of
 // either polarity.
 std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipseParams& e,
-                                            double band, const DetectorParams& p,
-                                            double& noise_sigma) {
+                                            double band, const DetectorParams& p, RayState& state) {
+  double& noise_sigma = state.noise_sigma;
+  const bool first_pass = !state.tangential_sigma_px.has_value();
+  const double sigma_t = state.tangential_sigma_px.value_or(p.rim_tangential_sigma_px);
   constexpr double kStep = 0.5;
   const double reach = e.a * (1 + band) + 4;
   const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(std::floor(e.center.x - reach)),
@@ -470,19 +480,39 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
   cv::Mat polar;
   cv::remap(roi, polar, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
   // Rays wrap round: pad the angle axis from the other end before smoothing.
-  const int pad = static_cast<int>(std::ceil(3 * p.rim_tangential_sigma_px)) + 1;
+  const int pad = static_cast<int>(std::ceil(3 * sigma_t)) + 1;
   cv::Mat padded;
   cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
-  cv::GaussianBlur(padded, padded, cv::Size(0, 0), p.rim_radial_sigma_px / kStep,
-                   p.rim_tangential_sigma_px, cv::BORDER_REPLICATE);
+  cv::GaussianBlur(padded, padded, cv::Size(0, 0), p.rim_radial_sigma_px / kStep, sigma_t,
+                   cv::BORDER_REPLICATE);
   polar = padded.rowRange(pad, pad + rays);
   // The image's noise round the hole, measured once per hole (its first pass).
   if (noise_sigma <= 0) noise_sigma = image_noise_sigma(roi);
   const double threshold =
-      p.rim_noise_k * noise_sigma *
-      derivative_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
-  const double bend_threshold = p.rim_noise_k * noise_sigma *
-                                bend_noise_factor(p.rim_radial_sigma_px, p.rim_tangential_sigma_px);
+      p.rim_noise_k * noise_sigma * derivative_noise_factor(p.rim_radial_sigma_px, sigma_t);
+  const double bend_threshold =
+      p.rim_noise_k * noise_sigma * bend_noise_factor(p.rim_radial_sigma_px, sigma_t);
+  // A faint edge (rim_faint_smoothing): on most rays of the seed's wide band
+  // the strongest derivative is below the level where the edge's shape can be
+  // told from noise (rim_knee_min_snr times the floor). The noise of a
+  // derivative falls as the root of the smoothing along the rim, and that
+  // smoothing costs nothing on a rim the rays cross at right angles (the
+  // passes re-centre the rays, so the rim is a straight line in the polar
+  // image) as long as it spans a short arc: the later passes smooth
+  // rim_low_contrast_factor times as much, at most a sixth of a radian.
+  if (first_pass) {
+    int weak = 0;
+    for (int i = 0; i < rays; ++i) {
+      const float* row = polar.ptr<float>(i);
+      double strongest = 0;
+      for (int j = 1; j + 1 < samples; ++j)
+        strongest = std::max(strongest, std::abs(row[j + 1] - row[j - 1]) / (2 * kStep));
+      if (strongest < p.rim_knee_min_snr * threshold) ++weak;
+    }
+    const bool faint = p.rim_faint_smoothing && 2 * weak > rays;
+    state.tangential_sigma_px =
+        faint ? std::max(sigma_t, std::min(sigma_t * p.rim_low_contrast_factor, e.a / 6)) : sigma_t;
+  }
   // Per ray: the outermost edge (or, with rim_face_knee, where the face ends
   // on it), as a distance along the ray.
   std::vector<int> ray_of;
@@ -561,9 +591,10 @@ std::optional<RefinedHole> refine_hole_on_rays(const cv::Mat& gray, EllipseParam
                                                const DetectorParams& p) {
   std::optional<RobustEllipseFit> fit;
   std::vector<cv::Point2d> rim;
-  double band = 0.25, noise = 0;
+  double band = 0.25;
+  RayState state;
   for (int pass = 0; pass <= p.refine_passes + 1; ++pass) {
-    rim = rim_points_on_rays(gray, e, band, p, noise);
+    rim = rim_points_on_rays(gray, e, band, p, state);
     if (rim.size() < 16) return std::nullopt;
     fit = fit_ellipse_robust(rim, p.robust_k);
     if (!fit || fit->ellipse.b < 3) return std::nullopt;
@@ -574,7 +605,9 @@ std::optional<RefinedHole> refine_hole_on_rays(const cv::Mat& gray, EllipseParam
     if (pass >= 1 && moved < 0.05) break;
     band = std::max(0.06, (p.edge_band_px + 1) / e.a);
   }
-  return refined_from_fit(*fit, std::move(rim));
+  RefinedHole out = refined_from_fit(*fit, std::move(rim));
+  out.tangential_sigma_px = state.tangential_sigma_px.value_or(p.rim_tangential_sigma_px);
+  return out;
 }
 
 struct SeedPair {
@@ -586,6 +619,77 @@ EllipseParams circle(cv::Point2d c, double r) {
   e.center = c;
   e.a = e.b = r;
   return e;
+}
+
+// The grey level at a sub-pixel point (bilinear; the border replicated).
+double sample_at(const cv::Mat& f32, double x, double y) {
+  x = std::clamp(x, 0.0, f32.cols - 1.001);
+  y = std::clamp(y, 0.0, f32.rows - 1.001);
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  const double fx = x - x0, fy = y - y0;
+  const float* r0 = f32.ptr<float>(y0);
+  const float* r1 = f32.ptr<float>(y0 + 1);
+  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
+         fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
+}
+
+// A circle's edge contrast: the mean over its circumference of the grey one
+// pixel outside less one pixel inside (signed: a hole in a face is darker).
+double ring_contrast(const cv::Mat& f32, cv::Point2d c, double r) {
+  constexpr int kPoints = 64;
+  double sum = 0;
+  for (int k = 0; k < kPoints; ++k) {
+    const double t = 2 * CV_PI * k / kPoints, cx = std::cos(t), cy = std::sin(t);
+    sum += sample_at(f32, c.x + (r + 1) * cx, c.y + (r + 1) * cy) -
+           sample_at(f32, c.x + (r - 1) * cx, c.y + (r - 1) * cy);
+  }
+  return sum / kPoints;
+}
+
+// When the voting found one hole but not its partner (a faint grey disc whose
+// edge gave too few votes), the marker's geometry says where the partner can
+// be: the other hole's size, at the spacing scaled by the found one's radius,
+// in some direction. The direction (and, for tilt, a spacing a little short)
+// whose circle has the found hole's edge contrast most strongly is the
+// partner's seed; the checks on the refined rims decide whether it is one.
+std::vector<SeedPair> partner_seeds(const cv::Mat& blurred, const std::vector<cv::Vec3f>& circles,
+                                    double scale, const MarkerSpec& marker,
+                                    const DetectorParams& p) {
+  cv::Mat f;
+  blurred.convertTo(f, CV_32F);
+  const double ratio = marker.large().diameter_mm / marker.small().diameter_mm;
+  const double per_radius =
+      2 * marker.spacing_mm / (marker.small().diameter_mm + marker.large().diameter_mm);
+  const double half = (scale - 1) / 2;
+  const double cos_tilt = std::cos(p.max_tilt_deg * CV_PI / 180);
+  std::vector<SeedPair> out;
+  for (std::size_t i = 0; i < std::min<std::size_t>(1, circles.size()); ++i) {
+    const cv::Point2d c(circles[i][0], circles[i][1]);
+    const double r = circles[i][2];
+    const double own = ring_contrast(f, c, r);
+    for (const double partner_scale : {ratio, 1 / ratio}) {
+      const double rp = r * partner_scale;
+      double best = 0;
+      cv::Point2d best_c;
+      for (const double shorten : {1.0, 0.5 * (1 + cos_tilt)}) {
+        const double d = per_radius * (r + rp) * shorten;
+        for (int k = 0; k < 180; ++k) {
+          const double t = 2 * CV_PI * k / 180;
+          const cv::Point2d q(c.x + d * std::cos(t), c.y + d * std::sin(t));
+          const double contrast = ring_contrast(f, q, rp);
+          // The same polarity as the found hole, and the strongest.
+          if (contrast * own > 0 && std::abs(contrast) > std::abs(best))
+            best = contrast, best_c = q;
+        }
+      }
+      if (best == 0) continue;
+      const cv::Point2d a(c.x * scale + half, c.y * scale + half);
+      const cv::Point2d b(best_c.x * scale + half, best_c.y * scale + half);
+      out.push_back(partner_scale > 1 ? SeedPair{circle(a, r * scale), circle(b, rp * scale)}
+                                      : SeedPair{circle(b, rp * scale), circle(a, r * scale)});
+    }
+  }
+  return out;
 }
 
 // Circles on the reduced image (cv::HoughCircles: gradient voting, either
@@ -627,6 +731,12 @@ std::vector<SeedPair> circle_seed_pairs(const cv::Mat& coarse, double scale, dou
     if (static_cast<int>(out.size()) >= p.max_seed_pairs) break;
     out.push_back(s);
   }
+  // No pair among the votes: the strongest circle's partners from the geometry.
+  if (out.empty() && p.partner_seeds)
+    for (const auto& s : partner_seeds(blurred, circles, scale, marker, p)) {
+      if (static_cast<int>(out.size()) >= p.max_seed_pairs) break;
+      out.push_back(s);
+    }
   return out;
 }
 
@@ -964,6 +1074,18 @@ Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2
   }
   v.check(std::abs(cv::norm(centres[1] - centres[0]) / marker.spacing_mm - 1), p.max_size_error,
           "hole spacing on the plate, relative error");
+  // Each reported centre against the pose's image of that hole's centre: the
+  // two circles of known sizes and spacing have four measurements more than
+  // the pose has freedoms, so a rim pulled off (half of it on a wall's edge,
+  // a shade's) shows as a centre the pose cannot place there.
+  const cv::Matx33d R = pose.R();
+  for (int h = 0; h < 2; ++h) {
+    const double x = (h == 0 ? -0.5 : 0.5) * marker.spacing_mm;
+    const cv::Vec3d c = k->K * (R * cv::Vec3d(x, 0, 0) + pose.tvec_mm);
+    const cv::Point2d at = redistort({c[0] / c[2], c[1] / c[2]}, *k);
+    v.check(cv::norm(at - r.holes[h].center_px), p.max_centre_disagreement_px,
+            r.holes[h].role + " hole: centre against the pose's image of it", " px");
+  }
   return v;
 }
 
@@ -1101,8 +1223,13 @@ DetectionResult Detector::detect(const cv::Mat& image,
       const auto t_rays = Clock::now();
       auto holes =
           ordered(refine_hole_on_rays(gray, s.small, *q), refine_hole_on_rays(gray, s.large, *q));
+      // Faint holes were smoothed that much already: the retry would find
+      // the same rims.
+      const bool smoothed_enough =
+          holes && std::min((*holes)[0].tangential_sigma_px, (*holes)[1].tangential_sigma_px) >=
+                       smooth.rim_tangential_sigma_px;
       if (consider(std::move(holes), ms_since(t_rays), seed)) return true;
-      if (p.rim_low_contrast_factor <= 1) break;
+      if (p.rim_low_contrast_factor <= 1 || smoothed_enough) break;
     }
     return false;
   };
