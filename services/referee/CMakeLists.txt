@@ -1,6 +1,6 @@
 # raf_referee: the rules engine (pure: no sockets, no files, no clock reads).
-add_library(raf_referee src/engine.cpp src/json.cpp src/replay.cpp
-                        src/stamp_mapper.cpp src/camera_clocks.cpp)
+add_library(raf_referee src/engine.cpp src/json.cpp src/replay.cpp src/standings.cpp
+                        src/stamp_mapper.cpp src/camera_clocks.cpp src/config.cpp)
 target_include_directories(raf_referee PUBLIC include)
 target_link_libraries(raf_referee PUBLIC raf_common raf_proto PRIVATE raf_warnings)
 

@@ -1,6 +1,7 @@
 #include "raf/clock/clock.hpp"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <numeric>
@@ -124,6 +125,11 @@ std::string Clock::incoming_letters(const ClockState& s) {
 }
 
 std::vector<DrawnPart> Clock::draw(std::int64_t trial_id, int round, int run) const {
+  return draw(config_.draw_seed, trial_id, round, run);
+}
+
+std::vector<DrawnPart> Clock::draw(std::uint64_t trial_seed, std::int64_t trial_id, int round,
+                                   int run) const {
   if (!config_.fixed_draw.empty()) {
     std::vector<DrawnPart> out;
     const auto& ids = config_.rules.incoming_part_ids;
@@ -136,7 +142,7 @@ std::vector<DrawnPart> Clock::draw(std::int64_t trial_id, int round, int run) co
   DrawRule rule = rule_it != rules.draw.end() ? rule_it->second : DrawRule{{"B"}, {}};
   if (rule.allowed.empty()) rule.allowed = {"B"};
   const std::size_t n = rules.incoming_part_ids.size();
-  std::uint64_t seed = mix(config_.draw_seed);
+  std::uint64_t seed = mix(trial_seed);
   seed = mix(seed ^ static_cast<std::uint64_t>(trial_id));
   seed = mix(seed ^ static_cast<std::uint64_t>(round));
   seed = mix(seed ^ static_cast<std::uint64_t>(run));
@@ -173,8 +179,19 @@ Outcome Clock::start_trial(const ClockState& s, const StartTrial& c, std::int64_
   if (c.trial_id && *c.trial_id <= s.trial_id)
     return refuse(s, "trial_id " + std::to_string(*c.trial_id) + " is not after the last trial (" +
                          std::to_string(s.trial_id) + ")");
+  if (!c.team.empty() && !config_.teams.find(c.team)) {
+    std::string known;
+    for (const auto& t : config_.teams.teams) known += (known.empty() ? "" : ", ") + t.id;
+    return refuse(s, "unknown team '" + c.team +
+                         "' (teams.json: " + (known.empty() ? "no teams" : known) + ")");
+  }
+  if (!config_.fixed_seed && !c.seed)
+    return refuse(s, "start_trial needs a seed from the OS's random source");
   ClockState n;
   n.trial_id = c.trial_id.value_or(s.trial_id + 1);
+  n.team = c.team;
+  n.trial_seed = config_.fixed_seed ? config_.draw_seed : *c.seed;
+  n.rehearsal = config_.fixed_seed || !config_.fixed_draw.empty();
   n.round = c.round.value_or(s.round);
   n.trial_active = true;
   n.trial_started_ns = now;
@@ -222,7 +239,7 @@ Outcome Clock::start_run(const ClockState& s, const StartRun& c, std::int64_t no
   out.state.run_started_ns = now;
   out.state.run_time_end_ns = 0;
   out.state.last_run_start_ns = now;
-  out.state.draw = draw(s.trial_id, s.round, out.state.run);
+  out.state.draw = draw(s.trial_seed, s.trial_id, s.round, out.state.run);
   return out;
 }
 
@@ -272,7 +289,11 @@ Json state_to_json(const ClockState& s) {
           {"run_started_ns", s.run_started_ns},
           {"run_time_end_ns", s.run_time_end_ns},
           {"last_run_start_ns", s.last_run_start_ns ? Json(*s.last_run_start_ns) : Json(nullptr)},
-          {"draw", draw}};
+          {"draw", draw},
+          {"team", s.team},
+          // A string: a 64-bit seed is not exact as a JSON double.
+          {"trial_seed", std::to_string(s.trial_seed)},
+          {"rehearsal", s.rehearsal}};
 }
 
 Result<ClockState> state_from_json(const Json& j) {
@@ -291,6 +312,14 @@ Result<ClockState> state_from_json(const Json& j) {
     s.run_time_end_ns = j.at("run_time_end_ns").get<std::int64_t>();
     if (j.contains("last_run_start_ns") && !j["last_run_start_ns"].is_null())
       s.last_run_start_ns = j["last_run_start_ns"].get<std::int64_t>();
+    s.team = j.value("team", "");
+    s.rehearsal = j.value("rehearsal", false);
+    if (j.contains("trial_seed")) {
+      const std::string seed = j["trial_seed"].get<std::string>();
+      const auto [ptr, ec] = std::from_chars(seed.data(), seed.data() + seed.size(), s.trial_seed);
+      if (ec != std::errc() || ptr != seed.data() + seed.size() || seed.empty())
+        return make_error("clock state: trial_seed: not a decimal integer");
+    }
     for (const auto& p : j.at("draw")) {
       std::string t = p.at("type").get<std::string>();
       if (t.size() != 1) return make_error("draw[].type: expected one letter");

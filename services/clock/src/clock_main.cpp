@@ -14,8 +14,10 @@ int main(int argc, char** argv) {
   raf::add_common_options(app, common);
   raf::clock::ServiceOptions options;
   std::uint64_t seed = 0;
-  auto* seed_opt =
-      app.add_option("--seed", seed, "Draw seed (default: services.json clock.draw_seed)");
+  auto* seed_opt = app.add_option(
+      "--seed", seed,
+      "Rehearsals only: a fixed draw seed, shown on every display (default: services.json "
+      "clock.draw_seed; absent: a new seed from the OS's random source each trial)");
   app.add_option("--fixed-draw", options.fixed_draw,
                  "Rehearsal: every run gets these part types, slot 1 first (e.g. BGGR) instead of "
                  "the random draw");

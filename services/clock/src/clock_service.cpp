@@ -2,7 +2,11 @@
 
 #include <spdlog/spdlog.h>
 
+#include <sys/random.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <set>
 
 #include "raf/clock/display_state.hpp"
@@ -21,6 +25,30 @@ constexpr int kRobotReceiveBuffer = 1 << 20;
 
 Result<Json> load(const std::filesystem::path& file) {
   return load_json_file(file);
+}
+
+// A trial's draw seed from the OS's random source (getrandom, blocking
+// only until the kernel's pool is first initialised), so that no draw can be
+// known before its trial starts.
+Result<std::uint64_t> os_random_seed() {
+  std::uint64_t seed = 0;
+  auto* bytes = reinterpret_cast<unsigned char*>(&seed);
+  std::size_t got = 0;
+  while (got < sizeof seed) {
+    const ssize_t n = ::getrandom(bytes + got, sizeof seed - got, 0);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return make_error(std::string("getrandom: ") + std::strerror(errno));
+    got += static_cast<std::size_t>(n);
+  }
+  return seed;
+}
+
+// config/teams.json; an event without the file has no teams (a trial's team
+// is then refused, a trial without one is not).
+Result<Teams> load_teams_if_any(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) return Teams{};
+  return load_teams(file);
 }
 
 std::filesystem::path resolve(const std::filesystem::path& config_dir, const std::string& p) {
@@ -115,7 +143,10 @@ Result<ClockService::Parsed> ClockService::parse_config(const ServiceOptions& op
   auto field = load_field(dir / "field.json");
   if (!field) return field.error();
 
-  ClockConfig cfg{*rules, options.seed.value_or(service->draw_seed), ""};
+  auto teams = load_teams_if_any(dir / "teams.json");
+  if (!teams) return teams.error();
+  const auto fixed = options.seed ? options.seed : service->draw_seed;
+  ClockConfig cfg{*rules, fixed.value_or(0), "", fixed.has_value(), *teams};
   if (!options.fixed_draw.empty()) {
     std::string letters;
     for (const auto& [letter, type] : rules->types) letters += letter;
@@ -226,10 +257,19 @@ Status ClockService::open_sockets() {
     dests += " " + d.address + ":" + std::to_string(d.port);
   spdlog::info(
       "raf-clock: commands on {}, clock.run on {}, referee from {}, robots on udp {}:{}, "
-      "display {} to{} at {} Hz, seed {}",
+      "display {} to{} at {} Hz, {}",
       commands_->endpoint(), service_.pub_bind, service_.referee_connect, service_.robot_udp_bind,
       robot_udp_->local_port(), to_string(service_.broadcast.mode), dests,
-      service_.broadcast.rate_hz, clock_.config().draw_seed);
+      service_.broadcast.rate_hz,
+      clock_.config().fixed_seed ? "FIXED draw seed (rehearsal)"
+                                 : "draw seed from the OS's random source at each trial");
+  if (clock_.config().fixed_seed)
+    spdlog::warn(
+        "REHEARSAL: fixed draw seed {}: the draws can be known in advance (every "
+        "display says so)",
+        clock_.config().draw_seed);
+  if (!clock_.config().fixed_draw.empty())
+    spdlog::warn("REHEARSAL: fixed draw {} for every run", clock_.config().fixed_draw);
   return Ok{};
 }
 
@@ -432,7 +472,9 @@ Json ClockService::status_json(std::int64_t now) const {
             {"OWP", board.outgoing},
             {"MAP", board.machine_a},
             {"MBP", board.machine_b}}},
-          {"draw_seed", clock_.config().draw_seed},
+          {"team", state_.team},
+          {"draw_seed", std::to_string(state_.trial_seed)},
+          {"rehearsal", state_.rehearsal},
           {"referee", referee},
           {"robot",
            {{"requests", counters_.robot_requests},
@@ -451,8 +493,18 @@ proto::CommandReply ClockService::handle_command(const proto::CommandRequest& r)
   std::optional<Change> change;
   std::set<std::string> known = kNone;
   if (r.command == "start_trial") {
-    known = {"round", "trial_id"};
+    known = {"round", "trial_id", "team"};
     StartTrial c;
+    if (r.args.is_object() && r.args.contains("team")) {
+      if (!r.args["team"].is_string())
+        return make_error_reply(r.id, "start_trial: args.team must be a string (a teams.json id)");
+      c.team = r.args["team"].get<std::string>();
+    }
+    if (!clock_.config().fixed_seed && !state_.trial_active) {
+      auto seed = os_random_seed();
+      if (!seed) return make_error_reply(r.id, "start_trial: " + seed.error().message);
+      c.seed = *seed;
+    }
     if (auto bad = optional_integer(r, "round", 1, kMaxRoundArg, c.round))
       return make_error_reply(r.id, *bad);
     if (auto bad = optional_integer(r, "trial_id", 1, kMaxTrialId, c.trial_id))

@@ -72,6 +72,8 @@ Result<ServiceConfig> parse_services(const Json& services, const std::string& wh
     c.journal = r.string_or("journal", c.journal);
     c.robot_udp_bind = r.string_or("robot_udp_bind", c.robot_udp_bind);
     if (r.has("broadcast")) c.broadcast = parse_broadcast(r.at("broadcast"));
+    r.only_keys({"referee_connect", "pub_bind", "cmd_bind", "journal", "robot_udp_bind",
+                 "broadcast", "draw_seed", "curve_server_keys", "curve_allowed_clients"});
     if (r.has("draw_seed")) {
       auto seed =
           json_integer_in(r.at("draw_seed").json(), 0, std::numeric_limits<std::int64_t>::max());

@@ -121,6 +121,8 @@ std::vector<std::string> render_plain(const DisplayView& v) {
   if (!v.state) return out;
   const auto& s = *v.state;
   out.push_back("seq: " + std::to_string(s.seq));
+  if (s.rehearsal) out.push_back("rehearsal: fixed draw, not an official trial");
+  out.push_back("team: " + (s.team.empty() ? std::string("-") : s.team));
   out.push_back("round: " + std::to_string(s.round));
   out.push_back("run: " + std::to_string(s.run));
   out.push_back(std::string("trial_active: ") + (s.trial_active ? "yes" : "no"));
@@ -159,6 +161,9 @@ std::string render_terminal(const DisplayView& v, bool color, int width) {
     return o.str();
   }
   const auto& s = *v.state;
+  if (s.rehearsal)
+    o << alert << center("REHEARSAL - FIXED DRAW, NOT AN OFFICIAL TRIAL", width) << reset << "\n";
+  if (!s.team.empty()) o << bold << center("TEAM " + s.team, width) << reset << "\n";
   for (const auto& row : big_text(mm_ss(v.trial_left_s))) o << center(row, width) << "\n";
   o << "\n";
   std::string status = s.run_active ? "RUN ACTIVE" : (s.trial_active ? "REPAIR / WAIT" : "STOPPED");

@@ -42,6 +42,8 @@ proto::ClockState make_display_state(const Clock& clock, const ClockState& s,
   d.trial_left_s = tenths(clock.trial_left_s(s, now_mono_ns));
   d.run_time_s = tenths(clock.run_time_s(s, now_mono_ns));
   d.incoming = Clock::incoming_letters(s);
+  d.team = s.team;
+  d.rehearsal = s.rehearsal || clock.config().fixed_seed || !clock.config().fixed_draw.empty();
   if (referee && referee_matches(s, *referee) && !referee->parts.empty()) {
     d.score = referee->score;
     d.best_score = best_score_of(*referee, s.round);
@@ -85,6 +87,11 @@ proto::ClockRun make_run_message(const Clock& clock, const ClockState& s,
   // a subscriber that joins late learns it within a second.
   const bool carries_draw = event ? event->kind == EventKind::RunStarted : s.run_active;
   if (carries_draw) m.draw = s.draw;
+  m.team = s.team;
+  if (s.trial_id > 0) {
+    m.draw_seed = std::to_string(s.trial_seed);
+    m.rehearsal = s.rehearsal;
+  }
   return m;
 }
 

@@ -40,6 +40,7 @@ struct Flags {
   int round = 0;
   std::int64_t trial_id = 0;
   std::string parts;
+  std::string team;
   std::string delta;
   std::string reason;
   std::string keygen_out;
@@ -200,6 +201,7 @@ int main(int argc, char** argv) {
   auto* start_trial = app.add_subcommand("start-trial", "Start a 10-minute trial");
   start_trial->add_option("--round", f.round, "Round of the trial (default: the current one)");
   start_trial->add_option("--trial-id", f.trial_id, "Trial number (default: the next one)");
+  start_trial->add_option("--team", f.team, "The team whose trial it is (a teams.json id)");
   app.add_subcommand("stop-trial", "Stop the trial (and its run)");
   auto* start_run = app.add_subcommand("start-run", "Start a run (the clock draws the parts)");
   start_run->add_option("--parts", f.parts, "The draw, ID:TYPE,... (only for --to referee)");
@@ -255,6 +257,7 @@ int main(int argc, char** argv) {
   if (f.round > 0) args_json["round"] = f.round;
   if (f.trial_id > 0) args_json["trial_id"] = f.trial_id;
   if (!f.parts.empty()) args_json["parts"] = f.parts;
+  if (!f.team.empty()) args_json["team"] = f.team;
 
   bool ok = true;
   if (command == "score") {

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdlib>
 
+#include "raf/teams.hpp"
+
 namespace raf::referee {
 
 namespace {
@@ -57,6 +59,9 @@ struct Step {
   // Awards the stage's point once per part (so a part can never give more
   // than its type's maximum, whatever is repeated).
   int award(Part& part, const std::string& stage) {
+    // And never more than the rules' max_points of the type it started as.
+    const auto* initial = ctx.rules.type(part.initial_type);
+    if (initial && part.points >= initial->max_points) return 0;
     if (std::find(part.scored_stages.begin(), part.scored_stages.end(), stage) !=
         part.scored_stages.end()) {
       return 0;
@@ -194,31 +199,33 @@ struct Step {
     // The clock's run time, when it gave it, is the run's time.
     s.run_stopped_ns =
         clock_run_time_s ? s.run_started_ns + seconds_to_ns(*clock_run_time_s) : s.now_ns;
-    RunRecord rec{s.trial_id,   s.round,          s.run,           s.score(), s.delivered(),
-                  run_time_s(), s.run_started_ns, s.run_stopped_ns};
+    RunRecord rec{s.trial_id,    s.team,       s.round,          s.run,           s.score(),
+                  s.delivered(), run_time_s(), s.run_started_ns, s.run_stopped_ns};
     s.last_run = rec;
     record_best(rec);
     auto& e = emit(EventType::RunStopped, nullptr, rec.score);
     e.detail = {{"trial_id", rec.trial_id}, {"round", rec.round},         {"run", rec.run},
-                {"score", rec.score},       {"delivered", rec.delivered}, {"time_s", rec.time_s}};
+                {"score", rec.score},       {"delivered", rec.delivered}, {"time_s", rec.time_s},
+                {"team", rec.team}};
   }
 
-  void start_trial(std::int64_t trial_id, int round, std::int64_t t_ns) {
+  void start_trial(std::int64_t trial_id, int round, std::int64_t t_ns, const std::string& team) {
     stop_run(t_ns);
     advance_time(t_ns);
     s.trial_id = trial_id > 0 ? trial_id : s.trial_id + 1;
+    s.team = team;
     s.trial_active = true;
     s.trial_started_ns = s.now_ns;
     s.round = std::clamp(round, 1, 3);
     s.run = 0;
     s.last_run_start_ns = 0;
     auto& e = emit(EventType::TrialStarted);
-    e.detail = {{"trial_id", s.trial_id}, {"round", s.round}};
+    e.detail = {{"trial_id", s.trial_id}, {"round", s.round}, {"team", s.team}};
   }
 
   void start_run(const RunStarted& c) {
     const std::int64_t trial_id = c.trial_id > 0 ? c.trial_id : s.trial_id;
-    if (!s.trial_active || trial_id != s.trial_id) start_trial(trial_id, c.round, c.t_ns);
+    if (!s.trial_active || trial_id != s.trial_id) start_trial(trial_id, c.round, c.t_ns, c.team);
     stop_run(c.t_ns);
     advance_time(c.t_ns);
     s.round = std::clamp(c.round, 1, 3);
@@ -244,7 +251,9 @@ struct Step {
     Json draw = Json::array();
     for (const auto& d : c.draw) draw.push_back({{"slot", d.slot}, {"id", d.id}, {"type", d.type}});
     const double spacing = ctx.rules.spacing_s(s.round);
-    e.detail = {{"trial_id", s.trial_id}, {"round", s.round}, {"run", s.run}, {"draw", draw}};
+    e.detail = {{"trial_id", s.trial_id}, {"round", s.round}, {"run", s.run},
+                {"team", s.team},         {"draw", draw},     {"rehearsal", c.rehearsal}};
+    if (c.draw_seed) e.detail["draw_seed"] = std::to_string(*c.draw_seed);
     if (since_last_s >= 0) {
       // The clock enforces the spacing; the referee records whether it held.
       e.detail["since_last_start_s"] = since_last_s;
@@ -278,7 +287,8 @@ std::optional<std::string> validate_draw(const RunStarted& c, const Rules& rules
 
 bool RunStarted::operator==(const RunStarted& o) const {
   return t_ns == o.t_ns && trial_id == o.trial_id && round == o.round && run == o.run &&
-         same_draw(draw, o.draw);
+         same_draw(draw, o.draw) && team == o.team && draw_seed == o.draw_seed &&
+         rehearsal == o.rehearsal;
 }
 
 const char* to_string(PartStatus status) {
@@ -361,7 +371,10 @@ struct Handlers {
   Verdict operator()(const TrialStarted& c) const {
     if (before.trial_active && c.trial_id == before.trial_id && c.trial_id > 0)
       return "trial " + std::to_string(c.trial_id) + " is already running";
-    step.start_trial(c.trial_id, c.round, c.t_ns);
+    if (!c.team.empty()) {
+      if (auto why = team_id_error(c.team); !why.empty()) return why;
+    }
+    step.start_trial(c.trial_id, c.round, c.t_ns, c.team);
     return std::nullopt;
   }
 
@@ -507,10 +520,16 @@ proto::RefereeEvent to_proto(const Event& e) {
 }
 
 proto::RefereeState to_proto(const State& s) {
+  static const Rules shipped;
+  return to_proto(s, shipped);
+}
+
+proto::RefereeState to_proto(const State& s, const Rules& rules) {
   proto::RefereeState out;
   out.round = s.round;
   out.trial_id = s.trial_id;
   out.trial_active = s.trial_active;
+  out.team = s.team;
   out.run = s.run;
   out.run_active = s.run_active;
   out.run_time_s = s.run_time_s();
@@ -523,10 +542,8 @@ proto::RefereeState to_proto(const State& s) {
     ps.initial_type = p.initial_type;
     ps.type = p.type;
     ps.state = to_string(p.status);
-    ps.color = p.status == PartStatus::Done ? "White"
-               : p.type == "R"              ? "Red"
-               : p.type == "G"              ? "Green"
-                                            : "Blue";
+    const auto* type = rules.type(p.type);
+    ps.color = p.status == PartStatus::Done ? "White" : type ? type->color : "Blue";
     ps.x_mm = p.x_mm;
     ps.y_mm = p.y_mm;
     if (!p.zone.empty()) ps.zone = p.zone;

@@ -14,11 +14,8 @@ std::string seconds(double s) {
 }
 
 Json run_json(const RunRecord& r) {
-  return {{"trial_id", r.trial_id},
-          {"run", r.run},
-          {"score", r.score},
-          {"delivered", r.delivered},
-          {"time_s", r.time_s}};
+  return {{"trial_id", r.trial_id},   {"run", r.run},      {"team", r.team}, {"score", r.score},
+          {"delivered", r.delivered}, {"time_s", r.time_s}};
 }
 
 }  // namespace
@@ -52,7 +49,8 @@ Json history_to_json(const History& h) {
                       {"time_s", r.run.time_s},
                       {"best", r.best_of_trial}});
     }
-    out["trials"].push_back({{"trial_id", t.trial_id}, {"round", t.round}, {"runs", runs}});
+    out["trials"].push_back(
+        {{"trial_id", t.trial_id}, {"team", t.team}, {"round", t.round}, {"runs", runs}});
   }
   for (const auto& [round, r] : h.best_per_round) {
     Json best = run_json(r);
@@ -65,7 +63,8 @@ Json history_to_json(const History& h) {
 std::string history_to_text(const History& h) {
   std::ostringstream out;
   for (const auto& t : h.trials) {
-    out << "trial " << t.trial_id << " (round " << t.round << ")"
+    out << "trial " << t.trial_id << " (round " << t.round
+        << (t.team.empty() ? "" : ", team " + t.team) << ")"
         << (t.stopped_ns == 0 ? " running or interrupted" : "") << "\n";
     if (t.runs.empty()) out << "  no finished run\n";
     for (const auto& r : t.runs) {
@@ -77,8 +76,9 @@ std::string history_to_text(const History& h) {
   out << "best run per round:\n";
   if (h.best_per_round.empty()) out << "  none yet\n";
   for (const auto& [round, r] : h.best_per_round) {
-    out << "  round " << round << ": trial " << r.trial_id << " run " << r.run << ", score "
-        << r.score << ", delivered " << r.delivered << ", " << seconds(r.time_s) << " s\n";
+    out << "  round " << round << ": trial " << r.trial_id
+        << (r.team.empty() ? "" : " (" + r.team + ")") << " run " << r.run << ", score " << r.score
+        << ", delivered " << r.delivered << ", " << seconds(r.time_s) << " s\n";
   }
   return out.str();
 }

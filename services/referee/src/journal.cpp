@@ -44,6 +44,10 @@ CREATE TABLE IF NOT EXISTS runs (
   stopped_ns INTEGER NOT NULL,
   PRIMARY KEY (trial_id, round, run)
 );
+CREATE TABLE IF NOT EXISTS trial_teams (
+  trial_id INTEGER PRIMARY KEY,
+  team TEXT NOT NULL
+);
 )SQL";
 
 using sqlite::Database;
@@ -178,6 +182,11 @@ Result<Salvaged> salvage(sqlite3* from, sqlite3* out) {
        "INSERT INTO trials VALUES (?, ?, ?, ?)"},
       {"SELECT * FROM runs WHERE stopped_ns <= " + t,
        "INSERT INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?)"},
+      // Absent from journals older than teams: nothing to copy then.
+      {"SELECT trial_id, team FROM trial_teams WHERE trial_id IN "
+       "(SELECT trial_id FROM trials WHERE started_ns <= " +
+           t + ")",
+       "INSERT INTO trial_teams VALUES (?, ?)"},
   };
   for (const auto& [select, insert] : copies) {
     Statement scan(from, select.c_str());
@@ -313,6 +322,12 @@ Status Journal::record_trial(const State& after, const Change& change) {
   st.bind(2, stopped ? after.now_ns : after.trial_started_ns);
   if (!stopped) st.bind(3, std::int64_t{after.round});
   if (st.step() != SQLITE_DONE) return db_.error("record trial");
+  if (stopped) return Ok{};
+  Statement team(db_, "INSERT OR IGNORE INTO trial_teams (trial_id, team) VALUES (?, ?)");
+  if (!team.ok()) return db_.error("prepare trial team");
+  team.bind(1, after.trial_id);
+  team.bind(2, after.team);
+  if (team.step() != SQLITE_DONE) return db_.error("record trial team");
   return Ok{};
 }
 
@@ -403,14 +418,33 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
   return out;
 }
 
+Result<std::vector<Change>> Journal::changes() const {
+  Statement st(db_, "SELECT seq, change FROM journal ORDER BY seq");
+  if (!st.ok()) return db_.error("prepare changes");
+  std::vector<Change> out;
+  int rc;
+  while ((rc = st.step()) == SQLITE_ROW) {
+    auto change = change_from_json(Json::parse(st.text(1), nullptr, false));
+    if (!change)
+      return make_error("journal change " + std::to_string(st.int64(0)) + ": " +
+                        change.error().message);
+    out.push_back(std::move(*change));
+  }
+  if (rc != SQLITE_DONE) return db_.error("read changes");
+  return out;
+}
+
 Result<std::vector<TrialRow>> Journal::history() const {
   std::vector<TrialRow> trials;
   {
     Statement st(db_,
-                 "SELECT trial_id, round, started_ns, stopped_ns FROM trials ORDER BY trial_id");
+                 "SELECT t.trial_id, t.round, t.started_ns, t.stopped_ns, COALESCE(k.team, '') "
+                 "FROM trials t LEFT JOIN trial_teams k ON k.trial_id = t.trial_id "
+                 "ORDER BY t.trial_id");
     if (!st.ok()) return db_.error("prepare trials");
     while (st.step() == SQLITE_ROW) {
-      trials.push_back({st.int64(0), static_cast<int>(st.int64(1)), st.int64(2), st.int64(3), {}});
+      trials.push_back(
+          {st.int64(0), st.text(4), static_cast<int>(st.int64(1)), st.int64(2), st.int64(3), {}});
     }
   }
   Statement st(db_,
@@ -419,6 +453,7 @@ Result<std::vector<TrialRow>> Journal::history() const {
   if (!st.ok()) return db_.error("prepare runs");
   while (st.step() == SQLITE_ROW) {
     RunRecord r{st.int64(0),
+                "",
                 static_cast<int>(st.int64(1)),
                 static_cast<int>(st.int64(2)),
                 static_cast<int>(st.int64(3)),
@@ -429,9 +464,10 @@ Result<std::vector<TrialRow>> Journal::history() const {
     auto it = std::find_if(trials.begin(), trials.end(),
                            [&](const TrialRow& t) { return t.trial_id == r.trial_id; });
     if (it == trials.end()) {
-      trials.push_back({r.trial_id, r.round, r.started_ns, 0, {}});
+      trials.push_back({r.trial_id, "", r.round, r.started_ns, 0, {}});
       it = std::prev(trials.end());
     }
+    r.team = it->team;
     it->runs.push_back({r, false});
   }
   for (auto& t : trials) {

@@ -9,9 +9,10 @@ namespace raf::referee {
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SeenPart, id, x_mm, y_mm)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(DetectionsFrame, t_ns, parts, reprojection_error_px,
                                                 camera_id, frame)
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrialStarted, t_ns, trial_id, round)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrialStarted, t_ns, trial_id, round, team)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TrialStopped, t_ns)
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStarted, t_ns, trial_id, round, run, draw)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStarted, t_ns, trial_id, round, run, draw, team,
+                                                draw_seed, rehearsal)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunStopped, t_ns, run_time_s)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RoundSet, t_ns, round)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ManualScore, t_ns, delta, reason, by)
@@ -27,13 +28,14 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(Part, id, slot, initial_type, ty
                                                 y_mm, zone, placed_zone, rest_x_mm, rest_y_mm,
                                                 rest_since_ns, resting, machine, ready_at_ns,
                                                 scored_stages, arrival_s, points)
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunRecord, trial_id, round, run, score, delivered,
-                                                time_s, started_ns, stopped_ns)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RunRecord, trial_id, team, round, run, score,
+                                                delivered, time_s, started_ns, stopped_ns)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(State, round, trial_id, trial_active,
-                                                trial_started_ns, run, run_active, run_started_ns,
-                                                run_stopped_ns, last_run_start_ns, now_ns,
-                                                manual_adjustment, parts, last_run, best_runs,
-                                                reprojection_error_px, last_frame, journal_seq)
+                                                trial_started_ns, team, run, run_active,
+                                                run_started_ns, run_stopped_ns, last_run_start_ns,
+                                                now_ns, manual_adjustment, parts, last_run,
+                                                best_runs, reprojection_error_px, last_frame,
+                                                journal_seq)
 
 namespace {
 

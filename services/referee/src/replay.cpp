@@ -1,9 +1,13 @@
 #include "raf/referee/replay.hpp"
 
 #include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
 #include <limits>
 #include <map>
 #include <sstream>
+#include <tuple>
 
 #include "raf/parse.hpp"
 #include "raf/referee/camera_clocks.hpp"
@@ -209,6 +213,282 @@ Json replay_report(const ReplayResult& result) {
   j["bad_lines"] = result.bad_lines;
   j["cameras"] = Json(result.cameras);
   return j;
+}
+
+}  // namespace raf::referee
+
+namespace raf::referee {
+
+namespace {
+
+// The clock's seed of the trial (a decimal string on the wire), for the journal.
+std::optional<std::uint64_t> draw_seed(const proto::ClockRun& m) {
+  std::uint64_t seed = 0;
+  const auto& s = m.draw_seed;
+  const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), seed);
+  if (s.empty() || ec != std::errc() || ptr != s.data() + s.size()) return std::nullopt;
+  return seed;
+}
+
+}  // namespace
+
+// Only the clock's run time is taken from a message, never its wall stamp:
+// a run began run_time_s before the message (0 for a fresh start; more when
+// the announcement is a late one), and a stop or a tick says how long the
+// run has lasted by the clock.
+std::optional<ChangeBody> clock_change(const proto::ClockRun& m, std::int64_t t_ns,
+                                       const State& state) {
+  const auto run_ns = static_cast<std::int64_t>(m.run_time_s * 1e9);
+  if (m.event == "trial_started") return TrialStarted{t_ns, m.trial_id, m.round, m.team};
+  if (m.event == "trial_stopped") return TrialStopped{t_ns};
+  if (m.event == "run_started") {
+    return RunStarted{t_ns - run_ns, m.trial_id, m.round,      m.run,
+                      m.draw,        m.team,     draw_seed(m), m.rehearsal};
+  }
+  if (m.event == "run_stopped") {
+    return RunStopped{t_ns, m.run_time_s > 0 ? std::optional<double>(m.run_time_s) : std::nullopt};
+  }
+  if (m.event == "round_set") return RoundSet{t_ns, m.round};
+  if (m.event == "tick") {
+    const bool this_run =
+        state.run_active && m.trial_id == state.trial_id && m.run == state.run && !m.draw.empty();
+    return Tick{t_ns, this_run ? std::optional<double>(m.run_time_s) : std::nullopt};
+  }
+  return std::nullopt;
+}
+
+// The clock's ticks carry the draw during a run, so a referee that started
+// (with an empty journal) after the run began learns the run from them. Only
+// a run it has never seen: a finished one is never restarted.
+std::optional<ChangeBody> missed_run(const proto::ClockRun& m, std::int64_t t_ns,
+                                     const State& state) {
+  if (m.event != "tick" || m.draw.empty() || m.run <= 0) return std::nullopt;
+  const bool seen = m.trial_id == state.trial_id && m.run <= state.run;
+  if (seen) return std::nullopt;
+  const auto began = t_ns - static_cast<std::int64_t>(m.run_time_s * 1e9);
+  return RunStarted{began, m.trial_id, m.round, m.run, m.draw, m.team, draw_seed(m), m.rehearsal};
+}
+
+namespace {
+
+void upsert(std::vector<RunRecord>& runs, const RunRecord& r) {
+  auto it = std::find_if(runs.begin(), runs.end(), [&](const RunRecord& x) {
+    return x.trial_id == r.trial_id && x.round == r.round && x.run == r.run;
+  });
+  if (it == runs.end())
+    runs.push_back(r);
+  else
+    *it = r;
+}
+
+// One line of a tap recording, any topic.
+struct TapLine {
+  std::int64_t recv_ns = 0;
+  std::string topic;
+  Json msg;
+  std::size_t order = 0;  // the line's place, for a stable merge
+};
+
+std::optional<TapLine> tap_line(const std::string& line, std::size_t order) {
+  auto doc = Json::parse(line, nullptr, false);
+  if (!doc.is_object() || !doc.contains("recv_ns") || !doc["recv_ns"].is_number_integer() ||
+      !doc.contains("topic") || !doc["topic"].is_string() || !doc.contains("msg"))
+    return std::nullopt;
+  return TapLine{doc["recv_ns"].get<std::int64_t>(), doc["topic"].get<std::string>(),
+                 std::move(doc["msg"]), order};
+}
+
+// What the live referee said of each run: its run_stopped events, corrected
+// by the manual changes made after a run stopped (as the journal records).
+class LiveRuns {
+ public:
+  void event(const proto::RefereeEvent& e) {
+    if (e.type == "run_started") {
+      active_ = true;
+    } else if (e.type == "run_stopped" && e.detail.is_object()) {
+      active_ = false;
+      RunRecord r;
+      r.trial_id = e.detail.value("trial_id", std::int64_t{0});
+      r.round = e.detail.value("round", 1);
+      r.run = e.detail.value("run", 0);
+      r.score = e.detail.value("score", 0);
+      r.delivered = e.detail.value("delivered", 0);
+      r.time_s = e.detail.value("time_s", 0.0);
+      r.team = e.detail.value("team", "");
+      upsert(runs_, r);
+      last_ = r;
+    } else if (e.type == "manual_score" && !active_ && last_ && e.detail.is_object()) {
+      last_->score = e.detail.value("score_after", last_->score);
+      upsert(runs_, *last_);
+    }
+  }
+  const std::vector<RunRecord>& runs() const { return runs_; }
+
+ private:
+  bool active_ = false;
+  std::optional<RunRecord> last_;
+  std::vector<RunRecord> runs_;
+};
+
+}  // namespace
+
+std::optional<std::string> RunCollector::apply(const Change& change) {
+  auto applied = referee::apply(state_, change, context_);
+  if (applied.rejected) return applied.rejected;
+  state_ = std::move(applied.state);
+  for (const auto& e : applied.events) events_.push_back(to_proto(e));
+  const bool settled = std::any_of(applied.events.begin(), applied.events.end(),
+                                   [](const Event& e) { return settles_run(e.type); });
+  if (settled && state_.last_run && !state_.run_active) upsert(runs_, *state_.last_run);
+  return std::nullopt;
+}
+
+Rescored rescore_recording(const std::vector<std::string>& lines, const Context& context) {
+  Rescored out;
+  std::vector<TapLine> record;
+  for (std::size_t i = 0; i < lines.size(); ++i) {
+    if (lines[i].find_first_not_of(" \t\r\n") == std::string::npos) continue;
+    auto line = tap_line(lines[i], i);
+    if (!line) {
+      ++out.bad_lines;
+      if (out.errors.size() < 10)
+        out.errors.push_back("line " + std::to_string(i + 1) +
+                             ": not a raf-tap line {recv_ns, topic, msg}");
+      continue;
+    }
+    record.push_back(std::move(*line));
+  }
+  // One time line: every tap of the recording stamps with the same host's clock.
+  std::stable_sort(record.begin(), record.end(), [](const TapLine& a, const TapLine& b) {
+    return a.recv_ns != b.recv_ns ? a.recv_ns < b.recv_ns : a.order < b.order;
+  });
+  RunCollector collector(context);
+  LiveRuns live;
+  CameraClocks cameras;
+  const auto bad = [&](const TapLine& l, const std::string& why) {
+    ++out.bad_lines;
+    if (out.errors.size() < 10)
+      out.errors.push_back("line " + std::to_string(l.order + 1) + " (" + l.topic + "): " + why);
+  };
+  for (const auto& l : record) {
+    const std::string body = l.msg.dump();
+    if (l.topic == proto::Detections::kTopic) {
+      auto d = proto::decode<proto::Detections>(body);
+      if (!d) {
+        bad(l, d.error->message());
+        continue;
+      }
+      ++out.frames;
+      for (auto& frame : cameras.admit(*d.value, l.recv_ns).frames)
+        (void)collector.apply(Change{"replay", std::move(frame)});
+    } else if (l.topic == proto::ClockRun::kTopic) {
+      auto c = proto::decode<proto::ClockRun>(body);
+      if (!c) {
+        bad(l, c.error->message());
+        continue;
+      }
+      ++out.clock_messages;
+      if (auto missed = missed_run(*c.value, l.recv_ns, collector.state()))
+        (void)collector.apply(Change{"replay", std::move(*missed)});
+      if (auto change = clock_change(*c.value, l.recv_ns, collector.state()))
+        (void)collector.apply(Change{"replay", std::move(*change)});
+    } else if (l.topic == proto::RefereeEvent::kTopic) {
+      auto e = proto::decode<proto::RefereeEvent>(body);
+      if (!e) {
+        bad(l, e.error->message());
+        continue;
+      }
+      live.event(*e.value);
+      // An operator's change is part of the record, with who and why.
+      if (e.value->type == "manual_score") {
+        ++out.manual_changes;
+        const std::string by = e.value->detail.value("by", "");
+        (void)collector.apply(Change{
+            "replay", ManualScore{l.recv_ns, e.value->points, e.value->reason.value_or(""), by}});
+      }
+    }
+  }
+  out.live = live.runs();
+  out.rescored = collector.runs();
+  return out;
+}
+
+std::vector<RunRecord> rescore_changes(const std::vector<Change>& changes, const Context& context) {
+  RunCollector collector(context);
+  for (const auto& c : changes) (void)collector.apply(c);
+  return collector.runs();
+}
+
+bool RunComparison::same() const {
+  return live && rescored && live->score == rescored->score &&
+         live->delivered == rescored->delivered && std::abs(live->time_s - rescored->time_s) < 0.1;
+}
+
+std::vector<RunComparison> compare_runs(const std::vector<RunRecord>& live,
+                                        const std::vector<RunRecord>& rescored) {
+  std::map<std::tuple<std::int64_t, int, int>, RunComparison> by_run;
+  for (const auto& r : live) {
+    auto& c = by_run[{r.trial_id, r.round, r.run}];
+    c.trial_id = r.trial_id;
+    c.round = r.round;
+    c.run = r.run;
+    c.live = r;
+  }
+  for (const auto& r : rescored) {
+    auto& c = by_run[{r.trial_id, r.round, r.run}];
+    c.trial_id = r.trial_id;
+    c.round = r.round;
+    c.run = r.run;
+    c.rescored = r;
+  }
+  std::vector<RunComparison> out;
+  for (auto& [key, c] : by_run) out.push_back(std::move(c));
+  return out;
+}
+
+Json comparisons_to_json(const std::vector<RunComparison>& runs) {
+  const auto result = [](const std::optional<RunRecord>& r) -> Json {
+    if (!r) return nullptr;
+    return {
+        {"score", r->score}, {"delivered", r->delivered}, {"time_s", r->time_s}, {"team", r->team}};
+  };
+  Json out = Json::array();
+  for (const auto& c : runs) {
+    out.push_back({{"trial_id", c.trial_id},
+                   {"round", c.round},
+                   {"run", c.run},
+                   {"live", result(c.live)},
+                   {"rescored", result(c.rescored)},
+                   {"same", c.same()}});
+  }
+  return out;
+}
+
+std::string comparisons_to_text(const std::vector<RunComparison>& runs) {
+  std::ostringstream o;
+  const auto text = [](const std::optional<RunRecord>& r) {
+    if (!r) return std::string("(none)");
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "score %d, delivered %d, %.1f s", r->score, r->delivered,
+                  r->time_s);
+    return std::string(buf);
+  };
+  for (const auto& c : runs) {
+    o << "trial " << c.trial_id << " round " << c.round << " run " << c.run << ": live "
+      << text(c.live) << "; re-scored " << text(c.rescored);
+    if (c.same()) {
+      o << "  same\n";
+      continue;
+    }
+    o << "  DIFFERENT";
+    if (c.live && c.rescored) {
+      o << " (score " << std::showpos << c.rescored->score - c.live->score << ", delivered "
+        << c.rescored->delivered - c.live->delivered << std::noshowpos << ")";
+    }
+    o << "\n";
+  }
+  if (runs.empty()) o << "no finished run in the record\n";
+  return o.str();
 }
 
 }  // namespace raf::referee

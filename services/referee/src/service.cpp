@@ -12,6 +12,7 @@
 #include "raf/referee/camera_clocks.hpp"
 #include "raf/referee/journal.hpp"
 #include "raf/referee/replay.hpp"
+#include "raf/referee/standings.hpp"
 #include "raf/runtime.hpp"
 
 namespace raf::referee {
@@ -34,30 +35,6 @@ class BadInput {
  private:
   std::map<std::string, std::uint64_t> counts_;
 };
-
-// A clock.run message as a change at `t_ns`, the referee's time of it. Only
-// the clock's run time is taken from it, never its wall stamp: a run began
-// run_time_s before the message (0 for a fresh start; more when the
-// announcement is a late one), and a stop or a tick says how long the run has
-// lasted by the clock.
-std::optional<ChangeBody> clock_change(const proto::ClockRun& m, std::int64_t t_ns,
-                                       const State& state) {
-  const auto run_ns = static_cast<std::int64_t>(m.run_time_s * 1e9);
-  if (m.event == "trial_started") return TrialStarted{t_ns, m.trial_id, m.round};
-  if (m.event == "trial_stopped") return TrialStopped{t_ns};
-  if (m.event == "run_started")
-    return RunStarted{t_ns - run_ns, m.trial_id, m.round, m.run, m.draw};
-  if (m.event == "run_stopped") {
-    return RunStopped{t_ns, m.run_time_s > 0 ? std::optional<double>(m.run_time_s) : std::nullopt};
-  }
-  if (m.event == "round_set") return RoundSet{t_ns, m.round};
-  if (m.event == "tick") {
-    const bool this_run =
-        state.run_active && m.trial_id == state.trial_id && m.run == state.run && !m.draw.empty();
-    return Tick{t_ns, this_run ? std::optional<double>(m.run_time_s) : std::nullopt};
-  }
-  return std::nullopt;
-}
 
 // The clock's messages are few (a tick a second): two that agree are enough
 // to follow a step of its time base (a restart of its host).
@@ -316,7 +293,7 @@ class RefereeService::Impl {
 
   // One clock message at `t_ns`, the referee's time of it.
   void on_clock_at(const proto::ClockRun& m, std::int64_t t_ns) {
-    if (const auto missed = missed_run(m, t_ns)) {
+    if (const auto missed = missed_run(m, t_ns, state_)) {
       spdlog::warn("clock is in trial {} run {} that this referee never saw start: following it",
                    m.trial_id, m.run);
       process(Change{"clock", *missed});
@@ -329,17 +306,6 @@ class RefereeService::Impl {
     if (auto why = process(Change{"clock", std::move(*body)})) {
       spdlog::debug("clock {} ignored: {}", m.event, *why);
     }
-  }
-
-  // The clock's ticks carry the draw during a run, so a referee that started
-  // (with an empty journal) after the run began learns the run from them. Only
-  // a run it has never seen: a finished one is never restarted.
-  std::optional<ChangeBody> missed_run(const proto::ClockRun& m, std::int64_t t_ns) const {
-    if (m.event != "tick" || m.draw.empty() || m.run <= 0) return std::nullopt;
-    const bool seen = m.trial_id == state_.trial_id && m.run <= state_.run;
-    if (seen) return std::nullopt;
-    const auto began = t_ns - static_cast<std::int64_t>(m.run_time_s * 1e9);
-    return RunStarted{began, m.trial_id, m.round, m.run, m.draw};
   }
 
   // Processing delays end with time even when no frame comes.
@@ -381,7 +347,7 @@ class RefereeService::Impl {
   }
 
   proto::RefereeState state_message() const {
-    auto msg = to_proto(state_);
+    auto msg = to_proto(state_, ctx_.rules);
     msg.cameras = cameras_.status(time_.wall_ns() - now());
     return msg;
   }
@@ -419,14 +385,19 @@ class RefereeService::Impl {
                                   {"malformed", commands_->stats().malformed},
                                   {"denied", commands_->stats().denied}};
       return reply;
+    } else if (r.command == "standings") {
+      return standings_reply(r);
     } else if (r.command == "score") {
       body = ManualScore{t, int_arg(args, "delta", 0, -kMaxScoreDelta, kMaxScoreDelta),
                          string_arg(args, "reason"), by};
     } else if (r.command == "reset_run") {
       body = ResetRun{t, by};
     } else if (r.command == "start_trial") {
+      const std::string team = string_arg(args, "team");
+      if (!team.empty() && !options_.teams.find(team))
+        return make_error_reply(r.id, "unknown team '" + team + "' (not in teams.json)");
       body = TrialStarted{t, trial_id_arg(args),
-                          int_arg(args, "round", state_.round, 1, kMaxRoundArg)};
+                          int_arg(args, "round", state_.round, 1, kMaxRoundArg), team};
     } else if (r.command == "stop_trial") {
       body = TrialStopped{t};
     } else if (r.command == "start_run") {
@@ -440,7 +411,7 @@ class RefereeService::Impl {
       body = RoundSet{t, state_.round + 1};
     } else {
       return make_error_reply(r.id, "unknown command '" + r.command +
-                                        "' (referee knows: status, score, reset_run, "
+                                        "' (referee knows: status, standings, score, reset_run, "
                                         "start_trial, stop_trial, start_run, stop_run, "
                                         "set_round, next_round)");
     }
@@ -452,6 +423,21 @@ class RefereeService::Impl {
                     {"run", state_.run},
                     {"run_active", state_.run_active},
                     {"journal_seq", state_.journal_seq}};
+    return reply;
+  }
+
+  // The event's standings from the journal's finished runs (read-only).
+  proto::CommandReply standings_reply(const proto::CommandRequest& r) {
+    auto trials = journal_->history();
+    if (!trials) return make_error_reply(r.id, trials.error().message);
+    std::vector<RunRecord> runs;
+    for (const auto& t : *trials)
+      for (const auto& row : t.runs) runs.push_back(row.run);
+    auto reply = make_reply(r);
+    reply.result = standings_to_json(compute_standings(runs, options_.teams, ctx_.rules));
+    reply.result["trial"] = {{"trial_id", state_.trial_id},     {"team", state_.team},
+                             {"round", state_.round},           {"run", state_.run},
+                             {"run_active", state_.run_active}, {"score", state_.score()}};
     return reply;
   }
 

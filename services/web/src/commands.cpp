@@ -5,6 +5,8 @@
 #include <optional>
 #include <set>
 
+#include "raf/teams.hpp"
+
 namespace raf::web {
 
 namespace {
@@ -41,6 +43,15 @@ std::optional<std::string> check_score(const Json& args) {
   return std::nullopt;
 }
 
+// The clock checks the team against teams.json; here only its form.
+std::optional<std::string> check_team(const Json& args) {
+  auto team = args.find("team");
+  if (team == args.end()) return std::nullopt;
+  if (!team->is_string()) return "args.team: must be a string (a teams.json id)";
+  if (auto why = team_id_error(team->get<std::string>()); !why.empty()) return "args.team: " + why;
+  return std::nullopt;
+}
+
 std::optional<std::string> check_round(const Json& args) {
   auto round = args.find("round");
   if (round == args.end() || !round->is_number_integer()) return "args.round: missing integer";
@@ -51,7 +62,7 @@ std::optional<std::string> check_round(const Json& args) {
 
 const std::vector<CommandSpec>& specs() {
   static const std::vector<CommandSpec> table = {
-      {"start_trial", CommandTarget::Clock, {}, nullptr},
+      {"start_trial", CommandTarget::Clock, {"team"}, check_team},
       {"stop_trial", CommandTarget::Clock, {}, nullptr},
       {"start_run", CommandTarget::Clock, {}, nullptr},
       {"stop_run", CommandTarget::Clock, {}, nullptr},

@@ -201,6 +201,7 @@ void Gateway::setup_routes() {
     reply_json(res, 200, Json::parse(snapshot_message(mono_ns()).data));
   });
   s.Get("/api/health", [this](const auto&, auto& res) { reply_json(res, 200, health_json()); });
+  s.Get("/api/standings", [this](const auto&, auto& res) { serve_standings(res); });
   s.Get("/api/commands", [](const auto&, auto& res) {
     reply_json(res, 200, {{"commands", known_commands()}, {"token_header", kTokenHeader}});
   });
@@ -297,6 +298,31 @@ void Gateway::serve_auth(const httplib::Request& req, httplib::Response& res) {
   } else {
     reply_json(res, 200, {{"ok", true}, {"operator", true}});
   }
+}
+
+// The event's standings, read from the referee (which computes them from
+// its journal): no token needed, they are for the big screen.
+void Gateway::serve_standings(httplib::Response& res) {
+  proto::CommandRequest request;
+  static std::atomic<std::uint64_t> seq{0};
+  request.seq = ++seq;
+  request.stamp_ns = wall_ns();
+  request.id = "web-standings-" + std::to_string(request.seq);
+  request.command = "standings";
+  request.args = Json::object();
+  const auto& c = options_.config;
+  auto reply =
+      send_command(c.referee_cmd_connect, request, std::chrono::milliseconds(c.command_timeout_ms),
+                   options_.referee_curve);
+  if (!reply) {
+    reply_error(res, 504, "referee: " + reply.error().message);
+    return;
+  }
+  if (!reply->ok) {
+    reply_error(res, 502, "referee: " + reply->error.value_or("refused"));
+    return;
+  }
+  reply_json(res, 200, reply->result);
 }
 
 void Gateway::serve_command(const httplib::Request& req, httplib::Response& res) {

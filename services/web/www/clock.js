@@ -35,7 +35,13 @@ function render(state) {
   const score = currentScore(state);
   $('score').textContent = score === null ? '-' : score;
   const clockOk = sourceFresh(state, 'clock_udp') || sourceFresh(state, 'clock');
-  $('badges').replaceChildren(badge('clock', clockOk), badge('referee', sourceFresh(state, 'referee')));
+  const badges = [badge('clock', clockOk), badge('referee', sourceFresh(state, 'referee'))];
+  // A fixed seed or draw: the draws were known in advance, and the screen says so.
+  if (state.clock && state.clock.rehearsal)
+    badges.unshift(el('span', { class: 'badge bad', 'data-testid': 'rehearsal', text: 'REHEARSAL: fixed draw' }));
+  if (state.clock && state.clock.team)
+    badges.unshift(el('span', { class: 'badge ok', 'data-testid': 'team', text: `Team ${state.clock.team}` }));
+  $('badges').replaceChildren(...badges);
   $('parts').replaceChildren(...currentParts(state).map(partCard));
 }
 

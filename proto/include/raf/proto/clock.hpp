@@ -34,10 +34,12 @@ struct ClockState {
   int best_score = 0;
   std::string incoming;  // IWP letters, e.g. "BGGR"
   std::vector<DisplayPart> parts;
+  std::string team;        // optional: the trial's team id
+  bool rehearsal = false;  // optional: a fixed seed or draw, the draws are not secret
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ClockState, seq, stamp_ns, round, run, trial_active,
                                                 run_active, trial_left_s, run_time_s, score,
-                                                best_score, incoming, parts)
+                                                best_score, incoming, parts, team, rehearsal)
 
 // The domain's one DrawnPart (raf/rules.hpp) is also its wire form.
 using DrawnPart = raf::DrawnPart;
@@ -62,9 +64,14 @@ struct ClockRun {
   std::vector<DrawnPart> draw;  // on run_started
   // Optional: why a lifecycle event happened ("operator", "time_up"); absent on ticks.
   std::optional<std::string> reason;
+  // Optional: the trial's team, its draw seed (decimal: 64 bits are not
+  // exact as a JSON number) and whether the seed or draw was fixed.
+  std::string team;
+  std::string draw_seed;
+  bool rehearsal = false;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ClockRun, seq, stamp_ns, mono_ns, event, trial_id,
                                                 round, run, trial_elapsed_s, run_time_s, draw,
-                                                reason)
+                                                reason, team, draw_seed, rehearsal)
 
 }  // namespace raf::proto

@@ -66,6 +66,7 @@ struct RefereeState {
   int round = 1;
   std::int64_t trial_id = 0;
   bool trial_active = false;
+  std::string team;  // the trial's team (teams.json id); "" when none was given
   int run = 0;
   bool run_active = false;
   double run_time_s = 0;
@@ -83,7 +84,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RefereeState, seq, stamp_ns, rou
                                                 trial_active, run, run_active, run_time_s, score,
                                                 manual_adjustment, delivered, parts, best_runs,
                                                 camera_reprojection_error_px, last_frame,
-                                                journal_seq, cameras)
+                                                journal_seq, cameras, team)
 
 struct RefereeEvent {
   static inline const SchemaId kSchema{"raf.referee.event", 1};

@@ -34,12 +34,19 @@ struct ClockState {
   std::int64_t run_time_end_ns = 0;               // the last run's time once stopped
   std::optional<std::int64_t> last_run_start_ns;  // for the spacing rule
   std::vector<DrawnPart> draw;                    // the current (or last) run's draw
+  std::string team;                               // the trial's team ("": none given)
+  std::uint64_t trial_seed = 0;                   // the trial's draw seed
+  bool rehearsal = false;                         // a fixed seed or a fixed draw
 };
 
 // Operator changes, and the Tick that ends a trial whose time is up.
 struct StartTrial {
   std::optional<int> round;              // start the trial in this round
   std::optional<std::int64_t> trial_id;  // operator's numbering; must be after the last one
+  std::string team = {};                 // a teams.json id ("": none)
+  // The trial's draw seed, from the OS's random source (the service reads
+  // it); ignored with a fixed seed.
+  std::optional<std::uint64_t> seed = std::nullopt;
 };
 struct StopTrial {};
 struct StartRun {
@@ -92,6 +99,8 @@ class Clock {
   // The draw of one run: reproducible from (seed, trial, round, run), and
   // valid for the round's rule (allowed types only, every required type present).
   std::vector<DrawnPart> draw(std::int64_t trial_id, int round, int run) const;
+  // The same from a trial's own seed (what start_run uses).
+  std::vector<DrawnPart> draw(std::uint64_t seed, std::int64_t trial_id, int round, int run) const;
 
  private:
   std::int64_t trial_duration_ns() const;

@@ -6,12 +6,14 @@
 
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "raf/json_file.hpp"
 #include "raf/result.hpp"
 #include "raf/rules.hpp"
+#include "raf/teams.hpp"
 
 namespace raf::clock {
 
@@ -22,6 +24,12 @@ using RobotProtocolConfig = raf::RobotProtocolRules;
 struct ClockConfig {
   Rules rules;
   std::uint64_t draw_seed = 0;
+  // A fixed seed (draw_seed for every trial) is for rehearsals: the draws
+  // can be known in advance, and every display says so. Otherwise each
+  // start_trial brings a seed from the OS's random source.
+  bool fixed_seed = true;
+  // The event's teams (config/teams.json): a trial's team must be listed.
+  Teams teams;
   // Rehearsals and the demo: every run gets these types (e.g. "BGGR", slot 1
   // first) instead of a random draw. Empty: the random draw of the rules.
   std::string fixed_draw;
@@ -51,7 +59,9 @@ struct ServiceConfig {
   std::string journal = "var/clock.sqlite";
   std::string robot_udp_bind = "0.0.0.0";
   BroadcastConfig broadcast;
-  std::uint64_t draw_seed = 0;
+  // Set: a fixed seed, for rehearsals only. Absent: a seed from the OS's
+  // random source at every trial.
+  std::optional<std::uint64_t> draw_seed;
   // Optional CurveZMQ on the command socket: server key pair file and
   // allow-list file (empty: no authentication).
   std::string curve_server_keys;

@@ -46,6 +46,7 @@ struct TrialStarted {
   std::int64_t t_ns = 0;
   std::int64_t trial_id = 0;  // 0: the next one
   int round = 1;
+  std::string team = {};  // the team whose trial it is (teams.json id; "": none given)
   bool operator==(const TrialStarted&) const = default;
 };
 struct TrialStopped {
@@ -60,6 +61,12 @@ struct RunStarted {
   int round = 1;
   int run = 0;  // 0: the next one
   std::vector<proto::DrawnPart> draw;
+  // The trial's team, when the run starts a trial the referee did not see start.
+  std::string team = {};
+  // Where the draw came from, kept for the audit: the clock's seed of the
+  // trial, and whether it was a fixed seed (a rehearsal, not a real draw).
+  std::optional<std::uint64_t> draw_seed = std::nullopt;
+  bool rehearsal = false;
   bool operator==(const RunStarted& o) const;
 };
 struct RunStopped {
@@ -139,6 +146,7 @@ struct Part {
 
 struct RunRecord {
   std::int64_t trial_id = 0;
+  std::string team;  // the trial's team ("": none given)
   int round = 1;
   int run = 0;
   int score = 0;
@@ -158,6 +166,7 @@ struct State {
   std::int64_t trial_id = 0;
   bool trial_active = false;
   std::int64_t trial_started_ns = 0;
+  std::string team;  // the current (or last) trial's team
   int run = 0;
   bool run_active = false;
   std::int64_t run_started_ns = 0;
@@ -231,8 +240,10 @@ struct Applied {
 
 Applied apply(const State& state, const Change& change, const Context& context);
 
-// The wire form of the state (seq and stamp_ns left for the publisher).
-proto::RefereeState to_proto(const State& state);
+// The wire form of the state (seq and stamp_ns left for the publisher);
+// the parts' colours are the rules' (types.color), white once delivered.
+proto::RefereeState to_proto(const State& state, const Rules& rules);
+proto::RefereeState to_proto(const State& state);  // with the shipped rules
 
 // JSON forms for the journal (type-tagged changes; whole state).
 Json change_to_json(const Change& change);

@@ -30,6 +30,7 @@ struct RunRow {
 
 struct TrialRow {
   std::int64_t trial_id = 0;
+  std::string team;  // "" when the trial was started without one
   int round = 1;
   std::int64_t started_ns = 0;
   std::int64_t stopped_ns = 0;  // 0 while it runs (or if the referee died before the stop)
@@ -59,6 +60,8 @@ class Journal {
   Result<Recovered> recover(const Context& context) const;
 
   Result<std::vector<TrialRow>> history() const;
+  // Every journalled change, in order (for re-scoring the whole record).
+  Result<std::vector<Change>> changes() const;
   std::uint64_t last_seq() const { return last_seq_; }
   // What open() did to a damaged or replaced file ("" when nothing).
   const std::string& repair_note() const { return repair_note_; }

@@ -13,6 +13,7 @@
 #include "raf/command_server.hpp"
 #include "raf/referee/engine.hpp"
 #include "raf/referee/stamp_mapper.hpp"
+#include "raf/teams.hpp"
 #include "raf/time_source.hpp"
 #include "raf/zmq_util.hpp"
 
@@ -29,6 +30,7 @@ struct ServiceOptions {
   StampMapperSettings frame_time;  // how cameras' stamps are mapped into the referee's time
   ZmqSettings zmq;
   std::optional<CurveServerOptions> curve;
+  Teams teams;  // the event's teams: the standings name them
 };
 
 class RefereeService {

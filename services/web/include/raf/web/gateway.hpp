@@ -77,6 +77,7 @@ class Gateway {
   void serve_events(const httplib::Request& req, httplib::Response& res);
   void serve_command(const httplib::Request& req, httplib::Response& res);
   void serve_auth(const httplib::Request& req, httplib::Response& res);
+  void serve_standings(httplib::Response& res);
 
   GatewayOptions options_;
   std::unique_ptr<LimitedHttpServer> http_;

@@ -1,0 +1,30 @@
+#include "raf/referee/config.hpp"
+
+#include "raf/json_range.hpp"
+
+namespace raf::referee {
+
+Result<RefereeConfig> parse_referee_config(const Json& services, const std::string& where) {
+  return parse_json<RefereeConfig>(services, where, [](const JsonReader& root) {
+    RefereeConfig c;
+    if (!root.has("referee")) return c;
+    const JsonReader r = root.at("referee");
+    r.only_keys({"detections_connect", "clock_connect", "pub_bind", "cmd_bind", "journal",
+                 "state_republish_s", "max_frame_age_s", "curve_server_key", "curve_allow"});
+    c.detections_connect = r.string_or("detections_connect", c.detections_connect);
+    c.clock_connect = r.string_or("clock_connect", c.clock_connect);
+    c.pub_bind = r.string_or("pub_bind", c.pub_bind);
+    c.cmd_bind = r.string_or("cmd_bind", c.cmd_bind);
+    c.journal = r.string_or("journal", c.journal);
+    if (c.journal.empty()) r.at("journal").fail("expected a file name");
+    if (r.has("state_republish_s"))
+      c.state_republish_s = bounded_number(r, "state_republish_s", 0.1, 1);
+    if (r.has("max_frame_age_s"))
+      c.max_frame_age_s = bounded_number(r, "max_frame_age_s", 0.001, 60);
+    c.curve_server_key = r.string_or("curve_server_key", "");
+    c.curve_allow = r.string_or("curve_allow", "");
+    return c;
+  });
+}
+
+}  // namespace raf::referee
