@@ -24,15 +24,15 @@ using RobotProtocolConfig = raf::RobotProtocolRules;
 struct ClockConfig {
   Rules rules;
   std::uint64_t draw_seed = 0;
+  // Rehearsals and the demo: every run gets these types (e.g. "BGGR", slot 1
+  // first) instead of a random draw. Empty: the random draw of the rules.
+  std::string fixed_draw;
   // A fixed seed (draw_seed for every trial) is for rehearsals: the draws
   // can be known in advance, and every display says so. Otherwise each
   // start_trial brings a seed from the OS's random source.
   bool fixed_seed = true;
   // The event's teams (config/teams.json): a trial's team must be listed.
   Teams teams;
-  // Rehearsals and the demo: every run gets these types (e.g. "BGGR", slot 1
-  // first) instead of a random draw. Empty: the random draw of the rules.
-  std::string fixed_draw;
 };
 
 enum class BroadcastMode { Broadcast, Multicast, Unicast };
