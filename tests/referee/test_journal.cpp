@@ -294,7 +294,7 @@ TEST(History, BestRunsFollowTheRulesTieBreak) {
   // Same score: run 1 delivered more, run 2 was faster.
   const RunRecord more{7, "", 2, 1, 5, 3, 200, 0, 0}, faster{7, "", 2, 2, 5, 2, 150, 0, 0};
   const std::vector<raf::referee::TrialRow> trials = {
-      {7, 2, 1, 2, {{more, false}, {faster, false}}}};
+      {7, "", 2, 1, 2, {{more, false}, {faster, false}}}};
   const auto shipped = summarize(trials, raf::Rules{}.tie_break);
   EXPECT_TRUE(shipped.trials[0].runs[0].best_of_trial);
   EXPECT_FALSE(shipped.trials[0].runs[1].best_of_trial);

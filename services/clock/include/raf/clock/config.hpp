@@ -32,7 +32,7 @@ struct ClockConfig {
   // start_trial brings a seed from the OS's random source.
   bool fixed_seed = true;
   // The event's teams (config/teams.json): a trial's team must be listed.
-  Teams teams;
+  Teams teams = {};
 };
 
 enum class BroadcastMode { Broadcast, Multicast, Unicast };

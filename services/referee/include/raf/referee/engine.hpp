@@ -146,7 +146,7 @@ struct Part {
 
 struct RunRecord {
   std::int64_t trial_id = 0;
-  std::string team;  // the trial's team ("": none given)
+  std::string team = {};  // the trial's team ("": none given)
   int round = 1;
   int run = 0;
   int score = 0;
