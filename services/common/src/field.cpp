@@ -34,7 +34,14 @@ ZoneKind parse_zone_kind(const JsonReader& r) {
   r.fail("unknown zone kind '" + k + "'");
 }
 
+// The convention rotation_xyz_deg implements: a file that says another one
+// would place every marker wrongly, so it is refused rather than ignored.
+constexpr const char* kRotationOrder =
+    "R = Rx(rot_deg[0]) * Ry(rot_deg[1]) * Rz(rot_deg[2]) applied to a marker flat facing +z, "
+    "top edge towards +y";
+
 FieldMarker parse_marker(const JsonReader& r) {
+  r.only_keys({"id", "kind", "center_mm", "size_mm", "rot_deg"});
   FieldMarker m;
   m.id = r.integer("id");
   std::string kind = r.string("kind");
@@ -53,6 +60,7 @@ FieldMarker parse_marker(const JsonReader& r) {
 }
 
 Zone parse_zone(const JsonReader& r) {
+  r.only_keys({"name", "kind", "slot", "machine", "machine_type", "min_mm", "max_mm"});
   Zone z;
   z.name = r.string("name");
   z.kind = parse_zone_kind(r.at("kind"));
@@ -67,7 +75,12 @@ Zone parse_zone(const JsonReader& r) {
 }
 
 Field parse_field(const JsonReader& r) {
+  r.only_keys({"schema", "source", "size_mm", "dictionary", "rotation_order", "markers", "walls",
+               "machines", "zones", "machine_slot_order"});
   if (r.string("schema") != "raf.field/1") r.at("schema").fail("expected 'raf.field/1'");
+  if (r.has("rotation_order") && r.string("rotation_order") != kRotationOrder)
+    r.at("rotation_order")
+        .fail(std::string("the markers' rotations are read as: ") + kRotationOrder);
   Field f;
   f.size_mm = read_vec2(r.at("size_mm"));
   f.dictionary = r.string("dictionary");
@@ -80,11 +93,13 @@ Field parse_field(const JsonReader& r) {
   JsonReader walls = r.at("walls");
   for (std::size_t i = 0; i < walls.size(); ++i) {
     JsonReader w = walls.at(i);
+    w.only_keys({"name", "center_mm", "size_mm"});
     f.walls.push_back({w.string("name"), read_vec3(w.at("center_mm")), read_vec3(w.at("size_mm"))});
   }
   JsonReader machines = r.at("machines");
   for (std::size_t i = 0; i < machines.size(); ++i) {
     JsonReader m = machines.at(i);
+    m.only_keys({"name", "type", "y_mm", "wall_x_mm", "row"});
     f.machines.push_back({m.string("name"), m.string("type"), m.number("y_mm"),
                           m.number("wall_x_mm"), m.string("row")});
   }
@@ -103,6 +118,8 @@ Field parse_field(const JsonReader& r) {
 }
 
 PartsConfig parse_parts(const JsonReader& r) {
+  r.only_keys({"schema", "source", "marker_size_mm", "default_height_mm", "body_mm", "feet_mm",
+               "parts", "colors_bgr"});
   if (r.string("schema") != "raf.parts/1") r.at("schema").fail("expected 'raf.parts/1'");
   PartsConfig p;
   p.marker_size_mm = r.number("marker_size_mm");
@@ -112,6 +129,7 @@ PartsConfig parse_parts(const JsonReader& r) {
   JsonReader parts = r.at("parts");
   for (std::size_t i = 0; i < parts.size(); ++i) {
     JsonReader e = parts.at(i);
+    e.only_keys({"id", "height_mm"});
     p.parts.push_back({e.integer("id"), e.number_or("height_mm", default_height)});
   }
   if (r.has("colors_bgr")) {

@@ -1,5 +1,7 @@
 #include "raf/zmq_util.hpp"
 
+#include <set>
+
 namespace raf {
 
 namespace {
@@ -25,6 +27,12 @@ Result<ZmqSettings> ZmqSettings::parse(const Json& zmq) {
   ZmqSettings s;
   if (zmq.is_null()) return s;
   if (!zmq.is_object()) return make_error("zmq: expected an object");
+  for (const auto& [key, value] : zmq.items()) {
+    (void)value;
+    static const std::set<std::string> known = {"max_message_bytes", "reconnect_ivl_ms",
+                                                "reconnect_ivl_max_ms", "sndhwm", "rcvhwm"};
+    if (!known.count(key)) return make_error("zmq." + key + ": unknown key");
+  }
   try {
     read_setting(zmq, "max_message_bytes", 1024, std::int64_t{1} << 30, s.max_message_bytes);
     read_setting(zmq, "reconnect_ivl_ms", 1, 60'000, s.reconnect_ivl_ms);

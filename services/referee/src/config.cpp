@@ -6,6 +6,10 @@ namespace raf::referee {
 
 Result<RefereeConfig> parse_referee_config(const Json& services, const std::string& where) {
   return parse_json<RefereeConfig>(services, where, [](const JsonReader& root) {
+    // Every service reads its own section of the one file; a section nobody
+    // reads (a misspelt one) is refused here, by the referee, which reads the
+    // whole file's sections of the workstation.
+    root.only_keys({"schema", "camera", "referee", "clock", "mechatag", "web", "auth", "zmq"});
     RefereeConfig c;
     if (!root.has("referee")) return c;
     const JsonReader r = root.at("referee");

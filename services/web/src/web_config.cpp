@@ -68,6 +68,19 @@ void read_clock_udp(const JsonReader& root, const JsonReader& web, WebConfig& c)
 WebConfig parse(const JsonReader& root, const Rules& rules) {
   WebConfig c;
   JsonReader web = root.at("web");
+  web.only_keys({"http_bind",          "http_port",
+                 "referee_connect",    "referee_cmd_connect",
+                 "clock_connect",      "clock_cmd_connect",
+                 "camera_connect",     "clock_udp_port",
+                 "clock_udp_group",    "curve_client_key",
+                 "referee_server_key", "clock_server_key",
+                 "token_file",         "www_dir",
+                 "max_body_bytes",     "max_event_streams",
+                 "max_connections",    "max_connections_per_client",
+                 "idle_timeout_s",     "request_timeout_s",
+                 "heartbeat_s",        "keepalive_s",
+                 "command_timeout_ms", "event_log_size",
+                 "camera_rate_hz"});
   c.http_bind = web.string_or("http_bind", c.http_bind);
   c.http_port = positive_integer(web, "http_port", c.http_port, 65535);
   read_endpoints(root, web, c);
