@@ -57,6 +57,16 @@ Json history_to_json(const History& h) {
     best["round"] = round;
     out["best_per_round"].push_back(best);
   }
+  out["manual_changes"] = Json::array();
+  for (const auto& a : h.manual_changes) {
+    out["manual_changes"].push_back({{"journal_seq", a.journal_seq},
+                                     {"type", a.type},
+                                     {"points", a.points},
+                                     {"by", a.by},
+                                     {"reason", a.reason},
+                                     {"trial_id", a.trial_id},
+                                     {"run", a.run}});
+  }
   return out;
 }
 
@@ -79,6 +89,16 @@ std::string history_to_text(const History& h) {
     out << "  round " << round << ": trial " << r.trial_id
         << (r.team.empty() ? "" : " (" + r.team + ")") << " run " << r.run << ", score " << r.score
         << ", delivered " << r.delivered << ", " << seconds(r.time_s) << " s\n";
+  }
+  out << "manual changes:\n";
+  if (h.manual_changes.empty()) out << "  none\n";
+  for (const auto& a : h.manual_changes) {
+    out << "  journal " << a.journal_seq << ": trial " << a.trial_id << " run " << a.run << " "
+        << a.type;
+    if (a.type == "manual_score") out << " " << (a.points > 0 ? "+" : "") << a.points;
+    out << " by " << (a.by.empty() ? "(unknown)" : a.by);
+    if (!a.reason.empty()) out << ": \"" << a.reason << "\"";
+    out << "\n";
   }
   return out.str();
 }

@@ -44,6 +44,11 @@ CREATE TABLE IF NOT EXISTS runs (
   stopped_ns INTEGER NOT NULL,
   PRIMARY KEY (trial_id, round, run)
 );
+CREATE TABLE IF NOT EXISTS timings (
+  from_seq INTEGER PRIMARY KEY,
+  machine_processing_delay_s REAL NOT NULL,
+  placement_dwell_s REAL NOT NULL
+);
 CREATE TABLE IF NOT EXISTS trial_teams (
   trial_id INTEGER PRIMARY KEY,
   team TEXT NOT NULL
@@ -415,6 +420,65 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
   // A replay that stopped early must not pass for the whole journal.
   if (rc != SQLITE_DONE) return db_.error("replay after change " + std::to_string(out.last_seq));
   out.state.journal_seq = out.last_seq;
+  return out;
+}
+
+Status Journal::record_timings(const Rules& rules) {
+  auto last = timings();
+  if (!last) return last.error();
+  if (*last && (*last)->first == rules.machine_processing_delay_s &&
+      (*last)->second == rules.placement_dwell_s)
+    return Ok{};
+  Statement st(db_,
+               "INSERT OR REPLACE INTO timings (from_seq, machine_processing_delay_s, "
+               "placement_dwell_s) VALUES (?, ?, ?)");
+  if (!st.ok()) return db_.error("prepare timings");
+  st.bind(1, static_cast<std::int64_t>(last_seq_ + 1));
+  st.bind(2, rules.machine_processing_delay_s);
+  st.bind(3, rules.placement_dwell_s);
+  if (st.step() != SQLITE_DONE) return db_.error("record timings");
+  return Ok{};
+}
+
+Result<std::optional<std::pair<double, double>>> Journal::timings() const {
+  Statement st(db_,
+               "SELECT machine_processing_delay_s, placement_dwell_s FROM timings "
+               "ORDER BY from_seq DESC LIMIT 1");
+  if (!st.ok()) return db_.error("prepare timings");
+  std::optional<std::pair<double, double>> out;
+  if (st.step() == SQLITE_ROW) out = std::make_pair(st.real(0), st.real(1));
+  return out;
+}
+
+Result<std::vector<AuditRow>> Journal::audit() const {
+  Statement st(db_,
+               "SELECT e.journal_seq, j.t_ns, e.type, e.body, j.state FROM events e "
+               "JOIN journal j ON j.seq = e.journal_seq "
+               "WHERE e.type IN ('manual_score', 'run_reset') ORDER BY e.journal_seq, e.idx");
+  if (!st.ok()) return db_.error("prepare audit");
+  std::vector<AuditRow> out;
+  while (st.step() == SQLITE_ROW) {
+    AuditRow a;
+    a.journal_seq = static_cast<std::uint64_t>(st.int64(0));
+    a.t_ns = st.int64(1);
+    a.type = st.text(2);
+    const Json body = Json::parse(st.text(3), nullptr, false);
+    if (body.is_object()) {
+      a.points = body.value("points", 0);
+      if (body.contains("reason") && body["reason"].is_string()) a.reason = body["reason"];
+      const Json detail = body.value("detail", Json::object());
+      if (detail.is_object()) a.by = detail.value("by", "");
+    }
+    // Every change with events has its state beside it: the trial and run.
+    if (!st.is_null(4)) {
+      const Json state = Json::parse(st.text(4), nullptr, false);
+      if (state.is_object()) {
+        a.trial_id = state.value("trial_id", std::int64_t{0});
+        a.run = state.value("run", 0);
+      }
+    }
+    out.push_back(std::move(a));
+  }
   return out;
 }
 

@@ -264,7 +264,21 @@ int run_rescore(const Flags& flags, const Loaded& cfg) {
     spdlog::error("{}", files.error().message);
     return 2;
   }
-  const Context context{cfg.field, cfg.rules};
+  // The timings the live referee ran with, from its journal, unless flags say.
+  Rules rules = cfg.rules;
+  if (!flags.machine_delay_s && !flags.dwell_s) {
+    for (const auto& file : files->journals) {
+      auto journal = open_existing(file);
+      if (!journal) continue;
+      auto timings = (*journal)->timings();
+      if (!timings || !*timings) continue;
+      rules.machine_processing_delay_s = (*timings)->first;
+      rules.placement_dwell_s = (*timings)->second;
+      std::cout << "timings of " << file << ": machine delay " << rules.machine_processing_delay_s
+                << " s, placement dwell " << rules.placement_dwell_s << " s\n";
+    }
+  }
+  const Context context{cfg.field, rules};
   Json summary = Json::object();
   std::size_t differ = 0, runs = 0;
   std::vector<RunRecord> journal_live;
@@ -329,7 +343,13 @@ int run_history(const std::string& journal_file, bool as_json, const Rules& rule
     spdlog::error("{}", trials.error().message);
     return 1;
   }
-  const History history = summarize(std::move(*trials), rules.tie_break);
+  History history = summarize(std::move(*trials), rules.tie_break);
+  auto audit = (*journal)->audit();
+  if (!audit) {
+    spdlog::error("{}", audit.error().message);
+    return 1;
+  }
+  history.manual_changes = std::move(*audit);
   if (as_json) {
     std::cout << history_to_json(history).dump(2) << "\n";
   } else {

@@ -163,6 +163,7 @@ class RefereeService::Impl {
     if (!journal) return journal.error();
     journal_ = std::move(*journal);
     if (!journal_->repair_note().empty()) spdlog::error("{}", journal_->repair_note());
+    if (auto kept = journal_->record_timings(ctx_.rules); !kept) return kept.error();
     auto recovered = journal_->recover(ctx_);
     if (!recovered) return recovered.error();
     state_ = recovered->state;

@@ -171,6 +171,9 @@ function describe(e) {
   if (e.zone) bits.push(`at ${e.zone}`);
   if (e.points) bits.push(`${e.points > 0 ? '+' : ''}${e.points}`);
   if (e.reason) bits.push(`"${e.reason}"`);
+  // The audit: who made a manual change (the referee journals the key's name).
+  if (e.detail && e.detail.by) bits.push(`by ${e.detail.by}`);
+  if (e.detail && e.detail.team) bits.push(`team ${e.detail.team}`);
   if (e.source === 'clock') bits.push(`round ${e.round} run ${e.run}`);
   return bits.join(' ');
 }

@@ -14,6 +14,7 @@ namespace raf::referee {
 struct History {
   std::vector<TrialRow> trials;
   std::map<int, RunRecord> best_per_round;
+  std::vector<AuditRow> manual_changes;  // who changed what by hand, and why
 };
 
 // Marks each trial's best run and finds each round's, with the rules' tie-break.

@@ -37,6 +37,17 @@ struct TrialRow {
   std::vector<RunRow> runs;
 };
 
+// One manual change, for the audit: who (the key's name), why, and when.
+struct AuditRow {
+  std::uint64_t journal_seq = 0;
+  std::int64_t t_ns = 0;
+  std::string type;  // "manual_score", "run_reset"
+  int points = 0;
+  std::string by, reason;
+  std::int64_t trial_id = 0;
+  int run = 0;
+};
+
 class Journal {
  public:
   // `start_new`: an empty or foreign file is moved aside (to
@@ -60,6 +71,14 @@ class Journal {
   Result<Recovered> recover(const Context& context) const;
 
   Result<std::vector<TrialRow>> history() const;
+  // The rules' timings the referee runs with (a flag may override
+  // rules.json's: the demo plays faster), kept at each start when they
+  // change, so that re-scoring the journal uses what was in force.
+  Status record_timings(const Rules& rules);
+  // The last timings recorded (nullopt for a journal older than them).
+  Result<std::optional<std::pair<double, double>>> timings() const;  // delay, dwell (s)
+  // Every manual change (score +-1, reset), in order.
+  Result<std::vector<AuditRow>> audit() const;
   // Every journalled change, in order (for re-scoring the whole record).
   Result<std::vector<Change>> changes() const;
   std::uint64_t last_seq() const { return last_seq_; }
