@@ -25,6 +25,7 @@ BroadcastMode parse_mode(const JsonReader& r) {
 }
 
 BroadcastConfig parse_broadcast(const JsonReader& r) {
+  r.only_keys({"mode", "address", "port", "targets", "rate_hz"});
   BroadcastConfig b;
   if (r.has("mode")) b.mode = parse_mode(r.at("mode"));
   b.address = r.string_or("address", b.address);
@@ -35,6 +36,7 @@ BroadcastConfig parse_broadcast(const JsonReader& r) {
     JsonReader t = r.at("targets");
     for (std::size_t i = 0; i < t.size(); ++i) {
       JsonReader one = t.at(i);
+      one.only_keys({"address", "port"});
       b.targets.push_back({one.string("address"), parse_port(one, "port")});
     }
   }
