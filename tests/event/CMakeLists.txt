@@ -4,3 +4,4 @@
 raf_test(test_event_rehearsal SOURCES test_event_rehearsal.cpp
          LIBS raf_referee_service raf_clock LABELS unit)
 target_include_directories(test_event_rehearsal PRIVATE ${RAF_SOURCE_DIR}/tests/referee)
+add_dependencies(test_event_rehearsal raf-referee)

@@ -14,10 +14,12 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <random>
 
 #include "engine_env.hpp"
+#include "process.hpp"
 #include "raf/clock/clock.hpp"
 #include "raf/clock/display_state.hpp"
 #include "raf/proto/clock.hpp"
@@ -331,6 +333,48 @@ TEST_F(RehearsalEvent, ThreeTeamsThreeRoundsStandingsByHandAndEveryRunReScored) 
       "  %zu runs; journal re-scored: %zu same; recording (%d frames, %d clock messages) "
       "re-scored: %d same\n",
       runs.size(), from_journal.size(), recorded.frames, recorded.clock_messages, same);
+}
+
+// The same event's journal through the command line: `raf-referee
+// standings` writes the table, CSV and JSON; `--replay JOURNAL` re-scores
+// every run with no other argument (the journal keeps the timings in force).
+TEST_F(RehearsalEvent, TheCommandLineGivesTheSameStandingsAndReScoresTheJournal) {
+  const Plan all{{3, 3, 3, 3}}, two{{3, 3, 0, 0}};
+  trial("alpha", 1, {two});
+  trial("beta", 1, {all});
+  trial("gamma", 2, {all, two});
+  service_.reset();  // the journal closed, as after the event
+  const std::string bin = raf::test::binary("services/referee/raf-referee");
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("raf-event-cli-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto csv = dir / "standings.csv", json = dir / "standings.json";
+  auto out =
+      raf::test::run_capture(bin + " standings --journal " + journal_.file.string() + " --csv " +
+                             csv.string() + " --json " + json.string() + " 2>&1");
+  ASSERT_EQ(out.exit_code, 0) << out.out;
+  EXPECT_NE(out.out.find("Team Beta"), std::string::npos) << out.out;
+  auto doc = load_json_file(json);
+  ASSERT_TRUE(doc) << doc.error().message;
+  const auto& overall = (*doc)["overall"];
+  ASSERT_EQ(overall.size(), 3u);
+  // beta delivered all four blue parts, alpha two; gamma's round-2 run sums alone.
+  int alpha = 0, beta = 0;
+  for (const auto& t : overall) {
+    if (t["team"] == "alpha") alpha = t["score"].get<int>();
+    if (t["team"] == "beta") beta = t["score"].get<int>();
+  }
+  EXPECT_EQ(beta, 4);
+  EXPECT_EQ(alpha, 2);
+  std::ifstream in(csv);
+  std::string header;
+  std::getline(in, header);
+  EXPECT_EQ(header.rfind("scope,rank,team,name,score,delivered,time_s", 0), 0u) << header;
+
+  auto replayed = raf::test::run_capture(bin + " --replay " + journal_.file.string() + " 2>&1");
+  EXPECT_EQ(replayed.exit_code, 0) << replayed.out;
+  EXPECT_NE(replayed.out.find("4 runs compared, 0 different"), std::string::npos) << replayed.out;
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
