@@ -254,6 +254,10 @@ struct Step {
     e.detail = {{"trial_id", s.trial_id}, {"round", s.round}, {"run", s.run},
                 {"team", s.team},         {"draw", draw},     {"rehearsal", c.rehearsal}};
     if (c.draw_seed) e.detail["draw_seed"] = std::to_string(*c.draw_seed);
+    // The timings in force (a flag may override rules.json's), so that a
+    // recording of the events re-scores with them.
+    e.detail["machine_processing_delay_s"] = ctx.rules.machine_processing_delay_s;
+    e.detail["placement_dwell_s"] = ctx.rules.placement_dwell_s;
     if (since_last_s >= 0) {
       // The clock enforces the spacing; the referee records whether it held.
       e.detail["since_last_start_s"] = since_last_s;

@@ -362,7 +362,24 @@ Rescored rescore_recording(const std::vector<std::string>& lines, const Context&
   std::stable_sort(record.begin(), record.end(), [](const TapLine& a, const TapLine& b) {
     return a.recv_ns != b.recv_ns ? a.recv_ns < b.recv_ns : a.order < b.order;
   });
-  RunCollector collector(context);
+  // The timings the live referee ran with, from its run_started events.
+  Rules rules = context.rules;
+  for (const auto& l : record) {
+    if (l.topic != proto::RefereeEvent::kTopic || l.msg.value("type", "") != "run_started")
+      continue;
+    const Json detail = l.msg.value("detail", Json::object());
+    if (!detail.is_object()) continue;
+    const Json delay = detail.value("machine_processing_delay_s", Json());
+    const Json dwell = detail.value("placement_dwell_s", Json());
+    if (delay.is_number() && dwell.is_number()) {
+      rules.machine_processing_delay_s = delay.get<double>();
+      rules.placement_dwell_s = dwell.get<double>();
+      out.timings_from_record = true;
+      break;
+    }
+  }
+  const Context in_force{context.field, rules};
+  RunCollector collector(in_force);
   LiveRuns live;
   CameraClocks cameras;
   const auto bad = [&](const TapLine& l, const std::string& why) {

@@ -83,6 +83,9 @@ struct Rescored {
   std::vector<RunRecord> live;      // what the referee gave at the time
   std::vector<RunRecord> rescored;  // what the rules give now
   int frames = 0, clock_messages = 0, manual_changes = 0, bad_lines = 0;
+  // The machine delay and dwell came from the referee's run_started events
+  // (else the context's rules were used).
+  bool timings_from_record = false;
   std::vector<std::string> errors;  // the first few bad lines
 };
 
@@ -92,7 +95,8 @@ struct Rescored {
 // the operators' manual changes (referee.event manual_score, with who and
 // why) are merged in the recorder's time and re-scored; the live results
 // are the referee's own run_stopped and manual_score events in the same
-// recording.
+// recording, and so are the timings in force (machine delay, dwell: the
+// referee's run_started events say them).
 Rescored rescore_recording(const std::vector<std::string>& lines, const Context& context);
 
 // The journal's changes (in order), re-applied from an empty state.
