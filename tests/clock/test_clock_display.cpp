@@ -3,6 +3,8 @@
 // signal" after 2 s, the text and terminal renderings.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "raf/clock/display.hpp"
 #include "raf/clock/display_state.hpp"
 #include "raf/json_file.hpp"
@@ -157,6 +159,23 @@ TEST(DisplayView, ExtrapolatesAndLosesTheSignalAfterTwoSeconds) {
   d.trial_active = false;
   EXPECT_DOUBLE_EQ(make_view(d, 1.0).trial_left_s, 100);
   EXPECT_FALSE(make_view(std::nullopt, 0).signal);
+}
+
+// A rehearsal (a fixed seed or draw) says so on every display.
+TEST(DisplayRender, ARehearsalSaysSoOnTheScreenAndInThePlainLines) {
+  proto::ClockState d;
+  d.seq = 1;
+  d.team = "alpha";
+  d.rehearsal = true;
+  const auto lines = render_plain(make_view(d, 0));
+  EXPECT_NE(std::find(lines.begin(), lines.end(), "rehearsal: fixed draw, not an official trial"),
+            lines.end());
+  EXPECT_NE(std::find(lines.begin(), lines.end(), "team: alpha"), lines.end());
+  const std::string screen = render_terminal(make_view(d, 0), false, 80);
+  EXPECT_NE(screen.find("REHEARSAL"), std::string::npos) << screen;
+  EXPECT_NE(screen.find("TEAM alpha"), std::string::npos) << screen;
+  d.rehearsal = false;
+  EXPECT_EQ(render_terminal(make_view(d, 0), false, 80).find("REHEARSAL"), std::string::npos);
 }
 
 TEST(DisplayRender, PlainLinesAndTheTerminalScreen) {

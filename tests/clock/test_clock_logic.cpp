@@ -333,3 +333,59 @@ TEST(ClockRecovery, NewBootUsesTheWallClockAndNeverGivesTimeBack) {
     }
   }
 }
+
+namespace {
+
+// The draw nobody can know in advance: each trial brings its own seed (the
+// service reads it from the OS's random source), the draws follow it, and
+// only a fixed seed (a rehearsal) gives the same draws to every trial.
+TEST(ClockSeed, EachTrialDrawsFromItsOwnSeedAndAFixedSeedIsARehearsal) {
+  ClockConfig random = shipped_rules(7);
+  random.fixed_seed = false;
+  const Clock clock(random);
+  // Without a seed a trial is refused rather than drawn predictably.
+  ClockState idle = must(clock, ClockState{}, SetRound{3}, kT0);
+  EXPECT_TRUE(clock.apply(idle, StartTrial{}, kT0).error);
+  std::vector<std::string> draws;
+  for (std::uint64_t seed : {11ULL, 12ULL, 13ULL, 14ULL, 15ULL, 16ULL}) {
+    StartTrial start;
+    start.seed = seed;
+    ClockState s = must(clock, idle, start, kT0);
+    EXPECT_EQ(s.trial_seed, seed);
+    EXPECT_FALSE(s.rehearsal);
+    s = must(clock, s, StartRun{}, kT0 + kS);
+    EXPECT_EQ(s.draw, clock.draw(seed, s.trial_id, 3, 1));
+    draws.push_back(Clock::incoming_letters(s));
+  }
+  // Six seeds, one trial id: the draws are not all the same.
+  EXPECT_GT(std::set<std::string>(draws.begin(), draws.end()).size(), 1u);
+
+  const Clock rehearsal(shipped_rules(7));
+  StartTrial ignored;
+  ignored.seed = 99;
+  ClockState r = must(rehearsal, idle, ignored, kT0);
+  EXPECT_TRUE(r.rehearsal);
+  EXPECT_EQ(r.trial_seed, 7u);
+  // The seed survives the journal's round trip.
+  auto back = state_from_json(state_to_json(r));
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_EQ(back->trial_seed, 7u);
+  EXPECT_TRUE(back->rehearsal);
+}
+
+TEST(ClockTeams, ATrialsTeamMustBeListed) {
+  ClockConfig cfg = shipped_rules(7);
+  cfg.teams = Teams{{{"alpha", "Team Alpha"}}};
+  const Clock clock(cfg);
+  StartTrial unknown;
+  unknown.team = "omega";
+  auto refused = clock.apply(ClockState{}, unknown, kT0);
+  ASSERT_TRUE(refused.error);
+  EXPECT_NE(refused.error->find("unknown team 'omega' (teams.json: alpha)"), std::string::npos)
+      << *refused.error;
+  StartTrial known;
+  known.team = "alpha";
+  EXPECT_EQ(must(clock, ClockState{}, known, kT0).team, "alpha");
+}
+
+}  // namespace

@@ -121,8 +121,6 @@ std::vector<std::string> render_plain(const DisplayView& v) {
   if (!v.state) return out;
   const auto& s = *v.state;
   out.push_back("seq: " + std::to_string(s.seq));
-  if (s.rehearsal) out.push_back("rehearsal: fixed draw, not an official trial");
-  out.push_back("team: " + (s.team.empty() ? std::string("-") : s.team));
   out.push_back("round: " + std::to_string(s.round));
   out.push_back("run: " + std::to_string(s.run));
   out.push_back(std::string("trial_active: ") + (s.trial_active ? "yes" : "no"));
@@ -136,6 +134,8 @@ std::vector<std::string> render_plain(const DisplayView& v) {
   for (const auto& p : s.parts)
     out.push_back("part " + std::to_string(p.id) + ": " + p.color + " " + p.state + " " +
                   (p.arrival_s ? fixed1(*p.arrival_s) : std::string("-")));
+  if (!s.team.empty()) out.push_back("team: " + s.team);
+  if (s.rehearsal) out.push_back("rehearsal: fixed draw, not an official trial");
   return out;
 }
 
