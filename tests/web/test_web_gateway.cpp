@@ -257,6 +257,44 @@ TEST_F(WebGatewayTest, CommandsAreForwardedOnlyWithTheOperatorToken) {
   EXPECT_EQ(client().Get("/api/auth", auth)->status, 200);
 }
 
+// The big screen's standings: read from the referee's standings command
+// (no token: nothing changes), the page served beside the others.
+TEST_F(WebGatewayTest, StandingsComeFromTheRefereeAndThePageIsServed) {
+  start_gateway();
+  std::optional<httplib::Result> answer;
+  std::thread getter([&] { answer = client().Get("/api/standings"); });
+  RouterRequest from;
+  auto got = received(*referee_cmd_, 3s, &from);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->command, "standings");
+  proto::CommandReply reply;
+  reply.seq = 1;
+  reply.stamp_ns = 1;
+  reply.id = got->id;
+  reply.ok = true;
+  reply.result = {
+      {"rounds", {1, 2, 3}},
+      {"overall", {{{"rank", 1}, {"team", "alpha"}, {"name", "Team Alpha"}, {"score", 9}}}},
+      {"per_round", Json::array()}};
+  ASSERT_TRUE(send_router_reply(*referee_cmd_, from, proto::encode(reply)));
+  getter.join();
+  ASSERT_TRUE(answer && *answer);
+  EXPECT_EQ((*answer)->status, 200);
+  const Json body = Json::parse((*answer)->body);
+  EXPECT_EQ(body["overall"][0]["team"], "alpha");
+  EXPECT_EQ(body["overall"][0]["score"], 9);
+  EXPECT_FALSE(received(*clock_cmd_, 100ms)) << "standings went to the clock";
+
+  auto page = client().Get("/standings.html");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+  EXPECT_NE(page->body.find("standings.js"), std::string::npos);
+  auto script = client().Get("/standings.js");
+  ASSERT_TRUE(script);
+  EXPECT_EQ(script->status, 200);
+  EXPECT_NE(script->body.find("/api/standings"), std::string::npos);
+}
+
 TEST_F(WebGatewayTest, RunControlGoesToTheClockAndARefusalIsReported) {
   start_gateway();
   std::optional<httplib::Result> answer;
