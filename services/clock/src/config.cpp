@@ -25,6 +25,7 @@ BroadcastMode parse_mode(const JsonReader& r) {
 }
 
 BroadcastConfig parse_broadcast(const JsonReader& r) {
+  r.only_keys({"mode", "address", "port", "targets", "rate_hz"});
   BroadcastConfig b;
   if (r.has("mode")) b.mode = parse_mode(r.at("mode"));
   b.address = r.string_or("address", b.address);
@@ -35,6 +36,7 @@ BroadcastConfig parse_broadcast(const JsonReader& r) {
     JsonReader t = r.at("targets");
     for (std::size_t i = 0; i < t.size(); ++i) {
       JsonReader one = t.at(i);
+      one.only_keys({"address", "port"});
       b.targets.push_back({one.string("address"), parse_port(one, "port")});
     }
   }
@@ -72,6 +74,8 @@ Result<ServiceConfig> parse_services(const Json& services, const std::string& wh
     c.journal = r.string_or("journal", c.journal);
     c.robot_udp_bind = r.string_or("robot_udp_bind", c.robot_udp_bind);
     if (r.has("broadcast")) c.broadcast = parse_broadcast(r.at("broadcast"));
+    r.only_keys({"referee_connect", "pub_bind", "cmd_bind", "journal", "robot_udp_bind",
+                 "broadcast", "draw_seed", "curve_server_keys", "curve_allowed_clients"});
     if (r.has("draw_seed")) {
       auto seed =
           json_integer_in(r.at("draw_seed").json(), 0, std::numeric_limits<std::int64_t>::max());

@@ -134,6 +134,8 @@ std::vector<std::string> render_plain(const DisplayView& v) {
   for (const auto& p : s.parts)
     out.push_back("part " + std::to_string(p.id) + ": " + p.color + " " + p.state + " " +
                   (p.arrival_s ? fixed1(*p.arrival_s) : std::string("-")));
+  if (!s.team.empty()) out.push_back("team: " + s.team);
+  if (s.rehearsal) out.push_back("rehearsal: fixed draw, not an official trial");
   return out;
 }
 
@@ -159,6 +161,9 @@ std::string render_terminal(const DisplayView& v, bool color, int width) {
     return o.str();
   }
   const auto& s = *v.state;
+  if (s.rehearsal)
+    o << alert << center("REHEARSAL - FIXED DRAW, NOT AN OFFICIAL TRIAL", width) << reset << "\n";
+  if (!s.team.empty()) o << bold << center("TEAM " + s.team, width) << reset << "\n";
   for (const auto& row : big_text(mm_ss(v.trial_left_s))) o << center(row, width) << "\n";
   o << "\n";
   std::string status = s.run_active ? "RUN ACTIVE" : (s.trial_active ? "REPAIR / WAIT" : "STOPPED");

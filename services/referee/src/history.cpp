@@ -14,11 +14,8 @@ std::string seconds(double s) {
 }
 
 Json run_json(const RunRecord& r) {
-  return {{"trial_id", r.trial_id},
-          {"run", r.run},
-          {"score", r.score},
-          {"delivered", r.delivered},
-          {"time_s", r.time_s}};
+  return {{"trial_id", r.trial_id},   {"run", r.run},      {"team", r.team}, {"score", r.score},
+          {"delivered", r.delivered}, {"time_s", r.time_s}};
 }
 
 }  // namespace
@@ -52,12 +49,23 @@ Json history_to_json(const History& h) {
                       {"time_s", r.run.time_s},
                       {"best", r.best_of_trial}});
     }
-    out["trials"].push_back({{"trial_id", t.trial_id}, {"round", t.round}, {"runs", runs}});
+    out["trials"].push_back(
+        {{"trial_id", t.trial_id}, {"team", t.team}, {"round", t.round}, {"runs", runs}});
   }
   for (const auto& [round, r] : h.best_per_round) {
     Json best = run_json(r);
     best["round"] = round;
     out["best_per_round"].push_back(best);
+  }
+  out["manual_changes"] = Json::array();
+  for (const auto& a : h.manual_changes) {
+    out["manual_changes"].push_back({{"journal_seq", a.journal_seq},
+                                     {"type", a.type},
+                                     {"points", a.points},
+                                     {"by", a.by},
+                                     {"reason", a.reason},
+                                     {"trial_id", a.trial_id},
+                                     {"run", a.run}});
   }
   return out;
 }
@@ -65,7 +73,8 @@ Json history_to_json(const History& h) {
 std::string history_to_text(const History& h) {
   std::ostringstream out;
   for (const auto& t : h.trials) {
-    out << "trial " << t.trial_id << " (round " << t.round << ")"
+    out << "trial " << t.trial_id << " (round " << t.round
+        << (t.team.empty() ? "" : ", team " + t.team) << ")"
         << (t.stopped_ns == 0 ? " running or interrupted" : "") << "\n";
     if (t.runs.empty()) out << "  no finished run\n";
     for (const auto& r : t.runs) {
@@ -77,8 +86,19 @@ std::string history_to_text(const History& h) {
   out << "best run per round:\n";
   if (h.best_per_round.empty()) out << "  none yet\n";
   for (const auto& [round, r] : h.best_per_round) {
-    out << "  round " << round << ": trial " << r.trial_id << " run " << r.run << ", score "
-        << r.score << ", delivered " << r.delivered << ", " << seconds(r.time_s) << " s\n";
+    out << "  round " << round << ": trial " << r.trial_id
+        << (r.team.empty() ? "" : " (" + r.team + ")") << " run " << r.run << ", score " << r.score
+        << ", delivered " << r.delivered << ", " << seconds(r.time_s) << " s\n";
+  }
+  out << "manual changes:\n";
+  if (h.manual_changes.empty()) out << "  none\n";
+  for (const auto& a : h.manual_changes) {
+    out << "  journal " << a.journal_seq << ": trial " << a.trial_id << " run " << a.run << " "
+        << a.type;
+    if (a.type == "manual_score") out << " " << (a.points > 0 ? "+" : "") << a.points;
+    out << " by " << (a.by.empty() ? "(unknown)" : a.by);
+    if (!a.reason.empty()) out << ": \"" << a.reason << "\"";
+    out << "\n";
   }
   return out.str();
 }

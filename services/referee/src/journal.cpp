@@ -44,6 +44,15 @@ CREATE TABLE IF NOT EXISTS runs (
   stopped_ns INTEGER NOT NULL,
   PRIMARY KEY (trial_id, round, run)
 );
+CREATE TABLE IF NOT EXISTS timings (
+  from_seq INTEGER PRIMARY KEY,
+  machine_processing_delay_s REAL NOT NULL,
+  placement_dwell_s REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS trial_teams (
+  trial_id INTEGER PRIMARY KEY,
+  team TEXT NOT NULL
+);
 )SQL";
 
 using sqlite::Database;
@@ -178,6 +187,11 @@ Result<Salvaged> salvage(sqlite3* from, sqlite3* out) {
        "INSERT INTO trials VALUES (?, ?, ?, ?)"},
       {"SELECT * FROM runs WHERE stopped_ns <= " + t,
        "INSERT INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?)"},
+      // Absent from journals older than teams: nothing to copy then.
+      {"SELECT trial_id, team FROM trial_teams WHERE trial_id IN "
+       "(SELECT trial_id FROM trials WHERE started_ns <= " +
+           t + ")",
+       "INSERT INTO trial_teams VALUES (?, ?)"},
   };
   for (const auto& [select, insert] : copies) {
     Statement scan(from, select.c_str());
@@ -313,6 +327,12 @@ Status Journal::record_trial(const State& after, const Change& change) {
   st.bind(2, stopped ? after.now_ns : after.trial_started_ns);
   if (!stopped) st.bind(3, std::int64_t{after.round});
   if (st.step() != SQLITE_DONE) return db_.error("record trial");
+  if (stopped) return Ok{};
+  Statement team(db_, "INSERT OR IGNORE INTO trial_teams (trial_id, team) VALUES (?, ?)");
+  if (!team.ok()) return db_.error("prepare trial team");
+  team.bind(1, after.trial_id);
+  team.bind(2, after.team);
+  if (team.step() != SQLITE_DONE) return db_.error("record trial team");
   return Ok{};
 }
 
@@ -403,14 +423,92 @@ Result<Journal::Recovered> Journal::recover(const Context& context) const {
   return out;
 }
 
+Status Journal::record_timings(const Rules& rules) {
+  auto last = timings();
+  if (!last) return last.error();
+  if (*last && (*last)->first == rules.machine_processing_delay_s &&
+      (*last)->second == rules.placement_dwell_s)
+    return Ok{};
+  Statement st(db_,
+               "INSERT OR REPLACE INTO timings (from_seq, machine_processing_delay_s, "
+               "placement_dwell_s) VALUES (?, ?, ?)");
+  if (!st.ok()) return db_.error("prepare timings");
+  st.bind(1, static_cast<std::int64_t>(last_seq_ + 1));
+  st.bind(2, rules.machine_processing_delay_s);
+  st.bind(3, rules.placement_dwell_s);
+  if (st.step() != SQLITE_DONE) return db_.error("record timings");
+  return Ok{};
+}
+
+Result<std::optional<std::pair<double, double>>> Journal::timings() const {
+  Statement st(db_,
+               "SELECT machine_processing_delay_s, placement_dwell_s FROM timings "
+               "ORDER BY from_seq DESC LIMIT 1");
+  if (!st.ok()) return db_.error("prepare timings");
+  std::optional<std::pair<double, double>> out;
+  if (st.step() == SQLITE_ROW) out = std::make_pair(st.real(0), st.real(1));
+  return out;
+}
+
+Result<std::vector<AuditRow>> Journal::audit() const {
+  Statement st(db_,
+               "SELECT e.journal_seq, j.t_ns, e.type, e.body, j.state FROM events e "
+               "JOIN journal j ON j.seq = e.journal_seq "
+               "WHERE e.type IN ('manual_score', 'run_reset') ORDER BY e.journal_seq, e.idx");
+  if (!st.ok()) return db_.error("prepare audit");
+  std::vector<AuditRow> out;
+  while (st.step() == SQLITE_ROW) {
+    AuditRow a;
+    a.journal_seq = static_cast<std::uint64_t>(st.int64(0));
+    a.t_ns = st.int64(1);
+    a.type = st.text(2);
+    const Json body = Json::parse(st.text(3), nullptr, false);
+    if (body.is_object()) {
+      a.points = body.value("points", 0);
+      if (body.contains("reason") && body["reason"].is_string()) a.reason = body["reason"];
+      const Json detail = body.value("detail", Json::object());
+      if (detail.is_object()) a.by = detail.value("by", "");
+    }
+    // Every change with events has its state beside it: the trial and run.
+    if (!st.is_null(4)) {
+      const Json state = Json::parse(st.text(4), nullptr, false);
+      if (state.is_object()) {
+        a.trial_id = state.value("trial_id", std::int64_t{0});
+        a.run = state.value("run", 0);
+      }
+    }
+    out.push_back(std::move(a));
+  }
+  return out;
+}
+
+Result<std::vector<Change>> Journal::changes() const {
+  Statement st(db_, "SELECT seq, change FROM journal ORDER BY seq");
+  if (!st.ok()) return db_.error("prepare changes");
+  std::vector<Change> out;
+  int rc;
+  while ((rc = st.step()) == SQLITE_ROW) {
+    auto change = change_from_json(Json::parse(st.text(1), nullptr, false));
+    if (!change)
+      return make_error("journal change " + std::to_string(st.int64(0)) + ": " +
+                        change.error().message);
+    out.push_back(std::move(*change));
+  }
+  if (rc != SQLITE_DONE) return db_.error("read changes");
+  return out;
+}
+
 Result<std::vector<TrialRow>> Journal::history() const {
   std::vector<TrialRow> trials;
   {
     Statement st(db_,
-                 "SELECT trial_id, round, started_ns, stopped_ns FROM trials ORDER BY trial_id");
+                 "SELECT t.trial_id, t.round, t.started_ns, t.stopped_ns, COALESCE(k.team, '') "
+                 "FROM trials t LEFT JOIN trial_teams k ON k.trial_id = t.trial_id "
+                 "ORDER BY t.trial_id");
     if (!st.ok()) return db_.error("prepare trials");
     while (st.step() == SQLITE_ROW) {
-      trials.push_back({st.int64(0), static_cast<int>(st.int64(1)), st.int64(2), st.int64(3), {}});
+      trials.push_back(
+          {st.int64(0), st.text(4), static_cast<int>(st.int64(1)), st.int64(2), st.int64(3), {}});
     }
   }
   Statement st(db_,
@@ -419,6 +517,7 @@ Result<std::vector<TrialRow>> Journal::history() const {
   if (!st.ok()) return db_.error("prepare runs");
   while (st.step() == SQLITE_ROW) {
     RunRecord r{st.int64(0),
+                "",
                 static_cast<int>(st.int64(1)),
                 static_cast<int>(st.int64(2)),
                 static_cast<int>(st.int64(3)),
@@ -429,9 +528,10 @@ Result<std::vector<TrialRow>> Journal::history() const {
     auto it = std::find_if(trials.begin(), trials.end(),
                            [&](const TrialRow& t) { return t.trial_id == r.trial_id; });
     if (it == trials.end()) {
-      trials.push_back({r.trial_id, r.round, r.started_ns, 0, {}});
+      trials.push_back({r.trial_id, "", r.round, r.started_ns, 0, {}});
       it = std::prev(trials.end());
     }
+    r.team = it->team;
     it->runs.push_back({r, false});
   }
   for (auto& t : trials) {

@@ -30,10 +30,22 @@ struct RunRow {
 
 struct TrialRow {
   std::int64_t trial_id = 0;
+  std::string team;  // "" when the trial was started without one
   int round = 1;
   std::int64_t started_ns = 0;
   std::int64_t stopped_ns = 0;  // 0 while it runs (or if the referee died before the stop)
   std::vector<RunRow> runs;
+};
+
+// One manual change, for the audit: who (the key's name), why, and when.
+struct AuditRow {
+  std::uint64_t journal_seq = 0;
+  std::int64_t t_ns = 0;
+  std::string type;  // "manual_score", "run_reset"
+  int points = 0;
+  std::string by, reason;
+  std::int64_t trial_id = 0;
+  int run = 0;
 };
 
 class Journal {
@@ -59,6 +71,16 @@ class Journal {
   Result<Recovered> recover(const Context& context) const;
 
   Result<std::vector<TrialRow>> history() const;
+  // The rules' timings the referee runs with (a flag may override
+  // rules.json's: the demo plays faster), kept at each start when they
+  // change, so that re-scoring the journal uses what was in force.
+  Status record_timings(const Rules& rules);
+  // The last timings recorded (nullopt for a journal older than them).
+  Result<std::optional<std::pair<double, double>>> timings() const;  // delay, dwell (s)
+  // Every manual change (score +-1, reset), in order.
+  Result<std::vector<AuditRow>> audit() const;
+  // Every journalled change, in order (for re-scoring the whole record).
+  Result<std::vector<Change>> changes() const;
   std::uint64_t last_seq() const { return last_seq_; }
   // What open() did to a damaged or replaced file ("" when nothing).
   const std::string& repair_note() const { return repair_note_; }
