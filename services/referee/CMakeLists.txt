@@ -1,6 +1,7 @@
 # raf_referee: the rules engine (pure: no sockets, no files, no clock reads).
 add_library(raf_referee src/engine.cpp src/json.cpp src/replay.cpp
-                        src/stamp_mapper.cpp src/camera_clocks.cpp)
+                        src/stamp_mapper.cpp src/camera_clocks.cpp src/fusion.cpp
+                        src/tracker.cpp)
 target_include_directories(raf_referee PUBLIC include)
 target_link_libraries(raf_referee PUBLIC raf_common raf_proto PRIVATE raf_warnings)
 
@@ -10,7 +11,7 @@ target_include_directories(raf_referee_journal PUBLIC include)
 target_link_libraries(raf_referee_journal PUBLIC raf_referee raf_sqlite PRIVATE raf_warnings)
 
 # raf_referee_service: the service as a library (the main runs it, tests drive it in-process).
-add_library(raf_referee_service src/service.cpp)
+add_library(raf_referee_service src/service.cpp src/fusion_link.cpp)
 target_include_directories(raf_referee_service PUBLIC include)
 target_link_libraries(raf_referee_service PUBLIC raf_referee raf_referee_journal raf_net raf_runtime
                                           PRIVATE raf_warnings)

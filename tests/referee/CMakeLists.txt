@@ -7,3 +7,5 @@ raf_test(test_referee_replay SOURCES test_referee_replay.cpp LIBS raf_proto LABE
 raf_test(test_referee_live SOURCES test_referee_live.cpp LIBS raf_referee raf_net raf_runtime LABELS integration TIMEOUT 180)
 add_dependencies(test_referee_replay raf-referee raf-check)
 add_dependencies(test_referee_live raf-referee raf-ctl)
+raf_test(test_fusion SOURCES test_fusion.cpp LIBS raf_referee LABELS unit)
+raf_test(test_fusion_inprocess SOURCES test_fusion_inprocess.cpp LIBS raf_referee_service LABELS unit)

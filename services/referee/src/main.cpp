@@ -28,6 +28,8 @@ struct Flags {
   std::string journal;
   bool new_journal = false;
   std::string detections, clock, pub, cmd;
+  std::vector<std::string> cameras;
+  std::string tracking;
   std::string curve_key;
   std::vector<std::string> allow;
   bool insecure = false;
@@ -84,6 +86,21 @@ double republish_s(const Json& referee) {
   if (!(s >= 0.1 && s <= 1.0))
     throw KeyError{"referee.state_republish_s", "must be 0.1..1 (seconds), got " + v.dump()};
   return s;
+}
+
+// referee.cameras: the detections endpoints of several cameras, fused.
+std::vector<std::string> camera_list(const Json& referee) {
+  if (!referee.contains("cameras")) return {};
+  const Json& list = referee["cameras"];
+  std::vector<std::string> out;
+  if (!list.is_array() || list.size() > 8)
+    throw KeyError{"referee.cameras", "expected a list of at most 8 endpoints"};
+  for (const auto& item : list) {
+    if (!item.is_string() || item.get<std::string>().empty())
+      throw KeyError{"referee.cameras", "expected endpoint strings, got " + item.dump()};
+    out.push_back(item.get<std::string>());
+  }
+  return out;
 }
 
 Result<std::optional<CurveServerOptions>> curve_options(const Flags& flags, const Json& referee,
@@ -176,6 +193,10 @@ int main(int argc, char** argv) {
                "Start a new journal when the file is empty or not a referee journal (it is "
                "kept beside, renamed); without it such a file is refused");
   app.add_option("--detections", flags.detections, "Detections endpoint to connect to");
+  app.add_option("--camera", flags.cameras,
+                 "A camera's detections endpoint (repeatable: the cameras are fused)");
+  app.add_option("--tracking", flags.tracking,
+                 "auto (default), kalman (the referee's fused track) or camera (the cameras' own)");
   app.add_option("--clock", flags.clock, "clock.run endpoint to connect to");
   app.add_option("--pub", flags.pub, "Endpoint to publish referee.state and referee.event on");
   app.add_option("--cmd", flags.cmd, "Command (ROUTER) endpoint to bind");
@@ -217,6 +238,11 @@ int main(int argc, char** argv) {
     options.pub_bind = pick(flags.pub, referee, "pub_bind", options.pub_bind);
     options.cmd_bind = pick(flags.cmd, referee, "cmd_bind", options.cmd_bind);
     options.state_republish_s = republish_s(referee);
+    options.cameras_connect = flags.cameras.empty() ? camera_list(referee) : flags.cameras;
+    options.tracking = pick(flags.tracking, referee, "tracking", options.tracking);
+    if (options.tracking != "auto" && !tracking_from_string(options.tracking))
+      throw KeyError{"referee.tracking",
+                     "expected auto, kalman or camera, got " + options.tracking};
     (void)pick("", referee, "curve_server_key", "");
     (void)pick("", referee, "curve_allow", "");
   } catch (const KeyError& e) {

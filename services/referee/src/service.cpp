@@ -1,5 +1,6 @@
 #include "raf/referee/service.hpp"
 
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include <cerrno>
@@ -10,6 +11,7 @@
 #include "raf/proto/clock.hpp"
 #include "raf/proto/detections.hpp"
 #include "raf/referee/camera_clocks.hpp"
+#include "raf/referee/fusion_link.hpp"
 #include "raf/referee/journal.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
@@ -152,7 +154,9 @@ class RefereeService::Impl {
         zctx_(zctx),
         time_(time),
         cameras_(options.frame_time),
-        clock_time_(clock_mapper_settings()) {}
+        clock_time_(clock_mapper_settings()) {
+    if (auto fusion = fusion_settings(options)) fusion_.emplace(*fusion);
+  }
 
   int run() {
     notify::ready(
@@ -199,7 +203,7 @@ class RefereeService::Impl {
     try {
       det_ = make_socket(zctx_, zmq::socket_type::sub, options_.zmq);
       det_.set(zmq::sockopt::subscribe, proto::Detections::kTopic);
-      det_.connect(options_.detections_connect);
+      for (const auto& endpoint : camera_endpoints(options_)) det_.connect(endpoint);
       clock_ = make_socket(zctx_, zmq::socket_type::sub, options_.zmq);
       clock_.set(zmq::sockopt::subscribe, proto::ClockRun::kTopic);
       clock_.connect(options_.clock_connect);
@@ -216,8 +220,11 @@ class RefereeService::Impl {
     if (!server) return server.error();
     commands_ = std::move(*server);
     spdlog::info("referee: detections {} clock {} pub {} commands {}{}",
-                 options_.detections_connect, options_.clock_connect, options_.pub_bind,
-                 commands_->endpoint(), options_.curve ? " (CurveZMQ)" : "");
+                 fmt::join(camera_endpoints(options_), " "), options_.clock_connect,
+                 options_.pub_bind, commands_->endpoint(), options_.curve ? " (CurveZMQ)" : "");
+    if (fusion_) {
+      spdlog::info("referee: cameras fused, tracking {}", to_string(fusion_->settings().tracking));
+    }
     publish_state();
     return Ok{};
   }
@@ -279,7 +286,19 @@ class RefereeService::Impl {
       return;
     }
     for (const auto& w : admitted.warnings) spdlog::warn("{}", w);
-    for (auto& frame : admitted.frames) process(Change{"camera", std::move(frame)});
+    if (!fusion_) {
+      for (auto& frame : admitted.frames) process(Change{"camera", std::move(frame)});
+      return;
+    }
+    fusing_.remember(*d.value, fusion_->settings());
+    for (auto& frame : admitted.frames) {
+      auto sighted = fusing_.take(frame);
+      if (!sighted) continue;
+      auto added = fusion_->add(*sighted);
+      for (const auto& line : added.log) spdlog::warn("{}", line);
+      if (added.frame) process(Change{"camera", std::move(*added.frame)});
+      if (!added.log.empty()) publish_state();  // a camera set aside or back: said at once
+    }
   }
 
   void on_clock(const TopicMessage& m) {
@@ -383,6 +402,7 @@ class RefereeService::Impl {
   proto::RefereeState state_message() const {
     auto msg = to_proto(state_);
     msg.cameras = cameras_.status(time_.wall_ns() - now());
+    if (fusion_) add_fusion(msg, *fusion_, now());
     return msg;
   }
 
@@ -465,6 +485,8 @@ class RefereeService::Impl {
   std::unique_ptr<CommandServer> commands_;
   BadInput bad_;
   CameraClocks cameras_;
+  std::optional<Fusion> fusion_;  // several cameras, or the referee's own tracking
+  PendingFrames fusing_;
   StampMapper clock_time_;  // the clock's own monotonic stamps in the referee's time
   std::vector<proto::ClockRun> clock_held_;
   std::int64_t time_base_ns_ = 0;

@@ -2,6 +2,7 @@
 // "referee.event"), published by raf-referee.
 #pragma once
 
+#include <array>
 #include <vector>
 
 #include "raf/proto/codec.hpp"
@@ -18,9 +19,15 @@ struct PartState {
   std::optional<std::string> zone;
   std::optional<double> arrival_s;  // run time of delivery
   int points = 0;
+  // The referee's track of the part (several cameras fused), when it has one:
+  // velocity, the position's covariance [xx, xy, yy] and the cameras in it.
+  std::optional<double> vx_mm_s, vy_mm_s;
+  std::optional<std::array<double, 3>> cov_mm2;
+  std::optional<std::vector<std::string>> seen_by;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PartState, id, initial_type, type, state, color,
-                                                x_mm, y_mm, zone, arrival_s, points)
+                                                x_mm, y_mm, zone, arrival_s, points, vx_mm_s,
+                                                vy_mm_s, cov_mm2, seen_by)
 
 struct RunSummary {
   int round = 0;
@@ -45,10 +52,17 @@ struct CameraClock {
   std::uint64_t offset_jumps = 0;    // steps of the camera's clock (offset re-anchored)
   std::optional<double> last_jump_s;
   std::optional<std::string> warning;
+  // Its place in the fusion of several cameras: "used", "set_aside" (its
+  // sightings unused: knocked, or disagreeing with the others) or "silent".
+  std::optional<std::string> fusion;
+  std::optional<std::string> set_aside_reason;
+  std::uint64_t frames_set_aside = 0;
+  std::uint64_t times_set_aside = 0;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(CameraClock, camera_id, offset_s, jitter_ms, age_ms,
                                                 frames, dropped_future, dropped_stale, offset_jumps,
-                                                last_jump_s, warning)
+                                                last_jump_s, warning, fusion, set_aside_reason,
+                                                frames_set_aside, times_set_aside)
 
 // The frame that caused a state: the camera's own numbering, not a time.
 struct FrameRef {

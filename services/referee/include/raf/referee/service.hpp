@@ -9,9 +9,11 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "raf/command_server.hpp"
 #include "raf/referee/engine.hpp"
+#include "raf/referee/fusion.hpp"
 #include "raf/referee/stamp_mapper.hpp"
 #include "raf/time_source.hpp"
 #include "raf/zmq_util.hpp"
@@ -20,6 +22,13 @@ namespace raf::referee {
 
 struct ServiceOptions {
   std::string detections_connect = "tcp://127.0.0.1:5551";
+  // Several cameras: every endpoint listed (detections_connect alone when empty).
+  std::vector<std::string> cameras_connect;
+  // The parts' track: "auto" is the camera's own smoothing for one camera and
+  // the referee's fused Kalman track (fusion.hpp) for several; "kalman" or
+  // "camera" (the cameras' own, fused) choose.
+  std::string tracking = "auto";
+  FusionSettings fusion;
   std::string clock_connect = "tcp://127.0.0.1:5561";
   std::string pub_bind = "tcp://*:5552";
   std::string cmd_bind = "tcp://*:5553";

@@ -1,0 +1,236 @@
+// The fusion of several cameras (fusion.hpp) and the parts' tracks
+// (tracker.hpp), pure: two simulated cameras at opposite corners of the
+// field, each with the noise of its view, parts hidden from one camera at a
+// time, a camera knocked and one that goes silent.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "raf/referee/fusion.hpp"
+#include "raf/referee/tracker.hpp"
+#include "two_cameras.hpp"
+
+namespace raf::referee {
+namespace {
+
+constexpr std::int64_t kMs = 1'000'000;
+constexpr std::int64_t kPeriodNs = 33'333'333;  // 30 fps
+
+// 41 sweeps the field at 300 mm/s (turning at its ends), the others rest.
+std::map<int, Vec2d> truth_at(std::int64_t t_ns) {
+  const double t = static_cast<double>(t_ns) / 1e9;
+  const double span = 800, speed = 300;
+  const double phase = std::fmod(t * speed, 2 * span);
+  const double x = -400 + (phase < span ? phase : 2 * span - phase);
+  return {{40, {-695, 535}}, {41, {x, 0}}, {42, {293, 150}}, {43, {545, -535}}};
+}
+
+struct TwoCameraRun {
+  FusionSettings settings;
+  Fusion fusion{settings};
+  raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
+  raf::test::SimCamera b{"camB", {1100, 800, 1600}};
+  std::map<std::string, std::vector<double>> raw_error;  // per camera
+  std::vector<double> fused_error;
+  int frames_out = 0, frames_checked = 0, frames_complete = 0;
+
+  TwoCameraRun() { b.phase_ns = 13 * kMs; }
+
+  // Both cameras' frames in capture order from t0 to t1; `before` changes
+  // the cameras before each frame (what they see, knocks).
+  template <class Fn>
+  void play(std::int64_t t0, std::int64_t t1, Fn&& before) {
+    for (std::int64_t k = t0 / kPeriodNs;; ++k) {
+      for (auto* cam : {&a, &b}) {
+        const std::int64_t t = k * kPeriodNs + cam->phase_ns;
+        if (t < t0) continue;
+        if (t >= t1) return;
+        before(*cam, t);
+        if (cam->id == "silent") continue;
+        feed(*cam, t, k);
+      }
+    }
+  }
+
+  void feed(raf::test::SimCamera& cam, std::int64_t t, std::int64_t k) {
+    const auto truth = truth_at(t);
+    const auto d = cam.frame(t, k, truth, settings);
+    for (const auto& p : d.parts) {
+      raw_error[cam.id].push_back((Vec2d(p.x, p.y) - truth.at(p.id)).norm());
+    }
+    const auto added = fusion.add(camera_frame(d, t, settings));
+    if (!added.frame) return;
+    ++frames_out;
+    // Every part one of the two cameras sees is reported.
+    std::set<int> visible;
+    for (const auto& [id, p] : truth) {
+      (void)p;
+      if (!a.hidden.count(id) || !b.hidden.count(id)) visible.insert(id);
+    }
+    std::set<int> reported;
+    for (const auto& p : added.frame->parts) {
+      reported.insert(p.id);
+      if (!cam.knocked) fused_error.push_back((Vec2d(p.x_mm, p.y_mm) - truth.at(p.id)).norm());
+    }
+    ++frames_checked;
+    frames_complete +=
+        std::includes(reported.begin(), reported.end(), visible.begin(), visible.end()) ? 1 : 0;
+  }
+};
+
+double mean(const std::vector<double>& v) {
+  double s = 0;
+  for (double x : v) s += x;
+  return v.empty() ? 0 : s / static_cast<double>(v.size());
+}
+
+const CameraFusionStatus& status_of(const Fusion& f, const std::string& id, std::int64_t t) {
+  static CameraFusionStatus none;
+  static std::vector<CameraFusionStatus> all;
+  all = f.cameras(t);
+  for (const auto& c : all) {
+    if (c.camera_id == id) return c;
+  }
+  return none;
+}
+
+TEST(Fusion, PartsHiddenFromOneCameraStayTrackedAndTheFusedErrorIsNoWorse) {
+  TwoCameraRun run;
+  run.play(0, 20'000 * kMs, [](raf::test::SimCamera& cam, std::int64_t t) {
+    const double s = static_cast<double>(t) / 1e9;
+    cam.hidden.clear();
+    if (cam.id == "camA" && s >= 5 && s < 10) cam.hidden = {42, 43};  // the robot in A's way
+    if (cam.id == "camB" && s >= 2 && s < 8) cam.hidden = {41};
+    if (cam.id == "camB" && s >= 12 && s < 15) cam.hidden = {40, 42};
+  });
+  ASSERT_GT(run.frames_checked, 1100);
+  const double complete = static_cast<double>(run.frames_complete) / run.frames_checked;
+  EXPECT_GE(complete, 0.999) << run.frames_complete << " of " << run.frames_checked;
+  const double err_a = mean(run.raw_error["camA"]), err_b = mean(run.raw_error["camB"]);
+  const double fused = mean(run.fused_error);
+  std::printf("mean error: camA %.3f mm, camB %.3f mm, fused %.3f mm; complete %.4f\n", err_a,
+              err_b, fused, complete);
+  EXPECT_LE(fused, std::min(err_a, err_b));
+  EXPECT_EQ(status_of(run.fusion, "camA", 20'000 * kMs).times_set_aside, 0u);
+  EXPECT_EQ(status_of(run.fusion, "camB", 20'000 * kMs).times_set_aside, 0u);
+}
+
+// The camera's pose jumps (it publishes where it now thinks it is) and its
+// parts move with it: set aside at that very frame, nothing of it used, and
+// taken back once it is put back and agrees again.
+TEST(Fusion, AKnockedCameraIsSetAsideAtOnceAndTakenBackWhenItAgrees) {
+  TwoCameraRun run;
+  std::int64_t knocked_at = 0, set_aside_at = 0, back_at = 0;
+  run.play(0, 6'000 * kMs, [&](raf::test::SimCamera& cam, std::int64_t t) {
+    const auto& st = status_of(run.fusion, "camB", t);
+    if (st.set_aside && !set_aside_at) set_aside_at = t;
+    if (set_aside_at && !st.set_aside && !back_at) back_at = t;
+    if (cam.id != "camB") return;
+    const bool knock = t >= 3'000 * kMs && t < 4'000 * kMs;
+    if (knock && !cam.knocked) knocked_at = t;
+    cam.knocked = knock;
+    cam.knock_shift_mm = Vec2d(60, -40);
+  });
+  // Seen set aside right after B's first knocked frame (the next frame of either camera).
+  EXPECT_GT(set_aside_at, knocked_at);
+  EXPECT_LE(set_aside_at - knocked_at, kPeriodNs);
+  EXPECT_GT(back_at, 4'000 * kMs);
+  EXPECT_LT(back_at, 4'000 * kMs + 6 * kPeriodNs);
+  // Nothing of the knocked frames reached the fused parts.
+  double worst = 0;
+  for (double e : run.fused_error) worst = std::max(worst, e);
+  EXPECT_LT(worst, 10.0);
+  EXPECT_EQ(status_of(run.fusion, "camB", 6'000 * kMs).times_set_aside, 1u)
+      << "put back while set aside: the same spell";
+  EXPECT_FALSE(status_of(run.fusion, "camB", 6'000 * kMs).set_aside);
+}
+
+// Without its pose in the message a knock shows only as disagreement with
+// the other camera: it is set aside on that alone, at the knocked frame.
+TEST(Fusion, ACameraThatDisagreesWithTheOtherIsSetAside) {
+  FusionSettings settings;
+  Fusion fusion(settings);
+  raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
+  raf::test::SimCamera b{"camB", {1100, 800, 1600}};
+  int set_aside_frames = 0;
+  for (std::int64_t k = 0; k < 120; ++k) {
+    for (auto* cam : {&a, &b}) {
+      const std::int64_t t = k * kPeriodNs + (cam == &b ? 13 * kMs : 0);
+      cam->knocked = cam == &b && k >= 60 && k < 90;
+      cam->knock_shift_mm = Vec2d(0, 50);
+      auto d = cam->frame(t, k, truth_at(t), settings);
+      d.camera_pose->position_mm = {cam->position_mm.x(), cam->position_mm.y(),
+                                    cam->position_mm.z()};  // no visible jump
+      const auto added = fusion.add(camera_frame(d, t, settings));
+      if (cam == &b && k == 60) {
+        EXPECT_FALSE(added.frame) << "the first knocked frame is not used";
+        ASSERT_FALSE(added.log.empty());
+        EXPECT_NE(added.log[0].find("disagrees"), std::string::npos) << added.log[0];
+      }
+      if (cam == &b && !added.frame) ++set_aside_frames;
+      if (added.frame) {
+        for (const auto& p : added.frame->parts) {
+          EXPECT_LT((Vec2d(p.x_mm, p.y_mm) - truth_at(t).at(p.id)).norm(), 10.0) << k;
+        }
+      }
+    }
+  }
+  EXPECT_GE(set_aside_frames, 30);
+  EXPECT_LE(set_aside_frames, 30 + settings.agree_frames_to_return);
+}
+
+TEST(Fusion, ASilentCameraIsReportedAndTheOtherCarriesOn) {
+  TwoCameraRun run;
+  // A stops sending at 2 s (a cable pulled): "silent" frames are not fed.
+  run.play(0, 4'000 * kMs, [&](raf::test::SimCamera& cam, std::int64_t t) {
+    if (cam.id == "camA" && t >= 2'000 * kMs) cam.id = "silent";
+  });
+  EXPECT_TRUE(status_of(run.fusion, "camA", 4'000 * kMs).silent);
+  EXPECT_FALSE(status_of(run.fusion, "camB", 4'000 * kMs).silent);
+  EXPECT_GE(static_cast<double>(run.frames_complete) / run.frames_checked, 0.999);
+}
+
+TEST(Fusion, TheSightingCovarianceGrowsWithDistanceAndViewAngle) {
+  FusionSettings s;
+  const Eigen::Vector3d camera(0, 0, 1500);
+  const auto below = sighting_cov(camera, {0, 0, 65}, 1.0, 0.3, s);
+  const auto oblique = sighting_cov(camera, {1400, 0, 65}, 1.0, 0.3, s);
+  const auto far = sighting_cov(camera, {0, 0, 65}, 2.0, 0.3, s);
+  const auto bad_pose = sighting_cov(camera, {0, 0, 65}, 1.0, 2.0, s);
+  EXPECT_NEAR(below(0, 0), below(1, 1), 1e-9);  // straight below: round
+  EXPECT_GT(oblique(0, 0), 3 * oblique(1, 1));  // along the line of sight
+  EXPECT_NEAR(oblique(1, 1), below(1, 1), 1e-9);
+  EXPECT_NEAR(far(0, 0), 4 * below(0, 0), 1e-9);
+  EXPECT_GT(bad_pose(0, 0), 4 * below(0, 0));
+}
+
+TEST(Tracker, PredictsAcrossMissedFramesAndEstimatesTheVelocity) {
+  TrackerSettings settings;
+  const Mat2d r = Mat2d::Identity() * 0.25;
+  PartTrack track(Vec2d(0, 0), r, 0, settings);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0, 0.5);
+  std::int64_t t = 0;
+  for (int i = 1; i <= 60; ++i) {
+    t = i * kPeriodNs;
+    const double s = static_cast<double>(t) / 1e9;
+    track.update(Vec2d(200 * s + noise(rng), -100 * s + noise(rng)), r, t);
+  }
+  // Six frames missed: the prediction goes on along the velocity.
+  const std::int64_t later = t + 6 * kPeriodNs;
+  const auto e = track.predict(later);
+  const double s = static_cast<double>(later) / 1e9;
+  // Within three of its own sigmas, and the velocity within a sixth of the speed.
+  EXPECT_NEAR(e.position.x(), 200 * s, 3 * std::sqrt(e.position_cov(0, 0)));
+  EXPECT_NEAR(e.position.y(), -100 * s, 3 * std::sqrt(e.position_cov(1, 1)));
+  EXPECT_LT(std::sqrt(e.position_cov(0, 0)), 25.0);  // 0.2 s unseen
+  EXPECT_NEAR(e.velocity.x(), 200, 40.0);
+  EXPECT_NEAR(e.velocity.y(), -100, 40.0);
+  EXPECT_GT(e.position_cov(0, 0), track.predict(t).position_cov(0, 0));  // less sure unseen
+  // A part put down elsewhere while unseen: the track starts again there.
+  EXPECT_FALSE(track.update(Vec2d(900, 900), r, later));
+  EXPECT_NEAR(track.predict(later).position.x(), 900, 1e-9);
+}
+
+}  // namespace
+}  // namespace raf::referee
