@@ -765,6 +765,29 @@ TEST(SimField, ShippedScenariosLoad) {
   EXPECT_GE(n, 5);
 }
 
+// A second camera's view of a run: "extends" takes the other scenario and
+// merges this one's keys over it, so both cameras see the same parts, robot
+// and times; a missing base is an error naming both files.
+TEST(SimField, ASecondCameraViewExtendsTheRunItSees) {
+  auto a = Scenario::load(kConfig / "scenarios" / "round3.json", kConfig);
+  auto b = Scenario::load(kConfig / "scenarios" / "round3-corner-b.json", kConfig);
+  ASSERT_TRUE(a.ok()) << a.error().message;
+  ASSERT_TRUE(b.ok()) << b.error().message;
+  EXPECT_EQ(a->json()["parts"], b->json()["parts"]);
+  EXPECT_EQ(a->json()["clutter"], b->json()["clutter"]);  // the robot
+  EXPECT_EQ(a->frame_count(), b->frame_count());
+  EXPECT_NE(a->json()["camera"], b->json()["camera"]);
+  EXPECT_FALSE(b->json().contains("extends"));
+  const fs::path bad = fs::temp_directory_path() / "raf-sim-extends-missing.json";
+  std::ofstream(bad) << R"({"extends": "no-such-scenario.json", "name": "x"})";
+  auto missing = Scenario::load(bad, kConfig);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.error().message.find("no-such-scenario.json"), std::string::npos)
+      << missing.error().message;
+  EXPECT_NE(missing.error().message.find("extends"), std::string::npos);
+  fs::remove(bad);
+}
+
 // The round-3 run: every part ends in the outgoing warehouse, and each wait at
 // a machine input lasts longer than the processing delay of config/rules.json.
 TEST(SimField, Round3WaitsLongerThanTheDelayAndDeliversEverything) {

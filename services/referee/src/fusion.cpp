@@ -251,6 +251,7 @@ Fusion::Added Fusion::add(const CameraFrame& frame) {
     return out;
   }
   ++cam.status.frames_used;
+  latest_ns_ = std::max(latest_ns_, frame.t_ns);
   use(cam, frame, verdict);
   out.frame = engine_frame(frame);
   return out;

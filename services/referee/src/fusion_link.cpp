@@ -50,8 +50,10 @@ void add_fusion(proto::RefereeState& state, const Fusion& fusion, std::int64_t n
     clock.frames_set_aside = it->frames_set_aside;
     clock.times_set_aside = it->times_set_aside;
   }
+  // The tracks at the latest frame's time, as the parts' positions are (the
+  // frames reach the referee a pipeline's time after their capture).
   for (auto& part : state.parts) {
-    const auto fused = fusion.part(part.id, now_ns);
+    const auto fused = fusion.part(part.id, fusion.latest_ns());
     if (!fused) continue;
     const auto& e = fused->estimate;
     if (fusion.settings().tracking == Tracking::Kalman) {

@@ -414,8 +414,27 @@ Result<Scenario> Scenario::load(const fs::path& file) {
   return load(file, default_config_dir(file));
 }
 
-Result<Scenario> Scenario::load(const fs::path& file, const fs::path& config_dir) {
+// A scenario file, with "extends": "other.json" (beside it) resolved: the
+// same run seen another way (a second camera's pose, say) is the other file
+// with this one's keys merged over it (RFC 7386), so the two never drift.
+static Result<Json> load_scenario_json(const fs::path& file, int depth) {
   auto doc = load_json_file(file);
+  if (!doc) return doc.error();
+  if (!doc->is_object() || !doc->contains("extends")) return *doc;
+  const Json& base_name = (*doc)["extends"];
+  if (!base_name.is_string() || base_name.get<std::string>().empty())
+    return make_error(file.string() + ": extends: expected a scenario file name");
+  if (depth >= 4) return make_error(file.string() + ": extends: more than 4 levels deep");
+  auto base = load_scenario_json(file.parent_path() / base_name.get<std::string>(), depth + 1);
+  if (!base) return make_error(file.string() + ": extends: " + base.error().message);
+  Json patch = *doc;
+  patch.erase("extends");
+  base->merge_patch(patch);
+  return *base;
+}
+
+Result<Scenario> Scenario::load(const fs::path& file, const fs::path& config_dir) {
+  auto doc = load_scenario_json(file, 0);
   if (!doc) return doc.error();
   return from_json(*doc, file.string(), config_dir);
 }

@@ -105,6 +105,8 @@ class Fusion {
   // A part's fused state at t_ns (predicted from its last sighting).
   std::optional<FusedPart> part(int id, std::int64_t t_ns) const;
   std::vector<CameraFusionStatus> cameras(std::int64_t now_ns) const;
+  // The latest capture time of a frame used (the referee's time; 0 before one).
+  std::int64_t latest_ns() const { return latest_ns_; }
   const FusionSettings& settings() const { return settings_; }
 
  private:
@@ -142,6 +144,7 @@ class Fusion {
   std::map<std::string, Camera> cameras_;
   std::map<int, PartTrack> tracks_;           // Kalman
   std::map<int, std::int64_t> last_seen_ns_;  // either mode
+  std::int64_t latest_ns_ = 0;
 };
 
 }  // namespace raf::referee
