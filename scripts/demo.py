@@ -17,6 +17,7 @@ report are converted back to the scenario's (match) seconds.
 """
 import argparse
 import json
+import math
 import os
 import pathlib
 import shutil
@@ -168,7 +169,7 @@ def binary(name):
     return found[0]
 
 
-def make_config(out, ports, speed):
+def make_config(out, ports, speed, cameras=1):
     """A copy of config/ on free loopback ports, so the demo never collides with a running stack."""
     cfg = out / "config"
     shutil.copytree(ROOT / "config", cfg)
@@ -176,6 +177,9 @@ def make_config(out, ports, speed):
     services["camera"]["pub_bind"] = f"tcp://127.0.0.1:{ports['camera']}"
     ref = services["referee"]
     ref["detections_connect"] = f"tcp://127.0.0.1:{ports['camera']}"
+    if cameras > 1:
+        # The referee fuses every camera listed; each camera has its own id and port.
+        ref["cameras"] = [f"tcp://127.0.0.1:{ports[camera_port(i)]}" for i in range(cameras)]
     ref["clock_connect"] = f"tcp://127.0.0.1:{ports['clock_pub']}"
     ref["pub_bind"] = f"tcp://127.0.0.1:{ports['referee_pub']}"
     ref["cmd_bind"] = f"tcp://127.0.0.1:{ports['referee_cmd']}"
@@ -196,7 +200,29 @@ def make_config(out, ports, speed):
     rules = json.loads((cfg / "rules.json").read_text())
     rules["robot_protocol"]["port"] = ports["robot"]
     (cfg / "rules.json").write_text(json.dumps(rules, indent=2))
+    for i in range(1, cameras):
+        # The other cameras' folders: the same config, their own camera id and port.
+        other = out / f"config-cam{i}"
+        shutil.copytree(cfg, other)
+        services["camera"]["pub_bind"] = f"tcp://127.0.0.1:{ports[camera_port(i)]}"
+        services["camera"]["camera_id"] = f"cam{i}"
+        (other / "services.json").write_text(json.dumps(services, indent=2))
     return cfg
+
+
+def camera_port(i):
+    return "camera" if i == 0 else f"camera{i}"
+
+
+def camera_scenario(scenario, i):
+    """Camera i's view of the run: the scenario itself for the first, else SCENARIO-corner-b.json beside it
+    (the same run from the opposite corner)."""
+    if i == 0:
+        return scenario
+    other = scenario.with_name(f"{scenario.stem}-corner-b.json")
+    if not other.exists():
+        raise DemoFailed(f"--cameras {i + 1}: no second view {other.name} beside {scenario.name}")
+    return other
 
 
 def make_keys(cfg):
@@ -260,15 +286,16 @@ def percentile(values, q):
     return values[k]
 
 
-def latency_ms(referee_tap, detections_tap):
+def latency_ms(referee_tap, detections_taps):
     """Capture stamp of a frame -> the referee's publication of the state it caused (first state per
     frame). The referee names the frame by the camera's numbering (last_frame), not by its stamp; the
     stamp comes from the detections recorded on the same host."""
     captured = {}
-    for r in read_jsonl(detections_tap):
-        if r.get("topic") == "detections":
-            m = r["msg"]
-            captured[(m["camera_id"], m["frame"])] = m["t_capture_ns"]
+    for tap in detections_taps:
+        for r in read_jsonl(tap):
+            if r.get("topic") == "detections":
+                m = r["msg"]
+                captured[(m["camera_id"], m["frame"])] = m["t_capture_ns"]
     seen, lat = set(), []
     for r in read_jsonl(referee_tap):
         if r.get("topic") != "referee.state":
@@ -346,6 +373,56 @@ def position_errors(out, scenario, detections_tap, cfg, frame_step):
     return result
 
 
+def fused_errors(out, cfg, views, taps, referee_tap, frame_step):
+    """Each camera's and the referee's fused part positions against the simulator's truth, on the
+    frames where the referee published a state caused by the first camera's frame; and how often a part
+    that one camera saw was reported by the referee."""
+    states = {}
+    for r in read_jsonl(referee_tap):
+        m = r.get("msg", {})
+        f = m.get("last_frame") if r.get("topic") == "referee.state" else None
+        if f and f["camera_id"] == "cam0":
+            states.setdefault(f["frame"], m)
+    per_camera = [{r["msg"]["frame"]: r["msg"] for r in read_jsonl(t) if r.get("topic") == "detections"}
+                  for t in taps]
+    # The cameras skip frames when the machine is slow: the frames all of them and the referee have,
+    # about one in frame_step of the run's.
+    common = [f for f in sorted(states) if all(f in c for c in per_camera)]
+    last = max(common, default=0)
+    step = max(1, len(common) * frame_step // max(1, last))
+    wanted = common[::step]
+    errs = {f"cam{i}": [] for i in range(len(views))}
+    errs["fused"] = []
+    seen_by_one = reported = 0
+    for f in wanted:
+        truths = []
+        for i, view in enumerate(views):
+            d = out / f"truth-cam{i}"
+            d.mkdir(exist_ok=True)
+            subprocess.run([*program("raf-sim"), "--config", str(cfg), "--scenario", str(view), "--out", str(d),
+                            "--first", str(f), "--frames", "1"], check=True, capture_output=True, timeout=120)
+            truths.append({p["id"]: p for p in json.loads((d / f"frame_{f:06d}.json").read_text())["parts"]})
+        fused = {p["id"]: p for p in states[f]["parts"] if p.get("seen_by")}
+        for pid, truth in truths[0].items():
+            measured = [per_camera[i][f] for i in range(len(views))]
+            sightings = [next((p for p in m["parts"] if p["id"] == pid and p.get("state") != "invalid"), None)
+                         for m in measured]
+            if any(s is not None for s in sightings):
+                seen_by_one += 1
+                reported += pid in fused
+            if not all(s is not None for s in sightings) or pid not in fused:
+                continue  # the errors on the parts every camera and the referee report
+            for i, s in enumerate(sightings):
+                errs[f"cam{i}"].append(math.hypot(s["x"] - truth["x_mm"], s["y"] - truth["y_mm"]))
+            errs["fused"].append(math.hypot(fused[pid]["x_mm"] - truth["x_mm"], fused[pid]["y_mm"] - truth["y_mm"]))
+    mean = {k: (statistics.fmean(v) if v else None) for k, v in errs.items()}
+    lines = [f"fusion: {len(wanted)} frames compared with the truth; parts one camera saw and the referee "
+             f"reported: {reported} of {seen_by_one}",
+             "fusion: mean position error " + ", ".join(f"{k} {fmt(v, ' mm')}" for k, v in mean.items())]
+    return {"frames": len(wanted), "seen_by_a_camera": seen_by_one, "reported": reported,
+            "mean_error_mm": mean, "lines": lines}
+
+
 def usage_of(proc):
     if proc.rusage is None:
         return None
@@ -366,8 +443,11 @@ def run(args):
     timing = sc.get("timing", {})
     speed = args.speed
     ports = {k: free_tcp_port() for k in ("camera", "referee_pub", "referee_cmd", "clock_pub", "clock_cmd")}
+    ports.update({camera_port(i): free_tcp_port() for i in range(1, args.cameras)})
     ports.update(display=free_udp_port(), robot=free_udp_port())
-    cfg = make_config(out, ports, speed)
+    cfg = make_config(out, ports, speed, args.cameras)
+    views = [camera_scenario(scenario, i) for i in range(args.cameras)]
+    taps = [out / ("detections.jsonl" if i == 0 else f"detections-cam{i}.jsonl") for i in range(args.cameras)]
     rules = json.loads((cfg / "rules.json").read_text())
     machine_delay = timing.get("machine_processing_delay_s", rules["machine_processing_delay_s"])
     dwell = rules["placement_dwell_s"]
@@ -388,8 +468,10 @@ def run(args):
                                     "--topic", "referee.", "--out", out / "referee.jsonl"])
         stack.start("tap-clock", [*program("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['clock_pub']}",
                                   "--topic", "clock.run", "--out", out / "clock.jsonl"])
-        stack.start("tap-detections", [*program("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports['camera']}",
-                                       "--topic", "detections", "--out", out / "detections.jsonl"])
+        for i in range(args.cameras):
+            stack.start("tap-detections" + (f"-cam{i}" if i else ""),
+                        [*program("raf-tap"), "--connect", f"tcp://127.0.0.1:{ports[camera_port(i)]}",
+                         "--topic", "detections", "--out", taps[i]])
         stack.start("display", [*program("raf-clock-display"), "--config", cfg, "--port", ports["display"],
                                 "--bind", "127.0.0.1", "--plain", "--no-color"])
         wait_for(lambda: last_referee_state(out / "referee.jsonl") is not None, startup_s(15),
@@ -398,11 +480,13 @@ def run(args):
         ctl(cfg, ports, "start-run")
         wait_for(lambda: (last_referee_state(out / "referee.jsonl") or {}).get("run_active"), startup_s(10),
                  "the referee to follow the run start", stack)
-        camera = stack.start("camera", [*program("raf-camera"), "--config", cfg, "--source", f"sim:{scenario}",
-                                        "--speed", speed], expect_exit=True)
+        cameras = [stack.start("camera" + (f"-cam{i}" if i else ""),
+                               [*program("raf-camera"), "--config", cfg if i == 0 else out / f"config-cam{i}",
+                                "--source", f"sim:{views[i]}", "--speed", speed], expect_exit=True)
+                   for i in range(args.cameras)]
         t0 = time.monotonic()
         last_print = 0.0
-        while camera.poll() is None:
+        while any(camera.poll() is None for camera in cameras):
             stack.check()
             if time.monotonic() - last_print >= args.progress_s:
                 last_print = time.monotonic()
@@ -433,7 +517,11 @@ def run(args):
         log(f"  part {p['id']}: started {p['initial_type']} now {p['type']} {p['state']:<10} {p['points']} pt  {shown}")
 
     errors = position_errors(out, scenario, out / "detections.jsonl", cfg, args.truth_every)
-    lat = latency_ms(out / "referee.jsonl", out / "detections.jsonl")
+    lat = latency_ms(out / "referee.jsonl", taps)
+    if args.cameras > 1:
+        fused = fused_errors(out, cfg, views, taps, out / "referee.jsonl", args.truth_every)
+        for line in fused["lines"]:
+            log(line)
     report = {
         "scenario": str(scenario), "speed": speed, "score": final["score"],
         "expected_score": timing.get("expected_points"),
@@ -442,6 +530,8 @@ def run(args):
                    "arrival_match_s": None if p.get("arrival_s") is None else round(p["arrival_s"] * speed, 2)}
                   for p in final["parts"]],
         "position_error": errors,
+        "cameras": args.cameras,
+        "fusion": fused if args.cameras > 1 else None,
         "latency_ms": {"frames": len(lat), "median": statistics.median(lat) if lat else None,
                        "p99": percentile(lat, 99)},
         "processes": {name: usage_of(p) for name, p in stack.procs.items()},
@@ -508,6 +598,9 @@ def main():
     ap.add_argument("--image", help="run each program in its own podman container of this image "
                     "(host network; e.g. localhost/raf:dev from scripts/images build)")
     ap.add_argument("--progress-s", type=float, default=2.0, help="seconds between progress lines")
+    ap.add_argument("--cameras", type=int, default=1, choices=(1, 2),
+                    help="cameras over the field: 2 adds a raf-camera at the opposite corner "
+                    "(SCENARIO-corner-b.json), both fused by the one referee")
     args = ap.parse_args()
     if args.speed <= 0:
         ap.error("--speed must be positive")
