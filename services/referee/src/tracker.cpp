@@ -8,7 +8,10 @@ namespace raf::referee {
 
 namespace {
 constexpr double kNsPerS = 1e9;
-}
+// How far a steady track's covariance is opened when it manoeuvres: as if
+// 0.1 s had passed under the manoeuvring model.
+constexpr double kManeuverOpenS = 0.1;
+}  // namespace
 
 PartTrack::PartTrack(const Vec2d& z, const Mat2d& r, std::int64_t t_ns,
                      const TrackerSettings& settings)
@@ -23,6 +26,7 @@ void PartTrack::start(const Vec2d& z, const Mat2d& r, std::int64_t t_ns) {
   const double sv = settings_.initial_speed_sigma_mm_s;
   p_(2, 2) = p_(3, 3) = sv * sv;
   t_ns_ = t_ns;
+  quiet_ = 0;
   ++updates_;
 }
 
@@ -32,7 +36,8 @@ void PartTrack::propagate(Vec4& x, Mat4& p, double dt) const {
   if (dt <= 0) return;
   Mat4 f = Mat4::Identity();
   f(0, 2) = f(1, 3) = dt;
-  const double q = settings_.process_noise_mm2_s3;
+  const double q =
+      steady() ? settings_.steady_process_noise_mm2_s3 : settings_.process_noise_mm2_s3;
   Mat4 qm = Mat4::Zero();
   for (int axis = 0; axis < 2; ++axis) {
     qm(axis, axis) = q * dt * dt * dt / 3;
@@ -53,12 +58,25 @@ bool PartTrack::update(const Vec2d& z_in, const Mat2d& r, std::int64_t t_ns) {
     t_ns_ = t_ns;
   }
   const Vec2d innovation = z - x_.head<2>();
-  const Mat2d s = p_.topLeftCorner<2, 2>() + r;
+  Mat2d s = p_.topLeftCorner<2, 2>() + r;
   const double d2 = innovation.dot(s.ldlt().solve(innovation));
   const double gate = settings_.restart_sigma;
   if (d2 > gate * gate && innovation.norm() > settings_.min_jump_mm) {
     start(z, r, t_ns_);
     return false;
+  }
+  const double maneuver = settings_.maneuver_sigma;
+  if (d2 <= maneuver * maneuver) {
+    ++quiet_;
+  } else if (steady()) {
+    // It manoeuvres: back to that model, with the covariance opened to it
+    // (the prediction under the steady model was too sure).
+    quiet_ = 0;
+    Vec4 unused = x_;
+    propagate(unused, p_, kManeuverOpenS);
+    s = p_.topLeftCorner<2, 2>() + r;
+  } else {
+    quiet_ = 0;
   }
   // K = P H^T S^-1 with H = [I 0].
   const Eigen::Matrix<double, 4, 2> k = p_.leftCols<2>() * s.inverse();

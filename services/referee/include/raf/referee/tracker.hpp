@@ -18,6 +18,14 @@ struct TrackerSettings {
   // change between frames. A robot's gripper starts and stops a part in a
   // fraction of a second, a resting part not at all.
   double process_noise_mm2_s3 = 1.5e5;
+  // While the part's motion is steady (at rest, or carried at an even
+  // speed: no innovation beyond maneuver_sigma for quiet_updates updates)
+  // the model's acceleration is nearly none, so that the track averages many
+  // frames of every camera instead of following the latest one; the first
+  // larger innovation goes back to the manoeuvring model.
+  double steady_process_noise_mm2_s3 = 50;
+  double maneuver_sigma = 3;
+  int quiet_updates = 10;
   // A track is started with this velocity uncertainty (mm/s, 1 sigma).
   double initial_speed_sigma_mm_s = 500;
   // An innovation beyond this many sigma (and beyond min_jump_mm) restarts
@@ -47,6 +55,7 @@ class PartTrack {
   TrackEstimate predict(std::int64_t t_ns) const;
   std::int64_t last_update_ns() const { return t_ns_; }
   std::uint64_t updates() const { return updates_; }
+  bool steady() const { return quiet_ >= settings_.quiet_updates; }
 
  private:
   using Vec4 = Eigen::Vector4d;
@@ -59,6 +68,7 @@ class PartTrack {
   Mat4 p_ = Mat4::Identity();
   std::int64_t t_ns_ = 0;
   std::uint64_t updates_ = 0;
+  int quiet_ = 0;  // updates in a row with a small innovation
 };
 
 }  // namespace raf::referee
