@@ -413,7 +413,9 @@ def fused_errors(out, cfg, views, taps, referee_tap, frame_step):
             if not all(s is not None for s in sightings) or pid not in fused:
                 continue  # the errors on the parts every camera and the referee report
             for i, s in enumerate(sightings):
-                errs[f"cam{i}"].append(math.hypot(s["x"] - truth["x_mm"], s["y"] - truth["y_mm"]))
+                # The camera's own measurement of that frame (what the referee fuses), not its smoothing.
+                x, y = s.get("raw_x", s["x"]), s.get("raw_y", s["y"])
+                errs[f"cam{i}"].append(math.hypot(x - truth["x_mm"], y - truth["y_mm"]))
             errs["fused"].append(math.hypot(fused[pid]["x_mm"] - truth["x_mm"], fused[pid]["y_mm"] - truth["y_mm"]))
     mean = {k: (statistics.fmean(v) if v else None) for k, v in errs.items()}
     lines = [f"fusion: {len(wanted)} frames compared with the truth; parts one camera saw and the referee "

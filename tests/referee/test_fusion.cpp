@@ -232,5 +232,36 @@ TEST(Tracker, PredictsAcrossMissedFramesAndEstimatesTheVelocity) {
   EXPECT_NEAR(track.predict(later).position.x(), 900, 1e-9);
 }
 
+// At rest the track averages many frames (well below one frame's noise);
+// picked up, it follows within a few frames.
+TEST(Tracker, AveragesWhileStillAndFollowsWhenCarriedOff) {
+  TrackerSettings settings;
+  const double sigma = 1.0;
+  const Mat2d r = Mat2d::Identity() * sigma * sigma;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> noise(0, sigma);
+  const Vec2d rest(100, 200);
+  PartTrack track(rest, r, 0, settings);
+  std::int64_t t = 0;
+  for (int i = 1; i <= 150; ++i) {
+    t = i * kPeriodNs;
+    track.update(rest + Vec2d(noise(rng), noise(rng)), r, t);
+  }
+  EXPECT_TRUE(track.steady());
+  // One frame is off by 1.25 sigma on average (2-D): the track many times less.
+  EXPECT_LT((track.predict(t).position - rest).norm(), sigma / 2);
+  // Carried off at 250 mm/s along x.
+  const std::int64_t t0 = t;
+  double worst_late = 0;
+  for (int i = 1; i <= 30; ++i) {
+    t = t0 + i * kPeriodNs;
+    const Vec2d truth = rest + Vec2d(250 * static_cast<double>(t - t0) / 1e9, 0);
+    track.update(truth + Vec2d(noise(rng), noise(rng)), r, t);
+    if (i > 8) worst_late = std::max(worst_late, (track.predict(t).position - truth).norm());
+  }
+  EXPECT_LT(worst_late, 3 * sigma) << "following the carried part after 8 frames";
+  EXPECT_NEAR(track.predict(t).velocity.x(), 250, 40);
+}
+
 }  // namespace
 }  // namespace raf::referee

@@ -23,8 +23,8 @@ struct TrackerSettings {
   // the model's acceleration is nearly none, so that the track averages many
   // frames of every camera instead of following the latest one; the first
   // larger innovation goes back to the manoeuvring model.
-  double steady_process_noise_mm2_s3 = 50;
-  double maneuver_sigma = 3;
+  double steady_process_noise_mm2_s3 = 1;
+  double maneuver_sigma = 3.7;  // chi-square of 2 dof: one false alarm in 1000 updates
   int quiet_updates = 10;
   // A track is started with this velocity uncertainty (mm/s, 1 sigma).
   double initial_speed_sigma_mm_s = 500;
