@@ -190,6 +190,31 @@ TEST(Fusion, ASilentCameraIsReportedAndTheOtherCarriesOn) {
   EXPECT_GE(static_cast<double>(run.frames_complete) / run.frames_checked, 0.999);
 }
 
+// Whatever a socket delivers: numbers no field has are left out, the
+// tracks stay finite.
+TEST(Fusion, AbsurdNumbersAreLeftOutAndPoisonNoTrack) {
+  FusionSettings settings;
+  Fusion fusion(settings);
+  raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
+  for (std::int64_t k = 0; k < 10; ++k) {
+    const std::int64_t t = k * kPeriodNs;
+    auto d = a.frame(t, k, truth_at(t), settings);
+    if (k == 5) {
+      d.parts[0].raw_x = 1e300;
+      d.parts[1].z = -1e200;
+      d.camera_pose->position_mm = {1e308, 0, 0};
+      d.camera_pose->reprojection_error_px = -3;
+      d.markers[2].corners_px[1] = {1e308, 1e308};
+    }
+    const auto added = fusion.add(camera_frame(d, t, settings));
+    ASSERT_TRUE(added.frame);
+    for (const auto& p : added.frame->parts) {
+      EXPECT_TRUE(std::isfinite(p.x_mm) && std::isfinite(p.y_mm)) << k;
+      EXPECT_LT((Vec2d(p.x_mm, p.y_mm) - truth_at(t).at(p.id)).norm(), 20.0) << k << " " << p.id;
+    }
+  }
+}
+
 TEST(Fusion, TheSightingCovarianceGrowsWithDistanceAndViewAngle) {
   FusionSettings s;
   const Eigen::Vector3d camera(0, 0, 1500);

@@ -26,6 +26,13 @@ double side_px(const std::array<std::array<double, 2>, 4>& c) {
   return sum / 4;
 }
 
+// Far beyond any field (the schema bounds nothing): such a number from a
+// socket would poison a track for good, so the sighting is left out.
+constexpr double kMaxFieldMm = 1e5;
+bool plausible_mm(double v) {
+  return std::isfinite(v) && std::abs(v) <= kMaxFieldMm;
+}
+
 std::string mm_text(double mm) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.0f mm", mm);
@@ -74,7 +81,12 @@ CameraFrame camera_frame(const proto::Detections& d, std::int64_t t_ns, const Fu
   if (d.camera_pose) {
     f.reprojection_error_px = d.camera_pose->reprojection_error_px;
     const auto& c = d.camera_pose->position_mm;
-    f.camera_position_mm = Eigen::Vector3d(c[0], c[1], c[2]);
+    if (plausible_mm(c[0]) && plausible_mm(c[1]) && plausible_mm(c[2])) {
+      f.camera_position_mm = Eigen::Vector3d(c[0], c[1], c[2]);
+    }
+    if (!std::isfinite(*f.reprojection_error_px) || *f.reprojection_error_px < 0) {
+      f.reprojection_error_px.reset();
+    }
   }
   std::map<int, double> marker_side;
   for (const auto& m : d.markers) {
@@ -87,11 +99,13 @@ CameraFrame camera_frame(const proto::Detections& d, std::int64_t t_ns, const Fu
     sighting.part_id = p.id;
     const double x = raw && p.raw_x ? *p.raw_x : p.x;
     const double y = raw && p.raw_y ? *p.raw_y : p.y;
+    if (!plausible_mm(x) || !plausible_mm(y) || !plausible_mm(p.z)) continue;
     sighting.position = Vec2d(x, y);
     const auto side = marker_side.find(p.id);
-    const double mm_per_px = side != marker_side.end() && side->second > 1
-                                 ? s.part_marker_mm / side->second
-                                 : s.mm_per_px_unknown;
+    const double mm_per_px =
+        side != marker_side.end() && side->second > 1 && std::isfinite(side->second)
+            ? s.part_marker_mm / side->second
+            : s.mm_per_px_unknown;
     sighting.cov = sighting_cov(f.camera_position_mm, Eigen::Vector3d(x, y, p.z), mm_per_px,
                                 f.reprojection_error_px, s);
     f.parts.push_back(sighting);
