@@ -417,11 +417,27 @@ def fused_errors(out, cfg, views, taps, referee_tap, frame_step):
                 x, y = s.get("raw_x", s["x"]), s.get("raw_y", s["y"])
                 errs[f"cam{i}"].append(math.hypot(x - truth["x_mm"], y - truth["y_mm"]))
             errs["fused"].append(math.hypot(fused[pid]["x_mm"] - truth["x_mm"], fused[pid]["y_mm"] - truth["y_mm"]))
+    # Every state a frame caused: does it track each part that frame saw?
+    by_id = {f"cam{i}": c for i, c in enumerate(per_camera)}
+    frames_checked = frames_complete = 0
+    for r in read_jsonl(referee_tap):
+        m = r.get("msg", {})
+        f = m.get("last_frame") if r.get("topic") == "referee.state" and m.get("run_active") else None
+        d = by_id.get(f["camera_id"], {}).get(f["frame"]) if f else None
+        if d is None:
+            continue
+        saw = {p["id"] for p in d["parts"] if p.get("state") != "invalid"}
+        tracked = {p["id"] for p in m["parts"] if p.get("cov_mm2")}
+        frames_checked += 1
+        frames_complete += saw <= tracked
     mean = {k: (statistics.fmean(v) if v else None) for k, v in errs.items()}
     lines = [f"fusion: {len(wanted)} frames compared with the truth; parts one camera saw and the referee "
              f"reported: {reported} of {seen_by_one}",
-             "fusion: mean position error " + ", ".join(f"{k} {fmt(v, ' mm')}" for k, v in mean.items())]
+             "fusion: mean position error " + ", ".join(f"{k} {fmt(v, ' mm')}" for k, v in mean.items()),
+             f"fusion: states tracking every part of the frame that caused them: {frames_complete} of "
+             f"{frames_checked}"]
     return {"frames": len(wanted), "seen_by_a_camera": seen_by_one, "reported": reported,
+            "states_checked": frames_checked, "states_complete": frames_complete,
             "mean_error_mm": mean, "lines": lines}
 
 

@@ -177,8 +177,11 @@ Fusion::Verdict Fusion::judge(const CameraFrame& frame) const {
     const Vec2d d = s.position - ref->fused.position;
     const Mat2d cov = s.cov + ref->fused.cov;
     const double gate = settings_.gate_sigma;
-    const bool off =
-        d.dot(cov.ldlt().solve(d)) > gate * gate && d.norm() > settings_.min_disagree_mm;
+    const auto track = tracks_.find(s.part_id);
+    const double speed =
+        track != tracks_.end() ? track->second.predict(frame.t_ns).velocity.norm() : 0.0;
+    const double tolerance = settings_.min_disagree_mm + speed * settings_.time_uncertainty_s;
+    const bool off = d.dot(cov.ldlt().solve(d)) > gate * gate && d.norm() > tolerance;
     ++v.compared;
     v.disagree += off ? 1 : 0;
     if (ref->from_cameras) {

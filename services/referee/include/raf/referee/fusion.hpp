@@ -36,13 +36,17 @@ const char* to_string(Tracking tracking);
 struct FusionSettings {
   Tracking tracking = Tracking::Kalman;
   TrackerSettings tracker;
-  double window_s = 0.05;          // another camera's sighting this recent is compared and fused
-  double part_marker_mm = 40;      // the part markers' side (field parts config)
-  double pixel_sigma_px = 0.5;     // a marker centre's noise in the image, before the pose's error
-  double height_sigma_mm = 3;      // the part's height is known to within this
-  double mm_per_px_unknown = 2;    // when a frame carries no corners for the part's marker
-  double gate_sigma = 5;           // a sighting this many sigma off the others disagrees ...
-  double min_disagree_mm = 25;     // ... when it is this far off too (no camera is perfect)
+  double window_s = 0.05;        // another camera's sighting this recent is compared and fused
+  double part_marker_mm = 40;    // the part markers' side (field parts config)
+  double pixel_sigma_px = 0.5;   // a marker centre's noise in the image, before the pose's error
+  double height_sigma_mm = 3;    // the part's height is known to within this
+  double mm_per_px_unknown = 2;  // when a frame carries no corners for the part's marker
+  double gate_sigma = 5;         // a sighting this many sigma off the others disagrees ...
+  double min_disagree_mm = 25;   // ... when it is this far off too (no camera is perfect)
+  // ... plus the part's speed times this: two cameras' frames are aligned
+  // only as well as their transport delays are alike (a delay cannot be told
+  // from a clock offset), so a moving part may differ by that much.
+  double time_uncertainty_s = 0.1;
   double pose_jump_mm = 30;        // the camera's centre moved this much between frames: knocked
   int agree_frames_to_return = 3;  // a set-aside camera agreeing this many frames is taken back
   double silent_after_s = 0.5;     // no frame for this long: the camera is reported silent
