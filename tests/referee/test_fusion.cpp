@@ -215,6 +215,25 @@ TEST(Fusion, AbsurdNumbersAreLeftOutAndPoisonNoTrack) {
   }
 }
 
+// tracking "camera": the cameras' own smoothed positions, fused per window,
+// no velocity of the referee's; still no worse than the better camera.
+TEST(Fusion, TheCamerasOwnTrackingIsFusedPerWindow) {
+  TwoCameraRun run;
+  run.settings.tracking = Tracking::Camera;
+  run.fusion = Fusion(run.settings);
+  run.play(0, 5'000 * kMs, [](raf::test::SimCamera& cam, std::int64_t t) {
+    cam.hidden.clear();
+    if (cam.id == "camB" && t >= 2'000 * kMs && t < 3'000 * kMs) cam.hidden = {41, 42};
+  });
+  EXPECT_GE(static_cast<double>(run.frames_complete) / run.frames_checked, 0.999);
+  EXPECT_LE(mean(run.fused_error),
+            std::min(mean(run.raw_error["camA"]), mean(run.raw_error["camB"])));
+  const auto part = run.fusion.part(40, 5'000 * kMs - kPeriodNs);
+  ASSERT_TRUE(part);
+  EXPECT_EQ(part->estimate.velocity.norm(), 0.0);
+  EXPECT_EQ(part->cameras.size(), 2u);
+}
+
 TEST(Fusion, TheSightingCovarianceGrowsWithDistanceAndViewAngle) {
   FusionSettings s;
   const Eigen::Vector3d camera(0, 0, 1500);
