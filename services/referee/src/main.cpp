@@ -35,6 +35,8 @@ struct Flags {
   std::string journal;
   bool new_journal = false;
   std::string detections, clock, pub, cmd;
+  std::vector<std::string> cameras;
+  std::string tracking;
   std::string curve_key;
   std::vector<std::string> allow;
   bool insecure = false;
@@ -370,6 +372,10 @@ int main(int argc, char** argv) {
                "Start a new journal when the file is empty or not a referee journal (it is "
                "kept beside, renamed); without it such a file is refused");
   app.add_option("--detections", flags.detections, "Detections endpoint to connect to");
+  app.add_option("--camera", flags.cameras,
+                 "A camera's detections endpoint (repeatable: the cameras are fused)");
+  app.add_option("--tracking", flags.tracking,
+                 "auto (default), kalman (the referee's fused track) or camera (the cameras' own)");
   app.add_option("--clock", flags.clock, "clock.run endpoint to connect to");
   app.add_option("--pub", flags.pub, "Endpoint to publish referee.state and referee.event on");
   app.add_option("--cmd", flags.cmd, "Command (ROUTER) endpoint to bind");
@@ -416,6 +422,12 @@ int main(int argc, char** argv) {
   options.cmd_bind = flag_or(flags.cmd, referee.cmd_bind);
   options.state_republish_s = referee.state_republish_s;
   options.frame_time.max_age_ns = static_cast<std::int64_t>(referee.max_frame_age_s * 1e9);
+  options.cameras_connect = flags.cameras.empty() ? referee.cameras : flags.cameras;
+  options.tracking = flag_or(flags.tracking, referee.tracking);
+  if (options.tracking != "auto" && !tracking_from_string(options.tracking)) {
+    spdlog::error("--tracking: expected auto, kalman or camera, got {}", options.tracking);
+    return 2;
+  }
   auto zmq = ZmqSettings::parse(cfg->services.value("zmq", Json()));
   if (!zmq) {
     spdlog::error("services.json: {}", zmq.error().message);

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "raf/json_file.hpp"
 #include "raf/result.hpp"
@@ -21,6 +22,11 @@ struct RefereeConfig {
   double state_republish_s = 1.0;
   // A camera frame older than this (in the referee's time) is dropped.
   double max_frame_age_s = 2.0;
+  // Several cameras, fused per part (empty: detections_connect alone).
+  std::vector<std::string> cameras;
+  // Whose track: "auto" (the camera's with one camera, the referee's Kalman
+  // with several), "kalman" or "camera".
+  std::string tracking = "auto";
   // Optional CurveZMQ files instead of the keys folder (raf/auth.hpp).
   std::string curve_server_key;
   std::string curve_allow;
