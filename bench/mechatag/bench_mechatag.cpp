@@ -108,7 +108,7 @@ Found run_blob(const cv::Mat& img, const sim::PlateTruth& t) {
   return pair_from_circles(c, t);
 }
 
-Found run_ours(const mechatag::Detector& d, const cv::Mat& img, const mechatag::CameraIntrinsics& k,
+Found run_ours(const mechatag::Detector& d, const cv::Mat& img, const raf::Intrinsics& k,
                std::optional<mechatag::MarkerPoseEstimate>* pose) {
   const auto r = d.detect(img, k);
   Found f;
@@ -385,8 +385,8 @@ struct HardStats {
 
 void run_hard_plate(const mechatag::Detector& detector, const sim::PlateGeometry& geometry,
                     const sim::PlateCase& c, const sim::PlateCamera& camera,
-                    const sim::SweepPoint& p, const mechatag::CameraIntrinsics& k,
-                    std::uint64_t seed, HardStats& st, Realism& realism) {
+                    const sim::SweepPoint& p, const raf::Intrinsics& k, std::uint64_t seed,
+                    HardStats& st, Realism& realism) {
   sim::RenderOptions o{4, 0, 0, seed};
   o.hard = true;
   const auto clean = sim::render_plate(geometry, c, camera, p.pose, o);
@@ -456,8 +456,7 @@ int main(int argc, char** argv) {
   const mechatag::Detector detector(*config);
   const auto geometry = *sim::PlateGeometry::from_config(*doc);
   const auto camera = sim::PlateCamera::from_config(*doc);
-  mechatag::CameraIntrinsics k;
-  k.K = camera.K();
+  const raf::Intrinsics k = raf::intrinsics_from(camera.K());
   std::optional<mechatag::dev::DevSample> sample;
   if (!dev_dir.empty()) {
     auto loaded = mechatag::dev::load(dev_dir);

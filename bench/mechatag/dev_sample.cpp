@@ -16,7 +16,7 @@ std::filesystem::path default_dir() {
 
 namespace {
 
-Result<CameraIntrinsics> load_calibration(const std::filesystem::path& file) {
+Result<Intrinsics> load_calibration(const std::filesystem::path& file) {
   try {
     cv::FileStorage fs(file.string(), cv::FileStorage::READ);
     if (!fs.isOpened()) return make_error(file.string() + ": cannot open");
@@ -24,12 +24,7 @@ Result<CameraIntrinsics> load_calibration(const std::filesystem::path& file) {
     fs["camera_matrix"] >> K;
     fs["distortion_coefficients"] >> d;
     if (K.rows != 3 || K.cols != 3) return make_error(file.string() + ": no camera_matrix");
-    CameraIntrinsics k;
-    K.convertTo(K, CV_64F);
-    k.K = cv::Matx33d(K);
-    d.convertTo(d, CV_64F);
-    k.dist.assign(d.begin<double>(), d.end<double>());
-    return k;
+    return intrinsics_from(K, d, {});
   } catch (const cv::Exception& e) {
     return make_error(file.string() + ": " + e.what());
   }

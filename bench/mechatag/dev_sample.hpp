@@ -35,7 +35,7 @@ struct TruthImage {
 
 struct DevSample {
   std::filesystem::path dir;
-  CameraIntrinsics calibration;  // camera.yaml, as handed to the detector
+  Intrinsics calibration;  // camera.yaml, as handed to the detector
   std::vector<TruthImage> images;
 };
 

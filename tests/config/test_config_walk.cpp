@@ -13,10 +13,13 @@
 #include <set>
 
 #include "raf/auth.hpp"
+#include "raf/camera/settings.hpp"
+#include "raf/camera_profiles.hpp"
 #include "raf/clock/config.hpp"
 #include "raf/field.hpp"
 #include "raf/json_file.hpp"
 #include "raf/mechatag/config.hpp"
+#include "raf/mechatag/server.hpp"
 #include "raf/referee/config.hpp"
 #include "raf/rules.hpp"
 #include "raf/teams.hpp"
@@ -43,11 +46,13 @@ std::string services_error(const fs::path& file) {
   auto rules = load_rules(file.parent_path() / "rules.json");
   if (!rules) return rules.error().message;
   const std::string where = file.string();
-  for (const std::string& e : {error_of(referee::parse_referee_config(*doc, where)),
-                               error_of(clock::parse_services(*doc, where)),
-                               error_of(web::parse_web_config(*doc, *rules, where)),
-                               error_of(ZmqSettings::parse(doc->value("zmq", Json()))),
-                               error_of(AuthSettings::parse(*doc))}) {
+  for (const std::string& e :
+       {error_of(referee::parse_referee_config(*doc, where)),
+        error_of(clock::parse_services(*doc, where)),
+        error_of(web::parse_web_config(*doc, *rules, where)),
+        error_of(ZmqSettings::parse(doc->value("zmq", Json()))),
+        error_of(AuthSettings::parse(*doc)), error_of(camera::load_camera_settings(*doc, where)),
+        error_of(mechatag::parse_service_section(*doc))}) {
     // The zmq and auth sections' errors name the key but not the file.
     if (!e.empty()) return e.find(where) == std::string::npos ? where + ": " + e : e;
   }
@@ -67,12 +72,16 @@ const std::vector<Shipped>& shipped() {
       {"parts.json", [](const fs::path& f) { return error_of(load_parts(f)); }},
       {"rules.json", [](const fs::path& f) { return error_of(load_rules(f)); }},
       {"teams.json", [](const fs::path& f) { return error_of(load_teams(f)); }},
-      // The camera's and MechaTag's sections are read by their services.
-      {"services.json", services_error, {"camera", "mechatag"}},
-      // MechaTag's detector keys are another engineer's.
+      {"services.json", services_error},
       {"mechatag.json",
-       [](const fs::path& f) { return error_of(mechatag::load_mechatag_config(f)); },
-       {""}},
+       [](const fs::path& f) { return error_of(mechatag::load_mechatag_config(f)); }},
+      {"cameras.json",
+       [](const fs::path& f) {
+         auto doc = load_json_file(f);
+         if (!doc) return doc.error().message;
+         const std::string e = error_of(parse_camera_profiles(*doc));
+         return e.empty() ? e : f.string() + ": " + e;
+       }},
   };
   return files;
 }
@@ -80,7 +89,6 @@ const std::vector<Shipped>& shipped() {
 // Files of config/ that no loader here reads: whose they are.
 const std::map<std::string, std::string>& owned_files() {
   static const std::map<std::string, std::string> owned = {
-      {"cameras.json", "the lead (raf-camera's source profiles)"},
       {"scenarios", "the simulator (services/sim)"}};
   return owned;
 }

@@ -21,11 +21,7 @@ struct Fixture {
   sim::PlateCamera camera;
 
   // The simulated camera's intrinsics, as the detector takes them.
-  mechatag::CameraIntrinsics intrinsics() const {
-    mechatag::CameraIntrinsics k;
-    k.K = camera.K();
-    return k;
-  }
+  raf::Intrinsics intrinsics() const { return raf::intrinsics_from(camera.K()); }
 };
 
 double rotation_error_deg(const cv::Matx33d& a, const cv::Matx33d& b) {

@@ -236,9 +236,10 @@ TEST(Engine, ManualScoreNeedsAReasonAndOnlyPlusOrMinusOne) {
 TEST(Engine, BestRunPerRoundAndTieBreak) {
   RunRecord a{1, "", 2, 1, 5, 1, 90, 0, 0}, b{1, "", 2, 2, 5, 2, 120, 0, 0},
       c{1, "", 2, 3, 5, 2, 100, 0, 0};
-  EXPECT_TRUE(better_run(b, a));  // more delivered wins over time
-  EXPECT_TRUE(better_run(c, b));  // same delivered: shorter time
-  EXPECT_FALSE(better_run(a, c));
+  const auto shipped = Rules{}.tie_break;  // more parts delivered, then the shorter time
+  EXPECT_TRUE(better_run(b, a, shipped));  // more delivered wins over time
+  EXPECT_TRUE(better_run(c, b, shipped));  // same delivered: shorter time
+  EXPECT_FALSE(better_run(a, c, shipped));
   // The rules' tie-break is data: time first turns the order of b and a.
   const std::vector<TieBreak> time_first{TieBreak::TimeAsc, TieBreak::DeliveredPartsDesc};
   EXPECT_TRUE(better_run(a, b, time_first));

@@ -105,8 +105,10 @@ TEST(Journal, HistoryListsRunsAndMarksTheBest) {
   s = feed(**j, s, {"op", ManualScore{s.now_ns + 1, 1, "test", "op"}}, ctx);
   s = feed(**j, s, {"clock", RunStopped{s.now_ns + 5'000'000'000}}, ctx);  // run 2: 1 point
   s = feed(**j, s, {"clock", TrialStopped{s.now_ns + 1}}, ctx);
-  auto h = (*j)->history();
-  ASSERT_TRUE(h) << h.error().message;
+  auto rows = (*j)->history();
+  ASSERT_TRUE(rows) << rows.error().message;
+  const History summary = summarize(*rows, ctx.rules.tie_break);
+  const auto* h = &summary.trials;
   ASSERT_EQ(h->size(), 1u);
   ASSERT_EQ(h->at(0).runs.size(), 2u);
   EXPECT_EQ(h->at(0).runs[0].run.score, 8);

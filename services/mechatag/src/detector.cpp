@@ -742,23 +742,25 @@ std::vector<SeedPair> circle_seed_pairs(const cv::Mat& coarse, double scale, dou
 
 // --- perspective ------------------------------------------------------------
 
-bool has_distortion(const CameraIntrinsics& k) {
+bool has_distortion(const Intrinsics& k) {
   return std::any_of(k.dist.begin(), k.dist.end(), [](double d) { return d != 0; });
 }
 
-std::vector<cv::Point2d> undistort(const std::vector<cv::Point2d>& pts, const CameraIntrinsics& k) {
+std::vector<cv::Point2d> undistort(const std::vector<cv::Point2d>& pts, const Intrinsics& k) {
   if (!has_distortion(k) || pts.empty()) return pts;
   std::vector<cv::Point2d> out;
-  cv::undistortPoints(pts, out, cv::Mat(k.K), k.dist, cv::noArray(), cv::Mat(k.K));
+  cv::undistortPoints(pts, out, cv::Mat(camera_matrix(k)), k.dist, cv::noArray(),
+                      cv::Mat(camera_matrix(k)));
   return out;
 }
 
-cv::Point2d redistort(const cv::Point2d& p, const CameraIntrinsics& k) {
+cv::Point2d redistort(const cv::Point2d& p, const Intrinsics& k) {
   if (!has_distortion(k)) return p;
-  const cv::Vec3d ray((p.x - k.K(0, 2)) / k.K(0, 0), (p.y - k.K(1, 2)) / k.K(1, 1), 1);
+  const cv::Vec3d ray((p.x - k.cx) / k.fx, (p.y - k.cy) / k.fy, 1);
   std::vector<cv::Point3d> obj{cv::Point3d(ray[0], ray[1], ray[2])};
   std::vector<cv::Point2d> img;
-  cv::projectPoints(obj, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Mat(k.K), k.dist, img);
+  cv::projectPoints(obj, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Mat(camera_matrix(k)), k.dist,
+                    img);
   return img[0];
 }
 
@@ -792,7 +794,7 @@ struct PoseStage {
 
 // The first pose from every rim point, as the ellipse fits kept them.
 std::optional<PoseStage> first_pose(const DetectionResult& r, const MarkerSpec& marker,
-                                    const CameraIntrinsics& k) {
+                                    const Intrinsics& k) {
   PoseStage s;
   std::array<std::vector<cv::Point2d>, 2> sparse;
   std::array<EllipseParams, 2> ellipses;
@@ -807,7 +809,7 @@ std::optional<PoseStage> first_pose(const DetectionResult& r, const MarkerSpec& 
     s.conics[h] = *fit;
     ellipses[h] = *e;
   }
-  const auto pose = estimate_marker_pose(marker, k.K, sparse, ellipses);
+  const auto pose = estimate_marker_pose(marker, camera_matrix(k), sparse, ellipses);
   if (!pose) return std::nullopt;
   s.pose = *pose;
   return s;
@@ -817,13 +819,13 @@ std::optional<PoseStage> first_pose(const DetectionResult& r, const MarkerSpec& 
 // that takes every point as on the through opening (inside both rims) needs no
 // classification and brings a pose biased by the wall near the truth.
 bool opening_pass(PoseStage& s, const std::array<std::vector<cv::Point2d>, 2>& undistorted,
-                  const MarkerSpec& marker, const CameraIntrinsics& k) {
+                  const MarkerSpec& marker, const Intrinsics& k) {
   std::array<RimObservations, 2> obs;
   for (int h = 0; h < 2; ++h) {
     obs[h].on_opening = every_nth(undistorted[h], 120);
     obs[h].on_rim = {};
   }
-  const auto pose = refine_marker_pose(marker, k.K, obs, s.pose);
+  const auto pose = refine_marker_pose(marker, camera_matrix(k), obs, s.pose);
   if (!pose) return false;
   s.pose = *pose;
   return true;
@@ -834,14 +836,14 @@ bool opening_pass(PoseStage& s, const std::array<std::vector<cv::Point2d>, 2>& u
 // from both. False: too few points on the rims (of both, or of one when
 // one_rim_enough).
 bool wall_aware_pass(PoseStage& s, const std::array<std::vector<cv::Point2d>, 2>& undistorted,
-                     const MarkerSpec& marker, const CameraIntrinsics& k, const DetectorParams& p,
+                     const MarkerSpec& marker, const Intrinsics& k, const DetectorParams& p,
                      bool one_rim_enough) {
   std::array<RimObservations, 2> obs;
   std::array<std::vector<cv::Point2d>, 2> clean;
   for (int h = 0; h < 2; ++h) {
     const ConicMat bottom =
-        predicted_rim(marker, h, k.K, s.pose.rvec, s.pose.tvec_mm, marker.depth_mm);
-    const ConicMat top = predicted_rim(marker, h, k.K, s.pose.rvec, s.pose.tvec_mm);
+        predicted_rim(marker, h, camera_matrix(k), s.pose.rvec, s.pose.tvec_mm, marker.depth_mm);
+    const ConicMat top = predicted_rim(marker, h, camera_matrix(k), s.pose.rvec, s.pose.tvec_mm);
     std::vector<cv::Point2d> within;
     for (const auto& pt : undistorted[h])
       (on_clean_rim(top, bottom, pt, p.wall_min_band_px) ? clean[h] : within).push_back(pt);
@@ -852,7 +854,7 @@ bool wall_aware_pass(PoseStage& s, const std::array<std::vector<cv::Point2d>, 2>
   // anywhere): it then only bounds the pose, the other hole's rim fixes it.
   const bool both = clean[0].size() >= 24 && clean[1].size() >= 24;
   if (!both && !(one_rim_enough && (clean[0].size() >= 24 || clean[1].size() >= 24))) return false;
-  const auto pose = refine_marker_pose(marker, k.K, obs, s.pose);
+  const auto pose = refine_marker_pose(marker, camera_matrix(k), obs, s.pose);
   if (!pose) return false;
   s.pose = *pose;
   s.clean = std::move(clean);
@@ -875,7 +877,7 @@ MarkerPoseEstimate tilted(const MarkerPoseEstimate& pose, const cv::Vec3d& axis,
 // second start, and tilts of the best one more when it still fits poorly.
 std::optional<PoseStage> wall_aware_pose(const PoseStage& first,
                                          const std::array<std::vector<cv::Point2d>, 2>& pts,
-                                         const MarkerSpec& marker, const CameraIntrinsics& k,
+                                         const MarkerSpec& marker, const Intrinsics& k,
                                          const DetectorParams& p) {
   std::optional<PoseStage> best;
   bool one_rim_enough = false;
@@ -916,7 +918,7 @@ std::optional<PoseStage> wall_aware_pose(const PoseStage& first,
 // every fitted point, or after the wall-aware passes the clean ones.
 std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
     DetectionResult& r, const std::array<RefinedHole, 2>& holes, const MarkerSpec& marker,
-    const CameraIntrinsics& k, const DetectorParams& p, bool wall_aware_allowed) {
+    const Intrinsics& k, const DetectorParams& p, bool wall_aware_allowed) {
   std::array<std::vector<cv::Point2d>, 2> measured{undistort(r.holes[0].rim_points, k),
                                                    undistort(r.holes[1].rim_points, k)};
   auto stage = first_pose(r, marker, k);
@@ -932,7 +934,8 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
       stage = wall_aware;
       for (int h = 0; h < 2; ++h) {
         if (stage->clean[h].size() >= 24) measured[h] = stage->clean[h];
-        stage->conics[h] = predicted_rim(marker, h, k.K, stage->pose.rvec, stage->pose.tvec_mm);
+        stage->conics[h] =
+            predicted_rim(marker, h, camera_matrix(k), stage->pose.rvec, stage->pose.tvec_mm);
         // The reported rim is the top rim's image, not the wall-pulled fit
         // (undistorted coordinates; the same when there is no distortion).
         if (const auto e = ellipse_from_conic(stage->conics[h])) {
@@ -946,7 +949,7 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
     }
   }
   r.pose = stage->pose;
-  const cv::Vec3d line = k.K.inv().t() * stage->pose.normal();
+  const cv::Vec3d line = camera_matrix(k).inv().t() * stage->pose.normal();
   for (int h = 0; h < 2; ++h) {
     const auto pole = pole_of_line(stage->conics[h], line);
     if (pole) r.holes[h].center_px = redistort(*pole, k);
@@ -982,9 +985,9 @@ struct Verdict {
 
 // Rim points (undistorted px) on the plate: the ray through each meets the
 // plane of the pose; marker coordinates, mm.
-std::vector<cv::Point2d> on_plate(const std::vector<cv::Point2d>& pts, const CameraIntrinsics& k,
+std::vector<cv::Point2d> on_plate(const std::vector<cv::Point2d>& pts, const Intrinsics& k,
                                   const MarkerPoseEstimate& pose) {
-  const cv::Matx33d R = pose.R(), Kinv = k.K.inv();
+  const cv::Matx33d R = pose.R(), Kinv = camera_matrix(k).inv();
   const cv::Vec3d n = pose.normal();
   std::vector<cv::Point2d> out;
   for (const auto& q : pts) {
@@ -1022,7 +1025,7 @@ std::optional<std::pair<cv::Point2d, double>> fit_circle(const std::vector<cv::P
 // two centres' spacing as the marker's geometry says. Without intrinsics: the
 // pair's size ratio and spacing relative to its size.
 Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2d>, 2>& measured,
-               const MarkerSpec& marker, const std::optional<CameraIntrinsics>& k,
+               const MarkerSpec& marker, const std::optional<Intrinsics>& k,
                const DetectorParams& p) {
   Verdict v;
   for (int h = 0; h < 2; ++h) {
@@ -1081,7 +1084,7 @@ Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2
   const cv::Matx33d R = pose.R();
   for (int h = 0; h < 2; ++h) {
     const double x = (h == 0 ? -0.5 : 0.5) * marker.spacing_mm;
-    const cv::Vec3d c = k->K * (R * cv::Vec3d(x, 0, 0) + pose.tvec_mm);
+    const cv::Vec3d c = camera_matrix(*k) * (R * cv::Vec3d(x, 0, 0) + pose.tvec_mm);
     const cv::Point2d at = redistort({c[0] / c[2], c[1] / c[2]}, *k);
     v.check(cv::norm(at - r.holes[h].center_px), p.max_centre_disagreement_px,
             r.holes[h].role + " hole: centre against the pose's image of it", " px");
@@ -1104,17 +1107,13 @@ cv::Mat to_gray8(const cv::Mat& image) {
 
 }  // namespace
 
-CameraIntrinsics CameraIntrinsics::from_proto(const proto::Intrinsics& i) {
-  CameraIntrinsics k;
-  k.K = cv::Matx33d(i.fx, 0, i.cx, 0, i.fy, i.cy, 0, 0, 1);
-  k.dist = i.dist;
-  return k;
-}
-
-CameraIntrinsics CameraIntrinsics::from_defaults(const CameraDefaults& c) {
-  CameraIntrinsics k;
-  k.K = cv::Matx33d(c.focal_px, 0, (c.width_px - 1) / 2.0, 0, c.focal_px, (c.height_px - 1) / 2.0,
-                    0, 0, 1);
+Intrinsics default_intrinsics(const CameraDefaults& c) {
+  Intrinsics k;
+  k.width = c.width_px;
+  k.height = c.height_px;
+  k.fx = k.fy = c.focal_px;
+  k.cx = (c.width_px - 1) / 2.0;
+  k.cy = (c.height_px - 1) / 2.0;
   return k;
 }
 
@@ -1129,8 +1128,8 @@ namespace {
 // The wall-aware pose is for rims from the contours' gradient maxima, where
 // the wall's far edge merges with the rim's; the rays take the outermost edge.
 DetectionResult evaluate(const DetectionResult& base, std::array<RefinedHole, 2> holes,
-                         const MechaTagConfig& config,
-                         const std::optional<CameraIntrinsics>& intrinsics, bool from_contours) {
+                         const MechaTagConfig& config, const std::optional<Intrinsics>& intrinsics,
+                         bool from_contours) {
   DetectionResult r = base;
   const DetectorParams& p = config.detector;
   holes[0].detection.role = config.marker.small().role;
@@ -1167,7 +1166,7 @@ std::optional<std::array<RefinedHole, 2>> ordered(std::optional<RefinedHole> a,
 }  // namespace
 
 DetectionResult Detector::detect(const cv::Mat& image,
-                                 const std::optional<CameraIntrinsics>& intrinsics) const {
+                                 const std::optional<Intrinsics>& intrinsics) const {
   const auto t0 = Clock::now();
   DetectionResult r;
   const DetectorParams& p = config_.detector;
@@ -1238,7 +1237,7 @@ DetectionResult Detector::detect(const cv::Mat& image,
   auto on_circles = [&] {
     circles_tried = true;
     const auto t_vote = Clock::now();
-    const double focal = intrinsics ? intrinsics->K(0, 0) : config_.camera.focal_px;
+    const double focal = intrinsics ? intrinsics->fx : config_.camera.focal_px;
     const auto seeds = circle_seed_pairs(coarse, scale, focal, config_.marker, p);
     r.times.loop_ms += ms_since(t_vote);
     for (const auto& s : seeds)

@@ -33,11 +33,7 @@ class SimGrabber : public FrameGrabber {
     return plate.image;
   }
   void cancel() override { cancelled_ = true; }
-  std::optional<CameraIntrinsics> intrinsics() const override {
-    CameraIntrinsics k;
-    k.K = camera_.K();
-    return k;
-  }
+  std::optional<Intrinsics> intrinsics() const override { return intrinsics_from(camera_.K()); }
 
  private:
   sim::PlateGeometry geometry_;

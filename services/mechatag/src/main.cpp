@@ -19,15 +19,14 @@
 namespace {
 
 using raf::Json;
-using raf::mechatag::CameraIntrinsics;
 
 // {fx, fy, cx, cy, dist} or an OpenCV file with camera_matrix and
 // distortion_coefficients (what raf-calibrate writes).
-raf::Result<CameraIntrinsics> load_intrinsics(const std::string& file) {
+raf::Result<raf::Intrinsics> load_intrinsics(const std::string& file) {
   auto doc = raf::load_json_file(file);
   if (doc && doc->is_object() && doc->contains("fx")) {
     try {
-      return CameraIntrinsics::from_proto(doc->get<raf::proto::Intrinsics>());
+      return doc->get<raf::Intrinsics>();
     } catch (const Json::exception& e) {
       return raf::make_error(file + ": " + e.what());
     }
@@ -38,14 +37,7 @@ raf::Result<CameraIntrinsics> load_intrinsics(const std::string& file) {
     if (fs.isOpened()) fs["camera_matrix"] >> K, fs["distortion_coefficients"] >> d;
     if (K.rows != 3 || K.cols != 3)
       return raf::make_error(file + ": no fx/fy/cx/cy or camera_matrix");
-    CameraIntrinsics k;
-    K.convertTo(K, CV_64F);
-    k.K = cv::Matx33d(K);
-    if (!d.empty()) {
-      d.convertTo(d, CV_64F);
-      k.dist.assign(d.begin<double>(), d.end<double>());
-    }
-    return k;
+    return raf::intrinsics_from(K, d, {});
   } catch (const cv::Exception& e) {
     return raf::make_error(file + ": " + e.what());
   }
@@ -61,7 +53,7 @@ Json hole_json(const raf::mechatag::HoleDetection& h) {
 
 int run_detect(const std::vector<std::string>& images, const std::string& intrinsics_file,
                const raf::mechatag::MechaTagConfig& config) {
-  std::optional<CameraIntrinsics> intrinsics;
+  std::optional<raf::Intrinsics> intrinsics;
   if (!intrinsics_file.empty()) {
     auto k = load_intrinsics(intrinsics_file);
     if (!k) {

@@ -81,6 +81,12 @@ Result<ServiceSection> parse_service_section(const Json& services) {
   o.max_message_bytes = static_cast<std::size_t>(o.zmq.max_message_bytes);
   const Json section = services.value("mechatag", Json::object());
   if (!section.is_object()) return make_error("mechatag: expected an object");
+  // A misspelt key must not be a setting that silently does nothing.
+  for (const auto& [key, value] : section.items())
+    if (key != "router_bind" && key != "operator_bind" && key != "camera" &&
+        key != "queue_capacity" && key != "max_request_bytes" && key != "queue_budget_bytes" &&
+        key != "client_backlog")
+      return make_error("mechatag." + key + ": unknown key", ErrorCode::Config);
   try {
     o.bind = string_setting(section, "router_bind", o.bind);
     o.operator_bind = string_setting(section, "operator_bind", o.operator_bind);
@@ -411,7 +417,7 @@ proto::MechaTagReply MechaTagServer::run_job(const Job& job) {
   const auto& req = job.request;
   if (deadline_passed(req)) return make_reply(req.request_id, "expired", ++seq_);
   cv::Mat image;
-  std::optional<CameraIntrinsics> intrinsics;
+  std::optional<Intrinsics> intrinsics;
   if (req.op == "detect_image") {
     auto img = decode_image(*req.image, options_.max_pixels);
     if (!img) {
@@ -436,11 +442,11 @@ proto::MechaTagReply MechaTagServer::run_job(const Job& job) {
     image = *frame;
     intrinsics = camera_->intrinsics();
   }
-  if (req.intrinsics) intrinsics = CameraIntrinsics::from_proto(*req.intrinsics);
+  if (req.intrinsics) intrinsics = *req.intrinsics;
   const auto det = detector();
   if (!intrinsics && image.cols == det->config().camera.width_px &&
       image.rows == det->config().camera.height_px)
-    intrinsics = CameraIntrinsics::from_defaults(det->config().camera);
+    intrinsics = default_intrinsics(det->config().camera);
   const auto result = det->detect(image, intrinsics);
   if (deadline_passed(req)) return make_reply(req.request_id, "expired", ++seq_);
   auto r = make_reply(req.request_id, "ok", ++seq_);

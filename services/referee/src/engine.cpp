@@ -324,11 +324,6 @@ bool better_run(const RunRecord& a, const RunRecord& b, const std::vector<TieBre
   return false;
 }
 
-bool better_run(const RunRecord& a, const RunRecord& b) {
-  static const std::vector<TieBreak> shipped = Rules{}.tie_break;
-  return better_run(a, b, shipped);
-}
-
 int State::score() const {
   int total = manual_adjustment;
   for (const auto& p : parts) total += p.points;

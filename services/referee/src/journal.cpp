@@ -534,14 +534,7 @@ Result<std::vector<TrialRow>> Journal::history() const {
     r.team = it->team;
     it->runs.push_back({r, false});
   }
-  for (auto& t : trials) {
-    RunRow* best = nullptr;
-    for (auto& row : t.runs) {
-      if (!best || better_run(row.run, best->run)) best = &row;
-    }
-    if (best) best->best_of_trial = true;
-  }
-  return trials;
+  return trials;  // summarize() marks each trial's best, with the rules' tie-break
 }
 
 }  // namespace raf::referee

@@ -37,10 +37,17 @@ inline Intrinsics intrinsics_from(const cv::Mat& camera_matrix, const cv::Mat& d
   k.fy = m.at<double>(1, 1);
   k.cx = m.at<double>(0, 2);
   k.cy = m.at<double>(1, 2);
-  d = d.reshape(1, 1);
-  k.dist.assign(d.begin<double>(), d.end<double>());
+  if (!d.empty()) {
+    d = d.reshape(1, 1);
+    k.dist.assign(d.begin<double>(), d.end<double>());
+  }
   k.rms = rms;
   return k;
+}
+
+// From a 3x3 camera matrix (size unknown: 0 x 0), no distortion.
+inline Intrinsics intrinsics_from(const cv::Matx33d& camera_matrix) {
+  return intrinsics_from(cv::Mat(camera_matrix), cv::Mat(), {});
 }
 
 }  // namespace raf

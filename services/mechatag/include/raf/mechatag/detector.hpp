@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "raf/intrinsics_cv.hpp"
 #include "raf/mechatag/config.hpp"
 #include "raf/mechatag/ellipse.hpp"
 #include "raf/mechatag/pose.hpp"
@@ -20,12 +21,9 @@
 
 namespace raf::mechatag {
 
-struct CameraIntrinsics {
-  cv::Matx33d K = cv::Matx33d::eye();
-  std::vector<double> dist;  // OpenCV order; empty or zeros: none
-  static CameraIntrinsics from_proto(const proto::Intrinsics& i);
-  static CameraIntrinsics from_defaults(const CameraDefaults& c);  // centre of the pixel grid
-};
+// The configured camera, for requests that carry no intrinsics: its focal
+// length, the centre of its pixel grid, no distortion.
+Intrinsics default_intrinsics(const CameraDefaults& c);
 
 struct StageTimes {
   double preprocess_ms = 0;  // pyramid (+ local contrast when used)
@@ -75,7 +73,7 @@ class Detector {
   // next time (it saves iterations; the rims are refined at full resolution
   // from whichever threshold found the pair).
   DetectionResult detect(const cv::Mat& image,
-                         const std::optional<CameraIntrinsics>& intrinsics = std::nullopt) const;
+                         const std::optional<Intrinsics>& intrinsics = std::nullopt) const;
 
  private:
   MechaTagConfig config_;

@@ -24,7 +24,7 @@ class FrameGrabber {
   // soon; for a prompt stop.
   virtual void cancel() {}
   // Intrinsics the source knows (the simulator's camera), if any.
-  virtual std::optional<CameraIntrinsics> intrinsics() const { return std::nullopt; }
+  virtual std::optional<Intrinsics> intrinsics() const { return std::nullopt; }
 };
 
 // "sim" or "sim:CASE" (e.g. sim:PBNI; cycles through the paper's sweep),

@@ -158,8 +158,6 @@ struct RunRecord {
 };
 // Higher score, then the rules' tie-break in order (rules.json "tie_break").
 bool better_run(const RunRecord& a, const RunRecord& b, const std::vector<TieBreak>& tie_break);
-// With the shipped tie-break: more parts delivered, then the shorter time.
-bool better_run(const RunRecord& a, const RunRecord& b);
 
 struct State {
   int round = 1;
