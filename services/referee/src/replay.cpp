@@ -420,8 +420,8 @@ Rescored rescore_recording(const std::vector<std::string>& lines, const Context&
       if (e->type == "manual_score") {
         ++out.manual_changes;
         const std::string by = e->detail.value("by", "");
-        (void)collector.apply(Change{
-            "replay", ManualScore{l.recv_ns, e->points, e->reason.value_or(""), by}});
+        (void)collector.apply(
+            Change{"replay", ManualScore{l.recv_ns, e->points, e->reason.value_or(""), by}});
       }
     }
   }
