@@ -17,6 +17,7 @@
 #include "raf/time_source.hpp"
 #include "raf/zmq_util.hpp"
 #include "scenario.hpp"
+#include "temp_journal.hpp"
 
 namespace raf::referee {
 namespace {
@@ -24,16 +25,6 @@ namespace {
 using namespace std::chrono_literals;
 constexpr double kDelay = 2.0;
 constexpr std::int64_t kMs = 1'000'000;
-
-struct TempJournal {
-  std::filesystem::path file = std::filesystem::temp_directory_path() /
-                               ("raf-fusion-inproc-" + std::to_string(::getpid()) + ".sqlite");
-  TempJournal() { remove(); }
-  ~TempJournal() { remove(); }
-  void remove() {
-    for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(file.string() + suffix);
-  }
-};
 
 class TwoCameraReferee : public ::testing::Test {
  protected:
@@ -109,7 +100,7 @@ class TwoCameraReferee : public ::testing::Test {
 
   zmq::context_t zmq_;
   ManualTime time_;
-  TempJournal journal_;
+  test::TempJournal journal_{"raf-fusion-inproc"};
   raf::test::EngineEnv env_{kDelay};
   ServiceOptions options_;
   std::map<std::string, zmq::socket_t> cameras_;

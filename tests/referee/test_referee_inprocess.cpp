@@ -14,6 +14,7 @@
 #include "raf/time_source.hpp"
 #include "raf/zmq_util.hpp"
 #include "scenario.hpp"
+#include "temp_journal.hpp"
 
 namespace raf::referee {
 namespace {
@@ -21,16 +22,6 @@ namespace {
 using namespace std::chrono_literals;
 constexpr double kDelay = 2.0;
 constexpr std::int64_t kMs = 1'000'000;
-
-struct TempJournal {
-  std::filesystem::path file = std::filesystem::temp_directory_path() /
-                               ("raf-referee-inproc-" + std::to_string(::getpid()) + ".sqlite");
-  TempJournal() { remove(); }
-  ~TempJournal() { remove(); }
-  void remove() {
-    for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(file.string() + suffix);
-  }
-};
 
 class InProcessReferee : public ::testing::Test {
  protected:
@@ -91,7 +82,7 @@ class InProcessReferee : public ::testing::Test {
 
   zmq::context_t zmq_;
   ManualTime time_;
-  TempJournal journal_;
+  test::TempJournal journal_{"raf-referee-inproc"};
   raf::test::EngineEnv env_{kDelay};
   ServiceOptions options_;
   zmq::socket_t detections_, clock_, states_;
