@@ -10,6 +10,6 @@ foreach(file IN LISTS RAF_SCHEMA_FILES)
 endforeach()
 configure_file(src/schemas_embedded.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/schemas_embedded.cpp @ONLY)
 
-add_library(raf_proto src/codec.cpp ${CMAKE_CURRENT_BINARY_DIR}/schemas_embedded.cpp)
+add_library(raf_proto src/codec.cpp src/detections.cpp ${CMAKE_CURRENT_BINARY_DIR}/schemas_embedded.cpp)
 target_include_directories(raf_proto PUBLIC include)
 target_link_libraries(raf_proto PUBLIC raf_common nlohmann_json::nlohmann_json PRIVATE raf_warnings)

@@ -347,15 +347,15 @@ def position_errors(out, scenario, detections_tap, cfg, frame_step):
             continue
         truth = json.loads(truth_files[0].read_text())
         intrinsics = truth.get("intrinsics", intrinsics)
-        measured = {p["id"]: p for p in dets[f]["parts"] if p.get("state") != "invalid"}
+        measured = {p["id"]: p for p in dets[f]["parts"] if p.get("smoothing") != "invalid"}
         for p in truth.get("parts", []):
             if not p.get("visible"):
                 continue
             visible += 1
             if p["id"] in measured:
                 seen += 1
-                errs_x.append(abs(measured[p["id"]]["x"] - p["x_mm"]))
-                errs_y.append(abs(measured[p["id"]]["y"] - p["y_mm"]))
+                errs_x.append(abs(measured[p["id"]]["x_mm"] - p["x_mm"]))
+                errs_y.append(abs(measured[p["id"]]["y_mm"] - p["y_mm"]))
         image = truth_files[0].with_suffix(".png").name
         annotated_lines.append(json.dumps(dict(dets[f], source_name=image)))
     result = {"frames": len(wanted), "visible_parts": visible, "detected_parts": seen,
@@ -405,7 +405,7 @@ def fused_errors(out, cfg, views, taps, referee_tap, frame_step):
         fused = {p["id"]: p for p in states[f]["parts"] if p.get("seen_by")}
         for pid, truth in truths[0].items():
             measured = [per_camera[i][f] for i in range(len(views))]
-            sightings = [next((p for p in m["parts"] if p["id"] == pid and p.get("state") != "invalid"), None)
+            sightings = [next((p for p in m["parts"] if p["id"] == pid and p.get("smoothing") != "invalid"), None)
                          for m in measured]
             if any(s is not None for s in sightings):
                 seen_by_one += 1
@@ -414,7 +414,8 @@ def fused_errors(out, cfg, views, taps, referee_tap, frame_step):
                 continue  # the errors on the parts every camera and the referee report
             for i, s in enumerate(sightings):
                 # The camera's own measurement of that frame (what the referee fuses), not its smoothing.
-                x, y = s.get("raw_x", s["x"]), s.get("raw_y", s["y"])
+                x = s["raw_x_mm"] if s.get("raw_x_mm") is not None else s["x_mm"]
+                y = s["raw_y_mm"] if s.get("raw_y_mm") is not None else s["y_mm"]
                 errs[f"cam{i}"].append(math.hypot(x - truth["x_mm"], y - truth["y_mm"]))
             errs["fused"].append(math.hypot(fused[pid]["x_mm"] - truth["x_mm"], fused[pid]["y_mm"] - truth["y_mm"]))
     # Every state a frame caused: does it track each part that frame saw?
@@ -426,7 +427,7 @@ def fused_errors(out, cfg, views, taps, referee_tap, frame_step):
         d = by_id.get(f["camera_id"], {}).get(f["frame"]) if f else None
         if d is None:
             continue
-        saw = {p["id"] for p in d["parts"] if p.get("state") != "invalid"}
+        saw = {p["id"] for p in d["parts"] if p.get("smoothing") != "invalid"}
         tracked = {p["id"] for p in m["parts"] if p.get("cov_mm2")}
         frames_checked += 1
         frames_complete += saw <= tracked

@@ -188,22 +188,26 @@ raf::Status validate(const Json& doc, const SchemaId& expected) {
   return fail(raf::ErrorCode::Invalid, field_path(best.context), best.description);
 }
 
-raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& expected,
-                                     std::size_t max_bytes) {
-  auto reject = [](raf::Error err) -> raf::Result<Json> { return err; };
+raf::Result<Json> parse_bounded(std::string_view bytes, std::size_t max_bytes) {
   if (bytes.size() > max_bytes) {
-    return reject(fail(raf::ErrorCode::TooLarge, "(message)",
-                       std::to_string(bytes.size()) + " bytes, more than the limit of " +
-                           std::to_string(max_bytes)));
+    return fail(raf::ErrorCode::TooLarge, "(message)",
+                std::to_string(bytes.size()) + " bytes, more than the limit of " +
+                    std::to_string(max_bytes));
   }
   if (!nesting_within_limit(bytes)) {
-    return reject(fail(raf::ErrorCode::Invalid, "(message)",
-                       "nested deeper than " + std::to_string(kMaxDepth) + " levels"));
+    return fail(raf::ErrorCode::Invalid, "(message)",
+                "nested deeper than " + std::to_string(kMaxDepth) + " levels");
   }
   Json doc = Json::parse(bytes, nullptr, /*allow_exceptions=*/false);
-  if (doc.is_discarded())
-    return reject(fail(raf::ErrorCode::Invalid, "(message)", "not valid JSON"));
-  if (auto ok = validate(doc, expected); !ok) return ok.error();
+  if (doc.is_discarded()) return fail(raf::ErrorCode::Invalid, "(message)", "not valid JSON");
+  return doc;
+}
+
+raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& expected,
+                                     std::size_t max_bytes) {
+  auto doc = parse_bounded(bytes, max_bytes);
+  if (!doc) return doc.error();
+  if (auto ok = validate(*doc, expected); !ok) return ok.error();
   return doc;
 }
 

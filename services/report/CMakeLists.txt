@@ -8,5 +8,5 @@ if(NOT TARGET raf_camera)  # RAF_ONLY without camera: the script alone
   return()
 endif()
 add_executable(raf-report-smooth src/smooth_main.cpp)
-target_link_libraries(raf-report-smooth PRIVATE raf_camera raf_common raf_runtime raf_warnings)
+target_link_libraries(raf-report-smooth PRIVATE raf_camera raf_proto raf_common raf_runtime raf_warnings)
 install(TARGETS raf-report-smooth)

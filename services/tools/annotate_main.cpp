@@ -72,13 +72,15 @@ void draw_zones_and_parts(cv::Mat& img, const raf::proto::Detections& d, const r
   }
   for (const auto& p : d.parts) {
     std::vector<cv::Point2d> px;
-    cv::projectPoints(std::vector<cv::Point3d>{{p.x, p.y, p.z}}, rvec, tvec, in.K, in.dist, px);
+    cv::projectPoints(std::vector<cv::Point3d>{{p.x_mm, p.y_mm, p.z_mm}}, rvec, tvec, in.K, in.dist,
+                      px);
     const cv::Point c(cvRound(px[0].x), cvRound(px[0].y));
-    cv::drawMarker(img, c, color_of(p.state), cv::MARKER_CROSS, 24, 2, cv::LINE_AA);
+    cv::drawMarker(img, c, color_of(p.smoothing), cv::MARKER_CROSS, 24, 2, cv::LINE_AA);
     char label[96];
-    std::snprintf(label, sizeof label, "%d (%.0f, %.0f) %s", p.id, p.x, p.y, p.state.c_str());
-    cv::putText(img, label, c + cv::Point(12, 18), cv::FONT_HERSHEY_SIMPLEX, 0.6, color_of(p.state),
-                2, cv::LINE_AA);
+    std::snprintf(label, sizeof label, "%d (%.0f, %.0f) %s", p.id, p.x_mm, p.y_mm,
+                  p.smoothing.c_str());
+    cv::putText(img, label, c + cv::Point(12, 18), cv::FONT_HERSHEY_SIMPLEX, 0.6,
+                color_of(p.smoothing), 2, cv::LINE_AA);
   }
   char text[128];
   std::snprintf(text, sizeof text, "frame %lld  pose: %d markers, reprojection %.2f px",

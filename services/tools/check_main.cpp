@@ -96,7 +96,7 @@ bool check_message(const std::string& where, const std::string& text, CameraCloc
   if (id->str() == raf::proto::RefereeState::kSchema.str()) {
     if (auto s = raf::proto::decode<raf::proto::RefereeState>(body))
       for (const auto& c : s->cameras) print_camera_clock(c);
-  } else if (recv_ns && id->str() == raf::proto::Detections::kSchema.str()) {
+  } else if (recv_ns && id->name == raf::proto::Detections::kSchema.name) {  // any version read
     if (auto d = raf::proto::decode<raf::proto::Detections>(body)) {
       for (const auto& w : clocks.admit(*d, *recv_ns).warnings)
         std::cout << where << ": WARNING: " << w << "\n";

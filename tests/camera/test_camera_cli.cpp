@@ -91,7 +91,7 @@ TEST_F(CameraCli, OfflineJsonlOneLinePerFrameAndATruncatedFileIsNamed) {
     out.push_back(*d);
     auto j = nlohmann::json::parse(line);
     for (const auto& part : j["parts"])
-      for (const char* key : {"id", "x", "y", "z", "yaw_deg", "state"})
+      for (const char* key : {"id", "x_mm", "y_mm", "z_mm", "yaw_deg", "smoothing"})
         EXPECT_TRUE(part.contains(key));
   }
   ASSERT_EQ(out.size(), 3u);  // f000, f001, f003
@@ -104,9 +104,9 @@ TEST_F(CameraCli, OfflineJsonlOneLinePerFrameAndATruncatedFileIsNamed) {
     ASSERT_EQ(d.parts.size(), 2u);
     for (const auto& part : d.parts) {
       const auto& t = part.id == 40 ? truth[0] : truth[1];
-      EXPECT_NEAR(part.x, t.x, 1.5);
-      EXPECT_NEAR(part.y, t.y, 1.5);
-      EXPECT_EQ(part.state, "raw");
+      EXPECT_NEAR(part.x_mm, t.x, 1.5);
+      EXPECT_NEAR(part.y_mm, t.y, 1.5);
+      EXPECT_EQ(part.smoothing, "raw");
     }
     for (const auto& m : d.markers) EXPECT_NE(m.id, 90);  // unknown id ignored
   }
@@ -188,7 +188,7 @@ TEST_F(CameraCli, OfflineWithoutTimestampsUsesFps) {
     auto d = proto::decode<proto::Detections>(line);
     ASSERT_TRUE(d);
     stamps.push_back(d->t_capture_ns);
-    states.push_back(d->parts.at(0).state);
+    states.push_back(d->parts.at(0).smoothing);
   }
   EXPECT_EQ(stamps, (std::vector<std::int64_t>{0, 100'000'000, 200'000'000}));
   EXPECT_EQ(states[0], "new");  // smoothing on by default

@@ -80,8 +80,8 @@ TEST_F(CameraServiceTest, EachFrameGoesOutStampedByTheServicesTimeAndABadFileIsP
   EXPECT_TRUE(first.pose_valid);
   ASSERT_EQ(first.parts.size(), 1u);
   EXPECT_EQ(first.parts[0].id, 40);
-  EXPECT_NEAR(first.parts[0].x, -350, 5);
-  EXPECT_NEAR(first.parts[0].y, -250, 5);
+  EXPECT_NEAR(first.parts[0].x_mm, -350, 5);
+  EXPECT_NEAR(first.parts[0].y_mm, -250, 5);
   // On opening, the first periodic one (then due again a second of the
   // service's time later), and the end at the fourth step, 1.2 s on.
   ASSERT_EQ(out.statuses.size(), 3u);

@@ -35,9 +35,9 @@ class PipelineTest : public ::testing::Test {
     for (const auto& t : truth) {
       auto it = std::find_if(d.parts.begin(), d.parts.end(), [&](auto& p) { return p.id == t.id; });
       ASSERT_NE(it, d.parts.end()) << t.id;
-      EXPECT_NEAR(it->x, t.x, mm) << t.id;
-      EXPECT_NEAR(it->y, t.y, mm) << t.id;
-      EXPECT_NEAR(it->z, 65, 1e-9);
+      EXPECT_NEAR(it->x_mm, t.x, mm) << t.id;
+      EXPECT_NEAR(it->y_mm, t.y, mm) << t.id;
+      EXPECT_NEAR(it->z_mm, 65, 1e-9);
       EXPECT_NEAR(std::remainder(it->yaw_deg - t.yaw_deg, 360.0), 0, deg) << t.id;
     }
   }
@@ -61,7 +61,38 @@ TEST_F(PipelineTest, DiagonalViewPlacesEveryPartAndIgnoresUnknownIds) {
   EXPECT_EQ(d.camera_pose->markers_rejected, 0);
   expect_parts(d, truth, 1.5, 3.0);
   for (const auto& m : d.markers) EXPECT_TRUE(m.id != 90 && m.id != 91) << m.id;
-  for (const auto& p : d.parts) EXPECT_EQ(p.state, "raw");
+  for (const auto& p : d.parts) EXPECT_EQ(p.smoothing, "raw");
+}
+
+TEST_F(PipelineTest, AFramesResultSaysHowFarItGotAndBecomesTheMessageInOnePlace) {
+  auto pipeline = make(k, /*smoothing=*/true);
+  const cv::Mat blank(k.height, k.width, CV_8UC1, cv::Scalar(128));
+  const auto nothing = pipeline->analyse(blank, 0, 0);
+  EXPECT_EQ(nothing.state, FrameState::NoMarkers);
+  EXPECT_FALSE(nothing.pose);
+  EXPECT_TRUE(nothing.parts.empty());
+  EXPECT_FALSE(pipeline->to_detections(nothing).pose_valid);
+
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const auto image = test::render(field, truth, parts.marker_size_mm, cam);
+  const auto r = pipeline->analyse(image, 7, 40'000'000);
+  EXPECT_EQ(r.state, FrameState::Posed);
+  ASSERT_TRUE(r.pose);
+  ASSERT_EQ(r.parts.size(), truth.size());
+  EXPECT_GT(r.times.total_ms, 0);
+  const auto d = pipeline->to_detections(r);
+  EXPECT_EQ(d.frame, 7);
+  EXPECT_EQ(d.t_capture_ns, 40'000'000);
+  EXPECT_EQ(d.camera_pose->markers_used, r.pose->markers_used);
+  ASSERT_EQ(d.parts.size(), r.parts.size());
+  for (std::size_t i = 0; i < d.parts.size(); ++i) {
+    EXPECT_EQ(d.parts[i].id, r.parts[i].id);
+    EXPECT_EQ(d.parts[i].raw_x_mm, r.parts[i].measured.x_mm);
+    EXPECT_EQ(d.parts[i].x_mm, r.parts[i].smoothed.x_mm);
+    EXPECT_EQ(d.parts[i].smoothing, r.parts[i].smoothing);
+    EXPECT_EQ(d.parts[i].smoothing, "new");  // the first sighting of each
+  }
+  EXPECT_EQ(pipeline->to_detections(r).seq, d.seq + 1);  // numbered as published
 }
 
 TEST_F(PipelineTest, OverheadView) {

@@ -76,7 +76,7 @@ class SimAccuracy : public ::testing::Test {
         for (const auto& p : d.parts) {
           if (p.id != t.id) continue;
           ++score.measured;
-          const double dx = std::abs(p.x - t.x_mm), dy = std::abs(p.y - t.y_mm);
+          const double dx = std::abs(p.x_mm - t.x_mm), dy = std::abs(p.y_mm - t.y_mm);
           score.sum_dx += dx, score.sum_dy += dy;
           score.max_err = std::max({score.max_err, dx, dy});
         }

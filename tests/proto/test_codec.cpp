@@ -44,7 +44,7 @@ Json round_trip(const std::string& text) {
 
 const std::map<std::string, std::function<Json(const std::string&)>>& typed() {
   static const std::map<std::string, std::function<Json(const std::string&)>> m = {
-      {"raf.detections/1", round_trip<Detections>},
+      {"raf.detections/2", round_trip<Detections>},
       {"raf.camera.status/1", round_trip<CameraStatus>},
       {"raf.referee.state/1", round_trip<RefereeState>},
       {"raf.referee.event/1", round_trip<RefereeEvent>},
@@ -58,6 +58,13 @@ const std::map<std::string, std::function<Json(const std::string&)>>& typed() {
   return m;
 }
 
+// Superseded majors that are still read, each with its own example (the
+// message of that version before the change), upgraded on decode.
+const std::map<std::string, std::string>& superseded() {
+  static const std::map<std::string, std::string> m = {{"raf.detections/1", "detections.v1"}};
+  return m;
+}
+
 std::string example(const std::string& name) {
   return read_file(examples_dir() / (name + ".json"));
 }
@@ -66,8 +73,12 @@ std::string example(const std::string& name) {
 
 TEST(Codec, EverySchemaHasATypedStructAndAnExample) {
   auto names = schema_names();
-  EXPECT_EQ(names.size(), typed().size());
+  EXPECT_EQ(names.size(), typed().size() + superseded().size());
   for (const auto& id : names) {
+    if (auto old = superseded().find(id); old != superseded().end()) {
+      EXPECT_TRUE(fs::exists(examples_dir() / (old->second + ".json"))) << "no example for " << id;
+      continue;
+    }
     EXPECT_TRUE(typed().count(id)) << "no typed struct for " << id;
     std::string base = id.substr(4, id.find('/') - 4);  // "raf.detections/1" -> "detections"
     EXPECT_TRUE(fs::exists(examples_dir() / (base + ".json"))) << "no example for " << id;
@@ -81,6 +92,7 @@ TEST(Codec, EveryExampleRoundTripsExactly) {
     Json original = Json::parse(text);
     auto id = peek_schema(original);
     ASSERT_TRUE(id) << entry.path();
+    if (superseded().count(id->str())) continue;  // read and upgraded: tested below
     auto it = typed().find(id->str());
     ASSERT_NE(it, typed().end()) << entry.path();
     Json again = it->second(text);
@@ -90,8 +102,37 @@ TEST(Codec, EveryExampleRoundTripsExactly) {
   EXPECT_EQ(checked, 10);
 }
 
+TEST(Codec, ReadsTheOlderDetectionsAndUpgradesThem) {
+  auto old = decode<Detections>(example("detections.v1"));
+  ASSERT_TRUE(old) << old.error().message;
+  ASSERT_EQ(old->parts.size(), 1u);
+  EXPECT_EQ(old->parts[0].x_mm, -388.2);
+  EXPECT_EQ(old->parts[0].z_mm, 65.0);
+  EXPECT_EQ(old->parts[0].smoothing, "stationary");
+  EXPECT_EQ(old->parts[0].raw_y_mm, -148.8);
+  // The old example says what the current one says, in the old words.
+  auto current = decode<Detections>(example("detections"));
+  ASSERT_TRUE(current) << current.error().message;
+  EXPECT_EQ(to_json_doc(*old), to_json_doc(*current));
+  EXPECT_EQ(to_json_doc(*old)["schema"], "raf.detections/2");
+}
+
+TEST(Codec, ChecksAnOlderDetectionsAgainstItsOwnSchema) {
+  Json j = Json::parse(example("detections.v1"));
+  j["parts"][0]["x"] = "left";
+  auto d = decode<Detections>(j.dump());
+  ASSERT_FALSE(d);
+  EXPECT_EQ(field_of(d.error()), "parts[0].x") << d.error().message;  // the old message's words
+  // New keys in an old message are not the old schema: refused, not half-read.
+  Json mixed = Json::parse(example("detections"));
+  mixed["schema"] = "raf.detections/1";
+  auto m = decode<Detections>(mixed.dump());
+  ASSERT_FALSE(m);
+  EXPECT_EQ(m.error().code, ErrorCode::Invalid);
+}
+
 TEST(Codec, RejectsNotJson) {
-  auto d = decode<Detections>("{\"schema\": \"raf.detections/1\", ");
+  auto d = decode<Detections>("{\"schema\": \"raf.detections/2\", ");
   ASSERT_FALSE(d);
   EXPECT_EQ(d.error().code, ErrorCode::Invalid);
   EXPECT_EQ(d.error().message, "(message): not valid JSON");
@@ -109,17 +150,21 @@ TEST(Codec, RejectsWrongSchemaName) {
   ASSERT_FALSE(d);
   EXPECT_EQ(d.error().code, ErrorCode::Invalid);
   EXPECT_EQ(field_of(d.error()), "schema");
-  EXPECT_NE(d.error().message.find("expected raf.detections/1, got raf.referee.event/1"),
+  EXPECT_NE(d.error().message.find("expected raf.detections/2, got raf.referee.event/1"),
             std::string::npos);
 }
 
 TEST(Codec, RejectsWrongMajorVersion) {
   Json j = Json::parse(example("detections"));
-  j["schema"] = "raf.detections/2";
+  j["schema"] = "raf.detections/3";
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
   EXPECT_EQ(d.error().code, ErrorCode::Invalid);
-  EXPECT_NE(d.error().message.find("unsupported major version 2"), std::string::npos);
+  EXPECT_NE(d.error().message.find("unsupported major version 3"), std::string::npos);
+  j["schema"] = "raf.detections/0";  // older than the oldest still read
+  auto z = decode<Detections>(j.dump());
+  ASSERT_FALSE(z);
+  EXPECT_NE(z.error().message.find("unsupported major version 0"), std::string::npos);
 }
 
 TEST(Codec, RejectsMissingSchemaField) {
@@ -141,10 +186,10 @@ TEST(Codec, RejectsAMissingFieldAndNamesIt) {
 
 TEST(Codec, RejectsAMistypedNestedFieldAndNamesItsPath) {
   Json j = Json::parse(example("detections"));
-  j["parts"][0]["x"] = "left";
+  j["parts"][0]["x_mm"] = "left";
   auto d = decode<Detections>(j.dump());
   ASSERT_FALSE(d);
-  EXPECT_EQ(field_of(d.error()), "parts[0].x") << d.error().message;
+  EXPECT_EQ(field_of(d.error()), "parts[0].x_mm") << d.error().message;
 }
 
 TEST(Codec, RejectsAnOutOfRangeEnum) {

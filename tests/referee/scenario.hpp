@@ -86,10 +86,10 @@ class Script {
     for (const auto& [id, p] : pos_) {
       proto::PartObservation o;
       o.id = id;
-      o.x = p.x + jitter();
-      o.y = p.y + jitter();
-      o.z = 65;
-      o.state = "stationary";
+      o.x_mm = p.x + jitter();
+      o.y_mm = p.y + jitter();
+      o.z_mm = 65;
+      o.smoothing = "stationary";
       d.parts.push_back(o);
     }
     frames_.push_back(std::move(d));

@@ -56,7 +56,7 @@ struct TwoCameraRun {
     const auto truth = truth_at(t);
     const auto d = cam.frame(t, k, truth, settings);
     for (const auto& p : d.parts) {
-      raw_error[cam.id].push_back((Vec2d(p.x, p.y) - truth.at(p.id)).norm());
+      raw_error[cam.id].push_back((Vec2d(p.x_mm, p.y_mm) - truth.at(p.id)).norm());
     }
     const auto added = fusion.add(camera_frame(d, t, settings));
     if (!added.frame) return;
@@ -200,8 +200,8 @@ TEST(Fusion, AbsurdNumbersAreLeftOutAndPoisonNoTrack) {
     const std::int64_t t = k * kPeriodNs;
     auto d = a.frame(t, k, truth_at(t), settings);
     if (k == 5) {
-      d.parts[0].raw_x = 1e300;
-      d.parts[1].z = -1e200;
+      d.parts[0].raw_x_mm = 1e300;
+      d.parts[1].z_mm = -1e200;
       d.camera_pose->position_mm = {1e308, 0, 0};
       d.camera_pose->reprojection_error_px = -3;
       d.markers[2].corners_px[1] = {1e308, 1e308};

@@ -126,8 +126,8 @@ proto::Detections view(proto::Detections d, const std::string& camera, std::int6
   std::vector<proto::PartObservation> seen;
   for (auto p : d.parts) {
     if (hidden.count(p.id)) continue;
-    p.x += noise(rng) + (knocked ? 80 : 0);
-    p.y += noise(rng);
+    p.x_mm += noise(rng) + (knocked ? 80 : 0);
+    p.y_mm += noise(rng);
     seen.push_back(p);
   }
   d.parts = seen;

@@ -61,12 +61,12 @@ struct SimCamera {
       if (knocked) seen += knock_shift_mm;
       proto::PartObservation o;
       o.id = part;
-      o.x = seen.x();
-      o.y = seen.y();
-      o.raw_x = seen.x();
-      o.raw_y = seen.y();
-      o.z = 65;
-      o.state = "moving";
+      o.x_mm = seen.x();
+      o.y_mm = seen.y();
+      o.raw_x_mm = seen.x();
+      o.raw_y_mm = seen.y();
+      o.z_mm = 65;
+      o.smoothing = "moving";
       d.parts.push_back(o);
       proto::MarkerObservation m;
       m.id = part;

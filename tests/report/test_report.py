@@ -279,15 +279,25 @@ class Errors(ReportCase):
         rec.write_text('not json\n'
                        '{"topic": "detections", "msg": {"frame": "x", "parts": [{"id": "a"}]}}\n'
                        '{"topic": "camera.status", "msg": {}}\n'
-                       '{"schema": "raf.detections/1", "frame": 3, "t_capture_ns": 5, '
-                       '"parts": [{"id": 40, "raw_x": 1.5, "raw_y": 2.5}]}\n')
+                       # An old recording's line (raf.detections/1) and a current one (/2):
+                       # both are read, through the wire's codec.
+                       '{"schema": "raf.detections/1", "seq": 1, "stamp_ns": 6, "t_capture_ns": 5, '
+                       '"camera_id": "cam0", "frame": 3, "pose_valid": true, "markers": [], '
+                       '"parts": [{"id": 40, "x": 1.4, "y": 2.4, "z": 65, "yaw_deg": 0, "state": "new", '
+                       '"raw_x": 1.5, "raw_y": 2.5}]}\n'
+                       '{"schema": "raf.detections/2", "seq": 2, "stamp_ns": 40000006, '
+                       '"t_capture_ns": 40000005, "camera_id": "cam0", "frame": 4, "pose_valid": true, '
+                       '"markers": [], "parts": [{"id": 40, "x_mm": 1.4, "y_mm": 2.4, "z_mm": 65, '
+                       '"yaw_deg": 0, "smoothing": "stationary", "raw_x_mm": 1.5, "raw_y_mm": 2.5}]}\n')
         r = subprocess.run([str(smooth), "--config", ARGS.config, str(rec)], capture_output=True, text=True,
                            timeout=30)
         self.assertEqual(r.returncode, 0, r.stderr)
-        self.assertIn("1 frames replayed, 3 other lines skipped", r.stderr)
+        self.assertIn("2 frames replayed, 3 other lines skipped", r.stderr)
         out = [json.loads(line) for line in r.stdout.splitlines()]
-        self.assertEqual(len(out), 1)
+        self.assertEqual([o["frame"] for o in out], [3, 4])
         self.assertEqual((out[0]["parts"][0]["iir_x"], out[0]["parts"][0]["kalman_y"]), (1.5, 2.5))
+        self.assertEqual((out[1]["parts"][0]["recorded_x"], out[1]["parts"][0]["recorded_state"]),
+                         (1.4, "stationary"))
         rec.write_text("garbage\n")
         r = subprocess.run([str(smooth), "--config", ARGS.config, str(rec)], capture_output=True, text=True,
                            timeout=30)

@@ -1,5 +1,5 @@
 // raf-web-test-camera: plays the camera's part in the web view's end-to-end
-// test. Publishes real raf.detections/1 messages (a valid camera pose with its
+// test. Publishes real raf.detections/2 messages (a valid camera pose with its
 // reprojection error, and four parts of which one drives across the field) on
 // a PUB socket at a fixed rate until SIGTERM.
 #include <spdlog/spdlog.h>
@@ -65,10 +65,10 @@ raf::proto::Detections frame(std::uint64_t seq, double t_s, double period_s) {
   auto part = [&](int id, double x, double y, const char* state) {
     raf::proto::PartObservation p;
     p.id = id;
-    p.x = x;
-    p.y = y;
-    p.z = 65;
-    p.state = state;
+    p.x_mm = x;
+    p.y_mm = y;
+    p.z_mm = 65;
+    p.smoothing = state;
     d.parts.push_back(p);
   };
   Waypoint m = moving_part(t_s, period_s);

@@ -51,10 +51,10 @@ proto::Detections detections(std::uint64_t seq, double part_x, double reproj_px)
   d.camera_pose = pose;
   proto::PartObservation p;
   p.id = 41;
-  p.x = part_x;
-  p.y = 150;
-  p.z = 65;
-  p.state = "moving";
+  p.x_mm = part_x;
+  p.y_mm = 150;
+  p.z_mm = 65;
+  p.smoothing = "moving";
   d.parts.push_back(p);
   return d;
 }

@@ -1,4 +1,4 @@
-// raf-camera: frames in, raf.detections/1 out. Offline (--jsonl) it runs the
+// raf-camera: frames in, raf.detections/2 out. Offline (--jsonl) it runs the
 // pipeline over a finite source and writes JSON lines; live it publishes on
 // ZeroMQ and reports the source's health on "camera.status".
 #include <spdlog/spdlog.h>

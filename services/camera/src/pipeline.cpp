@@ -52,28 +52,59 @@ const Intrinsics& CameraPipeline::intrinsics_for(cv::Size size) {
   return scaled_;
 }
 
-proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t frame,
-                                          std::int64_t t_capture_ns) {
+const char* to_string(FrameState state) {
+  switch (state) {
+    case FrameState::NoMarkers:
+      return "no_markers";
+    case FrameState::NoPose:
+      return "no_pose";
+    case FrameState::Posed:
+      return "posed";
+  }
+  return "?";
+}
+
+FrameResult CameraPipeline::analyse(const cv::Mat& image, std::int64_t frame,
+                                    std::int64_t t_capture_ns) {
   const auto start = std::chrono::steady_clock::now();
-  proto::Detections out;
-  out.seq = ++seq_;
-  out.t_capture_ns = t_capture_ns;
-  out.camera_id = settings_.camera_id;
+  FrameResult out;
   out.frame = frame;
+  out.t_capture_ns = t_capture_ns;
 
   cv::Mat gray = image;
   if (image.channels() == 3) cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
   if (image.channels() == 4) cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
   const Intrinsics& k = intrinsics_for(gray.size());
 
-  const Detection detection = detector_.detect(gray, t_capture_ns);
-  last_times_ = {};
-  last_times_.detection = detection.times;
-  const std::vector<DetectedMarker>& markers = detection.markers;
+  Detection detection = detector_.detect(gray, t_capture_ns);
+  out.times.detection = detection.times;
+  for (auto& m : detection.markers)  // not ours: ignored
+    if (field_.marker(m.id) || parts_.part(m.id)) out.markers.push_back(std::move(m));
+  if (!out.markers.empty()) out.state = FrameState::NoPose;
+
+  auto step = std::chrono::steady_clock::now();
+  out.pose = extrinsics_.estimate(out.markers, k);
+  out.times.pose_ms = ms_since(step);
+  if (out.pose) {
+    out.state = FrameState::Posed;
+    step = std::chrono::steady_clock::now();
+    out.parts = find_parts(out.markers, *out.pose, k, t_capture_ns);
+    out.times.parts_ms = ms_since(step);
+  }
+  out.times.total_ms = ms_since(start);
+  last_times_ = out.times;
+  return out;
+}
+
+proto::Detections CameraPipeline::to_detections(const FrameResult& result) {
+  proto::Detections out;
+  out.seq = ++seq_;
+  out.t_capture_ns = result.t_capture_ns;
+  out.camera_id = settings_.camera_id;
+  out.frame = result.frame;
   if (settings_.report_markers) {
-    for (const auto& m : markers) {
+    for (const auto& m : result.markers) {
       const FieldMarker* fm = field_.marker(m.id);
-      if (!fm && !parts_.part(m.id)) continue;  // not ours: ignored
       proto::MarkerObservation obs;
       obs.id = m.id;
       obs.kind = fm ? kind_name(fm->kind) : "part";
@@ -81,11 +112,7 @@ proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t fra
       out.markers.push_back(obs);
     }
   }
-
-  auto step = std::chrono::steady_clock::now();
-  const auto pose = extrinsics_.estimate(markers, k);
-  last_times_.pose_ms = ms_since(step);
-  if (pose) {
+  if (const auto& pose = result.pose) {
     out.pose_valid = true;
     proto::CameraPose cp;
     const cv::Vec3d position = pose->position_mm();
@@ -95,19 +122,32 @@ proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t fra
     cp.markers_used = pose->markers_used;
     cp.markers_rejected = pose->markers_rejected;
     out.camera_pose = cp;
-    step = std::chrono::steady_clock::now();
-    add_parts(markers, *pose, k, t_capture_ns, out);
-    last_times_.parts_ms = ms_since(step);
   }
-  // stamp_ns, the time of publication, is the caller's to set: a library
-  // reads no clock (the capture time came in with the frame).
-  out.processing_ms = last_times_.total_ms = ms_since(start);
+  for (const auto& p : result.parts) {
+    proto::PartObservation part;
+    part.id = p.id;
+    part.x_mm = p.smoothed.x_mm;
+    part.y_mm = p.smoothed.y_mm;
+    part.z_mm = p.z_mm;
+    part.yaw_deg = p.smoothed.yaw_deg;
+    part.smoothing = p.smoothing;
+    part.raw_x_mm = p.measured.x_mm;
+    part.raw_y_mm = p.measured.y_mm;
+    out.parts.push_back(part);
+  }
+  out.processing_ms = result.times.total_ms;
   return out;
 }
 
-void CameraPipeline::add_parts(const std::vector<DetectedMarker>& markers, const PoseEstimate& pose,
-                               const Intrinsics& k, std::int64_t t_capture_ns,
-                               proto::Detections& out) {
+proto::Detections CameraPipeline::process(const cv::Mat& image, std::int64_t frame,
+                                          std::int64_t t_capture_ns) {
+  return to_detections(analyse(image, frame, t_capture_ns));
+}
+
+std::vector<PartResult> CameraPipeline::find_parts(const std::vector<DetectedMarker>& markers,
+                                                   const PoseEstimate& pose, const Intrinsics& k,
+                                                   std::int64_t t_capture_ns) {
+  std::vector<PartResult> found;
   for (const auto& m : markers) {
     const PartSpec* spec = parts_.part(m.id);
     if (!spec) continue;
@@ -115,24 +155,21 @@ void CameraPipeline::add_parts(const std::vector<DetectedMarker>& markers, const
                                        parts_.marker_size_mm);
     if (!measured) continue;
     // Two parts cannot carry the same id; a second sighting is a misread.
-    const bool seen = std::any_of(out.parts.begin(), out.parts.end(),
-                                  [&](const proto::PartObservation& p) { return p.id == m.id; });
+    const bool seen =
+        std::any_of(found.begin(), found.end(), [&](const PartResult& p) { return p.id == m.id; });
     if (seen) continue;
-    proto::PartObservation part;
-    part.id = m.id;
-    part.z = spec->height_mm;
-    part.raw_x = measured->x_mm;
-    part.raw_y = measured->y_mm;
+    PartResult part{m.id, spec->height_mm, *measured, *measured, "raw"};
     if (settings_.smoothing_enabled) {
       const auto s =
           smoother_.update(m.id, measured->x_mm, measured->y_mm, measured->yaw_deg, t_capture_ns);
-      part.x = s.x, part.y = s.y, part.yaw_deg = s.yaw_deg, part.state = s.state;
-    } else {
-      part.x = measured->x_mm, part.y = measured->y_mm, part.yaw_deg = measured->yaw_deg;
-      part.state = "raw";
+      part.smoothed.x_mm = s.x;
+      part.smoothed.y_mm = s.y;
+      part.smoothed.yaw_deg = s.yaw_deg;
+      part.smoothing = s.state;
     }
-    out.parts.push_back(part);
+    found.push_back(part);
   }
+  return found;
 }
 
 }  // namespace raf::camera

@@ -94,19 +94,19 @@ CameraFrame camera_frame(const proto::Detections& d, std::int64_t t_ns, const Fu
   }
   const bool raw = s.tracking == Tracking::Kalman;
   for (const auto& p : d.parts) {
-    if (p.state == "invalid") continue;
+    if (p.smoothing == "invalid") continue;
     Sighting sighting;
     sighting.part_id = p.id;
-    const double x = raw && p.raw_x ? *p.raw_x : p.x;
-    const double y = raw && p.raw_y ? *p.raw_y : p.y;
-    if (!plausible_mm(x) || !plausible_mm(y) || !plausible_mm(p.z)) continue;
+    const double x = raw && p.raw_x_mm ? *p.raw_x_mm : p.x_mm;
+    const double y = raw && p.raw_y_mm ? *p.raw_y_mm : p.y_mm;
+    if (!plausible_mm(x) || !plausible_mm(y) || !plausible_mm(p.z_mm)) continue;
     sighting.position = Vec2d(x, y);
     const auto side = marker_side.find(p.id);
     const double mm_per_px =
         side != marker_side.end() && side->second > 1 && std::isfinite(side->second)
             ? s.part_marker_mm / side->second
             : s.mm_per_px_unknown;
-    sighting.cov = sighting_cov(f.camera_position_mm, Eigen::Vector3d(x, y, p.z), mm_per_px,
+    sighting.cov = sighting_cov(f.camera_position_mm, Eigen::Vector3d(x, y, p.z_mm), mm_per_px,
                                 f.reprojection_error_px, s);
     f.parts.push_back(sighting);
   }

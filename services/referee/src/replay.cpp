@@ -41,8 +41,8 @@ DetectionsFrame to_frame(const proto::Detections& d, std::int64_t t_ns) {
   DetectionsFrame frame;
   frame.t_ns = t_ns;
   for (const auto& p : d.parts) {
-    if (p.state == "invalid") continue;
-    frame.parts.push_back({p.id, p.x, p.y});
+    if (p.smoothing == "invalid") continue;
+    frame.parts.push_back({p.id, p.x_mm, p.y_mm});
   }
   if (d.camera_pose) frame.reprojection_error_px = d.camera_pose->reprojection_error_px;
   frame.camera_id = d.camera_id;
@@ -338,7 +338,7 @@ std::optional<std::string> RunCollector::apply(const Change& change) {
   state_ = std::move(applied.state);
   for (const auto& e : applied.events) events_.push_back(to_proto(e));
   const bool settled = std::any_of(applied.events.begin(), applied.events.end(),
-                                   [](const Event& e) { return settles_run(e.type); });
+                                   [](const Event& e) { return settles_run(e.type()); });
   if (settled && state_.last_run && !state_.run_active) upsert(runs_, *state_.last_run);
   return std::nullopt;
 }

@@ -10,10 +10,12 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "raf/camera/smoothing.hpp"
 #include "raf/json_file.hpp"
+#include "raf/proto/detections.hpp"
 #include "raf/runtime.hpp"
 
 namespace {
@@ -21,46 +23,39 @@ namespace {
 using nlohmann::json;
 using raf::camera::PartSmoother;
 using raf::camera::SmoothingSettings;
+using raf::proto::Detections;
 
 // A raf-tap line wraps the message: {"topic", "msg"}; raf-camera --jsonl
-// writes the message itself. Anything else (another topic, a broken line)
-// is not a detections message.
-const json* detections_of(const json& line) {
-  if (line.contains("msg") && line.contains("topic"))
-    return line["topic"] == "detections" && line["msg"].is_object() ? &line["msg"] : nullptr;
-  return line.value("schema", "") == "raf.detections/1" ? &line : nullptr;
-}
-
-bool is_number(const json& part, const char* key) {
-  return part.contains(key) && part[key].is_number();
-}
-
-json replay(const json& msg, std::map<std::string, PartSmoother>& smoothers) {
-  const auto t_ns = msg.value("t_capture_ns", std::int64_t{0});
-  json out = {{"frame", msg.value("frame", -1)},
-              {"t_capture_ns", t_ns},
-              {"pose_valid", msg.value("pose_valid", false)},
-              {"parts", json::array()}};
-  if (msg.contains("camera_pose") && msg["camera_pose"].is_object()) {
-    const auto& pose = msg["camera_pose"];
-    out["reprojection_error_px"] = pose.value("reprojection_error_px", json());
-    out["position_mm"] = pose.value("position_mm", json());
+// writes the message itself. Either is decoded by the wire's own codec, so
+// raf.detections/1 recordings are read as well as /2. Anything else (another
+// topic, a broken or invalid line) is not a frame.
+std::optional<Detections> detections_of(const json& line) {
+  const json* msg = &line;
+  if (line.contains("msg") && line.contains("topic")) {
+    if (line["topic"] != "detections") return std::nullopt;
+    msg = &line["msg"];
   }
-  if (!msg.contains("parts") || !msg["parts"].is_array()) return out;
-  for (const auto& p : msg["parts"]) {
-    if (!p.is_object() || !is_number(p, "id") || !is_number(p, "raw_x") || !is_number(p, "raw_y"))
-      continue;
-    const int id = p["id"].get<int>();
-    const double x = p["raw_x"], y = p["raw_y"];
-    const double yaw = p.value("yaw_deg", 0.0);
-    json row = {{"id", id},
-                {"raw_x", x},
-                {"raw_y", y},
-                {"recorded_x", p.value("x", x)},
-                {"recorded_y", p.value("y", y)},
-                {"recorded_state", p.value("state", "")}};
+  auto decoded = raf::proto::decode<Detections>(msg->dump());
+  if (!decoded) return std::nullopt;
+  return std::move(*decoded);
+}
+
+json replay(const Detections& msg, std::map<std::string, PartSmoother>& smoothers) {
+  json out = {{"frame", msg.frame},
+              {"t_capture_ns", msg.t_capture_ns},
+              {"pose_valid", msg.pose_valid},
+              {"parts", json::array()}};
+  if (msg.camera_pose) {
+    out["reprojection_error_px"] = msg.camera_pose->reprojection_error_px;
+    out["position_mm"] = msg.camera_pose->position_mm;
+  }
+  for (const auto& p : msg.parts) {
+    if (!p.raw_x_mm || !p.raw_y_mm) continue;  // no raw measurement: nothing to replay
+    const double x = *p.raw_x_mm, y = *p.raw_y_mm;
+    json row = {{"id", p.id},           {"raw_x", x},           {"raw_y", y},
+                {"recorded_x", p.x_mm}, {"recorded_y", p.y_mm}, {"recorded_state", p.smoothing}};
     for (auto& [method, smoother] : smoothers) {
-      const auto s = smoother.update(id, x, y, yaw, t_ns);
+      const auto s = smoother.update(p.id, x, y, p.yaw_deg, msg.t_capture_ns);
       row[method + "_x"] = s.x;
       row[method + "_y"] = s.y;
       row[method + "_state"] = s.state;
@@ -124,18 +119,13 @@ int main(int argc, char** argv) {
   while (std::getline(in, line)) {
     if (line.empty()) continue;
     const json j = json::parse(line, nullptr, false);
-    const json* msg = j.is_discarded() ? nullptr : detections_of(j);
+    const auto msg = j.is_discarded() ? std::nullopt : detections_of(j);
     if (!msg) {
       ++skipped;
       continue;
     }
-    try {
-      out << replay(*msg, smoothers).dump() << "\n";
-      ++frames;
-    } catch (const json::exception& e) {  // a field of the wrong type: not a frame we can use
-      std::cerr << in_path << ": skipped a line: " << e.what() << "\n";
-      ++skipped;
-    }
+    out << replay(*msg, smoothers).dump() << "\n";
+    ++frames;
   }
   std::cerr << in_path << ": " << frames << " frames replayed, " << skipped
             << " other lines skipped\n";

@@ -60,8 +60,11 @@ void apply_lifecycle(Json& clock, const std::string& event) {
 Json camera_json(const proto::Detections& d) {
   Json parts = Json::array();
   for (const auto& p : d.parts)
-    parts.push_back(
-        {{"id", p.id}, {"x", p.x}, {"y", p.y}, {"yaw_deg", p.yaw_deg}, {"state", p.state}});
+    parts.push_back({{"id", p.id},
+                     {"x", p.x_mm},
+                     {"y", p.y_mm},
+                     {"yaw_deg", p.yaw_deg},
+                     {"state", p.smoothing}});
   Json cam = {{"camera_id", d.camera_id},
               {"frame", d.frame},
               {"t_capture_ns", d.t_capture_ns},

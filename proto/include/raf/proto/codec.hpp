@@ -3,6 +3,7 @@
 // so the schemas are what is enforced.
 #pragma once
 
+#include <concepts>
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -59,6 +60,9 @@ const Json* schema_document(const std::string& schema_id);
 // Validates a parsed document against the named schema.
 raf::Status validate(const Json& doc, const SchemaId& expected);
 
+// Parses bytes without looking at the schema: size, nesting depth, JSON.
+raf::Result<Json> parse_bounded(std::string_view bytes, std::size_t max_bytes = kDefaultMaxBytes);
+
 // Parses bytes and validates them: size, JSON, schema name and major version,
 // then the schema itself.
 raf::Result<Json> parse_and_validate(std::string_view bytes, const SchemaId& expected,
@@ -73,11 +77,43 @@ std::optional<SchemaId> peek_schema(const Json& doc);
 // Ok when every integer survived.
 raf::Status integers_kept(const Json& original, const Json& reencoded);
 
+// A message type that still reads an older major version declares
+//   static constexpr int kOldestReadableMajor = N;
+//   static Json upgrade(Json doc, int major);  // a valid older doc -> current
+template <class T>
+concept ReadsOlderMajors = requires(Json doc) {
+  { T::kOldestReadableMajor } -> std::convertible_to<int>;
+  { T::upgrade(doc, 1) } -> std::same_as<Json>;
+};
+
+// Parses and validates a document of T's schema. An older major that T still
+// reads is validated against its own schema, then upgraded and validated
+// again as the current one, so both halves of the check are the schemas'.
+template <class T>
+raf::Result<Json> parse_current(std::string_view bytes, std::size_t max_bytes) {
+  if constexpr (ReadsOlderMajors<T>) {
+    auto doc = parse_bounded(bytes, max_bytes);
+    if (!doc) return doc.error();
+    const auto got = peek_schema(*doc);
+    if (got && got->name == T::kSchema.name && got->major >= T::kOldestReadableMajor &&
+        got->major < T::kSchema.major) {
+      if (auto ok = validate(*doc, *got); !ok) return ok.error();
+      Json upgraded = T::upgrade(std::move(*doc), got->major);
+      if (auto ok = validate(upgraded, T::kSchema); !ok) return ok.error();
+      return upgraded;
+    }
+    if (auto ok = validate(*doc, T::kSchema); !ok) return ok.error();
+    return doc;
+  } else {
+    return parse_and_validate(bytes, T::kSchema, max_bytes);
+  }
+}
+
 // Typed decode: T must have `static inline const SchemaId kSchema` and
 // nlohmann from_json/to_json.
 template <class T>
 raf::Result<T> decode(std::string_view bytes, std::size_t max_bytes = kDefaultMaxBytes) {
-  auto doc = parse_and_validate(bytes, T::kSchema, max_bytes);
+  auto doc = parse_current<T>(bytes, max_bytes);
   if (!doc) return doc.error();
   try {
     T value = doc->template get<T>();

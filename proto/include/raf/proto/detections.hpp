@@ -1,4 +1,4 @@
-// raf.detections/1 (topic "detections") and raf.camera.status/1 (topic
+// raf.detections/2 (topic "detections") and raf.camera.status/1 (topic
 // "camera.status"), published by raf-camera.
 #pragma once
 
@@ -29,17 +29,27 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(MarkerObservation, id, kind, corners_px)
 
 struct PartObservation {
   int id = 0;
-  double x = 0, y = 0, z = 0;  // field mm (smoothed unless smoothing is off)
+  double x_mm = 0, y_mm = 0, z_mm = 0;  // field frame (smoothed unless smoothing is off)
   double yaw_deg = 0;
-  std::string state;                   // "new", "stationary", "moving", "invalid", "raw"
-  std::optional<double> raw_x, raw_y;  // this frame's measurement before smoothing
+  // The regime of the camera's smoothing filter for this part: "new",
+  // "stationary", "moving", "invalid" (this frame's measurement refused) or
+  // "raw" (smoothing off). It is not a verdict on stillness: whether a part
+  // stood still long enough to count as placed is the referee's rule
+  // (rules.json placement_still_mm, placement_dwell_s), decided once, on the
+  // fused track.
+  std::string smoothing;
+  std::optional<double> raw_x_mm, raw_y_mm;  // this frame's measurement before smoothing
 };
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PartObservation, id, x, y, z, yaw_deg, state, raw_x,
-                                                raw_y)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PartObservation, id, x_mm, y_mm, z_mm, yaw_deg,
+                                                smoothing, raw_x_mm, raw_y_mm)
 
 struct Detections {
-  static inline const SchemaId kSchema{"raf.detections", 1};
+  static inline const SchemaId kSchema{"raf.detections", 2};
   static inline const std::string kTopic = "detections";
+  // raf.detections/1 (recordings, a camera not yet upgraded) is still read:
+  // decode validates it against its own schema, then upgrades it.
+  static constexpr int kOldestReadableMajor = 1;
+  static Json upgrade(Json doc, int major);
   std::uint64_t seq = 0;
   std::int64_t stamp_ns = 0;
   std::int64_t t_capture_ns = 0;
