@@ -223,7 +223,7 @@ TEST(Engine, ManualScoreNeedsAReasonAndOnlyPlusOrMinusOne) {
     if (row.accepted) {
       expected += row.delta;
       ASSERT_EQ(a.events.size(), 1u);
-      EXPECT_EQ(a.events[0].type, EventType::ManualScore);
+      EXPECT_EQ(a.events[0].type(), EventType::ManualScore);
       EXPECT_EQ(a.events[0].reason.value_or(""), row.reason);
     } else {
       EXPECT_FALSE(a.changed);
@@ -265,14 +265,18 @@ TEST(Engine, RunStartSpacingIsRecorded) {
   ASSERT_FALSE(quick.rejected);
   bool found = false;
   for (const auto& e : quick.events) {
-    if (e.type != EventType::RunStarted) continue;
+    const auto* started = std::get_if<raf::referee::event::RunStarted>(&e.detail);
+    if (!started) continue;
     found = true;
-    EXPECT_FALSE(e.detail.at("spacing_ok").get<bool>());
-    EXPECT_NEAR(e.detail.at("since_last_start_s").get<double>(), 30.0, 1e-6);
+    EXPECT_EQ(started->spacing_ok, false);
+    EXPECT_NEAR(started->since_last_start_s.value_or(-1), 30.0, 1e-6);
+    EXPECT_EQ(detail_json(e).at("spacing_ok"), false);  // and so on the wire
   }
   EXPECT_TRUE(found);
   auto spaced = apply(s, {"clock", RunStarted{kT0 + 61'000'000'000, 7, 2, 2, draw}}, env().ctx());
-  EXPECT_TRUE(spaced.events.back().detail.at("spacing_ok").get<bool>());
+  const auto& last = spaced.events.back().detail;
+  ASSERT_TRUE(std::holds_alternative<raf::referee::event::RunStarted>(last));
+  EXPECT_EQ(std::get<raf::referee::event::RunStarted>(last).spacing_ok, true);
 }
 
 TEST(Engine, LifecycleRejectsWhatMakesNoSense) {
@@ -303,6 +307,25 @@ TEST(Engine, ResetRunClearsPartsAndScore) {
   ASSERT_FALSE(r.rejected);
   EXPECT_EQ(r.state.score(), 0);
   EXPECT_EQ(r.state.part(40)->status, PartStatus::Unassigned);
+}
+
+TEST(Engine, AnEventSaysWhichFrameCausedIt) {
+  auto s = started(1, "40:B");
+  DetectionsFrame f{kT0 + 1'000'000'000, {{40, 0, 0}}, {}, "cam1", 77};
+  auto a = apply(s, {"camera", f}, env().ctx());
+  ASSERT_EQ(a.events.size(), 1u);
+  const auto& seen = a.events[0];
+  EXPECT_EQ(seen.type(), EventType::PartSeen);
+  ASSERT_TRUE(seen.frame);
+  EXPECT_EQ(*seen.frame, (proto::FrameRef{"cam1", 77}));
+  const auto wire = to_proto(seen);
+  EXPECT_EQ(wire.type, "part_seen");
+  EXPECT_EQ(wire.detail, (Json{{"camera_id", "cam1"}, {"frame", 77}}));
+  // A command's event has no frame.
+  auto r = apply(a.state, {"op", ResetRun{a.state.now_ns + 1, "op"}}, env().ctx());
+  ASSERT_EQ(r.events.size(), 1u);
+  EXPECT_FALSE(r.events[0].frame);
+  EXPECT_EQ(to_proto(r.events[0]).detail, (Json{{"by", "op"}}));
 }
 
 TEST(Engine, TimeNeverGoesBack) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <type_traits>
 
 #include "raf/teams.hpp"
 
@@ -24,9 +25,9 @@ struct Step {
 
   double run_time_s() const { return s.run_time_s(); }
 
-  Event& emit(EventType type, const Part* part = nullptr, int points = 0) {
+  Event& emit(EventDetail detail, const Part* part = nullptr, int points = 0) {
     Event e;
-    e.type = type;
+    e.detail = std::move(detail);
     e.run_time_s = run_time_s();
     e.points = points;
     if (part) {
@@ -52,8 +53,7 @@ struct Step {
     const std::int64_t shift = started - s.run_started_ns;
     if (std::llabs(shift) <= kRunTimeToleranceNs) return;
     s.run_started_ns = started;
-    emit(EventType::RunTimeFollowed).detail = {{"shift_s", static_cast<double>(shift) / kNsPerS},
-                                               {"clock_run_time_s", clock_run_time_s}};
+    emit(event::RunTimeFollowed{static_cast<double>(shift) / kNsPerS, clock_run_time_s});
   }
 
   // Awards the stage's point once per part (so a part can never give more
@@ -78,16 +78,13 @@ struct Step {
       const std::string before = part.type;
       if (type && type->becomes) part.type = *type->becomes;
       part.status = PartStatus::OnField;
-      auto& e = emit(EventType::Processed, &part);
-      e.detail = {{"machine", part.machine}, {"type_before", before}, {"type_after", part.type}};
+      emit(event::Processed{part.machine, before, part.type}, &part);
       part.machine.clear();
     }
   }
 
   void wrong_placement(const Part& part, const Zone& zone, const std::string& why) {
-    auto& e = emit(EventType::WrongPlacement, &part);
-    e.reason = why;
-    e.detail = {{"type", part.type}, {"zone_kind", to_string(zone.kind)}};
+    emit(event::WrongPlacement{part.type, to_string(zone.kind)}, &part).reason = why;
   }
 
   void place(Part& part, const Zone& zone) {
@@ -101,8 +98,7 @@ struct Step {
       part.status = PartStatus::Done;
       part.arrival_s = run_time_s();
       const int points = award(part, kOutStage);
-      auto& e = emit(EventType::Delivered, &part, points);
-      e.detail = {{"slot", zone.slot}, {"arrival_s", *part.arrival_s}};
+      emit(event::Delivered{zone.slot, *part.arrival_s}, &part, points);
       return;
     }
     if (zone.kind != ZoneKind::MachineInput) return;  // warehouses in, machine outputs: neutral
@@ -117,17 +113,15 @@ struct Step {
     part.ready_at_ns =
         s.now_ns + static_cast<std::int64_t>(ctx.rules.machine_processing_delay_s * kNsPerS);
     const int points = award(part, zone.machine_type);
-    auto& e = emit(EventType::Placement, &part, points);
-    e.detail = {{"type_before", part.type},
-                {"machine", zone.machine},
-                {"ready_at_s", (part.ready_at_ns - s.run_started_ns) / kNsPerS}};
+    emit(event::Placement{part.type, zone.machine, (part.ready_at_ns - s.run_started_ns) / kNsPerS},
+         &part, points);
   }
 
   // One observation of a part: position, zone, dwell, and placement.
   void observe(Part& part, const SeenPart& seen, std::int64_t t_ns) {
     if (part.status == PartStatus::Unassigned) {
       part.status = PartStatus::OnField;
-      emit(EventType::PartSeen, &part);
+      emit(event::PartSeen{}, &part);
     }
     part.x_mm = seen.x_mm;
     part.y_mm = seen.y_mm;
@@ -146,8 +140,7 @@ struct Step {
     if (part.status == PartStatus::OnProcess && part.placed_zone.empty()) {
       // Taken off the machine before the delay ended: not processed.
       part.status = PartStatus::OnField;
-      auto& e = emit(EventType::ProcessingAborted, &part);
-      e.detail = {{"machine", part.machine}};
+      emit(event::ProcessingAborted{part.machine}, &part);
       part.machine.clear();
     }
     const double rested_s = static_cast<double>(t_ns - part.rest_since_ns) / kNsPerS;
@@ -171,9 +164,7 @@ struct Step {
     }
     // Which frame did it: the camera's own numbering, for the audit trail.
     for (std::size_t i = first_event; i < events.size(); ++i) {
-      if (!events[i].detail.is_object()) events[i].detail = Json::object();
-      events[i].detail["camera_id"] = frame.camera_id;
-      events[i].detail["frame"] = frame.frame;
+      events[i].frame = proto::FrameRef{frame.camera_id, frame.frame};
     }
     finish_processing();
   }
@@ -203,10 +194,9 @@ struct Step {
                   s.delivered(), run_time_s(), s.run_started_ns, s.run_stopped_ns};
     s.last_run = rec;
     record_best(rec);
-    auto& e = emit(EventType::RunStopped, nullptr, rec.score);
-    e.detail = {{"trial_id", rec.trial_id}, {"round", rec.round},         {"run", rec.run},
-                {"score", rec.score},       {"delivered", rec.delivered}, {"time_s", rec.time_s},
-                {"team", rec.team}};
+    emit(event::RunStopped{rec.trial_id, rec.round, rec.run, rec.score, rec.delivered, rec.time_s,
+                           rec.team},
+         nullptr, rec.score);
   }
 
   void start_trial(std::int64_t trial_id, int round, std::int64_t t_ns, const std::string& team) {
@@ -219,8 +209,7 @@ struct Step {
     s.round = std::clamp(round, 1, 3);
     s.run = 0;
     s.last_run_start_ns = 0;
-    auto& e = emit(EventType::TrialStarted);
-    e.detail = {{"trial_id", s.trial_id}, {"round", s.round}, {"team", s.team}};
+    emit(event::TrialStarted{s.trial_id, s.round, s.team});
   }
 
   void start_run(const RunStarted& c) {
@@ -247,30 +236,24 @@ struct Step {
       part.initial_type = part.type = drawn.type;
       s.parts.push_back(part);
     }
-    auto& e = emit(EventType::RunStarted);
-    Json draw = Json::array();
-    for (const auto& d : c.draw) draw.push_back({{"slot", d.slot}, {"id", d.id}, {"type", d.type}});
-    const double spacing = ctx.rules.spacing_s(s.round);
-    e.detail = {{"trial_id", s.trial_id}, {"round", s.round}, {"run", s.run},
-                {"team", s.team},         {"draw", draw},     {"rehearsal", c.rehearsal}};
-    if (c.draw_seed) e.detail["draw_seed"] = std::to_string(*c.draw_seed);
-    // The timings in force (a flag may override rules.json's), so that a
-    // recording of the events re-scores with them.
-    e.detail["machine_processing_delay_s"] = ctx.rules.machine_processing_delay_s;
-    e.detail["placement_dwell_s"] = ctx.rules.placement_dwell_s;
+    event::RunStarted e{s.trial_id,
+                        s.round,
+                        s.run,
+                        s.team,
+                        c.draw,
+                        c.rehearsal,
+                        c.draw_seed,
+                        ctx.rules.machine_processing_delay_s,
+                        ctx.rules.placement_dwell_s,
+                        std::nullopt,
+                        std::nullopt};
     if (since_last_s >= 0) {
-      // The clock enforces the spacing; the referee records whether it held.
-      e.detail["since_last_start_s"] = since_last_s;
-      e.detail["spacing_ok"] = since_last_s + 1e-9 >= spacing;
+      e.since_last_start_s = since_last_s;
+      e.spacing_ok = since_last_s + 1e-9 >= ctx.rules.spacing_s(s.round);
     }
+    emit(std::move(e));
   }
 };
-
-bool same_draw(const std::vector<proto::DrawnPart>& a, const std::vector<proto::DrawnPart>& b) {
-  return std::equal(a.begin(), a.end(), b.begin(), b.end(), [](const auto& x, const auto& y) {
-    return x.slot == y.slot && x.id == y.id && x.type == y.type;
-  });
-}
 
 std::optional<std::string> validate_draw(const RunStarted& c, const Rules& rules) {
   if (c.draw.empty()) return "a run needs the draw (the parts and their types)";
@@ -288,12 +271,6 @@ std::optional<std::string> validate_draw(const RunStarted& c, const Rules& rules
 }
 
 }  // namespace
-
-bool RunStarted::operator==(const RunStarted& o) const {
-  return t_ns == o.t_ns && trial_id == o.trial_id && round == o.round && run == o.run &&
-         same_draw(draw, o.draw) && team == o.team && draw_seed == o.draw_seed &&
-         rehearsal == o.rehearsal;
-}
 
 const char* to_string(PartStatus status) {
   switch (status) {
@@ -381,7 +358,7 @@ struct Handlers {
     if (!before.trial_active) return "no trial is running";
     step.stop_run(c.t_ns);
     step.s.trial_active = false;
-    step.emit(EventType::TrialStopped).detail = {{"trial_id", before.trial_id}};
+    step.emit(event::TrialStopped{before.trial_id});
     return std::nullopt;
   }
 
@@ -406,7 +383,7 @@ struct Handlers {
     if (c.round == before.round) return "already round " + std::to_string(c.round);
     step.advance_time(c.t_ns);
     step.s.round = c.round;
-    step.emit(EventType::RoundSet).detail = {{"round", c.round}};
+    step.emit(event::RoundSet{c.round});
     return std::nullopt;
   }
 
@@ -421,9 +398,7 @@ struct Handlers {
       s.last_run->score = s.score();
       step.record_best(*s.last_run);
     }
-    auto& e = step.emit(EventType::ManualScore, nullptr, c.delta);
-    e.reason = c.reason;
-    e.detail = {{"by", c.by}, {"score_after", s.score()}};
+    step.emit(event::ManualScore{c.by, s.score()}, nullptr, c.delta).reason = c.reason;
     return std::nullopt;
   }
 
@@ -438,7 +413,7 @@ struct Handlers {
       part = fresh;
     }
     step.s.manual_adjustment = 0;
-    step.emit(EventType::RunReset).detail = {{"by", c.by}};
+    step.emit(event::RunReset{c.by});
     return std::nullopt;
   }
 
@@ -506,15 +481,101 @@ bool settles_run(EventType type) {
   return type == EventType::RunStopped || type == EventType::ManualScore;
 }
 
+// EventDetail's alternatives are in EventType's order: type() is the index.
+template <EventType T, class Detail>
+constexpr bool at_its_type() {
+  return std::is_same_v<std::variant_alternative_t<static_cast<std::size_t>(T), EventDetail>,
+                        Detail>;
+}
+static_assert(std::variant_size_v<EventDetail> ==
+              static_cast<std::size_t>(EventType::RunTimeFollowed) + 1);
+static_assert(at_its_type<EventType::PartSeen, event::PartSeen>());
+static_assert(at_its_type<EventType::Placement, event::Placement>());
+static_assert(at_its_type<EventType::WrongPlacement, event::WrongPlacement>());
+static_assert(at_its_type<EventType::Processed, event::Processed>());
+static_assert(at_its_type<EventType::ProcessingAborted, event::ProcessingAborted>());
+static_assert(at_its_type<EventType::Delivered, event::Delivered>());
+static_assert(at_its_type<EventType::TrialStarted, event::TrialStarted>());
+static_assert(at_its_type<EventType::TrialStopped, event::TrialStopped>());
+static_assert(at_its_type<EventType::RunStarted, event::RunStarted>());
+static_assert(at_its_type<EventType::RunStopped, event::RunStopped>());
+static_assert(at_its_type<EventType::RoundSet, event::RoundSet>());
+static_assert(at_its_type<EventType::ManualScore, event::ManualScore>());
+static_assert(at_its_type<EventType::RunReset, event::RunReset>());
+static_assert(at_its_type<EventType::RunTimeFollowed, event::RunTimeFollowed>());
+
+namespace {
+
+// Each event's detail as the wire carries it (raf.referee.event's `detail`).
+struct DetailJson {
+  Json operator()(const event::PartSeen&) const { return Json::object(); }
+  Json operator()(const event::Placement& d) const {
+    return {{"type_before", d.type_before}, {"machine", d.machine}, {"ready_at_s", d.ready_at_s}};
+  }
+  Json operator()(const event::WrongPlacement& d) const {
+    return {{"type", d.type}, {"zone_kind", d.zone_kind}};
+  }
+  Json operator()(const event::Processed& d) const {
+    return {{"machine", d.machine}, {"type_before", d.type_before}, {"type_after", d.type_after}};
+  }
+  Json operator()(const event::ProcessingAborted& d) const { return {{"machine", d.machine}}; }
+  Json operator()(const event::Delivered& d) const {
+    return {{"slot", d.slot}, {"arrival_s", d.arrival_s}};
+  }
+  Json operator()(const event::TrialStarted& d) const {
+    return {{"trial_id", d.trial_id}, {"round", d.round}, {"team", d.team}};
+  }
+  Json operator()(const event::TrialStopped& d) const { return {{"trial_id", d.trial_id}}; }
+  Json operator()(const event::RunStarted& d) const {
+    Json j = {{"trial_id", d.trial_id},
+              {"round", d.round},
+              {"run", d.run},
+              {"team", d.team},
+              {"draw", d.draw},
+              {"rehearsal", d.rehearsal},
+              {"machine_processing_delay_s", d.machine_processing_delay_s},
+              {"placement_dwell_s", d.placement_dwell_s}};
+    // A 64-bit seed as a string: JSON readers that hold numbers as doubles
+    // would round it.
+    if (d.draw_seed) j["draw_seed"] = std::to_string(*d.draw_seed);
+    if (d.since_last_start_s) j["since_last_start_s"] = *d.since_last_start_s;
+    if (d.spacing_ok) j["spacing_ok"] = *d.spacing_ok;
+    return j;
+  }
+  Json operator()(const event::RunStopped& d) const {
+    return {{"trial_id", d.trial_id},   {"round", d.round},   {"run", d.run},  {"score", d.score},
+            {"delivered", d.delivered}, {"time_s", d.time_s}, {"team", d.team}};
+  }
+  Json operator()(const event::RoundSet& d) const { return {{"round", d.round}}; }
+  Json operator()(const event::ManualScore& d) const {
+    return {{"by", d.by}, {"score_after", d.score_after}};
+  }
+  Json operator()(const event::RunReset& d) const { return {{"by", d.by}}; }
+  Json operator()(const event::RunTimeFollowed& d) const {
+    return {{"shift_s", d.shift_s}, {"clock_run_time_s", d.clock_run_time_s}};
+  }
+};
+
+}  // namespace
+
+Json detail_json(const Event& e) {
+  Json j = std::visit(DetailJson{}, e.detail);
+  if (e.frame) {
+    j["camera_id"] = e.frame->camera_id;
+    j["frame"] = e.frame->frame;
+  }
+  return j;
+}
+
 proto::RefereeEvent to_proto(const Event& e) {
   proto::RefereeEvent out;
-  out.type = to_string(e.type);
+  out.type = to_string(e.type());
   out.run_time_s = e.run_time_s;
   out.part_id = e.part_id;
   out.zone = e.zone;
   out.points = e.points;
   out.reason = e.reason;
-  out.detail = e.detail;
+  out.detail = detail_json(e);
   return out;
 }
 

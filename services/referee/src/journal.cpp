@@ -369,14 +369,14 @@ Result<std::uint64_t> Journal::append(const Change& change, const State& after,
     if (!st.ok()) return rollback(db_.error("prepare event"));
     st.bind(1, static_cast<std::int64_t>(seq));
     st.bind(2, static_cast<std::int64_t>(i));
-    st.bind(3, std::string(to_string(events[i].type)));
+    st.bind(3, std::string(to_string(events[i].type())));
     st.bind(4, Json(to_proto(events[i])).dump());
     if (st.step() != SQLITE_DONE) return rollback(db_.error("append event"));
   }
   if (auto st = record_trial(after, change); !st) return rollback(st.error());
-  const bool run_record_changed =
-      after.last_run && !after.run_active &&
-      std::any_of(events.begin(), events.end(), [](const Event& e) { return settles_run(e.type); });
+  const bool run_record_changed = after.last_run && !after.run_active &&
+                                  std::any_of(events.begin(), events.end(),
+                                              [](const Event& e) { return settles_run(e.type()); });
   if (run_record_changed) {
     if (auto st = record_run(*after.last_run); !st) return rollback(st.error());
   }

@@ -67,7 +67,7 @@ struct RunStarted {
   // trial, and whether it was a fixed seed (a rehearsal, not a real draw).
   std::optional<std::uint64_t> draw_seed = std::nullopt;
   bool rehearsal = false;
-  bool operator==(const RunStarted& o) const;
+  bool operator==(const RunStarted&) const = default;
 };
 struct RunStopped {
   static constexpr std::string_view kKind = "run_stopped";  // in the journal and on the wire
@@ -215,16 +215,109 @@ const char* to_string(EventType type);  // the wire's names: "part_seen", "place
 // A run's result is final or corrected by this event (the journal records the run).
 bool settles_run(EventType type);
 
+// What each event says beyond its part, zone and points: one struct per
+// event type, in EventType's order (engine.cpp's static_asserts hold the two
+// together), so an event's content is checked by the compiler and a new
+// event type cannot be emitted without saying what it carries. They become
+// JSON only at the edge (to_proto: the wire's `detail`).
+namespace event {
+struct PartSeen {
+  bool operator==(const PartSeen&) const = default;
+};
+struct Placement {
+  std::string type_before, machine;
+  double ready_at_s = 0;  // run time at which the machine's delay ends
+  bool operator==(const Placement&) const = default;
+};
+struct WrongPlacement {
+  std::string type, zone_kind;
+  bool operator==(const WrongPlacement&) const = default;
+};
+struct Processed {
+  std::string machine, type_before, type_after;
+  bool operator==(const Processed&) const = default;
+};
+struct ProcessingAborted {
+  std::string machine;
+  bool operator==(const ProcessingAborted&) const = default;
+};
+struct Delivered {
+  int slot = 0;
+  double arrival_s = 0;
+  bool operator==(const Delivered&) const = default;
+};
+struct TrialStarted {
+  std::int64_t trial_id = 0;
+  int round = 0;
+  std::string team;
+  bool operator==(const TrialStarted&) const = default;
+};
+struct TrialStopped {
+  std::int64_t trial_id = 0;
+  bool operator==(const TrialStopped&) const = default;
+};
+struct RunStarted {
+  std::int64_t trial_id = 0;
+  int round = 0, run = 0;
+  std::string team;
+  std::vector<proto::DrawnPart> draw;
+  bool rehearsal = false;
+  std::optional<std::uint64_t> draw_seed;
+  // The timings in force (a flag may override rules.json's), so that a
+  // recording of the events re-scores with them.
+  double machine_processing_delay_s = 0, placement_dwell_s = 0;
+  // From the trial's second run on: the spacing since the last start, and
+  // whether it held (the clock enforces it; the referee records it).
+  std::optional<double> since_last_start_s;
+  std::optional<bool> spacing_ok;
+  bool operator==(const RunStarted&) const = default;
+};
+struct RunStopped {
+  std::int64_t trial_id = 0;
+  int round = 0, run = 0, score = 0, delivered = 0;
+  double time_s = 0;
+  std::string team;
+  bool operator==(const RunStopped&) const = default;
+};
+struct RoundSet {
+  int round = 0;
+  bool operator==(const RoundSet&) const = default;
+};
+struct ManualScore {
+  std::string by;
+  int score_after = 0;
+  bool operator==(const ManualScore&) const = default;
+};
+struct RunReset {
+  std::string by;
+  bool operator==(const RunReset&) const = default;
+};
+struct RunTimeFollowed {
+  double shift_s = 0, clock_run_time_s = 0;
+  bool operator==(const RunTimeFollowed&) const = default;
+};
+}  // namespace event
+
+using EventDetail =
+    std::variant<event::PartSeen, event::Placement, event::WrongPlacement, event::Processed,
+                 event::ProcessingAborted, event::Delivered, event::TrialStarted,
+                 event::TrialStopped, event::RunStarted, event::RunStopped, event::RoundSet,
+                 event::ManualScore, event::RunReset, event::RunTimeFollowed>;
+
 struct Event {
-  EventType type = EventType::PartSeen;
+  EventDetail detail;  // what happened, and what it says
   double run_time_s = 0;
   std::optional<int> part_id;
   std::optional<std::string> zone;
   int points = 0;
   std::optional<std::string> reason;
-  Json detail = Json::object();  // the audit trail: what and which frame
+  std::optional<proto::FrameRef> frame;  // the camera frame that caused it (the audit trail)
+  EventType type() const { return static_cast<EventType>(detail.index()); }
   bool operator==(const Event&) const = default;
 };
+
+// The wire form of an event's detail (its frame included).
+Json detail_json(const Event& event);
 
 // The wire form (seq and stamp_ns left for the publisher).
 proto::RefereeEvent to_proto(const Event& event);
