@@ -10,10 +10,16 @@ add_library(raf_clock_journal src/journal.cpp)
 target_include_directories(raf_clock_journal PUBLIC include)
 target_link_libraries(raf_clock_journal PUBLIC raf_clock raf_sqlite PRIVATE raf_warnings)
 
+# raf_clock_service: the service itself (sockets, journal, display
+# broadcast), a library so that tests can drive it in-process.
+add_library(raf_clock_service src/service.cpp)
+target_include_directories(raf_clock_service PUBLIC include)
+target_link_libraries(raf_clock_service PUBLIC raf_clock raf_clock_journal raf_net raf_runtime
+                                        PRIVATE raf_warnings)
+
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/clock_main.cpp)
-  add_executable(raf-clock src/clock_main.cpp src/clock_service.cpp)
-  target_link_libraries(raf-clock PRIVATE raf_clock raf_clock_journal raf_net raf_runtime
-                                          raf_warnings)
+  add_executable(raf-clock src/clock_main.cpp)
+  target_link_libraries(raf-clock PRIVATE raf_clock_service raf_warnings)
   install(TARGETS raf-clock)
 endif()
 

@@ -8,6 +8,10 @@ if(TARGET raf-ctl)
   add_dependencies(test_clock_integration raf-ctl)  # the keys of the no-arguments start
 endif()
 
+# The service in-process: its sockets on loopback, its time a ManualTime.
+raf_test(test_clock_service SOURCES test_clock_service.cpp
+         LIBS raf_clock_service raf_proto raf_common LABELS integration TIMEOUT 60)
+
 # With the real referee and raf-ctl, when they are part of this build.
 if(TARGET raf-referee AND TARGET raf-ctl)
   raf_test(test_clock_with_referee SOURCES test_clock_with_referee.cpp

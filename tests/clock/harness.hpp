@@ -72,7 +72,10 @@ struct TestRig {
     fs::copy(fs::path(RAF_SOURCE_DIR) / "config", dir / "config", fs::copy_options::recursive);
     patch(display_port);
   }
-  ~TestRig() { fs::remove_all(dir); }
+  ~TestRig() {
+    std::error_code ec;  // a child still closing its journal must not abort the test run
+    fs::remove_all(dir, ec);
+  }
 
   fs::path config() const { return dir / "config"; }
   fs::path journal() const { return dir / "clock.sqlite"; }

@@ -285,38 +285,21 @@ TEST(ClockProcess, ABadConfigValueExitsWithCode2NamingTheKey) {
   }
 }
 
+// The process refuses a start inside the shipped 60 s; both sides of a
+// spacing, to the millisecond, are test_clock_service's (in-process, its own
+// time driven by the test).
 TEST(ClockProcess, RunStartSpacingIsEnforcedInRoundsTwoAndThree) {
   TestRig setup("spacing");
-  // The shipped 60 s first, then a short spacing to see a start accepted.
-  {
-    ClockUnderTest clock(setup);
-    clock.ok("set_round", {{"round", 2}});
-    clock.ok("start_trial");
-    clock.ok("start_run");
-    clock.ok("stop_run");
-    CommandReply r = clock.refused("start_run");
-    ASSERT_TRUE(r.error);
-    EXPECT_NE(r.error->find("round 2 needs 60.0 s between run starts"), std::string::npos)
-        << *r.error;
-    EXPECT_EQ(clock.status()["run"], 1);
-    clock.ok("stop_trial");
-    clock.proc->kill(SIGTERM);
-  }
-  Json rules = raf::load_json_file(setup.config() / "rules.json").value();
-  rules["run_start_spacing_s"]["3"] = 1.5;
-  std::ofstream(setup.config() / "rules.json") << rules.dump();
   ClockUnderTest clock(setup);
-  clock.ok("set_round", {{"round", 3}});
+  clock.ok("set_round", {{"round", 2}});
   clock.ok("start_trial");
   clock.ok("start_run");
-  const auto first = Clock::now();
   clock.ok("stop_run");
-  CommandReply early = clock.refused("start_run");
-  ASSERT_TRUE(early.error);
-  EXPECT_NE(early.error->find("needs 1.5 s"), std::string::npos) << *early.error;
-  std::this_thread::sleep_for(std::chrono::duration<double>(1.6 - seconds_since(first)));
-  CommandReply later = clock.ok("start_run");
-  EXPECT_EQ(later.result["run"], 2);
+  CommandReply r = clock.refused("start_run");
+  ASSERT_TRUE(r.error);
+  EXPECT_NE(r.error->find("round 2 needs 60.0 s between run starts"), std::string::npos)
+      << *r.error;
+  EXPECT_EQ(clock.status()["run"], 1);
 }
 
 TEST(ClockProcess, ADisplayStartedMidRunShowsTheFullStateWithinOneSecond) {

@@ -31,6 +31,24 @@ std::string ctl(const TestRig& rig, const std::string& args) {
                rig.config().string() + "' --clock " + rig.cmd_endpoint() + " " + args + " 2>&1");
 }
 
+// Both ZeroMQ links up, which PUB/SUB needs before a run starts (it drops
+// what comes before a subscription): the referee has taken a clock message,
+// and the clock has seen a referee.state. Waited on, not slept for.
+bool links_up(const TestRig& rig, const std::string& referee_ep) {
+  return eventually(
+             [&] {
+               auto st = command(referee_ep, "status");
+               return st && st->result["clock_link"].value("messages", 0) > 0;
+             },
+             10) &&
+         eventually(
+             [&] {
+               auto st = command(rig.cmd_endpoint(), "status");
+               return st && st->result["referee"].value("seen", false);
+             },
+             10);
+}
+
 }  // namespace
 
 TEST(ClockWithReferee, TheRefereeFollowsTheClocksRunAndTheDisplayShowsItsParts) {
@@ -52,8 +70,8 @@ TEST(ClockWithReferee, TheRefereeFollowsTheClocksRunAndTheDisplayShowsItsParts) 
                 rig.dir / "clock.log");
   ASSERT_TRUE(eventually([&] { return command(rig.cmd_endpoint(), "status").ok(); }, 10))
       << clock.log();
-  // Both ZeroMQ links up before the run starts (PUB/SUB drops what comes before).
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ASSERT_TRUE(links_up(rig, "tcp://127.0.0.1:" + std::to_string(referee_cmd)))
+      << referee.log() << clock.log();
 
   const std::string started = ctl(rig, "start-trial --round 3");
   EXPECT_NE(started.find("ok"), std::string::npos) << started;
@@ -146,7 +164,7 @@ TEST(ClockWithReferee, TheyAgreeOnTheRunWhenTheClockHostsTimeDiffers) {
       rig.dir / "clock.log");
   ASSERT_TRUE(eventually([&] { return command(rig.cmd_endpoint(), "status").ok(); }, 10))
       << clock.log();
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ASSERT_TRUE(links_up(rig, referee_ep)) << referee.log() << clock.log();
   ASSERT_NE(ctl(rig, "start-trial --round 1").find("ok"), std::string::npos);
   ASSERT_NE(ctl(rig, "start-run").find("ok"), std::string::npos);
   ASSERT_TRUE(eventually(
@@ -156,8 +174,15 @@ TEST(ClockWithReferee, TheyAgreeOnTheRunWhenTheClockHostsTimeDiffers) {
       },
       5))
       << referee.log();
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   // During the run: the referee's run time is the clock's (ticks, 1 Hz).
+  // The run goes on until the clock says 1.5 s, so that ticks have come.
+  ASSERT_TRUE(eventually(
+      [&] {
+        auto st = command(rig.cmd_endpoint(), "status");
+        return st && st->result.value("run_time_s", 0.0) >= 1.5;
+      },
+      5))
+      << clock.log();
   auto c = command(rig.cmd_endpoint(), "status");
   auto r = command(referee_ep, "status");
   ASSERT_TRUE(c && r);

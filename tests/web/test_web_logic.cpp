@@ -153,31 +153,43 @@ TEST(Token, MatchesOnlyTheConfiguredToken) {
   EXPECT_FALSE(token_matches("abc123", "abc1234"));
   EXPECT_FALSE(token_matches("abc123", ""));
   EXPECT_FALSE(token_matches("", "")) << "no configured token never matches";
-  EXPECT_EQ(std::get<std::string>(token_from_file_text("  tok en\n")), "tok en");
-  EXPECT_TRUE(std::holds_alternative<HttpError>(token_from_file_text(" \n\t")));
+  EXPECT_EQ(token_from_file_text("  tok en\n").value(), "tok en");
+  const auto empty = token_from_file_text(" \n\t");
+  ASSERT_FALSE(empty);
+  EXPECT_EQ(empty.error().code, ErrorCode::Config);
 }
 
 TEST(Commands, RoutesEachKnownCommandToItsService) {
   auto score =
       parse_command_body(R"({"command": "score", "args": {"delta": -1, "reason": "hand"}})");
-  ASSERT_TRUE(std::holds_alternative<RoutedCommand>(score));
-  EXPECT_EQ(std::get<RoutedCommand>(score).target, CommandTarget::Referee);
-  EXPECT_EQ(std::get<RoutedCommand>(score).request.args["delta"], -1);
+  ASSERT_TRUE(score) << score.error().message;
+  EXPECT_EQ(score->target, CommandTarget::Referee);
+  EXPECT_EQ(score->request.args["delta"], -1);
   auto run = parse_command_body(R"({"command": "start_run"})");
-  ASSERT_TRUE(std::holds_alternative<RoutedCommand>(run));
-  EXPECT_EQ(std::get<RoutedCommand>(run).target, CommandTarget::Clock);
+  ASSERT_TRUE(run) << run.error().message;
+  EXPECT_EQ(run->target, CommandTarget::Clock);
   auto status = parse_command_body(R"({"command": "status", "target": "clock"})");
-  ASSERT_TRUE(std::holds_alternative<RoutedCommand>(status));
-  EXPECT_EQ(std::get<RoutedCommand>(status).target, CommandTarget::Clock);
+  ASSERT_TRUE(status) << status.error().message;
+  EXPECT_EQ(status->target, CommandTarget::Clock);
   auto round = parse_command_body(R"({"command": "set_round", "args": {"round": 3}})");
-  ASSERT_TRUE(std::holds_alternative<RoutedCommand>(round));
+  ASSERT_TRUE(round) << round.error().message;
+}
+
+TEST(Commands, ARefusalsCodeGivesItsHttpStatus) {
+  auto unknown = parse_command_body(R"({"command": "launch"})");
+  ASSERT_FALSE(unknown);
+  EXPECT_EQ(http_status(unknown.error().code), 400);
+  EXPECT_EQ(http_status(ErrorCode::Refused), 403);
+  EXPECT_EQ(http_status(ErrorCode::NotFound), 404);
+  EXPECT_EQ(http_status(ErrorCode::TooLarge), 413);
+  EXPECT_EQ(http_status(ErrorCode::Unavailable), 503);
+  EXPECT_EQ(http_status(ErrorCode::Config), 500);
 }
 
 TEST(Commands, RefusesWhatIsNotExactlyRight) {
   auto error_of = [](const std::string& body) {
     auto r = parse_command_body(body);
-    return std::holds_alternative<HttpError>(r) ? std::get<HttpError>(r).message
-                                                : std::string("accepted");
+    return r ? std::string("accepted") : r.error().message;
   };
   EXPECT_EQ(error_of("nope"), "body: not valid JSON");
   EXPECT_EQ(error_of("{}"), "command: missing (a string, e.g. \"start_run\")");
@@ -216,6 +228,17 @@ TEST(WebConfig, EndpointsDefaultToTheServicesOwnBindsOnLoopback) {
   EXPECT_EQ(c->clock_udp_port, 44833);
   EXPECT_EQ(c->clock_udp_group, "239.1.2.3");
   EXPECT_EQ(c->trial_duration_s, 480);
+}
+
+TEST(WebConfig, TheServersKeysDefaultToTheServicesOwnKeyFiles) {
+  // Each service names its key file its own way (the referee curve_server_key,
+  // the clock curve_server_keys): raf-web reads each under its own name.
+  Json services = {{"referee", {{"curve_server_key", "keys/referee.key"}}},
+                   {"clock", {{"curve_server_keys", "keys/clock.key"}}}};
+  auto c = parse_web_config(services);
+  ASSERT_TRUE(c.ok()) << c.error().message;
+  EXPECT_EQ(c->referee_server_key, "keys/referee.key");
+  EXPECT_EQ(c->clock_server_key, "keys/clock.key");
 }
 
 TEST(WebConfig, ABadValueNamesItsKey) {

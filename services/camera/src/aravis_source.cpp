@@ -3,6 +3,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "raf/camera/sources.hpp"
+#include "raf/time_source.hpp"
 
 #ifdef RAF_HAVE_ARAVIS
 #include <arv.h>
@@ -13,12 +14,6 @@ namespace raf::camera {
 #ifdef RAF_HAVE_ARAVIS
 
 namespace {
-
-std::int64_t now_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 std::string take_error(GError*& error) {
   std::string message = error ? error->message : "unknown error";
@@ -70,7 +65,7 @@ class AravisSource : public FrameSource {
     for (int i = 0; i < 6; ++i) arv_stream_push_buffer(stream_, arv_buffer_new(payload, nullptr));
     arv_camera_start_acquisition(camera_, &error);
     if (error) return make_error(fail_open(error), ErrorCode::Unavailable);
-    last_frame_ns_ = now_ns();
+    last_frame_ns_ = system_time().mono_ns();
     return Ok{};
   }
 
@@ -82,13 +77,13 @@ class AravisSource : public FrameSource {
     ArvBuffer* buffer = arv_stream_timeout_pop_buffer(stream_, guint64(timeout_ms) * 1000);
     if (!buffer) {
       // No buffer at all for a long time: the camera is gone (or unplugged).
-      if (now_ns() - last_frame_ns_ > kGoneAfterNs) {
+      if (system_time().mono_ns() - last_frame_ns_ > kGoneAfterNs) {
         error_ = describe() + ": no buffer for " + std::to_string(kGoneAfterNs / 1000000) + " ms";
         return ReadStatus::Failed;
       }
       return ReadStatus::Timeout;
     }
-    last_frame_ns_ = now_ns();
+    last_frame_ns_ = system_time().mono_ns();
     const ReadStatus status = convert(buffer, frame);
     arv_stream_push_buffer(stream_, buffer);
     return status;
@@ -144,7 +139,7 @@ class AravisSource : public FrameSource {
       cv::cvtColor(view, frame.image, code);
     frame.frame = count_++;
     const guint64 system_ns = arv_buffer_get_system_timestamp(buffer);
-    frame.t_capture_ns = system_ns > 0 ? std::int64_t(system_ns) : now_ns();
+    frame.t_capture_ns = system_ns > 0 ? std::int64_t(system_ns) : system_time().wall_ns();
     return ReadStatus::Ok;
   }
 

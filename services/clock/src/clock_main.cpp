@@ -5,7 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
-#include "clock_service.hpp"
+#include "raf/clock/service.hpp"
 #include "raf/runtime.hpp"
 
 int main(int argc, char** argv) {

@@ -1,4 +1,4 @@
-#include "clock_service.hpp"
+#include "raf/clock/service.hpp"
 
 #include <spdlog/spdlog.h>
 
@@ -278,10 +278,7 @@ int ClockService::run() {
                             commands_->endpoint(), service_.pub_bind, robot_udp_->local_port()));
   while (!shutdown_requested()) {
     notify::watchdog();
-    apply_change(Tick{});
-    poll_once();
-    broadcast_if_due();
-    if (time_.mono_ns() >= next_tick_mono_) publish_tick();
+    step();
   }
   spdlog::info("raf-clock: stopping ({} robot requests, {} errors, {} datagrams)",
                counters_.robot_requests, counters_.robot_errors, counters_.datagrams_sent);
@@ -289,11 +286,23 @@ int ClockService::run() {
   return 0;
 }
 
-void ClockService::poll_once() {
+void ClockService::step(std::chrono::milliseconds max_wait) {
+  apply_change(Tick{});
+  poll_once(max_wait);
+  broadcast_if_due();
+  if (time_.mono_ns() >= next_tick_mono_) publish_tick();
+}
+
+std::string ClockService::command_endpoint() const {
+  return commands_->endpoint();
+}
+
+void ClockService::poll_once(std::chrono::milliseconds max_wait) {
   const std::int64_t until_broadcast =
       std::max<std::int64_t>(0, next_broadcast_mono_ - time_.mono_ns());
-  const auto timeout = std::chrono::milliseconds(std::clamp<std::int64_t>(
-      until_broadcast / kMsNs, 0, 100));  // <= 100 ms: a stop is seen quickly
+  // At most max_wait (100 ms in the service: a stop is seen quickly).
+  const auto timeout = std::chrono::milliseconds(
+      std::clamp<std::int64_t>(until_broadcast / kMsNs, 0, max_wait.count()));
   zmq::pollitem_t items[] = {{commands_->socket().handle(), 0, ZMQ_POLLIN, 0},
                              {referee_sub_->handle(), 0, ZMQ_POLLIN, 0},
                              {nullptr, robot_udp_->fd(), ZMQ_POLLIN, 0}};

@@ -10,6 +10,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "raf/time_source.hpp"
+
 namespace raf {
 
 namespace {
@@ -17,12 +19,6 @@ namespace {
 constexpr const char* kZapEndpoint = "inproc://zeromq.zap.01";
 constexpr std::size_t kZ85KeyChars = 40;
 constexpr std::size_t kBinaryKeyBytes = 32;
-
-std::int64_t now_wall_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 std::optional<std::string> z85_to_binary(const std::string& z85) {
   if (!is_z85_key(z85)) return std::nullopt;
@@ -159,7 +155,7 @@ proto::CommandReply make_reply(const proto::CommandRequest& request) {
   proto::CommandReply reply;
   reply.id = request.id;
   reply.ok = true;
-  reply.stamp_ns = now_wall_ns();
+  reply.stamp_ns = system_time().wall_ns();
   return reply;
 }
 
@@ -168,7 +164,7 @@ proto::CommandReply make_error_reply(const std::string& id, const std::string& e
   reply.id = id;
   reply.ok = false;
   reply.error = error;
-  reply.stamp_ns = now_wall_ns();
+  reply.stamp_ns = system_time().wall_ns();
   return reply;
 }
 
@@ -299,7 +295,7 @@ std::string CommandServer::answer(const std::string& body, const Handler& handle
                               {"allowed_clients", stats_.allowed_clients}};
   }
   reply.seq = ++reply_seq_;
-  if (reply.stamp_ns <= 0) reply.stamp_ns = now_wall_ns();
+  if (reply.stamp_ns <= 0) reply.stamp_ns = system_time().wall_ns();
   if (reply.ok) reply.error.reset();
   return proto::encode(reply);
 }
@@ -337,7 +333,7 @@ Result<proto::CommandReply> send_command(const std::string& endpoint,
     socket.connect(endpoint);
     auto req = request;
     if (req.seq == 0) req.seq = 1;
-    if (req.stamp_ns <= 0) req.stamp_ns = now_wall_ns();
+    if (req.stamp_ns <= 0) req.stamp_ns = system_time().wall_ns();
     const auto body = proto::encode(req);
     if (!socket.send(zmq::buffer(body), zmq::send_flags::none)) {
       return make_error(endpoint + ": could not send");

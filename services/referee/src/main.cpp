@@ -153,6 +153,26 @@ Result<std::unique_ptr<Journal>> open_existing(const std::string& journal_file) 
   return Journal::open(journal_file);
 }
 
+// An existing journal and its trials, read once for the record's commands.
+struct JournalRecord {
+  std::unique_ptr<Journal> journal;  // open, for what else the command reads
+  std::vector<TrialRow> trials;
+};
+
+Result<JournalRecord> read_record(const std::string& journal_file) {
+  auto journal = open_existing(journal_file);
+  if (!journal) return journal.error();
+  auto trials = (*journal)->history();
+  if (!trials) return trials.error();
+  return JournalRecord{std::move(*journal), std::move(*trials)};
+}
+
+// Logs the error; the exit code it calls for.
+int failed(const Error& error) {
+  spdlog::error("{}", error.message);
+  return exit_code(error);
+}
+
 std::vector<RunRecord> all_runs(const std::vector<TrialRow>& trials) {
   std::vector<RunRecord> runs;
   for (const auto& t : trials)
@@ -169,30 +189,17 @@ Status write_file(const std::string& file, const std::string& text) {
 }
 
 int run_standings(const Flags& flags, const std::string& journal_file, const Loaded& cfg) {
-  auto journal = open_existing(journal_file);
-  if (!journal) {
-    spdlog::error("{}", journal.error().message);
-    return 1;
-  }
-  auto trials = (*journal)->history();
-  if (!trials) {
-    spdlog::error("{}", trials.error().message);
-    return 1;
-  }
-  const Standings standings = compute_standings(all_runs(*trials), cfg.teams, cfg.rules);
+  auto record = read_record(journal_file);
+  if (!record) return failed(record.error());
+  const Standings standings = compute_standings(all_runs(record->trials), cfg.teams, cfg.rules);
   std::cout << standings_to_text(standings);
   if (!flags.standings_csv.empty()) {
-    if (auto st = write_file(flags.standings_csv, standings_to_csv(standings)); !st) {
-      spdlog::error("{}", st.error().message);
-      return 1;
-    }
+    if (auto st = write_file(flags.standings_csv, standings_to_csv(standings)); !st)
+      return failed(st.error());
   }
   if (!flags.standings_json.empty()) {
     auto st = write_file(flags.standings_json, standings_to_json(standings).dump(2) + "\n");
-    if (!st) {
-      spdlog::error("{}", st.error().message);
-      return 1;
-    }
+    if (!st) return failed(st.error());
   }
   return 0;
 }
@@ -335,22 +342,11 @@ int run_rescore(const Flags& flags, const Loaded& cfg) {
 }
 
 int run_history(const std::string& journal_file, bool as_json, const Rules& rules) {
-  auto journal = open_existing(journal_file);
-  if (!journal) {
-    spdlog::error("{}", journal.error().message);
-    return 1;
-  }
-  auto trials = (*journal)->history();
-  if (!trials) {
-    spdlog::error("{}", trials.error().message);
-    return 1;
-  }
-  History history = summarize(std::move(*trials), rules.tie_break);
-  auto audit = (*journal)->audit();
-  if (!audit) {
-    spdlog::error("{}", audit.error().message);
-    return 1;
-  }
+  auto record = read_record(journal_file);
+  if (!record) return failed(record.error());
+  History history = summarize(std::move(record->trials), rules.tie_break);
+  auto audit = record->journal->audit();
+  if (!audit) return failed(audit.error());
   history.manual_changes = std::move(*audit);
   if (as_json) {
     std::cout << history_to_json(history).dump(2) << "\n";

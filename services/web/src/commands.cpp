@@ -81,13 +81,12 @@ std::optional<CommandTarget> target_from_name(const std::string& name) {
   return std::nullopt;
 }
 
-HttpError bad_request(std::string message) {
-  return HttpError{400, std::move(message)};
+Error bad_request(std::string message) {
+  return Error{std::move(message), ErrorCode::Invalid};
 }
 
 // The spec for a name (and target when given); ambiguous names need a target.
-std::variant<const CommandSpec*, HttpError> find_spec(const std::string& name,
-                                                      std::optional<CommandTarget> target) {
+Result<const CommandSpec*> find_spec(const std::string& name, std::optional<CommandTarget> target) {
   std::vector<const CommandSpec*> matches;
   for (const auto& s : specs())
     if (s.name == name && (!target || s.target == *target)) matches.push_back(&s);
@@ -126,10 +125,30 @@ bool token_matches(std::string_view expected, std::string_view given) {
   return diff == 0;
 }
 
-std::variant<std::string, HttpError> token_from_file_text(std::string_view text) {
+int http_status(ErrorCode code) {
+  switch (code) {
+    case ErrorCode::Invalid:
+      return 400;
+    case ErrorCode::Refused:
+      return 403;
+    case ErrorCode::NotFound:
+      return 404;
+    case ErrorCode::TooLarge:
+      return 413;
+    case ErrorCode::Unavailable:
+      return 503;
+    case ErrorCode::Failed:
+    case ErrorCode::Config:
+      return 500;
+  }
+  return 500;
+}
+
+Result<std::string> token_from_file_text(std::string_view text) {
   const char* ws = " \t\r\n";
   auto first = text.find_first_not_of(ws);
-  if (first == std::string_view::npos) return HttpError{500, "the token file is empty"};
+  if (first == std::string_view::npos)
+    return make_error("the token file is empty", ErrorCode::Config);
   auto last = text.find_last_not_of(ws);
   return std::string(text.substr(first, last - first + 1));
 }
@@ -141,7 +160,7 @@ std::vector<std::string> known_commands() {
   return names;
 }
 
-std::variant<RoutedCommand, HttpError> parse_command_body(std::string_view body) {
+Result<RoutedCommand> parse_command_body(std::string_view body) {
   Json doc = Json::parse(body, nullptr, false);
   if (doc.is_discarded()) return bad_request("body: not valid JSON");
   if (!doc.is_object()) return bad_request("body: expected a JSON object");
@@ -162,8 +181,8 @@ std::variant<RoutedCommand, HttpError> parse_command_body(std::string_view body)
     args = *a;
   }
   auto spec = find_spec(command->get<std::string>(), target);
-  if (auto* err = std::get_if<HttpError>(&spec)) return *err;
-  const CommandSpec& s = *std::get<const CommandSpec*>(spec);
+  if (!spec) return spec.error();
+  const CommandSpec& s = **spec;
   if (auto problem = check_args(s, args)) return bad_request(*problem);
   RoutedCommand out;
   out.target = s.target;

@@ -342,11 +342,11 @@ void Gateway::serve_command(const httplib::Request& req, httplib::Response& res)
     return;
   }
   auto parsed = parse_command_body(req.body);
-  if (auto* err = std::get_if<HttpError>(&parsed)) {
-    reply_error(res, err->status, err->message);
+  if (!parsed) {
+    reply_error(res, http_status(parsed.error().code), parsed.error().message);
     return;
   }
-  auto& routed = std::get<RoutedCommand>(parsed);
+  auto& routed = *parsed;
   static std::atomic<std::uint64_t> seq{0};
   routed.request.seq = ++seq;
   routed.request.stamp_ns = wall_ns();

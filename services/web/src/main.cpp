@@ -37,9 +37,10 @@ raf::Result<std::string> read_token(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   auto token = raf::web::token_from_file_text(ss.str());
-  if (auto* err = std::get_if<raf::web::HttpError>(&token))
-    return raf::make_error("token file '" + path + "': " + err->message);
-  return std::get<std::string>(token);
+  if (!token)
+    return raf::make_error("token file '" + path + "': " + token.error().message,
+                           token.error().code);
+  return *token;
 }
 
 // Curve options for one command socket: none unless raf-web has a key pair

@@ -89,7 +89,7 @@ WebConfig parse(const JsonReader& root, const Rules& rules) {
   c.referee_server_key =
       web.string_or("referee_server_key", optional_string(root, "referee", "curve_server_key"));
   c.clock_server_key =
-      web.string_or("clock_server_key", optional_string(root, "clock", "curve_server_key"));
+      web.string_or("clock_server_key", optional_string(root, "clock", "curve_server_keys"));
   c.token_file = web.string_or("token_file", "");
   c.www_dir = web.string_or("www_dir", "");
   c.max_body_bytes = static_cast<std::size_t>(

@@ -1,8 +1,9 @@
-// raf-clock's wiring: one thread owns the clock state and polls the command
-// socket, the referee's state, and the robots' UDP socket; it journals every
-// change before publishing it, and broadcasts the display datagram.
+// raf-clock as a library (its main only parses flags): one thread owns the clock state and polls
+// the command socket, the referee's state, and the robots' UDP socket; it journals every change
+// before publishing it, and broadcasts the display datagram.
 #pragma once
 
+#include <chrono>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -50,8 +51,17 @@ class ClockService {
   // Only the configuration (rules.json, services.json, field.json): an error
   // names the file and key; the main exits 2 on it.
   static Status check_config(const ServiceOptions& options);
-  // Runs until shutdown_requested(); the exit code.
+  // Runs until shutdown_requested(); the exit code. Tells systemd it is
+  // ready, feeds its watchdog and says when it stops.
   int run();
+  // One turn of the loop: the clock's tick, at most one poll of the sockets
+  // (waiting up to `max_wait`), the display broadcast and the run tick when
+  // due. run() is this in a loop; tests drive it in-process, turn by turn,
+  // with a ManualTime, so they wait on outcomes and never on wall time.
+  void step(std::chrono::milliseconds max_wait = std::chrono::milliseconds(100));
+  // Where the command socket is bound (its port, when the config said 0).
+  std::string command_endpoint() const;
+  const Counters& counters() const { return counters_; }
 
  private:
   struct Parsed {
@@ -66,7 +76,7 @@ class ClockService {
   Status open_sockets();
   Status resume_from_journal();
 
-  void poll_once();
+  void poll_once(std::chrono::milliseconds max_wait);
   void read_referee();
   void read_robots();
   proto::CommandReply handle_command(const proto::CommandRequest& request);

@@ -5,10 +5,10 @@
 
 #include <string>
 #include <string_view>
-#include <variant>
 #include <vector>
 
 #include "raf/proto/command.hpp"
+#include "raf/result.hpp"
 
 namespace raf::web {
 
@@ -21,11 +21,10 @@ struct RoutedCommand {
   proto::CommandRequest request;
 };
 
-// Why a request is refused, as an HTTP status and a message for the page.
-struct HttpError {
-  int status = 400;
-  std::string message;
-};
+// The HTTP status of a refused request: the error's code says which
+// (Invalid 400, Refused 403, NotFound 404, TooLarge 413, Unavailable 503,
+// anything else 500); its message is what the page shows.
+int http_status(ErrorCode code);
 
 // The header the page sends the operator token in.
 inline constexpr const char* kTokenHeader = "X-Raf-Token";
@@ -36,13 +35,13 @@ bool token_matches(std::string_view expected, std::string_view given);
 
 // The token from a token file's text: surrounding whitespace removed; an
 // error when nothing is left.
-std::variant<std::string, HttpError> token_from_file_text(std::string_view text);
+Result<std::string> token_from_file_text(std::string_view text);
 
 // Parses and validates a body {"command": NAME, "args": {...}, "target"?}.
 // Known commands: start_trial, stop_trial, start_run, stop_run, next_round,
 // set_round {round} (clock); score {delta, reason} (referee); status (needs
 // "target" since both answer it).
-std::variant<RoutedCommand, HttpError> parse_command_body(std::string_view body);
+Result<RoutedCommand> parse_command_body(std::string_view body);
 
 // The command names the page may send, for /api/commands and error messages.
 std::vector<std::string> known_commands();

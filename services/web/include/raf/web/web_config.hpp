@@ -29,7 +29,7 @@ struct WebConfig {
   // or the server's key pair file, of which only the public key is read).
   std::string curve_client_key;
   std::string referee_server_key;  // default: referee.curve_server_key
-  std::string clock_server_key;    // default: clock.curve_server_key
+  std::string clock_server_key;    // default: clock.curve_server_keys (the clock's key pair file)
 
   std::string token_file;  // operator token; empty: commands refused
   std::string www_dir;     // static pages; empty: searched
