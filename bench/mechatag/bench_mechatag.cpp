@@ -184,6 +184,9 @@ using Realism = std::map<std::string, std::array<std::vector<mechatag::dev::RimS
 struct DevBlock {
   std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;  // clean, noisy
   std::vector<double> ours_ms, hough_ms;
+  // CPU time of the process per detection (every thread's): on a machine
+  // shared with builds, wall time counts the waits for a core too.
+  std::vector<double> ours_cpu_ms;
   std::vector<std::pair<double, double>> confidence_error;  // found replies: (confidence, max err)
   // The noisy images' replies as `raf-mechatag detect` lines, for raf-report.
   std::vector<nlohmann::json> detect_lines;
@@ -227,6 +230,13 @@ bool write_dev_figures(const DevBlock& b, const mechatag::dev::DevSample& sample
   return true;
 }
 
+// The process's CPU time so far (all threads), ms.
+double process_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
 DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
                        const mechatag::dev::DevSample& sample, bool verbose, Realism& realism) {
   DevBlock b;
@@ -248,9 +258,11 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
           noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i)) : clean;
       auto& detector = detectors[t.case_name][noisy];
       if (!detector) detector = std::make_unique<mechatag::Detector>(config);
+      const double cpu0 = process_cpu_ms();
       auto t0 = Clock::now();
       const auto r = detector->detect(img, sample.calibration);
       b.ours_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      b.ours_cpu_ms.push_back(process_cpu_ms() - cpu0);
       t0 = Clock::now();
       cv::Mat blurred;
       cv::GaussianBlur(img, blurred, cv::Size(5, 5), 1.2);
@@ -266,9 +278,9 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
         std::cerr << t.image << (noisy ? " noise" : " clean") << " found=" << r.found
                   << " rec=" << s.recognised << " wrong=" << s.wrong << " err=" << s.max_error_px
                   << " conf=" << r.confidence << " seed=" << r.seed << " " << r.failure << " "
-                  << r.times.total_ms << " ms (pre " << r.times.preprocess_ms << ", loop "
-                  << r.times.loop_ms << ", rims " << r.times.subpixel_ms << ", pose "
-                  << r.times.pose_ms << ")\n";
+                  << r.times.total_ms << " ms (cpu " << b.ours_cpu_ms.back() << ", pre "
+                  << r.times.preprocess_ms << ", loop " << r.times.loop_ms << ", rims "
+                  << r.times.subpixel_ms << ", pose " << r.times.pose_ms << ")\n";
       if (verbose && r.found)
         for (int h = 0; h < 2; ++h) {
           const auto& d = r.holes[h];
@@ -348,7 +360,11 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
         "setting, as one camera per plate, so the loop's threshold hint only helps from a case's "
         "second pose on): median "
      << fmt(med, 2) << " ms, p99 " << fmt(p99, 2) << " ms; HoughCircles median " << fmt(hough, 2)
-     << " ms: ours is " << fmt(hough / med, 1) << "x faster.\n";
+     << " ms: ours is " << fmt(hough / med, 1)
+     << "x faster. CPU time per image (the process's, "
+        "every thread; what a core of its own would take): median "
+     << fmt(median(b.ours_cpu_ms), 2) << " ms, p99 " << fmt(percentile(b.ours_cpu_ms, 0.99), 2)
+     << " ms.\n";
   // Confidence against error: the found replies binned by confidence.
   md << "\nConfidence against error (found replies, clean and noise):\n\n"
      << "| confidence | replies | max centre err px | wrong |\n|---|---|---|---|\n";

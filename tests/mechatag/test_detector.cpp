@@ -249,6 +249,11 @@ TEST(Detector, RefusesWhatTheChecksDoNotConfirm) {
     EXPECT_TRUE(r.holes.empty());
     EXPECT_FALSE(mechatag::to_proto(r).pose.has_value());
   }
+  // Sizes no pose in the working range explains (0.5 where the marker's are
+  // 0.8): refused before the pose, on their ratio.
+  const auto unequal = detector.detect(two_discs(15, 16), k);
+  EXPECT_FALSE(unequal.found);
+  EXPECT_NE(unequal.failure.find("size ratio"), std::string::npos) << unequal.failure;
   auto strict = f.config;
   strict.detector.min_confidence = 0.999;
   const auto r = mechatag::Detector(strict).detect(two_discs(15, 10), k);

@@ -911,6 +911,25 @@ std::optional<PoseStage> wall_aware_pose(const PoseStage& first,
   return best;
 }
 
+// The angle between the plate's normal and the line of sight to it, degrees.
+double tilt_deg(const MarkerPoseEstimate& pose) {
+  const double z = cv::norm(pose.tvec_mm);
+  const cv::Vec3d n = pose.normal(), view = -pose.tvec_mm / std::max(z, 1e-9);
+  return std::acos(std::clamp(std::abs(n.dot(view)), 0.0, 1.0)) * 180 / CV_PI;
+}
+
+// Whether the wall-aware passes could bring this first pose into the working
+// range: they move it by the wall's bias, a few degrees, from restarts at most
+// two wall_restart_deg away. A pair whose first pose is far outside (a shade
+// and a hole seen as an edge-on plate) is refused by the checks on that pose
+// without the passes' cost.
+bool wall_passes_can_reach_range(const MarkerPoseEstimate& pose, const DetectorParams& p) {
+  const double z = cv::norm(pose.tvec_mm);
+  const double reach_deg = 4 * p.wall_restart_deg;
+  return tilt_deg(pose) <= p.max_tilt_deg + reach_deg && z >= 0.5 * p.min_distance_mm &&
+         z <= 2 * p.max_distance_mm;
+}
+
 // The pose from both rims (then, for a hole with depth, wall-aware), then
 // each centre as the pole of the plate's vanishing line with respect to its
 // rim conic (measured; the pose's after the wall-aware passes, as the clean
@@ -927,7 +946,8 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
   // do, unless something pulls the rims: the hole's wall, when it shows.
   const double ellipse_rms = 0.5 * (r.holes[0].fit_rms_px + r.holes[1].fit_rms_px);
   const bool wall_suspected = stage->pose.rms_px > p.wall_trigger_ratio * ellipse_rms;
-  if (wall_aware_allowed && wall_suspected && p.wall_min_band_px > 0 && marker.depth_mm > 0) {
+  if (wall_aware_allowed && wall_suspected && p.wall_min_band_px > 0 && marker.depth_mm > 0 &&
+      wall_passes_can_reach_range(stage->pose, p)) {
     const std::array<std::vector<cv::Point2d>, 2> undistorted{undistort(holes[0].edge_points, k),
                                                               undistort(holes[1].edge_points, k)};
     if (auto wall_aware = wall_aware_pose(*stage, undistorted, marker, k, p)) {
@@ -1024,16 +1044,38 @@ std::optional<std::pair<cv::Point2d, double>> fit_circle(const std::vector<cv::P
 // back-projected through the pose) each hole's radius and roundness and the
 // two centres' spacing as the marker's geometry says. Without intrinsics: the
 // pair's size ratio and spacing relative to its size.
-Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2d>, 2>& measured,
-               const MarkerSpec& marker, const std::optional<Intrinsics>& k,
-               const DetectorParams& p) {
-  Verdict v;
+// The checks on each rim alone (coverage, fit): they need no pose, so a pair
+// that fails them is refused before the pose's cost.
+void check_rims(Verdict& v, const DetectionResult& r, const DetectorParams& p) {
   for (int h = 0; h < 2; ++h) {
     const HoleDetection& d = r.holes[h];
     v.check(1 - d.coverage, 1 - p.min_rim_coverage,
             d.role + " hole: share of its circumference without rim points");
     v.check(d.fit_rms_px, p.max_rim_rms_px, d.role + " hole: rim fit rms", " px");
   }
+}
+
+// The two rims' image sizes against what any pose in the working range
+// allows: the holes' depths differ by at most spacing sin(max_tilt), which at
+// min_distance changes their image sizes' ratio by that over the distance,
+// and each size may be off by max_size_error. Twice that is the bound: a
+// pair beyond it cannot pass the checks at its pose (a shade's arc taken for
+// a rim gives ratios of 0.6), so it is refused before the pose's cost.
+void check_size_ratio_reachable(Verdict& v, const DetectionResult& r, const MarkerSpec& marker,
+                                const DetectorParams& p) {
+  const double ratio = std::sqrt(r.holes[0].area_px / r.holes[1].area_px);
+  const double expected = marker.small().diameter_mm / marker.large().diameter_mm;
+  const double depth_change =
+      marker.spacing_mm * std::sin(p.max_tilt_deg * CV_PI / 180) / p.min_distance_mm;
+  v.check(std::abs(ratio / expected - 1), 2 * (depth_change + 2 * p.max_size_error),
+          "the rims' size ratio against the marker's, relative error");
+}
+
+Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2d>, 2>& measured,
+               const MarkerSpec& marker, const std::optional<Intrinsics>& k,
+               const DetectorParams& p) {
+  Verdict v;
+  check_rims(v, r, p);
   if (!r.pose || !k) {
     const double ratio = std::sqrt(r.holes[0].area_px / r.holes[1].area_px);
     const double expected = marker.small().diameter_mm / marker.large().diameter_mm;
@@ -1052,8 +1094,7 @@ Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2
   v.require(z >= p.min_distance_mm && z <= p.max_distance_mm,
             "the pose's distance " + std::to_string(static_cast<int>(z)) +
                 " mm is outside the working range");
-  const cv::Vec3d n = pose.normal(), view = -pose.tvec_mm / std::max(z, 1e-9);
-  const double tilt = std::acos(std::clamp(std::abs(n.dot(view)), 0.0, 1.0)) * 180 / CV_PI;
+  const double tilt = tilt_deg(pose);
   v.require(tilt <= p.max_tilt_deg, "the pose's tilt " + std::to_string(static_cast<int>(tilt)) +
                                         " deg is beyond max_tilt_deg");
   v.check(pose.rms_px, p.max_pose_rms_px, "rims against the pose's circles: rms", " px");
@@ -1135,6 +1176,15 @@ DetectionResult evaluate(const DetectionResult& base, std::array<RefinedHole, 2>
   holes[0].detection.role = config.marker.small().role;
   holes[1].detection.role = config.marker.large().role;
   r.holes = {holes[0].detection, holes[1].detection};
+  // Refused on its rims alone: the same verdict as after the pose, without it.
+  Verdict rims_alone;
+  check_rims(rims_alone, r, p);
+  if (intrinsics && p.pose) check_size_ratio_reachable(rims_alone, r, config.marker, p);
+  if (!rims_alone.failure.empty()) {
+    r.confidence = rims_alone.confidence;
+    r.failure = rims_alone.failure;
+    return r;
+  }
   const auto t = Clock::now();
   std::array<std::vector<cv::Point2d>, 2> measured{r.holes[0].rim_points, r.holes[1].rim_points};
   if (intrinsics && p.pose)
