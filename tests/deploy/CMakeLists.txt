@@ -26,3 +26,15 @@ add_test(NAME deploy_containers_round3 COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/conta
                                                ${CMAKE_BINARY_DIR})
 set_tests_properties(deploy_containers_round3 PROPERTIES LABELS deploy TIMEOUT 1800 RUN_SERIAL TRUE
                      SKIP_RETURN_CODE 77)
+
+# Opt-in (cmake -DRAF_ARM64_TESTS=ON; CI does not run it): the Pi's arm64
+# image cross-compiled here and run under qemu-user emulation, its camera and
+# calibration compared with this build's. Cold (the arm64 root, the
+# cross build and the base made from nothing) it takes tens of minutes.
+option(RAF_ARM64_TESTS "Register deploy_pi_arm64_image (needs qemu-user-static in binfmt_misc)" OFF)
+if(RAF_ARM64_TESTS)
+  add_test(NAME deploy_pi_arm64_image COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/pi_arm64.sh ${RAF_SOURCE_DIR}
+                                              ${CMAKE_BINARY_DIR})
+  set_tests_properties(deploy_pi_arm64_image PROPERTIES LABELS deploy-arm64 TIMEOUT 7200 RUN_SERIAL TRUE
+                       SKIP_RETURN_CODE 77)
+endif()
