@@ -27,6 +27,12 @@ add_test(NAME deploy_containers_round3 COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/conta
 set_tests_properties(deploy_containers_round3 PROPERTIES LABELS deploy TIMEOUT 1800 RUN_SERIAL TRUE
                      SKIP_RETURN_CODE 77)
 
+# The README's first day at a venue (scripts/first-day): the Pi and the
+# workstation as network namespaces, each step's commands and its check.
+add_test(NAME deploy_first_day COMMAND ${RAF_SOURCE_DIR}/scripts/first-day)
+set_tests_properties(deploy_first_day PROPERTIES LABELS deploy TIMEOUT 600 RUN_SERIAL TRUE SKIP_RETURN_CODE 77
+                     ENVIRONMENT "BUILD_DIR=${CMAKE_BINARY_DIR}")
+
 # Opt-in (cmake -DRAF_ARM64_TESTS=ON; CI does not run it): the Pi's arm64
 # image cross-compiled here and run under qemu-user emulation, its camera and
 # calibration compared with this build's. Cold (the arm64 root, the

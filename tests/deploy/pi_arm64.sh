@@ -64,7 +64,7 @@ for fa, fb in zip(a, b):
     for i in pa:
         worst = max(worst, abs(pa[i]["x"] - pb[i]["x"]), abs(pa[i]["y"] - pb[i]["y"]))
     parts += len(pa)
-print(f"pi_arm64: {len(a)} frames, {parts} part sightings; largest arm64/amd64 difference {worst:.4f} mm")
+print(f"pi_arm64: {len(a)} frames, {parts} part sightings; largest arm64/amd64 difference {worst:.1e} mm")
 if parts == 0:
     sys.exit("FAIL: no part seen")
 if worst > 0.5:
