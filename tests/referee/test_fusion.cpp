@@ -248,6 +248,61 @@ TEST(Fusion, TheSightingCovarianceGrowsWithDistanceAndViewAngle) {
   EXPECT_GT(bad_pose(0, 0), 4 * below(0, 0));
 }
 
+// A part carried at 1 m/s (the demo's pace at speed 4) is hidden from both
+// cameras for a few frames and turns as it is found again. The track must
+// neither restart (losing its velocity) nor trust a prediction it made
+// across the gap as if it had been seen: over the frames after it is found,
+// the fused error is no worse than the better camera's, and never far off.
+TEST(Fusion, APartFoundAgainAfterAGapIsNotLagged) {
+  const auto truth = [](std::int64_t t_ns) {
+    const double t = static_cast<double>(t_ns) / 1e9;
+    Vec2d p(-600, -300);
+    if (t >= 1.6) p = Vec2d(-600 + 1000 * (t - 1.6), -300);
+    if (t >= 2.1) p = Vec2d(-100, -300 + 1000 * (t - 2.1));
+    return std::map<int, Vec2d>{{40, {-695, 535}}, {41, p}};
+  };
+  std::vector<double> fused, raw_a, raw_b;
+  double worst = 0;
+  for (const double found_s : {2.05, 2.1}) {
+    for (unsigned seed = 1; seed <= 10; ++seed) {
+      FusionSettings settings;
+      Fusion fusion(settings);
+      raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
+      raf::test::SimCamera b{"camB", {1100, 800, 1600}};
+      a.rng.seed(seed);
+      b.rng.seed(seed + 50);
+      b.phase_ns = 13 * kMs;
+      for (std::int64_t k = 0; k < 90; ++k) {
+        for (auto* cam : {&a, &b}) {
+          const std::int64_t t = k * kPeriodNs + cam->phase_ns;
+          const double s = static_cast<double>(t) / 1e9;
+          cam->hidden.clear();
+          if (s >= 2.0 && s < found_s) cam->hidden = {41};
+          const auto at = truth(t);
+          const auto d = cam->frame(t, k, at, settings);
+          const auto added = fusion.add(camera_frame(d, t, settings));
+          if (s < found_s || s >= found_s + 0.25) continue;
+          for (const auto& p : d.parts) {
+            if (p.id == 41)
+              (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x, p.y) - at.at(41)).norm());
+          }
+          ASSERT_TRUE(added.frame);
+          for (const auto& p : added.frame->parts) {
+            if (p.id != 41) continue;
+            fused.push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
+            worst = std::max(worst, fused.back());
+          }
+        }
+      }
+    }
+  }
+  ASSERT_GE(fused.size(), 300u);
+  std::printf("after the gap: mean error camA %.3f mm, camB %.3f mm, fused %.3f mm; worst %.1f\n",
+              mean(raw_a), mean(raw_b), mean(fused), worst);
+  EXPECT_LE(mean(fused), std::min(mean(raw_a), mean(raw_b)));
+  EXPECT_LT(worst, 8.0) << "lagging the part after the gap";
+}
+
 TEST(Tracker, PredictsAcrossMissedFramesAndEstimatesTheVelocity) {
   TrackerSettings settings;
   const Mat2d r = Mat2d::Identity() * 0.25;

@@ -36,8 +36,9 @@ void PartTrack::propagate(Vec4& x, Mat4& p, double dt) const {
   if (dt <= 0) return;
   Mat4 f = Mat4::Identity();
   f(0, 2) = f(1, 3) = dt;
+  const bool seen_steady = steady() && dt <= settings_.gap_s;
   const double q =
-      steady() ? settings_.steady_process_noise_mm2_s3 : settings_.process_noise_mm2_s3;
+      seen_steady ? settings_.steady_process_noise_mm2_s3 : settings_.process_noise_mm2_s3;
   Mat4 qm = Mat4::Zero();
   for (int axis = 0; axis < 2; ++axis) {
     qm(axis, axis) = q * dt * dt * dt / 3;
@@ -54,7 +55,9 @@ bool PartTrack::update(const Vec2d& z_in, const Mat2d& r, std::int64_t t_ns) {
     // Late: carry the measurement forward along the track's velocity.
     z += x_.tail<2>() * (static_cast<double>(t_ns_ - t_ns) / kNsPerS);
   } else {
-    propagate(x_, p_, static_cast<double>(t_ns - t_ns_) / kNsPerS);
+    const double dt = static_cast<double>(t_ns - t_ns_) / kNsPerS;
+    propagate(x_, p_, dt);
+    if (dt > settings_.gap_s) quiet_ = 0;  // found again: steady only once it shows
     t_ns_ = t_ns;
   }
   const Vec2d innovation = z - x_.head<2>();
@@ -68,15 +71,15 @@ bool PartTrack::update(const Vec2d& z_in, const Mat2d& r, std::int64_t t_ns) {
   const double maneuver = settings_.maneuver_sigma;
   if (d2 <= maneuver * maneuver) {
     ++quiet_;
-  } else if (steady()) {
-    // It manoeuvres: back to that model, with the covariance opened to it
-    // (the prediction under the steady model was too sure).
+  } else {
+    // It manoeuvres (a turn, a start, a stop): the prediction was too sure,
+    // under either model, so the covariance is opened as the manoeuvring
+    // model would over a short while; otherwise the track lags the part for
+    // several frames while its gain grows back.
     quiet_ = 0;
     Vec4 unused = x_;
     propagate(unused, p_, kManeuverOpenS);
     s = p_.topLeftCorner<2, 2>() + r;
-  } else {
-    quiet_ = 0;
   }
   // K = P H^T S^-1 with H = [I 0].
   const Eigen::Matrix<double, 4, 2> k = p_.leftCols<2>() * s.inverse();

@@ -33,6 +33,13 @@ struct TrackerSettings {
   // model, or put down elsewhere while unseen.
   double restart_sigma = 6;
   double min_jump_mm = 40;
+  // No measurement for longer than this (a few frames of every camera): the
+  // part was unseen, and whether it stayed steady is not known. Across such
+  // a gap the track predicts with the manoeuvring model, and the steadiness
+  // is forgotten, so the measurement that finds the part again is weighed
+  // against a covariance as open as the gap allows (instead of a steady
+  // track's, which would make it lag a part picked up while hidden).
+  double gap_s = 0.1;
 };
 
 struct TrackEstimate {
