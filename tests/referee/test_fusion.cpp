@@ -303,6 +303,43 @@ TEST(Fusion, APartFoundAgainAfterAGapIsNotLagged) {
   EXPECT_LT(worst, 8.0) << "lagging the part after the gap";
 }
 
+// Cameras ten times better than their modelled noise (the simulator's
+// renders are) and a part carried round a curve at 250 mm/s: a track that
+// took the carried part for steady would lag it by up to maneuver_sigma of
+// the modelled noise, many times the cameras' real error.
+TEST(Fusion, APartCarriedRoundACurveIsTrackedNoWorseThanTheBetterCamera) {
+  FusionSettings settings;
+  Fusion fusion(settings);
+  raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
+  raf::test::SimCamera b{"camB", {1100, 800, 1600}};
+  b.phase_ns = 13 * kMs;
+  a.noise_scale = b.noise_scale = 0.1;
+  const auto truth = [](std::int64_t t_ns) {
+    const double w = 250.0 / 300, t = static_cast<double>(t_ns) / 1e9;
+    return std::map<int, Vec2d>{{41, {180 * std::cos(w * t), 120 * std::sin(w * t)}}};
+  };
+  std::vector<double> fused, raw_a, raw_b;
+  for (std::int64_t k = 0; k < 300; ++k) {
+    for (auto* cam : {&a, &b}) {
+      const std::int64_t t = k * kPeriodNs + cam->phase_ns;
+      const auto at = truth(t);
+      const auto d = cam->frame(t, k, at, settings);
+      const auto added = fusion.add(camera_frame(d, t, settings));
+      if (k < 30) continue;  // the track's start
+      for (const auto& p : d.parts) {
+        (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x, p.y) - at.at(41)).norm());
+      }
+      ASSERT_TRUE(added.frame);
+      for (const auto& p : added.frame->parts) {
+        fused.push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
+      }
+    }
+  }
+  std::printf("on the curve: mean error camA %.3f mm, camB %.3f mm, fused %.3f mm\n", mean(raw_a),
+              mean(raw_b), mean(fused));
+  EXPECT_LE(mean(fused), std::min(mean(raw_a), mean(raw_b)));
+}
+
 TEST(Tracker, PredictsAcrossMissedFramesAndEstimatesTheVelocity) {
   TrackerSettings settings;
   const Mat2d r = Mat2d::Identity() * 0.25;

@@ -27,6 +27,9 @@ struct SimCamera {
   Eigen::Vector2d knock_shift_mm = Eigen::Vector2d::Zero();  // while knocked
   bool knocked = false;
   std::set<int> hidden;  // parts it cannot see now
+  // Its noise against what fusion.hpp's model says of it: below 1 it is
+  // better than the model (the simulator's renders are, by far).
+  double noise_scale = 1;
   std::mt19937 rng{7};
 
   double marker_side_px(const Eigen::Vector3d& part) const {
@@ -57,7 +60,7 @@ struct SimCamera {
       const auto cov =
           referee::sighting_cov(position_mm, at, 40.0 / side, reprojection_error_px, settings);
       const Eigen::Matrix2d l = cov.llt().matrixL();
-      Eigen::Vector2d seen = p + l * Eigen::Vector2d(unit(rng), unit(rng));
+      Eigen::Vector2d seen = p + noise_scale * (l * Eigen::Vector2d(unit(rng), unit(rng)));
       if (knocked) seen += knock_shift_mm;
       proto::PartObservation o;
       o.id = part;

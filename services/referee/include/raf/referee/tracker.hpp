@@ -25,6 +25,10 @@ struct TrackerSettings {
   // larger innovation goes back to the manoeuvring model.
   double steady_process_noise_mm2_s3 = 1;
   double maneuver_sigma = 3.7;  // chi-square of 2 dof: one false alarm in 1000 updates
+  // Only a part at rest is steady: a carried part's path curves (a robot's
+  // arm, a turn), and under the steady model the track would lag it by up
+  // to maneuver_sigma of the cameras' modelled noise before noticing.
+  double steady_max_speed_mm_s = 20;
   int quiet_updates = 10;
   // A track is started with this velocity uncertainty (mm/s, 1 sigma).
   double initial_speed_sigma_mm_s = 500;
@@ -62,7 +66,10 @@ class PartTrack {
   TrackEstimate predict(std::int64_t t_ns) const;
   std::int64_t last_update_ns() const { return t_ns_; }
   std::uint64_t updates() const { return updates_; }
-  bool steady() const { return quiet_ >= settings_.quiet_updates; }
+  bool steady() const {
+    return quiet_ >= settings_.quiet_updates &&
+           x_.tail<2>().norm() <= settings_.steady_max_speed_mm_s;
+  }
 
  private:
   using Vec4 = Eigen::Vector4d;
