@@ -3,7 +3,10 @@
 // loopback), and measures for each frame the time from its capture stamp to
 // the referee's publication of a state caused by it (last_frame), the frames
 // never published or published more than one period late, and the referee's
-// CPU from /proc. Last line: JSON.
+// CPU from /proc. Where the time goes: the referee's own per-stage times
+// (its `status`: decode and fusion, the engine, the journal's commits synced
+// or only written, publishing) and how long it waited for a CPU
+// (/proc/PID/schedstat). Last line: JSON.
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
@@ -21,6 +24,7 @@
 #include <mutex>
 #include <thread>
 
+#include "raf/command_server.hpp"
 #include "raf/proto/clock.hpp"
 #include "raf/proto/referee.hpp"
 #include "raf/referee/fusion.hpp"
@@ -72,6 +76,19 @@ double cpu_seconds(pid_t pid) {
   return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
+// The time the referee's threads waited on a run queue so far, ms
+// (/proc/PID/schedstat, its second number, summed over its tasks).
+double runqueue_wait_ms(pid_t pid) {
+  double total = 0;
+  std::error_code ec;
+  for (const auto& task : fs::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
+    std::ifstream in(task.path() / "schedstat");
+    double on_cpu = 0, waiting = 0;
+    if (in >> on_cpu >> waiting) total += waiting / 1e6;
+  }
+  return total;
+}
+
 std::string load_average() {
   std::ifstream in("/proc/loadavg");
   std::string a, b, c;
@@ -102,6 +119,7 @@ struct Options {
   std::string config = std::string(RAF_SOURCE_DIR) + "/config";
   bool assert_no_drops = false;
   double max_p99_ms = 0;  // 0: not asserted
+  bool sync_every_change = false;
 };
 
 }  // namespace
@@ -119,6 +137,8 @@ int main(int argc, char** argv) {
   app.add_option("--config", o.config, "config folder (field.json, rules.json)");
   app.add_flag("--assert-no-drops", o.assert_no_drops, "exit 1 when a frame is never published");
   app.add_option("--max-p99-ms", o.max_p99_ms, "exit 1 when the latency p99 is above this");
+  app.add_flag("--journal-sync-every-change", o.sync_every_change,
+               "the referee waits for the disk at every change (the old journal, to compare)");
   CLI11_PARSE(app, argc, argv);
 
   // The referee's configuration: the shipped field and rules, our endpoints.
@@ -158,6 +178,7 @@ int main(int argc, char** argv) {
   const std::string log_file = (dir / "referee.log").string();
   std::vector<std::string> args = {o.referee,    "--config",    dir.string(),
                                    "--insecure", "--log-level", "warn"};
+  if (o.sync_every_change) args.push_back("--journal-sync-every-change");
   std::vector<char*> argv_c;
   for (auto& a : args) argv_c.push_back(a.data());
   argv_c.push_back(nullptr);
@@ -194,6 +215,9 @@ int main(int argc, char** argv) {
   // The states, received on their own thread.
   std::mutex mu;
   std::map<std::pair<std::string, std::int64_t>, std::int64_t> captured, published;
+  // The referee's own wall stamp of each publication: a late frame is late
+  // at the referee (stamped late) or only on its way to the bench.
+  std::map<std::pair<std::string, std::int64_t>, std::int64_t> stamped;
   std::atomic<bool> receiving{true};
   std::atomic<int> states{0};
   std::thread receiver([&] {
@@ -210,6 +234,7 @@ int main(int argc, char** argv) {
       ++states;
       std::lock_guard lock(mu);
       published.try_emplace({s->last_frame->camera_id, s->last_frame->frame}, at);
+      stamped.try_emplace({s->last_frame->camera_id, s->last_frame->frame}, s->stamp_ns);
     }
   });
   std::this_thread::sleep_for(300ms);  // the receiver's subscription
@@ -244,6 +269,7 @@ int main(int argc, char** argv) {
   const auto period_ns = static_cast<std::int64_t>(1e9 / o.fps);
   const auto frames_per_camera = static_cast<std::int64_t>(o.seconds * o.fps);
   const double cpu0 = cpu_seconds(pid);
+  const double wait0 = runqueue_wait_ms(pid);
   const auto start = Clock::now();
   const std::int64_t wall0 = wall_ns();
   int sender_late = 0;
@@ -266,13 +292,22 @@ int main(int argc, char** argv) {
   }
   const double fed_s = std::chrono::duration<double>(Clock::now() - start).count();
   const double cpu1 = cpu_seconds(pid);
+  const double wait1 = runqueue_wait_ms(pid);
   std::this_thread::sleep_for(500ms);  // the last states
   receiving = false;
   receiver.join();
+  raf::proto::CommandRequest status_request;
+  status_request.id = "bench-status";
+  status_request.command = "status";
+  nlohmann::json timing = nullptr, journal = nullptr;
+  if (auto reply = raf::send_command(cmd_ep, status_request, 3000ms); reply && reply->ok) {
+    timing = reply->result.value("timing_ms", nlohmann::json());
+    journal = reply->result.value("journal", nlohmann::json());
+  }
   const int status = stop_referee();
 
-  std::vector<double> latency_ms;
-  int dropped = 0, late = 0;
+  std::vector<double> latency_ms, at_referee_ms;
+  int dropped = 0, late = 0, late_at_referee = 0;
   for (const auto& [key, t] : captured) {
     const auto it = published.find(key);
     if (it == published.end()) {
@@ -282,6 +317,9 @@ int main(int argc, char** argv) {
     const double ms = static_cast<double>(it->second - t) / 1e6;
     latency_ms.push_back(ms);
     late += ms > 1e3 / o.fps ? 1 : 0;
+    const double referee_ms = static_cast<double>(stamped.at(key) - t) / 1e6;
+    at_referee_ms.push_back(referee_ms);
+    late_at_referee += referee_ms > 1e3 / o.fps ? 1 : 0;
   }
   const double cpu_percent = 100 * (cpu1 - cpu0) / fed_s;
   std::cout << "referee: exit status " << status << ", log " << log_file << "\n";
@@ -297,7 +335,13 @@ int main(int argc, char** argv) {
                         {"latency_p50_ms", percentile(latency_ms, 0.5)},
                         {"latency_p99_ms", percentile(latency_ms, 0.99)},
                         {"latency_max_ms", percentile(latency_ms, 1.0)},
+                        {"late_at_referee", late_at_referee},
+                        {"referee_latency_p99_ms", percentile(at_referee_ms, 0.99)},
+                        {"referee_latency_max_ms", percentile(at_referee_ms, 1.0)},
                         {"referee_cpu_percent", cpu_percent},
+                        {"referee_runqueue_wait_ms", wait1 - wait0},
+                        {"referee_stages_ms", timing},
+                        {"journal", journal},
                         {"sender_late", sender_late},
                         {"load_average", load_average()}};
   std::cout << out.dump() << std::endl;

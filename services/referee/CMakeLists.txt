@@ -8,7 +8,7 @@ target_link_libraries(raf_referee PUBLIC raf_common raf_proto PRIVATE raf_warnin
 # raf_referee_journal: the SQLite journal (the one piece of I/O the rules need).
 add_library(raf_referee_journal src/journal.cpp src/history.cpp)
 target_include_directories(raf_referee_journal PUBLIC include)
-target_link_libraries(raf_referee_journal PUBLIC raf_referee raf_sqlite PRIVATE raf_warnings)
+target_link_libraries(raf_referee_journal PUBLIC raf_referee raf_sqlite Threads::Threads PRIVATE raf_warnings)
 
 # raf_referee_service: the service as a library (the main runs it, tests drive it in-process).
 add_library(raf_referee_service src/service.cpp src/fusion_link.cpp)

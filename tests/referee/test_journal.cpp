@@ -315,3 +315,83 @@ TEST(History, BestRunsFollowTheRulesTieBreak) {
       << text;
   EXPECT_NE(text.find("round 2: trial 7 run 2, score 5"), std::string::npos) << text;
 }
+
+namespace {
+
+// The round-3 run journalled; the journal left open, as a referee that is
+// killed leaves it: its file and WAL copied as they are at that moment.
+struct Crashed {
+  std::vector<State> after;  // the state after each change, by journal seq
+  JournalStats stats;
+};
+
+Crashed journal_and_copy_open(const fs::path& file, const fs::path& copy, JournalSync sync,
+                              const Context& ctx) {
+  Crashed out;
+  auto j = Journal::open(file, 50, false, sync, 3600);  // no checkpoint: all in the WAL
+  EXPECT_TRUE(j) << j.error().message;
+  State s;
+  out.after.push_back(s);
+  auto step = [&](const Change& c) {
+    State next = feed(**j, s, c, ctx);
+    if (next.journal_seq != s.journal_seq) out.after.push_back(next);
+    s = next;
+  };
+  auto draw = *parse_parts_spec(raf::test::kRound3Parts);
+  step({"clock", TrialStarted{kT0, 1, 3}});
+  step({"clock", RunStarted{kT0, 1, 3, 1, draw}});
+  raf::test::Script script(kT0, raf::test::kStartSlots);
+  raf::test::round3_first_half(script, 2);
+  for (const auto& f : script.frames()) step({"camera", to_frame(f, f.t_capture_ns)});
+  out.stats = (*j)->stats();
+  for (const char* suffix : {"", "-wal"}) {
+    fs::copy_file(file.string() + suffix, copy.string() + suffix,
+                  fs::copy_options::overwrite_existing);
+  }
+  return out;
+}
+
+}  // namespace
+
+// Moves (frames that caused no event) do not wait for the disk, events and
+// commands do; killed at any moment, the referee still recovers every change
+// it published, the moves too (they are in the WAL).
+TEST(Journal, OnlyScoreChangesWaitForTheDiskAndAKilledRefereeRecoversEveryChange) {
+  Env env;
+  const auto crashed = journal_and_copy_open(env.dir / "live.sqlite", env.dir / "killed.sqlite",
+                                             JournalSync::ScoreChanges, env.ctx());
+  const auto& after = crashed.after;
+  ASSERT_GT(after.size(), 50u);
+  EXPECT_EQ(crashed.stats.synced + crashed.stats.written, after.size() - 1);
+  EXPECT_GT(crashed.stats.written, crashed.stats.synced) << "most frames only move parts";
+  EXPECT_GE(crashed.stats.synced, 5u) << "trial, run, seen, placed: each synced";
+  auto j = Journal::open(env.dir / "killed.sqlite");
+  ASSERT_TRUE(j) << j.error().message;
+  auto rec = (*j)->recover(env.ctx());
+  ASSERT_TRUE(rec) << rec.error().message;
+  EXPECT_EQ(rec->last_seq, after.size() - 1);
+  EXPECT_TRUE(rec->state == after.back());
+  EXPECT_EQ(rec->state.score(), after.back().score());
+}
+
+TEST(Journal, EveryChangeSyncsEveryChange) {
+  Env env;
+  const auto crashed = journal_and_copy_open(env.dir / "live.sqlite", env.dir / "killed.sqlite",
+                                             JournalSync::EveryChange, env.ctx());
+  EXPECT_EQ(crashed.stats.written, 0u);
+  EXPECT_EQ(crashed.stats.synced, crashed.after.size() - 1);
+}
+
+// Which changes wait for the disk: anything with an event, any command or
+// clock change; a frame or a tick that only moved parts or time does not.
+TEST(Journal, WhatWaitsForTheDisk) {
+  Event placement;
+  placement.type = EventType::Placement;
+  const std::vector<Event> none, placed{placement};
+  EXPECT_FALSE(Journal::synced_before_publishing({"camera", DetectionsFrame{}}, none));
+  EXPECT_FALSE(Journal::synced_before_publishing({"timer", Tick{}}, none));
+  EXPECT_TRUE(Journal::synced_before_publishing({"camera", DetectionsFrame{}}, placed));
+  EXPECT_TRUE(Journal::synced_before_publishing({"timer", Tick{}}, placed));
+  EXPECT_TRUE(Journal::synced_before_publishing({"operator", ManualScore{}}, none));
+  EXPECT_TRUE(Journal::synced_before_publishing({"clock", RunStopped{}}, none));
+}

@@ -276,7 +276,8 @@ Result<std::string> check_file(const fs::path& file, bool start_new) {
 }  // namespace
 
 Result<std::unique_ptr<Journal>> Journal::open(const std::filesystem::path& file,
-                                               int snapshot_every, bool start_new) {
+                                               int snapshot_every, bool start_new, JournalSync sync,
+                                               double checkpoint_every_s) {
   std::error_code ec;
   if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path(), ec);
   auto note = check_file(file, start_new);
@@ -290,7 +291,81 @@ Result<std::unique_ptr<Journal>> Journal::open(const std::filesystem::path& file
   Statement last(journal->db_, "SELECT COALESCE(MAX(seq), 0) FROM journal");
   if (!last.ok() || last.step() != SQLITE_ROW) return journal->db_.error("read last seq");
   journal->last_seq_ = static_cast<std::uint64_t>(last.int64(0));
+  journal->sync_ = sync;
+  if (sync == JournalSync::ScoreChanges) {
+    // Checkpoints move to their own connection and thread: one inside a
+    // commit would hold a frame for two fsyncs and a few MB of writes.
+    if (auto st = journal->db_.exec("PRAGMA wal_autocheckpoint=0;"); !st) return st.error();
+    auto checkpoint_db = Database::open(file, "journal checkpoint");
+    if (!checkpoint_db) return checkpoint_db.error();
+    journal->checkpointer_ = std::thread(
+        [j = journal.get(), db = std::move(*checkpoint_db), checkpoint_every_s]() mutable {
+          j->checkpoint_loop(std::move(db), checkpoint_every_s);
+        });
+  }
   return journal;
+}
+
+Journal::~Journal() {
+  {
+    std::lock_guard lock(checkpoint_mu_);
+    stopping_ = true;
+  }
+  checkpoint_cv_.notify_all();
+  if (checkpointer_.joinable()) checkpointer_.join();
+}
+
+// Every every_s: the WAL synced and copied into the database (PASSIVE: never
+// waits for, nor blocks, the referee's commits). Its connection is FULL, so
+// a checkpoint syncs the WAL first: the moves written since the last synced
+// change reach the disk here at the latest.
+void Journal::checkpoint_loop(Database db, double every_s) {
+  const auto period = std::chrono::duration<double>(std::max(0.05, every_s));
+  std::unique_lock lock(checkpoint_mu_);
+  while (!checkpoint_cv_.wait_for(lock, period, [this] { return stopping_; })) {
+    lock.unlock();
+    const auto t0 = std::chrono::steady_clock::now();
+    const bool done = sqlite3_wal_checkpoint_v2(db.handle(), nullptr, SQLITE_CHECKPOINT_PASSIVE,
+                                                nullptr, nullptr) == SQLITE_OK;
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (done) ++checkpoints_;
+    if (ms > checkpoint_max_ms_.load()) checkpoint_max_ms_ = ms;
+    lock.lock();
+  }
+  lock.unlock();
+  // The last one at the end: the moves on the disk before the referee stops.
+  sqlite3_wal_checkpoint_v2(db.handle(), nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+}
+
+bool Journal::synced_before_publishing(const Change& change, const std::vector<Event>& events) {
+  const bool a_move = std::holds_alternative<DetectionsFrame>(change.body) ||
+                      std::holds_alternative<Tick>(change.body);
+  return !a_move || !events.empty();
+}
+
+// synchronous=FULL syncs the WAL at each commit; NORMAL only at checkpoints
+// (WAL mode stays consistent either way). Set only when it changes.
+Status Journal::set_synchronous(bool sync) {
+  const int want = sync ? 1 : 0;
+  if (synchronous_ == want) return Ok{};
+  if (auto st = exec(sync ? "PRAGMA synchronous=FULL;" : "PRAGMA synchronous=NORMAL;"); !st)
+    return st;
+  synchronous_ = want;
+  return Ok{};
+}
+
+JournalStats Journal::stats() const {
+  return {synced_, written_, checkpoints_.load(), checkpoint_max_ms_.load()};
+}
+
+Json Journal::stats_json() const {
+  const auto s = stats();
+  return {{"sync", sync_ == JournalSync::EveryChange ? "every_change" : "score_changes"},
+          {"synced_commits", s.synced},
+          {"written_commits", s.written},
+          {"checkpoints", s.checkpoints},
+          {"checkpoint_max_ms", s.checkpoint_max_ms}};
 }
 
 Status Journal::exec(const std::string& sql) const {
@@ -338,6 +413,8 @@ Status Journal::record_trial(const State& after, const Change& change) {
 
 Result<std::uint64_t> Journal::append(const Change& change, const State& after,
                                       const std::vector<Event>& events) {
+  const bool sync = sync_ == JournalSync::EveryChange || synced_before_publishing(change, events);
+  if (auto st = set_synchronous(sync); !st) return st.error();
   if (auto st = exec("BEGIN IMMEDIATE;"); !st) return st.error();
   auto rollback = [&](Error e) -> Result<std::uint64_t> {
     (void)exec("ROLLBACK;");
@@ -381,6 +458,7 @@ Result<std::uint64_t> Journal::append(const Change& change, const State& after,
     if (auto st = record_run(*after.last_run); !st) return rollback(st.error());
   }
   if (auto st = exec("COMMIT;"); !st) return rollback(st.error());
+  ++(sync ? synced_ : written_);
   last_seq_ = seq;
   since_snapshot_ = snapshot ? 0 : since_snapshot_ + 1;
   return seq;

@@ -34,6 +34,7 @@ struct Flags {
   CommonOptions common;
   std::string journal;
   bool new_journal = false;
+  bool journal_sync_every_change = false;
   std::string detections, clock, pub, cmd;
   std::vector<std::string> cameras;
   std::string tracking;
@@ -371,6 +372,9 @@ int main(int argc, char** argv) {
   app.add_flag("--new-journal", flags.new_journal,
                "Start a new journal when the file is empty or not a referee journal (it is "
                "kept beside, renamed); without it such a file is refused");
+  app.add_flag("--journal-sync-every-change", flags.journal_sync_every_change,
+               "Wait for the disk at every change, moves too (slower; the default waits only "
+               "for changes that cause events: bench_referee's baseline)");
   app.add_option("--detections", flags.detections, "Detections endpoint to connect to");
   app.add_option("--camera", flags.cameras,
                  "A camera's detections endpoint (repeatable: the cameras are fused)");
@@ -442,6 +446,8 @@ int main(int argc, char** argv) {
 
   options.journal = journal;
   options.new_journal = flags.new_journal;
+  options.journal_sync =
+      flags.journal_sync_every_change ? JournalSync::EveryChange : JournalSync::ScoreChanges;
   options.teams = cfg->teams;
   auto curve = curve_options(flags, referee, cfg->services);
   if (!curve) {

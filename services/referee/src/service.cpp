@@ -3,7 +3,9 @@
 #include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <limits>
 #include <map>
 
@@ -36,6 +38,51 @@ class BadInput {
 
  private:
   std::map<std::string, std::uint64_t> counts_;
+};
+
+// Where a frame's time goes inside the referee, per stage (decoding and
+// fusing, the engine, the journal's commit, publishing), on the steady
+// clock: what makes a frame late is measured, not guessed. The last
+// kSamples of each stage; `status` shows count, p50, p99 and max in ms.
+class StageTimes {
+ public:
+  using Clock = std::chrono::steady_clock;
+  static double ms_since(Clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  }
+  void add(const std::string& stage, double ms) {
+    auto& s = stages_[stage];
+    if (s.ring.size() < kSamples) {
+      s.ring.push_back(ms);
+    } else {
+      s.ring[s.next] = ms;
+      s.next = (s.next + 1) % kSamples;
+    }
+    ++s.count;
+    s.max = std::max(s.max, ms);
+  }
+  Json to_json() const {
+    Json out = Json::object();
+    for (const auto& [stage, s] : stages_) {
+      auto sorted = s.ring;
+      std::sort(sorted.begin(), sorted.end());
+      const auto at = [&](double q) {
+        return sorted[static_cast<std::size_t>(q * static_cast<double>(sorted.size() - 1) + 0.5)];
+      };
+      out[stage] = {{"count", s.count}, {"p50", at(0.5)}, {"p99", at(0.99)}, {"max", s.max}};
+    }
+    return out;
+  }
+
+ private:
+  static constexpr std::size_t kSamples = 8192;
+  struct Samples {
+    std::vector<double> ring;
+    std::size_t next = 0;
+    std::uint64_t count = 0;
+    double max = 0;
+  };
+  std::map<std::string, Samples> stages_;
 };
 
 // The clock's messages are few (a tick a second): two that agree are enough
@@ -163,7 +210,7 @@ class RefereeService::Impl {
   const State& state() const { return state_; }
 
   Status open() {
-    auto journal = Journal::open(options_.journal, 50, options_.new_journal);
+    auto journal = Journal::open(options_.journal, 50, options_.new_journal, options_.journal_sync);
     if (!journal) return journal.error();
     journal_ = std::move(*journal);
     if (!journal_->repair_note().empty()) spdlog::error("{}", journal_->repair_note());
@@ -253,6 +300,7 @@ class RefereeService::Impl {
 
   void on_detections(const TopicMessage& m) {
     const auto received = now();
+    const auto t0 = StageTimes::Clock::now();
     auto d = proto::decode<proto::Detections>(m.body, options_.zmq.max_message_bytes);
     if (!d) {
       bad_.count(std::string("detections ") + to_string(d.error().code), d.error().message);
@@ -274,9 +322,11 @@ class RefereeService::Impl {
       if (!sighted) continue;
       auto added = fusion_->add(*sighted);
       for (const auto& line : added.log) spdlog::warn("{}", line);
+      stages_.add("decode_fuse", StageTimes::ms_since(t0));
       if (added.frame) process(Change{"camera", std::move(*added.frame)});
       if (!added.log.empty()) publish_state();  // a camera set aside or back: said at once
     }
+    stages_.add("frame_total", StageTimes::ms_since(t0));
   }
 
   void on_clock(const TopicMessage& m) {
@@ -341,10 +391,15 @@ class RefereeService::Impl {
 
   // Apply, journal, then publish. Returns why a change was refused.
   std::optional<std::string> process(const Change& change) {
+    auto t = StageTimes::Clock::now();
     auto applied = apply(state_, change, ctx_);
+    stages_.add("apply", StageTimes::ms_since(t));
     if (applied.rejected) return applied.rejected;
     if (!applied.changed) return std::nullopt;
+    t = StageTimes::Clock::now();
     auto seq = journal_->append(change, applied.state, applied.events);
+    stages_.add(journal_->syncs(change, applied.events) ? "journal_synced" : "journal_written",
+                StageTimes::ms_since(t));
     if (!seq) {
       // Not journalled, so not adopted and not published: nothing is lost
       // that anyone has seen.
@@ -353,8 +408,10 @@ class RefereeService::Impl {
     }
     state_ = std::move(applied.state);
     state_.journal_seq = *seq;
+    t = StageTimes::Clock::now();
     for (const auto& e : applied.events) publish_event(to_proto(e));
     publish_state();
+    stages_.add("publish", StageTimes::ms_since(t));
     return std::nullopt;
   }
 
@@ -400,6 +457,8 @@ class RefereeService::Impl {
                                     {"steps", clock.jumps},
                                     {"jitter_ms", clock.jitter_ns / 1e6}};
       reply.result["bad_messages"] = bad_.to_json();
+      reply.result["timing_ms"] = stages_.to_json();
+      reply.result["journal"] = journal_->stats_json();
       if (!journal_->repair_note().empty())
         reply.result["journal_repair"] = journal_->repair_note();
       reply.result["commands"] = {{"requests", commands_->stats().requests},
@@ -471,6 +530,7 @@ class RefereeService::Impl {
   zmq::socket_t det_, clock_, pub_;
   std::unique_ptr<CommandServer> commands_;
   BadInput bad_;
+  StageTimes stages_;
   CameraClocks cameras_;
   std::optional<Fusion> fusion_;  // several cameras, or the referee's own tracking
   PendingFrames fusing_;

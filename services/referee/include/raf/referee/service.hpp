@@ -14,6 +14,7 @@
 #include "raf/command_server.hpp"
 #include "raf/referee/engine.hpp"
 #include "raf/referee/fusion.hpp"
+#include "raf/referee/journal.hpp"
 #include "raf/referee/stamp_mapper.hpp"
 #include "raf/teams.hpp"
 #include "raf/time_source.hpp"
@@ -35,6 +36,7 @@ struct ServiceOptions {
   std::string cmd_bind = "tcp://*:5553";
   std::filesystem::path journal = "var/referee.sqlite";
   bool new_journal = false;  // an empty or foreign journal file is moved aside, not refused
+  JournalSync journal_sync = JournalSync::ScoreChanges;  // journal.hpp: what waits for the disk
   double state_republish_s = 1.0;
   StampMapperSettings frame_time;  // how cameras' stamps are mapped into the referee's time
   ZmqSettings zmq;
