@@ -284,7 +284,7 @@ TEST(Fusion, APartFoundAgainAfterAGapIsNotLagged) {
           if (s < found_s || s >= found_s + 0.25) continue;
           for (const auto& p : d.parts) {
             if (p.id == 41)
-              (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x, p.y) - at.at(41)).norm());
+              (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
           }
           ASSERT_TRUE(added.frame);
           for (const auto& p : added.frame->parts) {
@@ -327,7 +327,7 @@ TEST(Fusion, APartCarriedRoundACurveIsTrackedNoWorseThanTheBetterCamera) {
       const auto added = fusion.add(camera_frame(d, t, settings));
       if (k < 30) continue;  // the track's start
       for (const auto& p : d.parts) {
-        (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x, p.y) - at.at(41)).norm());
+        (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
       }
       ASSERT_TRUE(added.frame);
       for (const auto& p : added.frame->parts) {

@@ -386,7 +386,7 @@ TEST(Journal, EveryChangeSyncsEveryChange) {
 // clock change; a frame or a tick that only moved parts or time does not.
 TEST(Journal, WhatWaitsForTheDisk) {
   Event placement;
-  placement.type = EventType::Placement;
+  placement.detail = event::Placement{};
   const std::vector<Event> none, placed{placement};
   EXPECT_FALSE(Journal::synced_before_publishing({"camera", DetectionsFrame{}}, none));
   EXPECT_FALSE(Journal::synced_before_publishing({"timer", Tick{}}, none));
