@@ -369,7 +369,14 @@ TEST(RefereeLive, BadMessagesAndMalformedCommandsChangeNothing) {
     EXPECT_FALSE(r->ok) << name << " " << args.dump();
     EXPECT_TRUE(r->error.has_value());
   }
-  std::this_thread::sleep_for(200ms);
+  // The bad publications are counted as the referee reads them: wait for that.
+  auto counted = [&] {
+    auto st = rig.command("status");
+    return st && st->ok && st->result["bad_messages"].size() >= 3;
+  };
+  for (const auto t0 = std::chrono::steady_clock::now();
+       !counted() && std::chrono::steady_clock::now() - t0 < 3s;) {
+  }
   auto after = rig.command("status");
   ASSERT_TRUE(after && after->ok) << rig.log();
   EXPECT_EQ(after->result["journal_seq"], before->result["journal_seq"]);
@@ -587,7 +594,7 @@ TEST(RefereeLive, TheClocksRunIsTheRunWhateverItsHostsClock) {
   };
   const auto wall_off = raf::wall_ns() - kHour;
   rig.publish_clock("trial_started", wall_off, 0, "", 0, clock_mono());
-  std::this_thread::sleep_for(100ms);
+  ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.trial_active; })) << rig.log();
   const std::int64_t run_mono = clock_mono();
   rig.publish_clock("run_started", wall_off, 1, raf::test::kRound3Parts, 0, run_mono);
   ASSERT_TRUE(rig.wait_state([](const auto& s) { return s.run_active; })) << rig.log();

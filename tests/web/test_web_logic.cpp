@@ -234,7 +234,8 @@ TEST(WebConfig, TheServersKeysDefaultToTheServicesOwnKeyFiles) {
   // Each service names its key file its own way (the referee curve_server_key,
   // the clock curve_server_keys): raf-web reads each under its own name.
   Json services = {{"referee", {{"curve_server_key", "keys/referee.key"}}},
-                   {"clock", {{"curve_server_keys", "keys/clock.key"}}}};
+                   {"clock", {{"curve_server_keys", "keys/clock.key"}}},
+                   {"web", Json::object()}};
   auto c = parse_web_config(services);
   ASSERT_TRUE(c.ok()) << c.error().message;
   EXPECT_EQ(c->referee_server_key, "keys/referee.key");
