@@ -1,0 +1,134 @@
+// MechaTag plate, ray-traced: a second renderer, independent of raf-sim's.
+// Written from the development sample's scene description
+// (shared/data/mechatag-dev/README.md); render_plates.py declares the
+// variables below on the command line (Declare=NAME=VALUE) and turns the
+// pinhole render into the distorted, defocused camera image.
+//
+// Frames. The scene is built in OpenCV's camera frame (x right, y down,
+// z forward, mm); POV-Ray is left-handed with y up, so everything passes
+// through Flip (y -> -y) at the end. The plate lives in its own frame
+// (x right, y up, z out of the top face, z = 0 on top) and is placed by the
+// matrix Pose (the rotation of rvec and tvec_mm, OpenCV convention).
+#version 3.7;
+
+// ---- parameters (defaults: a through-hole PMMA plate under the ring light)
+#ifndef (Steel)      #declare Steel = 0; #end       // 0 PMMA, 1 steel
+#ifndef (Blind)      #declare Blind = 0; #end       // 0 through, 1 blind
+#ifndef (RingLight)  #declare RingLight = 1; #end   // 1 ring light, 0 room light
+// rotation matrix rows (plate -> camera) and translation, mm
+#ifndef (R00) #declare R00 = 1; #declare R01 = 0; #declare R02 = 0;
+              #declare R10 = 0; #declare R11 = -1; #declare R12 = 0;
+              #declare R20 = 0; #declare R21 = 0; #declare R22 = -1; #end
+#ifndef (T0) #declare T0 = 0; #declare T1 = 0; #declare T2 = 150; #end
+// pinhole camera (the true one, before distortion); the image size is +W/+H
+#ifndef (FX) #declare FX = 2048; #end
+#ifndef (FY) #declare FY = 2048.8192; #end
+#ifndef (CX) #declare CX = 962.8; #end
+#ifndef (CY) #declare CY = 597.1; #end
+#ifndef (GrainSeed) #declare GrainSeed = 1; #end
+
+#declare W = image_width;
+#declare H = image_height;
+
+global_settings {
+  assumed_gamma 1.0
+  max_trace_level 6
+  ambient_light rgb 0
+}
+
+// ---- camera: pixel i's centre at (i + 0.5) / W across `right`, so the
+// direction is shifted to put the principal point at (CX, CY) in OpenCV's
+// pixel-centre convention
+camera {
+  perspective
+  location <0, 0, 0>
+  direction <(W / 2 - 0.5 - CX) / FX, (CY - H / 2 + 0.5) / FY, 1>
+  right <W / FX, 0, 0>
+  up <0, H / FY, 0>
+}
+
+#declare Flip = transform { scale <1, -1, 1> };
+#declare Pose = transform {
+  matrix <R00, R10, R20,  R01, R11, R21,  R02, R12, R22,  T0, T1, T2>
+};
+
+// ---- plate geometry (mm, plate frame)
+#declare PlateW = 70;
+#declare PlateH = 50;
+#declare Thick = (Blind ? 12 : 3);
+#declare HoleDepth = 3;                       // blind: cylinder depth
+#declare ConeHalf = 59;                       // 118-degree drill point
+#declare Small = <-7.5, 0, 0>;
+#declare Large = <7.5, 0, 0>;
+
+#macro HoleCutter(C, D)
+  #local Rr = D / 2;
+  #if (Blind)
+    union {
+      cylinder { C + <0, 0, 1>, C - <0, 0, HoleDepth>, Rr }
+      cone { C - <0, 0, HoleDepth>, Rr,
+             C - <0, 0, HoleDepth + Rr / tan(radians(ConeHalf))>, 0 }
+    }
+  #else
+    cylinder { C + <0, 0, 1>, C - <0, 0, Thick + 1>, Rr }
+  #end
+#end
+
+#declare PMMA = texture {
+  pigment { rgb 0.86 }
+  normal { granite 0.04 scale 0.35 translate GrainSeed * <3.1, 1.7, 0> }
+  finish { ambient 0 emission 0 diffuse 0.85 specular 0.12 roughness 0.02
+           reflection 0 }
+};
+// brushed: bumps stretched along x (plate frame), a metallic lobe and a
+// blurred reflection of the dark room
+#declare SteelTex = texture {
+  pigment { rgb <0.62, 0.63, 0.65> }
+  normal { bumps 0.25 scale <6, 0.025, 0.025> translate GrainSeed * <3.1, 1.7, 0> }
+  finish { ambient 0 diffuse 0.2 metallic specular 0.5 roughness 0.03
+           reflection { 0.25 metallic } }
+};
+
+#declare Plate = difference {
+  box { <-PlateW / 2, -PlateH / 2, -Thick>, <PlateW / 2, PlateH / 2, 0> }
+  HoleCutter(Small, 8)
+  HoleCutter(Large, 10)
+  texture { #if (Steel) SteelTex #else PMMA #end }
+};
+
+// dark matte table 40 mm under the plate's top face
+#declare Table = plane { z, -40
+  texture { pigment { rgb 0.06 } finish { ambient 0 diffuse 0.9 specular 0 } }
+};
+
+object { Plate transform { Pose } transform { Flip } }
+object { Table transform { Pose } transform { Flip } }
+
+// ---- lights
+#if (RingLight)
+  // coaxial ring around the lens, 40 mm across, intensity falling off as
+  // 1/d^2 from the ring (fade_distance sets the level at the plate)
+  #declare N = 16;
+  #declare I = 0;
+  #while (I < N)
+    light_source {
+      <20 * cos(2 * pi * I / N), 20 * sin(2 * pi * I / N), 0>
+      rgb 2.0 / N
+      fade_distance 150 fade_power 2
+      transform { Flip }
+    }
+    #declare I = I + 1;
+  #end
+#else
+  // dim broad room light: a 300 mm panel above the plate and to the side
+  // (plate frame), jittered so the blind holes' insides shade smoothly
+  light_source {
+    <250, 120, 450>
+    rgb 0.62
+    area_light <300, 0, 0>, <0, 300, 0>, 6, 6
+    adaptive 1 jitter circular orient
+    transform { Pose } transform { Flip }
+  }
+  // faint fill from everywhere else (walls, ceiling)
+  light_source { <-200, -300, 600> rgb 0.06 shadowless transform { Pose } transform { Flip } }
+#end
