@@ -260,7 +260,8 @@ def main():
             for i, p in enumerate(poses):
                 t0 = time.monotonic()
                 name = f"{case}/{i:03d}.png"
-                if not (a.resume and os.path.exists(os.path.join(a.out, name))):
+                kept = a.resume and os.path.exists(os.path.join(a.out, name))
+                if not kept:
                     raw = os.path.join(tmp, "raw.png")
                     povray_render(case, p["R"], p["t"], a.seed * 1000 + i, raw, a.quality)
                     img = camera_image(np.asarray(Image.open(raw)), p["distance_mm"])
@@ -270,7 +271,7 @@ def main():
                                    angle_deg=p["angle_deg"], rvec=rvec_of(p["R"]).tolist(),
                                    tvec_mm=p["t"].tolist(), holes=truth_holes(p["R"], p["t"])))
                 print(f"{name}: {p['sweep']} d {p['distance_mm']} {p['axis']} {p['angle_deg']}"
-                      f" deg, {time.monotonic() - t0:.1f} s", flush=True)
+                      f" deg, " + ("kept" if kept else f"{time.monotonic() - t0:.1f} s"), flush=True)
     with open(os.path.join(a.out, "truth.json"), "w") as f:
         json.dump(dict(images=images), f, indent=1)
 
