@@ -27,6 +27,8 @@ function(raf_test name)
   cmake_parse_arguments(T "" "TIMEOUT;LOCK" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main raf_warnings)
+  # What every test shares: child processes, loopback ports, temporary folders.
+  target_include_directories(${name} PRIVATE ${RAF_SOURCE_DIR}/tests/support)
   target_compile_definitions(${name} PRIVATE RAF_SOURCE_DIR="${RAF_SOURCE_DIR}"
                                              RAF_BINARY_DIR="${CMAKE_BINARY_DIR}")
   if(NOT T_TIMEOUT)

@@ -272,7 +272,7 @@ TEST(AuthLive, SpoofedDisplayDatagramsAreDroppedByTheDisplayAndRafWeb) {
   std::optional<std::vector<std::string>> block;
   ASSERT_TRUE(eventually(
       [&] {
-        block = display.block(1.0);
+        block = read_block(display, 1.0);
         return block && field(*block, "signal") == "ok";
       },
       10))
@@ -283,7 +283,7 @@ TEST(AuthLive, SpoofedDisplayDatagramsAreDroppedByTheDisplayAndRafWeb) {
   int blocks = 0;
   std::uint64_t last_seq = 0;
   while (seconds_since(start) < 4.0) {
-    block = display.block(2.0);
+    block = read_block(display, 2.0);
     ASSERT_TRUE(block.has_value());
     ++blocks;
     EXPECT_EQ(field(*block, "signal"), "ok");

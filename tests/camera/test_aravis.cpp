@@ -7,7 +7,6 @@
 #include <chrono>
 #include <zmq.hpp>
 
-#include "process.hpp"
 #include "raf/camera/sources.hpp"
 #include "raf/proto/detections.hpp"
 #include "raf/zmq_util.hpp"

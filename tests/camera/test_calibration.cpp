@@ -8,7 +8,6 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
-#include "process.hpp"
 #include "raf/camera/calibration.hpp"
 #include "raf/camera/image_files.hpp"
 #include "raf/camera/intrinsics_io.hpp"

@@ -8,7 +8,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <zmq.hpp>
 
-#include "process.hpp"
 #include "raf/proto/detections.hpp"
 #include "raf/runtime.hpp"
 #include "raf/zmq_util.hpp"

@@ -14,7 +14,6 @@
 #include <opencv2/core.hpp>
 #include <set>
 
-#include "process.hpp"
 #include "test_data.hpp"
 
 namespace raf::camera {

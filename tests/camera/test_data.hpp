@@ -1,16 +1,14 @@
 // Shared by the camera tests: where the OpenCV sample images and the
-// binaries are, the shipped field and parts, and a temporary folder that
-// removes itself.
+// binaries are, the shipped field and parts.
 #pragma once
 
-#include <unistd.h>
-
-#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <string>
 
 #include "raf/field.hpp"
+#include "raf/test/process.hpp"
+#include "raf/test/temp_dir.hpp"
 
 namespace raf::camera::test {
 
@@ -48,26 +46,8 @@ inline void write_pinhole_yaml(const std::filesystem::path& file, int width, int
                       << "   dt: d\n   data: [ 0., 0., 0., 0., 0. ]\n";
 }
 
-// A fresh folder under /tmp, unique per process and per instance.
-class TempDir {
- public:
-  explicit TempDir(const std::string& prefix) {
-    static std::atomic<int> count{0};
-    path_ = std::filesystem::temp_directory_path() /
-            (prefix + "-" + std::to_string(getpid()) + "-" + std::to_string(count++));
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    std::filesystem::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const std::filesystem::path& path() const { return path_; }
-  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  std::filesystem::path path_;
-};
+// The tests' shared helpers, under the names the camera tests use.
+using raf::test::Process;
+using raf::test::TempDir;
 
 }  // namespace raf::camera::test

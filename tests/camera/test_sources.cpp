@@ -3,6 +3,7 @@
 // without a camera (the camera manager starts, finds nothing, says so).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
@@ -34,8 +35,9 @@ TEST(ImageFolderSource, BadFilesAreNamedAndTheNextFileIsRead) {
   write_bytes(dir / "a_good.png", png);
   write_bytes(dir / "b_truncated.jpg", {jpg.begin(), jpg.begin() + std::ptrdiff_t(jpg.size() / 2)});
   // Ends like a PNG (IEND) but the inside is garbage: the decoder must say no.
-  std::vector<unsigned char> garbage(200, 0x5a);
-  garbage.insert(garbage.end(), png.end() - 12, png.end());
+  // (Built at its final size: GCC 12 warns falsely on an insert that grows it.)
+  std::vector<unsigned char> garbage(200 + 12, 0x5a);
+  std::copy(png.end() - 12, png.end(), garbage.end() - 12);
   write_bytes(dir / "c_garbage.png", garbage);
   write_bytes(dir / "d_empty.png", {});
   write_bytes(dir / "e_good.jpg", jpg);

@@ -27,6 +27,8 @@
 
 #include "raf/command_server.hpp"
 #include "raf/json_file.hpp"
+#include "raf/test/ports.hpp"
+#include "raf/test/process.hpp"
 #include "raf/udp.hpp"
 
 namespace clock_test {
@@ -39,18 +41,9 @@ inline double seconds_since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-// A port the kernel just handed out (TCP or UDP), released for the child to bind.
-inline std::uint16_t free_port(int type = SOCK_STREAM) {
-  int fd = ::socket(AF_INET, type, 0);
-  sockaddr_in sa{};
-  sa.sin_family = AF_INET;
-  sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&sa), sizeof sa);
-  socklen_t len = sizeof sa;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&sa), &len);
-  ::close(fd);
-  return ntohs(sa.sin_port);
-}
+using raf::test::free_port;
+using raf::test::PipedProcess;
+using raf::test::Process;
 
 inline std::string bin(const std::string& name) {
   return std::string(RAF_BINARY_DIR) + "/services/clock/" + name;
@@ -106,119 +99,17 @@ struct TestRig {
   }
 };
 
-// A child process, output to a log file; SIGKILLed in the destructor if still alive.
-class Process {
- public:
-  Process(std::vector<std::string> argv, const fs::path& log) : log_(log) {
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      ::dup2(fd, 1);
-      ::dup2(fd, 2);
-      std::vector<char*> args;
-      for (auto& a : argv) args.push_back(a.data());
-      args.push_back(nullptr);
-      ::execv(args[0], args.data());
-      ::_exit(127);
-    }
-  }
-  ~Process() { kill(SIGKILL); }
-  Process(const Process&) = delete;
-  Process& operator=(const Process&) = delete;
+// SIGTERM, and how long the child took to exit.
+inline double stop_seconds(Process& p) {
+  const auto t = Clock::now();
+  p.stop(SIGTERM);
+  return seconds_since(t);
+}
 
-  // Sends a signal and reaps the child; the exit code (or -signal).
-  int kill(int sig) {
-    if (pid_ <= 0) return exit_;
-    ::kill(pid_, sig);
-    int status = 0;
-    ::waitpid(pid_, &status, 0);
-    pid_ = -1;
-    exit_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-    return exit_;
-  }
-  // SIGTERM, and how long it took to exit.
-  double stop_seconds() {
-    auto t = Clock::now();
-    kill(SIGTERM);
-    return seconds_since(t);
-  }
-  bool alive() const { return pid_ > 0 && ::waitpid(pid_, nullptr, WNOHANG) == 0; }
-  pid_t pid() const { return pid_; }
-  std::string log() const {
-    std::ifstream in(log_);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-  }
-
- private:
-  pid_t pid_ = -1;
-  int exit_ = 0;
-  fs::path log_;
-};
-
-// A child whose stdout the test reads line by line (for the display's --plain).
-class PipedProcess {
- public:
-  explicit PipedProcess(std::vector<std::string> argv) {
-    int fds[2];
-    if (::pipe(fds) != 0) return;
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::dup2(fds[1], 1);
-      ::close(fds[0]);
-      std::vector<char*> args;
-      for (auto& a : argv) args.push_back(a.data());
-      args.push_back(nullptr);
-      ::execv(args[0], args.data());
-      ::_exit(127);
-    }
-    ::close(fds[1]);
-    fd_ = fds[0];
-  }
-  ~PipedProcess() {
-    if (pid_ > 0) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
-    }
-    if (fd_ >= 0) ::close(fd_);
-  }
-  // The next line, or nullopt after `timeout_s`.
-  std::optional<std::string> line(double timeout_s) {
-    auto start = Clock::now();
-    for (;;) {
-      auto nl = buf_.find('\n');
-      if (nl != std::string::npos) {
-        std::string l = buf_.substr(0, nl);
-        buf_.erase(0, nl + 1);
-        return l;
-      }
-      double left = timeout_s - seconds_since(start);
-      if (left <= 0) return std::nullopt;
-      pollfd p{fd_, POLLIN, 0};
-      if (::poll(&p, 1, static_cast<int>(left * 1000) + 1) <= 0) continue;
-      char tmp[4096];
-      ssize_t n = ::read(fd_, tmp, sizeof tmp);
-      if (n <= 0) return std::nullopt;
-      buf_.append(tmp, static_cast<std::size_t>(n));
-    }
-  }
-  // The next block of "key: value" lines up to "---".
-  std::optional<std::vector<std::string>> block(double timeout_s) {
-    std::vector<std::string> out;
-    auto start = Clock::now();
-    while (auto l = line(timeout_s - seconds_since(start))) {
-      if (*l == "---") return out;
-      out.push_back(*l);
-    }
-    return std::nullopt;
-  }
-
- private:
-  pid_t pid_ = -1;
-  int fd_ = -1;
-  std::string buf_;
-};
+// The display's next block of "key: value" lines, up to "---".
+inline std::optional<std::vector<std::string>> read_block(PipedProcess& display, double timeout_s) {
+  return display.read_until("---", std::chrono::milliseconds(static_cast<int>(timeout_s * 1000)));
+}
 
 // The value of "key: value" in a block of lines ("" when absent).
 inline std::string field(const std::vector<std::string>& lines, const std::string& key) {
@@ -229,14 +120,7 @@ inline std::string field(const std::vector<std::string>& lines, const std::strin
 
 // Runs a shell command and returns its stdout.
 inline std::string shell(const std::string& cmd) {
-  std::string out;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return out;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  ::pclose(p);
-  return out;
+  return raf::test::run_capture(cmd).out;
 }
 
 // socat, a foreign client: one datagram to the robot port, the answer back.

@@ -175,7 +175,7 @@ TEST(ClockFlood, TwoCommandFloodersLeaveTheBroadcastAndTheRobotsTheirShare) {
   EXPECT_GT(flood.sent(), 2000) << "the flood did not flood";
   EXPECT_GE(hz, 9.0);
   EXPECT_GE(robot.answered, 0.95 * robot.asked);
-  EXPECT_TRUE(clock.proc->alive()) << clock.proc->log();
+  EXPECT_TRUE(clock.proc->running()) << clock.proc->log();
   // And the operator's own command still gets through afterwards.
   EXPECT_TRUE(eventually([&] { return command(clock.rig.cmd_endpoint(), "status").ok(); }, 5));
 }

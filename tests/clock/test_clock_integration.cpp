@@ -151,8 +151,8 @@ TEST(ClockProcess, SocatGetsTheRulesAnswers) {
   EXPECT_EQ(socat_ask(port, "OWP"), "XXXX");  // no referee yet: nothing delivered
   EXPECT_EQ(socat_ask(port, "xyz"), "ERR");
   EXPECT_EQ(clock.status()["robot"]["errors"], 4);
-  EXPECT_TRUE(clock.proc->alive());
-  EXPECT_LT(clock.proc->stop_seconds(), 1.0);
+  EXPECT_TRUE(clock.proc->running());
+  EXPECT_LT(stop_seconds(*clock.proc), 1.0);
 }
 
 TEST(ClockProcess, LivePartsFromTheRefereeAnswerOwpMapMbp) {
@@ -241,7 +241,7 @@ TEST(ClockProcess, MalformedAndUnknownCommandsAreRefusedAndChangeNothing) {
   Json after = clock.status();
   for (const char* k : {"trial_id", "round", "run", "trial_active", "run_active"})
     EXPECT_EQ(after[k], before[k]) << k;
-  EXPECT_TRUE(clock.proc->alive());
+  EXPECT_TRUE(clock.proc->running());
 }
 
 // The last trial id a browser shows exactly is accepted; the next one
@@ -383,7 +383,7 @@ TEST(ClockProcess, WithThirtyPercentOfTheDatagramsLostTheDisplayStaysRight) {
   const auto watch = Clock::now();
   const int seen_at_watch = relay.seen();
   while (seconds_since(watch) < 3.0) {
-    auto b = display.block(1.0);
+    auto b = read_block(display, 1.0);
     ASSERT_TRUE(b);
     // Blocks before the first datagram of the run (or before any) do not count.
     if (field(*b, "run_active") != "yes") continue;
@@ -413,7 +413,7 @@ TEST(ClockProcess, WithThirtyPercentOfTheDatagramsLostTheDisplayStaysRight) {
     const auto t = Clock::now();
     bool seen = false;
     while (!seen && seconds_since(t) < 1.0) {
-      auto b = display.block(1.0);
+      auto b = read_block(display, 1.0);
       ASSERT_TRUE(b);
       seen = field(*b, "run_active") == step.run_active && field(*b, "run") == step.run;
     }
@@ -433,7 +433,7 @@ TEST(ClockProcess, KillNineAndARestartKeepTheRunsTime) {
   Json run = clock.ok("start_run").result;
   const auto run_t = Clock::now();
   std::this_thread::sleep_for(std::chrono::milliseconds(1200));
-  clock.proc->kill(SIGKILL);
+  clock.proc->stop(SIGKILL);
   std::this_thread::sleep_for(std::chrono::milliseconds(800));  // down: the time runs on
   clock.start();
   Json st = clock.status();
@@ -476,7 +476,7 @@ TEST(ClockProcess, TheTerminalDisplayUnderTmux) {
   EXPECT_NE(screen.find(" ### "), std::string::npos) << screen;  // the large digits
   EXPECT_NE(screen.find("Blue"), std::string::npos) << screen;   // the parts grid
   EXPECT_EQ(screen.find("NO SIGNAL"), std::string::npos) << screen;
-  clock.proc->kill(SIGKILL);
+  clock.proc->stop(SIGKILL);
   ASSERT_TRUE(eventually([&] { return capture().find("NO SIGNAL") != std::string::npos; }, 3.5))
       << capture();
 }

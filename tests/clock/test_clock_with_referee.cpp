@@ -22,7 +22,7 @@ double stop_in_namespace(Process& unshare) {
                                std::to_string(unshare.pid()) + "/children";
   std::ifstream in(children);
   for (pid_t child; in >> child;) ::kill(child, SIGTERM);
-  unshare.kill(0);  // reaps it
+  unshare.wait(std::chrono::seconds(10));  // reaps it
   return seconds_since(t);
 }
 
@@ -132,8 +132,8 @@ TEST(ClockWithReferee, TheRefereeFollowsTheClocksRunAndTheDisplayShowsItsParts) 
   const std::string stopped = ctl(rig, "stop-run");
   EXPECT_NE(stopped.find("ok"), std::string::npos) << stopped;
   EXPECT_EQ(socat_ask(rig.robot_port, "IWP"), "STOP");
-  EXPECT_LT(clock.stop_seconds(), 1.0);
-  EXPECT_LT(referee.stop_seconds(), 1.0);
+  EXPECT_LT(stop_seconds(clock), 1.0);
+  EXPECT_LT(stop_seconds(referee), 1.0);
 }
 
 // The clock on a host whose monotonic clock has another base (a time
@@ -207,5 +207,5 @@ TEST(ClockWithReferee, TheyAgreeOnTheRunWhenTheClockHostsTimeDiffers) {
   ASSERT_EQ(referee_after->result["best_runs"].size(), 1u);
   EXPECT_NEAR(referee_after->result["best_runs"][0]["time_s"].get<double>(), clock_run_s, 1e-6);
   EXPECT_LT(stop_in_namespace(clock), 1.5);
-  EXPECT_LT(referee.stop_seconds(), 1.0);
+  EXPECT_LT(stop_seconds(referee), 1.0);
 }

@@ -19,7 +19,6 @@
 #include <random>
 
 #include "engine_env.hpp"
-#include "process.hpp"
 #include "raf/clock/clock.hpp"
 #include "raf/clock/display_state.hpp"
 #include "raf/proto/clock.hpp"
@@ -28,6 +27,9 @@
 #include "raf/referee/replay.hpp"
 #include "raf/referee/service.hpp"
 #include "raf/referee/standings.hpp"
+#include "raf/test/ports.hpp"
+#include "raf/test/process.hpp"
+#include "raf/test/temp_dir.hpp"
 #include "raf/time_source.hpp"
 #include "raf/zmq_util.hpp"
 #include "scenario.hpp"

@@ -5,8 +5,6 @@
 // camera process and detection resumes.
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
@@ -14,6 +12,8 @@
 
 #include "raf/mechatag/client.hpp"
 #include "raf/mechatag/server.hpp"
+#include "raf/test/process.hpp"
+#include "raf/test/temp_dir.hpp"
 
 namespace {
 
@@ -22,32 +22,11 @@ using namespace std::chrono_literals;
 
 const char* kFakeCamera = "/usr/bin/arv-fake-gv-camera-0.8";
 
-class FakeCamera {
- public:
-  FakeCamera() {
-    // Unflushed output would be written again by the child.
-    std::fflush(nullptr);
-    pid_ = fork();
-    if (pid_ == 0) {
-      std::freopen("/dev/null", "w", stdout);
-      std::freopen("/dev/null", "w", stderr);
-      execl(kFakeCamera, kFakeCamera, "-i", "127.0.0.1", static_cast<char*>(nullptr));
-      _exit(127);
-    }
-  }
-  ~FakeCamera() { kill_now(); }
-  FakeCamera(const FakeCamera&) = delete;
-  FakeCamera& operator=(const FakeCamera&) = delete;
-  void kill_now() {
-    if (pid_ <= 0) return;
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-    pid_ = -1;
-  }
-
- private:
-  pid_t pid_ = -1;
-};
+// Aravis's own fake GigE Vision camera on loopback, killed with its handle.
+std::unique_ptr<raf::test::Process> start_fake_camera(const raf::test::TempDir& dir) {
+  return std::make_unique<raf::test::Process>(
+      std::vector<std::string>{kFakeCamera, "-i", "127.0.0.1"}, dir / "fake.out", dir / "fake.err");
+}
 
 proto::MechaTagReply detect(mechatag::MechaTagClient& client) {
   proto::MechaTagRequest r;
@@ -82,7 +61,8 @@ TEST(MechaTagAravis, DetectFromFakeCameraSurvivesItsLoss) {
   ASSERT_TRUE(server.start().ok());
   mechatag::MechaTagClient client(server.endpoint(), "aravis-test");
 
-  auto camera = std::make_unique<FakeCamera>();
+  const raf::test::TempDir dir("mechatag-aravis");
+  auto camera = start_fake_camera(dir);
   auto r = detect_until(client, "ok", 20);
   ASSERT_EQ(r.status, "ok") << r.error.value_or("");
   ASSERT_TRUE(r.result.has_value());
@@ -92,7 +72,7 @@ TEST(MechaTagAravis, DetectFromFakeCameraSurvivesItsLoss) {
     std::cout << "fake camera frame: not found: " << r.info["failure"] << "\n";
   }
 
-  camera->kill_now();
+  camera->stop(SIGKILL);
   r = detect_until(client, "error", 5);
   ASSERT_EQ(r.status, "error");
   ASSERT_TRUE(r.error.has_value());
@@ -102,7 +82,7 @@ TEST(MechaTagAravis, DetectFromFakeCameraSurvivesItsLoss) {
   status.op = "status";
   EXPECT_EQ(client.call(status, 5s)->status, "ok");  // the service goes on
 
-  camera = std::make_unique<FakeCamera>();
+  camera = start_fake_camera(dir);
   r = detect_until(client, "ok", 20);
   EXPECT_EQ(r.status, "ok") << r.error.value_or("");
   server.stop();

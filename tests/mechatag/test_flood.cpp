@@ -3,12 +3,8 @@
 // 3.75 GB within seconds, and another client waited 15 s for an answer. The
 // peak memory (VmHWM) must stay within a bound and the other client must be
 // answered; and a request over the size limit is refused unread.
-#include <arpa/inet.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
 #include <signal.h>
-#include <sys/socket.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -20,38 +16,14 @@
 
 #include "raf/mechatag/client.hpp"
 #include "raf/proto/mechatag.hpp"
+#include "raf/test/ports.hpp"
+#include "raf/test/process.hpp"
+#include "raf/test/temp_dir.hpp"
 
 namespace {
 
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
-
-int free_port() {
-  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in sa{};
-  sa.sin_family = AF_INET;
-  sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&sa), sizeof sa);
-  socklen_t len = sizeof sa;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&sa), &len);
-  ::close(fd);
-  return ntohs(sa.sin_port);
-}
-
-pid_t spawn(std::vector<std::string> argv, const std::filesystem::path& log) {
-  std::fflush(nullptr);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    std::freopen(log.c_str(), "w", stderr);
-    std::freopen("/dev/null", "w", stdout);
-    std::vector<char*> args;
-    for (auto& a : argv) args.push_back(a.data());
-    args.push_back(nullptr);
-    execv(args[0], args.data());
-    _exit(127);
-  }
-  return pid;
-}
 
 // VmHWM or VmRSS of a process, in MB.
 double memory_mb(pid_t pid, const std::string& field) {
@@ -79,13 +51,13 @@ std::string big_request(int client, int n, int width, int height) {
 }
 
 TEST(MechaTagFlood, TwoClientsOfLargeRequestsKeepMemoryBoundedAndOthersAnswered) {
-  const std::string endpoint = "tcp://127.0.0.1:" + std::to_string(free_port());
-  const auto log = std::filesystem::temp_directory_path() /
-                   ("mechatag_flood_" + std::to_string(getpid()) + ".log");
-  const pid_t pid =
-      spawn({std::string(RAF_BINARY_DIR) + "/services/mechatag/raf-mechatag", "--config",
-             std::string(RAF_SOURCE_DIR) + "/config", "--bind", endpoint, "--camera", "sim:PTNI"},
-            log);
+  const std::string endpoint = raf::test::loopback(raf::test::free_port());
+  const raf::test::TempDir dir("mechatag-flood");
+  raf::test::Process service(
+      {raf::test::binary("services/mechatag/raf-mechatag"), "--config",
+       std::string(RAF_SOURCE_DIR) + "/config", "--bind", endpoint, "--camera", "sim:PTNI"},
+      dir / "service.log");
+  const pid_t pid = service.pid();
   ASSERT_GT(pid, 0);
   raf::mechatag::MechaTagClient other(endpoint, "other-robot");
   raf::proto::MechaTagRequest status;
@@ -148,11 +120,7 @@ TEST(MechaTagFlood, TwoClientsOfLargeRequestsKeepMemoryBoundedAndOthersAnswered)
       << refused->error.value_or("");
   EXPECT_TRUE(other.call(status, 5s).ok());
 
-  kill(pid, SIGTERM);
-  int st = 0;
-  waitpid(pid, &st, 0);
-  EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0);
-  std::filesystem::remove(log);
+  EXPECT_EQ(service.stop(SIGTERM, 10s), 0) << service.log();
 }
 
 }  // namespace

@@ -10,12 +10,14 @@
 #include <limits>
 #include <thread>
 
-#include "process.hpp"
 #include "raf/command_server.hpp"
 #include "raf/json_file.hpp"
 #include "raf/proto/all.hpp"
 #include "raf/referee/replay.hpp"
 #include "raf/runtime.hpp"
+#include "raf/test/ports.hpp"
+#include "raf/test/process.hpp"
+#include "raf/test/temp_dir.hpp"
 #include "scenario.hpp"
 
 namespace {
@@ -78,8 +80,8 @@ class Rig {
     argv.insert(argv.end(), extra_.begin(), extra_.end());
     referee_ = std::make_unique<Process>(argv, dir_.path() / "referee.log");
   }
-  void kill9() { referee_->kill(SIGKILL); }
-  int stop() { return referee_->kill(SIGTERM); }
+  void kill9() { referee_->stop(SIGKILL); }
+  int stop() { return referee_->stop(SIGTERM); }
   bool running() { return referee_ && referee_->running(); }
 
   // Waits until the referee's SUB has subscribed to our publisher.

@@ -6,8 +6,10 @@
 #include <functional>
 #include <map>
 
-#include "process.hpp"
 #include "raf/proto/codec.hpp"
+#include "raf/test/ports.hpp"
+#include "raf/test/process.hpp"
+#include "raf/test/temp_dir.hpp"
 #include "scenario.hpp"
 
 namespace {

@@ -497,10 +497,11 @@ TEST_F(WebGatewayTest, StopsWithinOneSecondWithAnOpenStream) {
   start_gateway();
   EventStreamReader stream(http_port_);
   ASSERT_TRUE(wait_for([&] { return !stream.events().empty(); }, 3s));
-  auto took = web_->stop(3s);
-  ASSERT_TRUE(took) << "raf-web had to be killed";
-  EXPECT_LT(took->count(), 1000);
-  EXPECT_TRUE(WIFEXITED(web_->exit_status()) && WEXITSTATUS(web_->exit_status()) == 0);
+  const auto start = std::chrono::steady_clock::now();
+  const int code = web_->stop(SIGTERM, 3s);
+  const auto took = std::chrono::steady_clock::now() - start;
+  EXPECT_EQ(code, 0) << "raf-web failed, or had to be killed (137)";
+  EXPECT_LT(took, 1s);
 }
 
 // A raw TCP connection from a chosen loopback address (127.0.0.2 is another

@@ -15,9 +15,9 @@
 #include <thread>
 #include <zmq.hpp>
 
-#include "child_process.hpp"
 #include "raf/json_file.hpp"
 #include "raf/proto/all.hpp"
+#include "raf/test/process.hpp"
 #include "raf/udp.hpp"
 #include "raf/zmq_util.hpp"
 
@@ -126,7 +126,7 @@ class WebGatewayTest : public ::testing::Test {
   void start_gateway(const GatewayOptions& options = {}) {
     bind_peers();
     write_config(options);
-    web_ = std::make_unique<ChildProcess>(
+    web_ = std::make_unique<PipedProcess>(
         std::vector<std::string>{RAF_WEB_EXE, "--config", config_dir_.string(), "--port", "0",
                                  "--bind", "127.0.0.1", "--log-level", "warn"});
     ASSERT_TRUE(web_->started());
@@ -187,7 +187,7 @@ class WebGatewayTest : public ::testing::Test {
   std::optional<UdpSocket> udp_sender_;
   int udp_port_ = 0;
   fs::path config_dir_;
-  std::unique_ptr<ChildProcess> web_;
+  std::unique_ptr<PipedProcess> web_;
   int http_port_ = 0;
 
  private:
