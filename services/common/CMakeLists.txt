@@ -1,6 +1,6 @@
 # raf_common: configuration model (field, parts), JSON file reading, Result.
 # Pure: no sockets. raf_runtime: flags, logging, signals, time.
-add_library(raf_common src/json_file.cpp src/field.cpp src/rules.cpp src/teams.cpp
+add_library(raf_common src/json_file.cpp src/text_file.cpp src/field.cpp src/rules.cpp src/teams.cpp
                        src/time_source.cpp src/intrinsics.cpp src/camera_profiles.cpp)
 target_include_directories(raf_common PUBLIC include)
 target_link_libraries(raf_common PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE raf_warnings)

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "raf/text_file.hpp"
 #include "raf/time_source.hpp"
 
 namespace raf {
@@ -25,21 +26,6 @@ std::optional<std::string> z85_to_binary(const std::string& z85) {
   std::array<std::uint8_t, kBinaryKeyBytes> out{};
   if (zmq_z85_decode(out.data(), z85.c_str()) == nullptr) return std::nullopt;
   return std::string(reinterpret_cast<const char*>(out.data()), out.size());
-}
-
-std::string trim(const std::string& s) {
-  const auto first = s.find_first_not_of(" \t\r\n");
-  if (first == std::string::npos) return "";
-  const auto last = s.find_last_not_of(" \t\r\n");
-  return s.substr(first, last - first + 1);
-}
-
-Result<std::string> read_text(const std::filesystem::path& file) {
-  std::ifstream in(file);
-  if (!in) return make_error(file.string() + ": cannot open");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
 }
 
 // The id of a request that did not decode, when it has one, so the client
@@ -109,7 +95,7 @@ Status save_key_pair(const std::filesystem::path& file, const CurveKeyPair& keys
 }
 
 Result<CurveKeyPair> load_key_pair(const std::filesystem::path& file) {
-  auto text = read_text(file);
+  auto text = read_text_file(file);
   if (!text) return text.error();
   auto doc = proto::Json::parse(*text, nullptr, false);
   if (!doc.is_object() || !doc.contains("secret") || !doc["secret"].is_string()) {
@@ -127,7 +113,7 @@ Result<CurveKeyPair> load_key_pair(const std::filesystem::path& file) {
 }
 
 Result<std::vector<std::string>> load_public_keys(const std::filesystem::path& file) {
-  auto text = read_text(file);
+  auto text = read_text_file(file);
   if (!text) return text.error();
   auto doc = proto::Json::parse(*text, nullptr, false);
   if (doc.is_object()) {

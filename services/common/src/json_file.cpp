@@ -1,8 +1,8 @@
 #include "raf/json_file.hpp"
 
-#include <fstream>
 #include <limits>
-#include <sstream>
+
+#include "raf/text_file.hpp"
 
 namespace raf {
 
@@ -20,12 +20,10 @@ std::optional<std::int64_t> json_integer_in(const Json& value, std::int64_t lo, 
 }
 
 Result<Json> load_json_file(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) return make_error(path.string() + ": cannot open file", ErrorCode::NotFound);
-  std::stringstream buffer;
-  buffer << in.rdbuf();
+  auto text = read_text_file(path);
+  if (!text) return text.error();
   try {
-    return Json::parse(buffer.str());
+    return Json::parse(*text);
   } catch (const Json::parse_error& e) {
     return make_error(path.string() + ": not valid JSON: " + e.what(), ErrorCode::Invalid);
   }

@@ -8,6 +8,8 @@
 #include <sstream>
 #include <vector>
 
+#include "raf/text_file.hpp"
+
 namespace raf {
 
 namespace {
@@ -47,20 +49,6 @@ std::vector<std::uint8_t> signed_bytes(std::string_view domain, std::string_view
   return m;
 }
 
-Result<std::string> read_text(const std::filesystem::path& file) {
-  std::ifstream in(file);
-  if (!in) return make_error(file.string() + ": cannot open");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::string trim(const std::string& s) {
-  const auto first = s.find_first_not_of(" \t\r\n");
-  if (first == std::string::npos) return "";
-  return s.substr(first, s.find_last_not_of(" \t\r\n") - first + 1);
-}
-
 }  // namespace
 
 Result<SigningKey> make_signing_key() {
@@ -97,7 +85,7 @@ Status save_signing_key(const std::filesystem::path& pair_file,
 
 Result<SigningKey> load_signing_key(const std::filesystem::path& pair_file) {
   if (!sodium_ready()) return make_error("libsodium: initialisation failed");
-  auto text = read_text(pair_file);
+  auto text = read_text_file(pair_file);
   if (!text) return text.error();
   auto doc = nlohmann::json::parse(*text, nullptr, false);
   if (!doc.is_object() || !doc.contains("secret") || !doc["secret"].is_string())
@@ -113,7 +101,7 @@ Result<SigningKey> load_signing_key(const std::filesystem::path& pair_file) {
 }
 
 Result<VerifyKey> load_verify_key(const std::filesystem::path& file) {
-  auto text = read_text(file);
+  auto text = read_text_file(file);
   if (!text) return text.error();
   auto doc = nlohmann::json::parse(*text, nullptr, false);
   if (doc.is_object()) {
