@@ -214,6 +214,22 @@ std::optional<proto::CommandRequest> received(zmq::socket_t& router,
   return *decoded;
 }
 
+// Answers `request` as the service would: ok with `result`, or refused with `error`.
+bool reply_to(zmq::socket_t& router, const RouterRequest& from,
+              const proto::CommandRequest& request, const Json& result,
+              const std::optional<std::string>& error = std::nullopt) {
+  proto::CommandReply reply;
+  reply.seq = 1;
+  reply.stamp_ns = 1;
+  reply.id = request.id;
+  reply.ok = !error;
+  if (error)
+    reply.error = *error;
+  else
+    reply.result = result;
+  return send_router_reply(router, from, proto::encode(reply));
+}
+
 TEST_F(WebGatewayTest, CommandsAreForwardedOnlyWithTheOperatorToken) {
   start_gateway();
   const std::string score =
@@ -238,13 +254,7 @@ TEST_F(WebGatewayTest, CommandsAreForwardedOnlyWithTheOperatorToken) {
   EXPECT_EQ(got->command, "score");
   EXPECT_EQ(got->args["delta"], 1);
   EXPECT_EQ(got->args["reason"], "missed placement");
-  proto::CommandReply reply;
-  reply.seq = 1;
-  reply.stamp_ns = 1;
-  reply.id = got->id;
-  reply.ok = true;
-  reply.result = {{"score", 4}};
-  ASSERT_TRUE(send_router_reply(*referee_cmd_, from, proto::encode(reply)));
+  ASSERT_TRUE(reply_to(*referee_cmd_, from, *got, {{"score", 4}}));
   poster.join();
   ASSERT_TRUE(answer && *answer);
   EXPECT_EQ((*answer)->status, 200);
@@ -267,16 +277,11 @@ TEST_F(WebGatewayTest, StandingsComeFromTheRefereeAndThePageIsServed) {
   auto got = received(*referee_cmd_, 3s, &from);
   ASSERT_TRUE(got);
   EXPECT_EQ(got->command, "standings");
-  proto::CommandReply reply;
-  reply.seq = 1;
-  reply.stamp_ns = 1;
-  reply.id = got->id;
-  reply.ok = true;
-  reply.result = {
+  const Json standings = {
       {"rounds", {1, 2, 3}},
       {"overall", {{{"rank", 1}, {"team", "alpha"}, {"name", "Team Alpha"}, {"score", 9}}}},
       {"per_round", Json::array()}};
-  ASSERT_TRUE(send_router_reply(*referee_cmd_, from, proto::encode(reply)));
+  ASSERT_TRUE(reply_to(*referee_cmd_, from, *got, standings));
   getter.join();
   ASSERT_TRUE(answer && *answer);
   EXPECT_EQ((*answer)->status, 200);
@@ -304,13 +309,7 @@ TEST_F(WebGatewayTest, RunControlGoesToTheClockAndARefusalIsReported) {
   auto got = received(*clock_cmd_, 3s, &from);
   ASSERT_TRUE(got);
   EXPECT_EQ(got->command, "start_run");
-  proto::CommandReply reply;
-  reply.seq = 1;
-  reply.stamp_ns = 1;
-  reply.id = got->id;
-  reply.ok = false;
-  reply.error = "no trial running";
-  ASSERT_TRUE(send_router_reply(*clock_cmd_, from, proto::encode(reply)));
+  ASSERT_TRUE(reply_to(*clock_cmd_, from, *got, {}, "no trial running"));
   poster.join();
   ASSERT_TRUE(answer && *answer);
   EXPECT_EQ((*answer)->status, 409);
