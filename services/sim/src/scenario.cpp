@@ -121,6 +121,29 @@ void check_eye(const JsonReader& key, const cv::Vec3d& eye, const cv::Vec3d& tar
   if (cv::norm(target - eye) < 1) key.at("target_mm").fail("target equals the eye");
 }
 
+// Each keyframe of a list [{t_s, ...}], in time order, with its time.
+template <class Fn>
+void for_each_key(const JsonReader& path, Fn&& fn) {
+  if (path.size() == 0) path.fail("needs at least one keyframe");
+  double previous = -1;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const double t = path.at(i).number("t_s");
+    check_keyframe_time(path.at(i), t, previous);
+    fn(path.at(i), t);
+    previous = t;
+  }
+}
+
+// A part or robot keyframe list: "path": [{t_s, x_mm, y_mm, yaw_deg, ...}], or
+// the keys themselves on the object for something that does not move.
+template <class Fn>
+void for_each_keyframe(const JsonReader& obj, Fn&& fn) {
+  if (obj.has("path"))
+    for_each_key(obj.at("path"), fn);
+  else
+    fn(obj, 0.0);
+}
+
 Track<6> parse_camera_path(const JsonReader& root, const Context& ctx) {
   Track<6> track;
   auto add = [&](const JsonReader& key, double t_s) {
@@ -131,39 +154,11 @@ Track<6> parse_camera_path(const JsonReader& root, const Context& ctx) {
                           {eye[0], eye[1], eye[2], target[0], target[1], target[2]},
                           key.boolean_or("step", false)});
   };
-  if (root.has("camera_path")) {
-    JsonReader path = root.at("camera_path");
-    if (path.size() == 0) path.fail("needs at least one keyframe");
-    double previous = -1;
-    for (std::size_t i = 0; i < path.size(); ++i) {
-      const double t = path.at(i).number("t_s");
-      check_keyframe_time(path.at(i), t, previous);
-      add(path.at(i), t);
-      previous = t;
-    }
-  } else {
+  if (root.has("camera_path"))
+    for_each_key(root.at("camera_path"), add);
+  else
     add(root.at("camera"), 0);
-  }
   return track;
-}
-
-// A part or robot keyframe list: "path": [{t_s, x_mm, y_mm, yaw_deg, ...}], or
-// the keys themselves on the object for something that does not move.
-template <class Fn>
-void for_each_keyframe(const JsonReader& obj, Fn&& fn) {
-  if (!obj.has("path")) {
-    fn(obj, 0.0);
-    return;
-  }
-  JsonReader path = obj.at("path");
-  if (path.size() == 0) path.fail("needs at least one keyframe");
-  double previous = -1;
-  for (std::size_t i = 0; i < path.size(); ++i) {
-    const double t = path.at(i).number("t_s");
-    check_keyframe_time(path.at(i), t, previous);
-    fn(path.at(i), t);
-    previous = t;
-  }
 }
 
 std::string part_type(const JsonReader& r, const Context& ctx) {
