@@ -35,7 +35,7 @@ std::optional<Detections> detections_of(const json& line) {
     if (line["topic"] != "detections") return std::nullopt;
     msg = &line["msg"];
   }
-  auto decoded = raf::proto::decode<Detections>(msg->dump());
+  auto decoded = raf::proto::decode_document<Detections>(*msg);
   if (!decoded) return std::nullopt;
   return std::move(*decoded);
 }

@@ -86,26 +86,37 @@ concept ReadsOlderMajors = requires(Json doc) {
   { T::upgrade(doc, 1) } -> std::same_as<Json>;
 };
 
-// Parses and validates a document of T's schema. An older major that T still
+// Validates a parsed document of T's schema. An older major that T still
 // reads is validated against its own schema, then upgraded and validated
 // again as the current one, so both halves of the check are the schemas'.
 template <class T>
-raf::Result<Json> parse_current(std::string_view bytes, std::size_t max_bytes) {
+raf::Result<Json> current_document(Json doc) {
   if constexpr (ReadsOlderMajors<T>) {
-    auto doc = parse_bounded(bytes, max_bytes);
-    if (!doc) return doc.error();
-    const auto got = peek_schema(*doc);
+    const auto got = peek_schema(doc);
     if (got && got->name == T::kSchema.name && got->major >= T::kOldestReadableMajor &&
         got->major < T::kSchema.major) {
-      if (auto ok = validate(*doc, *got); !ok) return ok.error();
-      Json upgraded = T::upgrade(std::move(*doc), got->major);
+      if (auto ok = validate(doc, *got); !ok) return ok.error();
+      Json upgraded = T::upgrade(std::move(doc), got->major);
       if (auto ok = validate(upgraded, T::kSchema); !ok) return ok.error();
       return upgraded;
     }
-    if (auto ok = validate(*doc, T::kSchema); !ok) return ok.error();
-    return doc;
-  } else {
-    return parse_and_validate(bytes, T::kSchema, max_bytes);
+  }
+  if (auto ok = validate(doc, T::kSchema); !ok) return ok.error();
+  return doc;
+}
+
+// Typed decode of a document already parsed (e.g. a message inside a
+// recording's line), checked exactly as decode() checks bytes.
+template <class T>
+raf::Result<T> decode_document(Json doc) {
+  auto current = current_document<T>(std::move(doc));
+  if (!current) return current.error();
+  try {
+    T value = current->template get<T>();
+    if (auto kept = integers_kept(*current, Json(value)); !kept) return kept.error();
+    return value;
+  } catch (const Json::exception& e) {
+    return raf::make_error(std::string("(message): ") + e.what(), raf::ErrorCode::Invalid);
   }
 }
 
@@ -113,15 +124,9 @@ raf::Result<Json> parse_current(std::string_view bytes, std::size_t max_bytes) {
 // nlohmann from_json/to_json.
 template <class T>
 raf::Result<T> decode(std::string_view bytes, std::size_t max_bytes = kDefaultMaxBytes) {
-  auto doc = parse_current<T>(bytes, max_bytes);
+  auto doc = parse_bounded(bytes, max_bytes);
   if (!doc) return doc.error();
-  try {
-    T value = doc->template get<T>();
-    if (auto kept = integers_kept(*doc, Json(value)); !kept) return kept.error();
-    return value;
-  } catch (const Json::exception& e) {
-    return raf::make_error(std::string("(message): ") + e.what(), raf::ErrorCode::Invalid);
-  }
+  return decode_document<T>(std::move(*doc));
 }
 
 template <class T>
