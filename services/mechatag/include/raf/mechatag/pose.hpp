@@ -1,6 +1,7 @@
 // The marker's 6-DoF pose from its two circles (known radii and spacing):
-// Levenberg-Marquardt over (rvec, t) minimising the geometric distances of
-// the sub-pixel rim points to the rims predicted by the pose.
+// Levenberg-Marquardt over (rvec, t), with the analytic Jacobian, minimising
+// the Sampson (first-order geometric) distances of the sub-pixel rim points
+// to the rims predicted by the pose.
 //
 // Marker frame: origin on the top face half way between the hole centres, +x
 // from the small hole to the large one, +z into the part (away from a camera
