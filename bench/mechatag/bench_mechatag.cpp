@@ -336,11 +336,12 @@ void realism_report(const Realism& realism, std::ostream& md) {
 
 // Fills `md`; false when any reply was a wrong answer.
 bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::ostream& md) {
-  md << "\n## Development sample (independent ray-traced plates)\n\n"
-     << "Images: " << sample.images.size() << " in `" << sample.dir.filename().string()
-     << "` (POV-Ray 3.7, 8 cases x 4 poses, its own lens distortion and the calibration handed "
-        "over, `camera.yaml`), each clean and with the sample's noise model (Gaussian, variance "
-        "0.5 I + 3 grey levels^2, seeded per image). Scored as its README says: a hole is "
+  md << "\n## Ray-traced plates (`" << sample.name() << "`)\n\n"
+     << "Images: " << sample.images.size() << " in `" << sample.name() << "` ("
+     << (sample.title.empty() ? "" : "\"" + sample.title + "\", ") << sample.layout()
+     << ", with the folder's calibration, `camera.yaml`), each clean and with the development "
+        "sample's noise model (Gaussian, variance 0.5 I + 3 grey levels^2, seeded per image). "
+        "Scored as that sample's README says: a hole is "
         "recognised when reported with its role within 2 px of the truth; a found reply with a "
         "hole further off is a wrong answer.\n\n"
      << "| case | RR % clean | RR % noise | wrong clean / noise | centre err px clean (mean / "

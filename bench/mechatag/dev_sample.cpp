@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
+#include <map>
 #include <opencv2/core/persistence.hpp>
 
 #include "raf/json_file.hpp"
@@ -28,6 +30,20 @@ Result<Intrinsics> load_calibration(const std::filesystem::path& file) {
   } catch (const cv::Exception& e) {
     return make_error(file.string() + ": " + e.what());
   }
+}
+
+// The first non-empty line of a folder's README.md, its Markdown "#" marks
+// stripped; "" when there is none.
+std::string readme_title(const std::filesystem::path& readme) {
+  std::ifstream in(readme);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto first = line.find_first_not_of("# \t");
+    if (first == std::string::npos) continue;
+    const auto last = line.find_last_not_of(" \t\r");
+    return line.substr(first, last - first + 1);
+  }
+  return "";
 }
 
 }  // namespace
@@ -64,7 +80,23 @@ Result<DevSample> load(const std::filesystem::path& dir) {
     return make_error((dir / "truth.json").string() + ": " + e.what());
   }
   if (s.images.empty()) return make_error((dir / "truth.json").string() + ": no images");
+  s.title = readme_title(dir / "README.md");
   return s;
+}
+
+std::string DevSample::name() const {
+  return (dir.has_filename() ? dir : dir.parent_path()).filename().string();
+}
+
+std::string DevSample::layout() const {
+  std::map<std::string, int> per_case;
+  for (const auto& im : images) ++per_case[im.case_name];
+  int least = images.size(), most = 0;
+  for (const auto& [name, n] : per_case) least = std::min(least, n), most = std::max(most, n);
+  const std::string cases =
+      std::to_string(per_case.size()) + (per_case.size() == 1 ? " case" : " cases");
+  if (least == most) return cases + " x " + std::to_string(most) + (most == 1 ? " pose" : " poses");
+  return cases + ", " + std::to_string(least) + " to " + std::to_string(most) + " images each";
 }
 
 cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed) {

@@ -35,8 +35,13 @@ struct TruthImage {
 
 struct DevSample {
   std::filesystem::path dir;
+  std::string title;       // the folder's README.md first line (no "#"), "" without one
   Intrinsics calibration;  // camera.yaml, as handed to the detector
   std::vector<TruthImage> images;
+  // "8 cases x 4 poses" (or "3 cases, 2 to 5 images each"), from truth.json
+  std::string layout() const;
+  // The folder's own name (also when given with a trailing "/")
+  std::string name() const;
 };
 
 // The sample beside the checkout (CI clones the project with shared/ beside
