@@ -3,6 +3,7 @@ raf_test(test_mechatag_detector SOURCES test_detector.cpp LIBS raf_mechatag raf_
          LABELS unit TIMEOUT 180)
 raf_test(test_mechatag_service SOURCES test_service.cpp
          LIBS raf_mechatag_service raf_mechatag_client LABELS integration TIMEOUT 180)
+raf_test(test_mechatag_pose SOURCES test_pose.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
 raf_test(test_mechatag_codec SOURCES test_codec.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
 raf_test(test_mechatag_shutdown SOURCES test_shutdown.cpp LIBS raf_mechatag_client
          LABELS integration TIMEOUT 120)
@@ -36,3 +37,11 @@ endif()
 # The realism check: the simulator's hard plates against the development sample.
 raf_test(test_mechatag_realism SOURCES test_realism.cpp
          LIBS raf_sim_plate raf_mechatag_devsample LABELS unit TIMEOUT 300)
+
+# Our POV-Ray renders (services/sim/povray) in the test data path: a committed
+# set scored with committed tolerances, and two plates rendered at test time
+# (povray, about 8 s of CPU each: label povray, one label, as raf_test takes one).
+raf_test(test_mechatag_povray_set SOURCES test_povray_set.cpp
+         LIBS raf_mechatag raf_mechatag_devsample LABELS unit TIMEOUT 300)
+raf_test(test_mechatag_povray_render SOURCES test_povray_render.cpp
+         LIBS raf_mechatag raf_mechatag_devsample LABELS povray TIMEOUT 180)

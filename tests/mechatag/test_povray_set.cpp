@@ -1,0 +1,94 @@
+// The detector on our own POV-Ray renders (tests/mechatag/data/povray-seed11:
+// 8 cases x 4 poses, made by services/sim/povray, a second renderer beside
+// the plate simulator), clean and with the development sample's noise model,
+// scored against the render's truth. No wrong answer anywhere; per case the
+// recognition and the mean centre error are held to committed figures a
+// margin off the current ones.
+#include <gtest/gtest.h>
+
+#include <map>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+
+#include "dev_sample.hpp"
+#include "raf/mechatag/config.hpp"
+
+namespace {
+
+using namespace raf;
+
+struct Limits {
+  double min_rr;       // recognised holes / holes
+  double max_mean_px;  // mean centre error over the recognised holes
+};
+
+struct CaseLimits {
+  Limits clean, noise;
+};
+
+// The run these come from (bench_mechatag --dev on this folder), recognition
+// clean / noise and mean error clean / noise: PTNI 100 / 100 %, 0.160 / 0.196
+// px; PTI 100 / 100 %, 0.090 / 0.114; PBNI 75 / 25 %, 0.186 / 0.197; PBI 75 /
+// 75 %, 0.130 / 0.292; STNI 100 / 100 %, 0.087 / 0.120; STI 100 / 100 %,
+// 0.057 / 0.080; SBNI 100 / 75 %, 0.154 / 0.381; SBI 25 / 50 %, 0.058 /
+// 0.066. The floors are one hole (of 8) below; the ceilings about a quarter
+// above (1.25 x + 0.02 px, rounded up to 0.05). Every miss was a refusal.
+const std::map<std::string, CaseLimits> kLimits = {
+    {"PTNI", {{0.875, 0.25}, {0.875, 0.30}}}, {"PTI", {{0.875, 0.15}, {0.875, 0.20}}},
+    {"PBNI", {{0.625, 0.30}, {0.125, 0.30}}}, {"PBI", {{0.625, 0.20}, {0.625, 0.40}}},
+    {"STNI", {{0.875, 0.15}, {0.875, 0.20}}}, {"STI", {{0.875, 0.10}, {0.875, 0.15}}},
+    {"SBNI", {{0.875, 0.25}, {0.625, 0.50}}}, {"SBI", {{0.125, 0.10}, {0.375, 0.15}}},
+};
+
+std::filesystem::path set_dir() {
+  return std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" / "povray-seed11";
+}
+
+TEST(PovraySet, NoWrongAnswerAndTheCommittedRecognition) {
+  auto sample = mechatag::dev::load(set_dir());
+  ASSERT_TRUE(sample) << sample.error().message;
+  ASSERT_EQ(sample->images.size(), 32u);
+  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
+  ASSERT_TRUE(doc);
+  const auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
+  std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;
+  // One detector per case and noise setting, as the bench runs them (one
+  // camera per plate: the loop's threshold hint carries between poses).
+  std::map<std::string, std::unique_ptr<mechatag::Detector>> detectors;
+  for (std::size_t i = 0; i < sample->images.size(); ++i) {
+    const auto& t = sample->images[i];
+    const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(clean.empty()) << t.image;
+    for (int noisy = 0; noisy < 2; ++noisy) {
+      const cv::Mat img =
+          noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i)) : clean;
+      auto& d = detectors[t.case_name + (noisy ? "+noise" : "")];
+      if (!d) d = std::make_unique<mechatag::Detector>(config);
+      const auto r = d->detect(img, sample->calibration);
+      const auto s = mechatag::dev::score(r, t);
+      EXPECT_FALSE(s.wrong) << t.image << (noisy ? " (noise)" : "") << ": found with a hole "
+                            << s.max_error_px << " px off";
+      if (!r.found) {
+        EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
+      }
+      cases[t.case_name][noisy].add(s, t.image);
+    }
+  }
+  for (const auto& [name, limits] : kLimits) {
+    ASSERT_TRUE(cases.count(name)) << name;
+    for (int noisy = 0; noisy < 2; ++noisy) {
+      const auto& c = cases[name][noisy];
+      const Limits& l = noisy ? limits.noise : limits.clean;
+      const char* what = noisy ? " (noise)" : " (clean)";
+      EXPECT_GE(c.rr(), l.min_rr) << name << what;
+      if (!c.errors_px.empty()) {
+        EXPECT_LE(c.mean_error_px(), l.max_mean_px) << name << what;
+      }
+    }
+    std::printf("%-5s RR clean %.1f%% noise %.1f%%, mean err clean %.3f noise %.3f px\n",
+                name.c_str(), 100 * cases[name][0].rr(), 100 * cases[name][1].rr(),
+                cases[name][0].mean_error_px(), cases[name][1].mean_error_px());
+  }
+}
+
+}  // namespace
