@@ -91,7 +91,7 @@ std::string DevSample::name() const {
 std::string DevSample::layout() const {
   std::map<std::string, int> per_case;
   for (const auto& im : images) ++per_case[im.case_name];
-  int least = images.size(), most = 0;
+  int least = static_cast<int>(images.size()), most = 0;
   for (const auto& [name, n] : per_case) least = std::min(least, n), most = std::max(most, n);
   const std::string cases =
       std::to_string(per_case.size()) + (per_case.size() == 1 ? " case" : " cases");
