@@ -32,6 +32,14 @@ TEST(PovrayRender, FreshRendersAreAnsweredRightOrRefused) {
   const auto out = std::filesystem::path(RAF_BINARY_DIR) / "tests" / "mechatag" /
                    ("povray-render-" + std::to_string(::getpid()));
   std::filesystem::remove_all(out);
+  // The renders go when the test ends, also when an assertion ends it early.
+  struct RemoveWhenDone {
+    std::filesystem::path dir;
+    ~RemoveWhenDone() {
+      std::error_code ec;
+      std::filesystem::remove_all(dir, ec);
+    }
+  } cleanup{out};
   const int seed = render_seed();
   // Debian's interpreter: its python3-numpy and python3-pil (scripts/setup).
   const std::string cmd = "/usr/bin/python3 " + std::string(RAF_SOURCE_DIR) +
