@@ -8,7 +8,6 @@
 // a broken scene, lens or truth shows there as a refusal or pixels of error.
 #include <gtest/gtest.h>
 
-#include <unistd.h>
 #include <cstdlib>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
@@ -16,6 +15,7 @@
 
 #include "dev_sample.hpp"
 #include "raf/mechatag/config.hpp"
+#include "raf/test/temp_dir.hpp"
 
 namespace {
 
@@ -29,17 +29,9 @@ int render_seed() {
 }
 
 TEST(PovrayRender, FreshRendersAreAnsweredRightOrRefused) {
-  const auto out = std::filesystem::path(RAF_BINARY_DIR) / "tests" / "mechatag" /
-                   ("povray-render-" + std::to_string(::getpid()));
-  std::filesystem::remove_all(out);
   // The renders go when the test ends, also when an assertion ends it early.
-  struct RemoveWhenDone {
-    std::filesystem::path dir;
-    ~RemoveWhenDone() {
-      std::error_code ec;
-      std::filesystem::remove_all(dir, ec);
-    }
-  } cleanup{out};
+  const raf::test::TempDir dir("povray-render");
+  const auto out = dir / "set";
   const int seed = render_seed();
   // Debian's interpreter: its python3-numpy and python3-pil (scripts/setup).
   const std::string cmd = "/usr/bin/python3 " + std::string(RAF_SOURCE_DIR) +
@@ -79,7 +71,6 @@ TEST(PovrayRender, FreshRendersAreAnsweredRightOrRefused) {
                   s.max_error_px, r.found ? "" : ": ", r.failure.c_str());
     }
   }
-  std::filesystem::remove_all(out);
 }
 
 }  // namespace
