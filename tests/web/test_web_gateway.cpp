@@ -158,7 +158,9 @@ TEST_F(WebGatewayTest, CameraPoseAndReprojectionErrorReachTheSnapshot) {
   EXPECT_NEAR(cam["position_mm"][0].get<double>(), -850, 1e-9);
   // Looking straight down.
   EXPECT_NEAR(cam["view_dir"][2].get<double>(), -1.0, 1e-6);
-  EXPECT_NEAR(cam["parts"][0]["x"].get<double>(), -300, 1e-9);
+  // The page's keys say their units, as the wire's do.
+  EXPECT_NEAR(cam["parts"][0]["x_mm"].get<double>(), -300, 1e-9);
+  EXPECT_FALSE(cam["parts"][0].contains("x"));
 }
 
 TEST_F(WebGatewayTest, LateJoinerGetsTheWholeStateFirst) {

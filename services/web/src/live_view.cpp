@@ -61,10 +61,10 @@ Json camera_json(const proto::Detections& d) {
   Json parts = Json::array();
   for (const auto& p : d.parts)
     parts.push_back({{"id", p.id},
-                     {"x", p.x_mm},
-                     {"y", p.y_mm},
+                     {"x_mm", p.x_mm},
+                     {"y_mm", p.y_mm},
                      {"yaw_deg", p.yaw_deg},
-                     {"state", p.smoothing}});
+                     {"smoothing", p.smoothing}});
   Json cam = {{"camera_id", d.camera_id},
               {"frame", d.frame},
               {"t_capture_ns", d.t_capture_ns},

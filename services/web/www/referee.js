@@ -70,7 +70,7 @@ function partPositions(state) {
   const camFresh = state.camera && performance.now() - (state.received.camera || 0) < CAMERA_FRESH_MS;
   if (camFresh) {
     for (const p of state.camera.parts || []) {
-      if (p.state !== 'invalid') pos.set(p.id, { x: p.x, y: p.y, yaw: p.yaw_deg || 0 });
+      if (p.smoothing !== 'invalid') pos.set(p.id, { x: p.x_mm, y: p.y_mm, yaw: p.yaw_deg || 0 });
     }
   }
   return pos;
