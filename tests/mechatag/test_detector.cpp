@@ -261,6 +261,57 @@ TEST(Detector, RefusesWhatTheChecksDoNotConfirm) {
   EXPECT_NE(r.failure.find("min_confidence"), std::string::npos) << r.failure;
 }
 
+// The marker (a faint small disc, a dark large one) among dark 5 mm discs
+// placed where the votes pair each with the large hole (their spacing fits
+// their sizes): every voted pair is refused, and the faint small hole gets no
+// votes. The large hole's rim passes its own checks in those refused pairs:
+// its partner, searched from the marker's geometry round that rim, is the
+// small hole. Without that search: not found.
+cv::Mat marker_among_distractors() {
+  cv::Mat img(1200, 1920, CV_8U, cv::Scalar(240));
+  const double px_per_mm = 2048.0 / 150, shift = 16;
+  auto disc = [&](cv::Point2d at_mm, double d_mm, int grey) {
+    const cv::Point c(static_cast<int>((959.5 + at_mm.x * px_per_mm) * shift),
+                      static_cast<int>((599.5 + at_mm.y * px_per_mm) * shift));
+    cv::circle(img, c, static_cast<int>(d_mm / 2 * px_per_mm * shift), cv::Scalar(grey), -1,
+               cv::LINE_AA, 4);
+  };
+  const cv::Point2d large_at(7.5, 0);
+  disc({-7.5, 0}, 8, 200);
+  disc(large_at, 10, 40);
+  // A pair's spacing is 15 mm / 4.5 mm per summed radius: 12.5 mm for 5 + 10 mm.
+  for (const double deg : {0.0, 70.0, -70.0})
+    disc(large_at + 12.5 * cv::Point2d(std::cos(deg * CV_PI / 180), std::sin(deg * CV_PI / 180)), 5,
+         40);
+  cv::GaussianBlur(img, img, cv::Size(0, 0), 0.8);
+  return img;
+}
+
+TEST(Detector, PartnerOfACleanRimInRefusedPairs) {
+  Fixture f;
+  const auto k = f.intrinsics();
+  // Neither the contour loop (its thresholds stop below the faint disc's
+  // 200 grey, no local contrast) nor the votes (Canny's threshold above its
+  // edge, not the dark discs') see the faint disc: only the search does.
+  f.config.detector.local_contrast = false;
+  f.config.detector.threshold_max = 180;
+  f.config.detector.hough_canny = 300;
+  const cv::Mat img = marker_among_distractors();
+  const auto r = mechatag::Detector(f.config).detect(img, k);
+  ASSERT_TRUE(r.found) << r.failure;
+  EXPECT_EQ(r.seed, "anchor partner");
+  const double px_per_mm = 2048.0 / 150;
+  for (int h = 0; h < 2; ++h) {
+    const cv::Point2d truth(959.5 + (h == 0 ? -7.5 : 7.5) * px_per_mm, 599.5);
+    EXPECT_LT(cv::norm(r.holes[h].center_px - truth), 0.3) << r.holes[h].role;
+  }
+  auto without = f.config;
+  without.detector.anchor_partners = false;
+  const auto refused = mechatag::Detector(without).detect(img, k);
+  EXPECT_FALSE(refused.found);
+  EXPECT_FALSE(refused.failure.empty());
+}
+
 TEST(DetectorConfig, OverridesAreCheckedAndNamed) {
   Fixture f;
   auto ok = mechatag::apply_detector_overrides(f.config.detector, {{"threshold_step", 20}});

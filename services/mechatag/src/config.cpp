@@ -89,6 +89,7 @@ const std::map<std::string, ParamField>& param_fields() {
       {"hough_canny", field<double>(&P::hough_canny, pos)},
       {"hough_votes", field<double>(&P::hough_votes, pos)},
       {"partner_seeds", field<bool>(&P::partner_seeds, [](bool) { return true; })},
+      {"anchor_partners", field<bool>(&P::anchor_partners, [](bool) { return true; })},
       {"max_seed_pairs", field<int>(&P::max_seed_pairs, [](int v) { return v >= 0 && v <= 32; })},
       {"min_distance_mm", field<double>(&P::min_distance_mm, pos)},
       {"max_distance_mm", field<double>(&P::max_distance_mm, pos)},

@@ -152,6 +152,11 @@ LoopOutcome closed_loop(const cv::Mat& coarse, double scale, const MarkerSpec& m
 
 constexpr int kNoLoopHint = std::numeric_limits<int>::min();
 
+// Holes kept as anchors for the partner search: the first clean rims of
+// refused pairs (the marker has two holes; a third is a spare for a texture
+// circle that happened to refine cleanly).
+constexpr std::size_t kMaxAnchors = 3;
+
 // The paper's loop on the image, and on its CLAHE image when that finds
 // nothing. Frames from one camera change little: the loop (plain or CLAHE)
 // and threshold that succeeded last are tried first, one iteration instead of
@@ -634,15 +639,24 @@ double sample_at(const cv::Mat& f32, double x, double y) {
 }
 
 // A circle's edge contrast: the mean over its circumference of the grey one
-// pixel outside less one pixel inside (signed: a hole in a face is darker).
+// pixel outside less one pixel inside (signed: a hole in a face is darker),
+// each point's clipped to twice the median magnitude round the circle. A
+// hole's rim has its contrast round most of its circumference, while a
+// circle that only crosses another hole's dark disc has it on a short arc;
+// clipped, that arc cannot outweigh a faint rim all round.
 double ring_contrast(const cv::Mat& f32, cv::Point2d c, double r) {
   constexpr int kPoints = 64;
-  double sum = 0;
+  std::array<double, kPoints> v{}, magnitude{};
   for (int k = 0; k < kPoints; ++k) {
     const double t = 2 * CV_PI * k / kPoints, cx = std::cos(t), cy = std::sin(t);
-    sum += sample_at(f32, c.x + (r + 1) * cx, c.y + (r + 1) * cy) -
+    v[k] = sample_at(f32, c.x + (r + 1) * cx, c.y + (r + 1) * cy) -
            sample_at(f32, c.x + (r - 1) * cx, c.y + (r - 1) * cy);
+    magnitude[k] = std::abs(v[k]);
   }
+  std::nth_element(magnitude.begin(), magnitude.begin() + kPoints / 2, magnitude.end());
+  const double clip = 2 * magnitude[kPoints / 2];
+  double sum = 0;
+  for (const double x : v) sum += std::clamp(x, -clip, clip);
   return sum / kPoints;
 }
 
@@ -652,20 +666,15 @@ double ring_contrast(const cv::Mat& f32, cv::Point2d c, double r) {
 // in some direction. The direction (and, for tilt, a spacing a little short)
 // whose circle has the found hole's edge contrast most strongly is the
 // partner's seed; the checks on the refined rims decide whether it is one.
-std::vector<SeedPair> partner_seeds(const cv::Mat& blurred, const std::vector<cv::Vec3f>& circles,
-                                    double scale, const MarkerSpec& marker,
-                                    const DetectorParams& p) {
-  cv::Mat f;
-  blurred.convertTo(f, CV_32F);
+std::vector<SeedPair> partners_of(const cv::Mat& f, cv::Point2d c, double r, double scale,
+                                  const MarkerSpec& marker, const DetectorParams& p) {
   const double ratio = marker.large().diameter_mm / marker.small().diameter_mm;
   const double per_radius =
       2 * marker.spacing_mm / (marker.small().diameter_mm + marker.large().diameter_mm);
   const double half = (scale - 1) / 2;
   const double cos_tilt = std::cos(p.max_tilt_deg * CV_PI / 180);
   std::vector<SeedPair> out;
-  for (std::size_t i = 0; i < std::min<std::size_t>(1, circles.size()); ++i) {
-    const cv::Point2d c(circles[i][0], circles[i][1]);
-    const double r = circles[i][2];
+  {
     const double own = ring_contrast(f, c, r);
     for (const double partner_scale : {ratio, 1 / ratio}) {
       const double rp = r * partner_scale;
@@ -690,6 +699,30 @@ std::vector<SeedPair> partner_seeds(const cv::Mat& blurred, const std::vector<cv
     }
   }
   return out;
+}
+
+// The strongest voted circle's partners (reduced image coordinates).
+std::vector<SeedPair> partner_seeds(const cv::Mat& blurred, const std::vector<cv::Vec3f>& circles,
+                                    double scale, const MarkerSpec& marker,
+                                    const DetectorParams& p) {
+  if (circles.empty()) return {};
+  cv::Mat f;
+  blurred.convertTo(f, CV_32F);
+  return partners_of(f, {circles[0][0], circles[0][1]}, circles[0][2], scale, marker, p);
+}
+
+// The partners of a hole whose refined rim passed its own checks in a pair
+// that was refused (the votes paired it with a circle of the face's texture
+// or of the plate's edge, or both seeds of a pair refined onto it): the same
+// search round its refined rim (full-resolution ellipse).
+std::vector<SeedPair> partners_of_rim(const cv::Mat& coarse, const EllipseParams& rim, double scale,
+                                      const MarkerSpec& marker, const DetectorParams& p) {
+  cv::Mat blurred, f;
+  cv::GaussianBlur(coarse, blurred, cv::Size(0, 0), 1.0);
+  blurred.convertTo(f, CV_32F);
+  const double half = (scale - 1) / 2;
+  const cv::Point2d c((rim.center.x - half) / scale, (rim.center.y - half) / scale);
+  return partners_of(f, c, std::sqrt(rim.a * rim.b) / scale, scale, marker, p);
 }
 
 // Circles on the reduced image (cv::HoughCircles: gradient voting, either
@@ -1267,11 +1300,26 @@ DetectionResult Detector::detect(const cv::Mat& image,
   DetectorParams smoother = p;
   smoother.rim_tangential_sigma_px *= p.rim_low_contrast_factor;
   const DetectorParams& smooth = smoother;
+  // Holes whose rims passed their own checks in a refused pair: their
+  // partners are searched from the marker's geometry when every seed fails.
+  std::vector<RefinedHole> anchors;
+  auto note_anchors = [&](const std::optional<std::array<RefinedHole, 2>>& holes) {
+    if (!holes || !p.anchor_partners) return;
+    for (const RefinedHole& h : *holes) {
+      const HoleDetection& d = h.detection;
+      if (d.coverage < p.min_rim_coverage || d.fit_rms_px > p.max_rim_rms_px) continue;
+      const bool known = std::any_of(anchors.begin(), anchors.end(), [&](const RefinedHole& a) {
+        return cv::norm(a.detection.ellipse.center - d.ellipse.center) < d.ellipse.b / 2;
+      });
+      if (!known && anchors.size() < kMaxAnchors) anchors.push_back(h);
+    }
+  };
   auto on_rays = [&](const SeedPair& s, const char* seed) {
     for (const DetectorParams* q : {&p, &smooth}) {
       const auto t_rays = Clock::now();
       auto holes =
           ordered(refine_hole_on_rays(gray, s.small, *q), refine_hole_on_rays(gray, s.large, *q));
+      note_anchors(holes);
       // Faint holes were smoothed that much already: the retry would find
       // the same rims.
       const bool smoothed_enough =
@@ -1292,6 +1340,26 @@ DetectionResult Detector::detect(const cv::Mat& image,
     r.times.loop_ms += ms_since(t_vote);
     for (const auto& s : seeds)
       if (on_rays(s, "circles")) return true;
+    return false;
+  };
+  // Every seed failed: each anchor with the partners the geometry places
+  // round it (the anchor's rim as refined; the partner's along rays).
+  auto on_anchors_partners = [&] {
+    for (std::size_t i = 0; i < anchors.size(); ++i) {
+      const RefinedHole anchor = anchors[i];  // the list grows while we try
+      const EllipseParams& e = anchor.detection.ellipse;
+      for (const SeedPair& s : partners_of_rim(coarse, e, scale, config_.marker, p)) {
+        const EllipseParams& partner =
+            cv::norm(s.small.center - e.center) < cv::norm(s.large.center - e.center) ? s.large
+                                                                                      : s.small;
+        const auto t_rays = Clock::now();
+        auto refined = refine_hole_on_rays(gray, partner, p);
+        // A partner refined onto the anchor itself is no pair.
+        if (refined && cv::norm(refined->detection.ellipse.center - e.center) < e.b) continue;
+        if (consider(ordered(anchor, std::move(refined)), ms_since(t_rays), "anchor partner"))
+          return true;
+      }
+    }
     return false;
   };
   // Frames from one camera change little: when the circles found the marker
@@ -1322,11 +1390,11 @@ DetectionResult Detector::detect(const cv::Mat& image,
     if (p.contour_rims && on_contours()) return done(r);
     if (!p.rays_first && p.circle_seeds && on_rays(from_loop, "loop rays")) return done(r);
   }
-  if (!p.circle_seeds || circles_tried) return done(r);
-  if (on_circles()) {
+  if (p.circle_seeds && !circles_tried && on_circles()) {
     circles_first_->store(true, std::memory_order_relaxed);
     return done(r);
   }
+  if (p.circle_seeds) on_anchors_partners();
   return done(r);
 }
 

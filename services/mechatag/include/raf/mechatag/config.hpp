@@ -90,6 +90,10 @@ struct DetectorParams {
   // (either role) placed by the marker's geometry (the other hole's size at the
   // spacing, the direction where that circle's edge is strongest).
   bool partner_seeds = true;
+  // When every seed pair is refused, the holes whose rims passed their own
+  // checks in those pairs (the votes paired them with a texture's or the
+  // plate edge's circle) are searched for partners the same way.
+  bool anchor_partners = true;
   double min_distance_mm = 100;  // working range: seeds' radii and the pose's check
   double max_distance_mm = 300;
   double max_tilt_deg = 30;
