@@ -1303,23 +1303,24 @@ DetectionResult Detector::detect(const cv::Mat& image,
   // Holes whose rims passed their own checks in a refused pair: their
   // partners are searched from the marker's geometry when every seed fails.
   std::vector<RefinedHole> anchors;
-  auto note_anchors = [&](const std::optional<std::array<RefinedHole, 2>>& holes) {
-    if (!holes || !p.anchor_partners) return;
-    for (const RefinedHole& h : *holes) {
-      const HoleDetection& d = h.detection;
-      if (d.coverage < p.min_rim_coverage || d.fit_rms_px > p.max_rim_rms_px) continue;
-      const bool known = std::any_of(anchors.begin(), anchors.end(), [&](const RefinedHole& a) {
-        return cv::norm(a.detection.ellipse.center - d.ellipse.center) < d.ellipse.b / 2;
-      });
-      if (!known && anchors.size() < kMaxAnchors) anchors.push_back(h);
-    }
+  auto note_anchor = [&](const std::optional<RefinedHole>& h) {
+    if (!h || !p.anchor_partners || anchors.size() >= kMaxAnchors) return;
+    const HoleDetection& d = h->detection;
+    if (d.coverage < p.min_rim_coverage || d.fit_rms_px > p.max_rim_rms_px) return;
+    const bool known = std::any_of(anchors.begin(), anchors.end(), [&](const RefinedHole& a) {
+      return cv::norm(a.detection.ellipse.center - d.ellipse.center) < d.ellipse.b / 2;
+    });
+    if (!known) anchors.push_back(*h);
   };
   auto on_rays = [&](const SeedPair& s, const char* seed) {
     for (const DetectorParams* q : {&p, &smooth}) {
       const auto t_rays = Clock::now();
-      auto holes =
-          ordered(refine_hole_on_rays(gray, s.small, *q), refine_hole_on_rays(gray, s.large, *q));
-      note_anchors(holes);
+      auto small = refine_hole_on_rays(gray, s.small, *q);
+      auto large = refine_hole_on_rays(gray, s.large, *q);
+      // A clean rim is an anchor even when its partner's refinement failed.
+      note_anchor(small);
+      note_anchor(large);
+      auto holes = ordered(std::move(small), std::move(large));
       // Faint holes were smoothed that much already: the retry would find
       // the same rims.
       const bool smoothed_enough =
