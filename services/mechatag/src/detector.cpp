@@ -1347,7 +1347,7 @@ DetectionResult Detector::detect(const cv::Mat& image,
   // round it (the anchor's rim as refined; the partner's along rays).
   auto on_anchors_partners = [&] {
     for (std::size_t i = 0; i < anchors.size(); ++i) {
-      const RefinedHole anchor = anchors[i];  // the list grows while we try
+      const RefinedHole& anchor = anchors[i];
       const EllipseParams& e = anchor.detection.ellipse;
       for (const SeedPair& s : partners_of_rim(coarse, e, scale, config_.marker, p)) {
         const EllipseParams& partner =
