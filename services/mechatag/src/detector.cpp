@@ -153,9 +153,9 @@ LoopOutcome closed_loop(const cv::Mat& coarse, double scale, const MarkerSpec& m
 constexpr int kNoLoopHint = std::numeric_limits<int>::min();
 
 // Holes kept as anchors for the partner search: the first clean rims of
-// refused pairs (the marker has two holes; a third is a spare for a texture
-// circle that happened to refine cleanly).
-constexpr std::size_t kMaxAnchors = 3;
+// refused pairs (the marker has two holes; each more anchor costs its
+// partners' rims and poses on a frame that is likely not found).
+constexpr std::size_t kMaxAnchors = 2;
 
 // The paper's loop on the image, and on its CLAHE image when that finds
 // nothing. Frames from one camera change little: the loop (plain or CLAHE)
