@@ -9,15 +9,9 @@
 #include <random>
 #include <set>
 
-#include "engine_env.hpp"
-#include "raf/proto/clock.hpp"
-#include "raf/proto/referee.hpp"
+#include "inprocess_referee.hpp"
 #include "raf/referee/replay.hpp"
-#include "raf/referee/service.hpp"
-#include "raf/time_source.hpp"
-#include "raf/zmq_util.hpp"
 #include "scenario.hpp"
-#include "temp_journal.hpp"
 
 namespace raf::referee {
 namespace {
@@ -26,61 +20,20 @@ using namespace std::chrono_literals;
 constexpr double kDelay = 2.0;
 constexpr std::int64_t kMs = 1'000'000;
 
-class TwoCameraReferee : public ::testing::Test {
+class TwoCameraReferee : public test::InProcessRefereeFixture {
  protected:
+  TwoCameraReferee() : InProcessRefereeFixture("raf-fusion-inproc", kDelay) {}
+
   void SetUp() override {
     for (const char* id : {"camA", "camB"}) {
-      auto& pub = cameras_[id];
-      pub = make_socket(zmq_, zmq::socket_type::xpub, ZmqSettings{});
-      pub.bind(std::string("inproc://") + id);
+      cameras_[id] = bind_input(id);
       options_.cameras_connect.push_back(std::string("inproc://") + id);
     }
-    clock_ = make_socket(zmq_, zmq::socket_type::xpub, ZmqSettings{});
-    clock_.bind("inproc://clock");
     options_.detections_connect = "inproc://unused";
-    options_.clock_connect = "inproc://clock";
-    options_.pub_bind = "inproc://referee";
-    options_.cmd_bind = "inproc://referee-cmd";
-    options_.journal = journal_.file;
-    auto service = RefereeService::open(options_, env_.field, env_.rules, zmq_, time_);
-    ASSERT_TRUE(service) << service.error().message;
-    service_ = std::move(*service);
-    states_ = make_socket(zmq_, zmq::socket_type::sub, ZmqSettings{});
-    states_.set(zmq::sockopt::subscribe, proto::RefereeState::kTopic);
-    states_.set(zmq::sockopt::rcvtimeo, 2000);
-    states_.connect("inproc://referee");
-    std::vector<zmq::socket_t*> pubs{&clock_, &cameras_["camA"], &cameras_["camB"]};
-    for (zmq::socket_t* pub : pubs) {
-      pub->set(zmq::sockopt::rcvtimeo, 2000);
-      zmq::message_t subscription;
-      ASSERT_TRUE(pub->recv(subscription)) << "the referee never subscribed";
-    }
+    open_referee({&cameras_["camA"], &cameras_["camB"]});
   }
 
-  void send_clock(proto::ClockRun m) {
-    m.seq = ++clock_seq_;
-    m.mono_ns = time_.mono_ns();
-    m.stamp_ns = time_.wall_ns();
-    send_topic_message(clock_, proto::ClockRun::kTopic, proto::encode(m));
-    service_->poll_once(100ms);
-  }
-
-  void send_frame(const proto::Detections& d) {
-    send_topic_message(cameras_.at(d.camera_id), proto::Detections::kTopic, proto::encode(d));
-    service_->poll_once(100ms);
-  }
-
-  proto::RefereeState last_state() {
-    std::optional<proto::RefereeState> last;
-    for (;;) {
-      auto got = recv_topic_message(states_, last ? 0ms : 2000ms);
-      if (got.status != RecvStatus::Ok) break;
-      auto s = proto::decode<proto::RefereeState>(got.message.body);
-      if (s) last = *s;
-    }
-    EXPECT_TRUE(last) << "no referee.state";
-    return last.value_or(proto::RefereeState{});
-  }
+  void send_frame(const proto::Detections& d) { send_detections(cameras_.at(d.camera_id), d); }
 
   void start_round3_run() {
     auto draw = parse_parts_spec(raf::test::kRound3Parts);
@@ -98,15 +51,7 @@ class TwoCameraReferee : public ::testing::Test {
     ASSERT_TRUE(service_->state().run_active);
   }
 
-  zmq::context_t zmq_;
-  ManualTime time_;
-  test::TempJournal journal_{"raf-fusion-inproc"};
-  raf::test::EngineEnv env_{kDelay};
-  ServiceOptions options_;
   std::map<std::string, zmq::socket_t> cameras_;
-  zmq::socket_t clock_, states_;
-  std::unique_ptr<RefereeService> service_;
-  std::uint64_t clock_seq_ = 0;
 };
 
 // One camera's view of a script frame: its id, its own noise and phase, the

@@ -1,20 +1,14 @@
-// The referee service driven in-process: its real sockets on inproc://, a
-// ManualTime for its clock, and the test turning its loop one step at a
-// time. Nothing sleeps: each step waits on a message or returns at once.
+// The referee service driven in-process (inprocess_referee.hpp): its real
+// sockets on inproc://, a ManualTime for its clock, and the test turning
+// its loop one step at a time. Nothing sleeps.
 #include <gtest/gtest.h>
 
 #include <filesystem>
 
-#include "engine_env.hpp"
-#include "raf/proto/clock.hpp"
-#include "raf/proto/referee.hpp"
+#include "inprocess_referee.hpp"
 #include "raf/referee/journal.hpp"
 #include "raf/referee/replay.hpp"
-#include "raf/referee/service.hpp"
-#include "raf/time_source.hpp"
-#include "raf/zmq_util.hpp"
 #include "scenario.hpp"
-#include "temp_journal.hpp"
 
 namespace raf::referee {
 namespace {
@@ -23,71 +17,20 @@ using namespace std::chrono_literals;
 constexpr double kDelay = 2.0;
 constexpr std::int64_t kMs = 1'000'000;
 
-class InProcessReferee : public ::testing::Test {
+class InProcessReferee : public test::InProcessRefereeFixture {
  protected:
-  void SetUp() override {
-    // The inputs' publishers are XPUBs: the test waits for the referee's
-    // subscription instead of guessing how long it takes.
-    detections_ = make_socket(zmq_, zmq::socket_type::xpub, ZmqSettings{});
-    detections_.bind("inproc://detections");
-    clock_ = make_socket(zmq_, zmq::socket_type::xpub, ZmqSettings{});
-    clock_.bind("inproc://clock");
-    options_.detections_connect = "inproc://detections";
-    options_.clock_connect = "inproc://clock";
-    options_.pub_bind = "inproc://referee";
-    options_.cmd_bind = "inproc://referee-cmd";
-    options_.journal = journal_.file;
-    auto service = RefereeService::open(options_, env_.field, env_.rules, zmq_, time_);
-    ASSERT_TRUE(service) << service.error().message;
-    service_ = std::move(*service);
-    states_ = make_socket(zmq_, zmq::socket_type::sub, ZmqSettings{});
-    states_.set(zmq::sockopt::subscribe, proto::RefereeState::kTopic);
-    states_.set(zmq::sockopt::rcvtimeo, 2000);
-    states_.connect("inproc://referee");
-    for (zmq::socket_t* pub : {&detections_, &clock_}) {
-      pub->set(zmq::sockopt::rcvtimeo, 2000);
-      zmq::message_t subscription;
-      ASSERT_TRUE(pub->recv(subscription)) << "the referee never subscribed";
-    }
-  }
+  InProcessReferee() : InProcessRefereeFixture("raf-referee-inproc", kDelay) {}
 
-  // The clock's message at the referee's current time (its own time base
-  // is the ManualTime's steady time here: one host).
-  void send_clock(proto::ClockRun m) {
-    m.seq = ++clock_seq_;
-    m.mono_ns = time_.mono_ns();
-    m.stamp_ns = time_.wall_ns();
-    send_topic_message(clock_, proto::ClockRun::kTopic, proto::encode(m));
-    service_->poll_once(100ms);
+  void SetUp() override {
+    detections_ = bind_input("detections");
+    options_.detections_connect = "inproc://detections";
+    open_referee({&detections_});
   }
 
   // One camera frame, received as it is captured.
-  void send_frame(proto::Detections d) {
-    send_topic_message(detections_, proto::Detections::kTopic, proto::encode(d));
-    service_->poll_once(100ms);
-  }
+  void send_frame(const proto::Detections& d) { send_detections(detections_, d); }
 
-  // The latest referee.state published (waits for at least one).
-  proto::RefereeState last_state() {
-    std::optional<proto::RefereeState> last;
-    for (;;) {
-      auto got = recv_topic_message(states_, last ? 0ms : 2000ms);
-      if (got.status != RecvStatus::Ok) break;
-      auto s = proto::decode<proto::RefereeState>(got.message.body);
-      if (s) last = *s;
-    }
-    EXPECT_TRUE(last) << "no referee.state";
-    return last.value_or(proto::RefereeState{});
-  }
-
-  zmq::context_t zmq_;
-  ManualTime time_;
-  test::TempJournal journal_{"raf-referee-inproc"};
-  raf::test::EngineEnv env_{kDelay};
-  ServiceOptions options_;
-  zmq::socket_t detections_, clock_, states_;
-  std::unique_ptr<RefereeService> service_;
-  std::uint64_t clock_seq_ = 0;
+  zmq::socket_t detections_;
 };
 
 TEST_F(InProcessReferee, TheRound3RunScores8FromItsSocketsWithNoSleep) {
