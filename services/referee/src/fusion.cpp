@@ -51,26 +51,40 @@ const char* to_string(Tracking tracking) {
   return tracking == Tracking::Kalman ? "kalman" : "camera";
 }
 
+double centre_sigma_px(const PoseFit& fit, const FusionSettings& s) {
+  if (!fit.reprojection_error_px) return s.pixel_sigma_px;
+  // The RMS is of each corner's 2-D residual: per axis 1/sqrt(2) of it. A
+  // frame that does not say how many markers it used had at least the 4
+  // a pose needs.
+  constexpr int kMinMarkers = 4, kPoseParameters = 6;
+  const double corners = 4.0 * std::max(fit.markers_used, kMinMarkers);
+  const double residuals = 2 * corners;
+  const double corner = std::max(*fit.reprojection_error_px / std::sqrt(2.0) *
+                                     std::sqrt(residuals / (residuals - kPoseParameters)),
+                                 s.min_corner_sigma_px);
+  const double centre2 = corner * corner / 4;
+  const double pose2 = corner * corner * kPoseParameters / residuals;
+  return std::sqrt(centre2 + pose2);
+}
+
 // Across the line of sight a pixel spans mm_per_px; along it (on the floor
-// plane, seen at angle theta from the vertical) 1/cos(theta) more, and the
-// part's height error h shifts it by h tan(theta).
+// plane, seen at angle theta from the vertical) 1/cos(theta) more.
 Mat2d sighting_cov(const std::optional<Eigen::Vector3d>& camera_mm, const Eigen::Vector3d& part_mm,
-                   double mm_per_px, std::optional<double> reprojection_error_px,
-                   const FusionSettings& s) {
-  const double pose_px = reprojection_error_px.value_or(0);
-  const double image_px = std::sqrt(s.pixel_sigma_px * s.pixel_sigma_px + pose_px * pose_px);
-  const double across = std::max(mm_per_px * image_px, 1e-3);
+                   double mm_per_px, const PoseFit& fit, const FusionSettings& s) {
+  const double across = std::max(mm_per_px * centre_sigma_px(fit, s), 1e-3);
   if (!camera_mm) return Mat2d::Identity() * across * across;
   const Vec2d ground = part_mm.head<2>() - camera_mm->head<2>();
   const double height = std::max(camera_mm->z() - part_mm.z(), 1.0);
   const double tan_theta = ground.norm() / height;
-  const double cos_theta = 1 / std::sqrt(1 + tan_theta * tan_theta);
-  const double along_img = across / cos_theta;
-  const double along_h = s.height_sigma_mm * tan_theta;
-  const double along2 = along_img * along_img + along_h * along_h;
+  const double along2 = across * across * (1 + tan_theta * tan_theta);
   const Vec2d u = ground.norm() > 1e-6 ? Vec2d(ground.normalized()) : Vec2d(1, 0);
   const Vec2d v(-u.y(), u.x());
   return along2 * u * u.transpose() + across * across * v * v.transpose();
+}
+
+Vec2d height_shift(const Eigen::Vector3d& camera_mm, const Eigen::Vector3d& part_mm) {
+  const double height = std::max(camera_mm.z() - part_mm.z(), 1.0);
+  return (part_mm.head<2>() - camera_mm.head<2>()) / height;
 }
 
 CameraFrame camera_frame(const proto::Detections& d, std::int64_t t_ns, const FusionSettings& s) {
@@ -87,6 +101,7 @@ CameraFrame camera_frame(const proto::Detections& d, std::int64_t t_ns, const Fu
     if (!std::isfinite(*f.reprojection_error_px) || *f.reprojection_error_px < 0) {
       f.reprojection_error_px.reset();
     }
+    f.markers_used = std::max(d.camera_pose->markers_used, 0);
   }
   std::map<int, double> marker_side;
   for (const auto& m : d.markers) {
@@ -107,7 +122,10 @@ CameraFrame camera_frame(const proto::Detections& d, std::int64_t t_ns, const Fu
             ? s.part_marker_mm / side->second
             : s.mm_per_px_unknown;
     sighting.cov = sighting_cov(f.camera_position_mm, Eigen::Vector3d(x, y, p.z_mm), mm_per_px,
-                                f.reprojection_error_px, s);
+                                PoseFit{f.reprojection_error_px, f.markers_used}, s);
+    if (f.camera_position_mm) {
+      sighting.height_shift = height_shift(*f.camera_position_mm, Eigen::Vector3d(x, y, p.z_mm));
+    }
     f.parts.push_back(sighting);
   }
   return f;
@@ -127,11 +145,25 @@ std::optional<Sighting> Fusion::fused_sightings(int part_id, const std::string& 
     const auto it = cam.latest.find(part_id);
     if (it == cam.latest.end() || std::llabs(t_ns - it->second.t_ns) > window) continue;
     Vec2d p = it->second.sighting.position;
+    Mat2d cov = it->second.sighting.cov;
+    const double age_s = static_cast<double>(t_ns - it->second.t_ns) / kNsPerS;
     if (track != tracks_.end()) {
-      p += track->second.predict(t_ns).velocity *
-           (static_cast<double>(t_ns - it->second.t_ns) / kNsPerS);
+      p += track->second.predict(t_ns).velocity * age_s;
+    } else {
+      // No track to move it along (the cameras' own tracking): its own
+      // camera's last two sightings tell whether the part moves. If they
+      // clearly show it, it is moved along them; if not, it stays (moved by
+      // their noise it would be worse off), only as uncertain as that
+      // move. Either way as uncertain as the velocity.
+      const Vec2d moved = it->second.velocity * age_s;
+      const Mat2d moved_cov = it->second.velocity_cov * age_s * age_s;
+      const bool moving = moved.squaredNorm() > 0 &&
+                          moved.dot(moved_cov.ldlt().solve(moved)) >
+                              settings_.tracker.maneuver_sigma * settings_.tracker.maneuver_sigma;
+      if (moving) p += moved;
+      cov += moved_cov + (moving ? Mat2d::Zero() : Mat2d(moved * moved.transpose()));
     }
-    const Mat2d w = it->second.sighting.cov.inverse();
+    const Mat2d w = cov.inverse();
     info += w;
     weighted += w * p;
     if (who) who->push_back(id);
@@ -233,16 +265,24 @@ void Fusion::use(Camera& cam, const CameraFrame& frame, const Verdict& v) {
   for (std::size_t i = 0; i < frame.parts.size(); ++i) {
     if (v.rejected[i]) continue;
     const auto& s = frame.parts[i];
-    cam.latest[s.part_id] = Stamped{s, frame.t_ns};
+    Stamped stamped{s, frame.t_ns};
+    const auto before = cam.latest.find(s.part_id);
+    if (before != cam.latest.end() && frame.t_ns > before->second.t_ns &&
+        frame.t_ns - before->second.t_ns <= keep) {
+      const double dt = static_cast<double>(frame.t_ns - before->second.t_ns) / kNsPerS;
+      stamped.velocity = (s.position - before->second.sighting.position) / dt;
+      stamped.velocity_cov = (s.cov + before->second.sighting.cov) / (dt * dt);
+    }
+    cam.latest[s.part_id] = stamped;
     auto& seen = last_seen_ns_[s.part_id];
     seen = std::max(seen, frame.t_ns);
     if (settings_.tracking != Tracking::Kalman) continue;
     auto it = tracks_.find(s.part_id);
     if (it == tracks_.end() || frame.t_ns - it->second.last_update_ns() > keep) {
-      tracks_.insert_or_assign(s.part_id,
-                               PartTrack(s.position, s.cov, frame.t_ns, settings_.tracker));
+      tracks_.insert_or_assign(
+          s.part_id, PartTrack(s.position, s.cov, frame.t_ns, settings_.tracker, s.height_shift));
     } else {
-      it->second.update(s.position, s.cov, frame.t_ns);
+      it->second.update(s.position, s.cov, frame.t_ns, s.height_shift);
     }
   }
 }

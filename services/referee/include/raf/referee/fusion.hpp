@@ -2,8 +2,12 @@
 // already in the referee's time, see camera_clocks.hpp) becomes sightings
 // with a covariance from what the camera knows of itself: the marker's size
 // in pixels (how many mm a pixel spans at the part, which carries the
-// distance), the pose's reprojection error, and the view angle (the part's
-// known height, off by a little, shifts it along the line of sight). Each
+// distance), how far its corners scatter (measured by its pose's fit to
+// the field markers: their reprojection error over the corners used), and
+// the view angle (along the line of sight a pixel spans more floor). The
+// part's height, known only to a few mm, shifts every camera's sighting
+// along its own line of sight by the same height error: that is estimated
+// with the part's track (tracker.hpp), not added to each sighting. Each
 // sighting is checked against the other cameras' sightings of the same part
 // within one time window and the part's track; a camera whose pose jumped or
 // that disagrees with the others is set aside (its sightings unused) and
@@ -36,10 +40,14 @@ const char* to_string(Tracking tracking);
 struct FusionSettings {
   Tracking tracking = Tracking::Kalman;
   TrackerSettings tracker;
-  double window_s = 0.05;        // another camera's sighting this recent is compared and fused
-  double part_marker_mm = 40;    // the part markers' side (field parts config)
-  double pixel_sigma_px = 0.5;   // a marker centre's noise in the image, before the pose's error
-  double height_sigma_mm = 3;    // the part's height is known to within this
+  double window_s = 0.05;      // another camera's sighting this recent is compared and fused
+  double part_marker_mm = 40;  // the part markers' side (field parts config)
+  // A marker corner's scatter in the image (px, per axis) is measured by each
+  // frame's pose fit; this is assumed when a frame reports no pose error,
+  double pixel_sigma_px = 0.5;
+  // and no corner is taken for better than this (a render's fit can be all
+  // but perfect; a detector's corners are not).
+  double min_corner_sigma_px = 0.05;
   double mm_per_px_unknown = 2;  // when a frame carries no corners for the part's marker
   double gate_sigma = 5;         // a sighting this many sigma off the others disagrees ...
   double min_disagree_mm = 25;   // ... when it is this far off too (no camera is perfect)
@@ -57,6 +65,14 @@ struct Sighting {
   int part_id = 0;
   Vec2d position = Vec2d::Zero();
   Mat2d cov = Mat2d::Identity();
+  Vec2d height_shift = Vec2d::Zero();  // on the floor per mm of height error (tracker.hpp)
+};
+
+// What a frame says of its pose's fit: the RMS reprojection error over the
+// field markers' corners and how many markers it used (0: not said).
+struct PoseFit {
+  std::optional<double> reprojection_error_px;
+  int markers_used = 0;
 };
 
 struct CameraFrame {
@@ -64,16 +80,26 @@ struct CameraFrame {
   std::int64_t t_ns = 0;  // capture, in the referee's time
   std::int64_t frame = 0;
   std::optional<double> reprojection_error_px;
+  int markers_used = 0;
   std::optional<Eigen::Vector3d> camera_position_mm;
   std::vector<Sighting> parts;
 };
 
+// A marker centre's noise in the image (px, per axis) from the pose's fit:
+// the corners' scatter that the fit's residuals show (its 6 parameters
+// taken out), over the marker's 4 corners, plus the pose's own error where
+// the part is (a least-squares fit is off at a point by its mean leverage,
+// 6 parameters over 2 n residuals).
+double centre_sigma_px(const PoseFit& fit, const FusionSettings& settings);
+
 // The sighting's covariance from the camera's centre, the part's centre (its
 // height included), the mm spanned by one pixel at the part and the
-// camera's pose error.
+// camera's pose fit (the height's error left out: see height_shift).
 Mat2d sighting_cov(const std::optional<Eigen::Vector3d>& camera_mm, const Eigen::Vector3d& part_mm,
-                   double mm_per_px, std::optional<double> reprojection_error_px,
-                   const FusionSettings& settings);
+                   double mm_per_px, const PoseFit& fit, const FusionSettings& settings);
+// How far a part seen from camera_mm and placed at its nominal height moves
+// on the floor per mm it is really higher: tan(theta) away from the camera.
+Vec2d height_shift(const Eigen::Vector3d& camera_mm, const Eigen::Vector3d& part_mm);
 
 // A detections message as a camera frame at t_ns: invalid observations left
 // out; the raw measurement when tracking is the referee's (the camera's
@@ -117,6 +143,10 @@ class Fusion {
   struct Stamped {
     Sighting sighting;
     std::int64_t t_ns = 0;
+    // From this camera's previous sighting of the part (none: zero, and
+    // unknown when it moves).
+    Vec2d velocity = Vec2d::Zero();
+    Mat2d velocity_cov = Mat2d::Zero();
   };
   struct Camera {
     CameraFusionStatus status;
