@@ -13,3 +13,7 @@ add_dependencies(bench_referee raf-referee)
 add_test(NAME bench_referee_check COMMAND bench_referee --cameras 4 --fps 30 --seconds 4
                                           --assert-no-drops)
 set_tests_properties(bench_referee_check PROPERTIES LABELS bench TIMEOUT 120 RUN_SERIAL ON)
+# fusion_replay: a two-camera demo folder's detections through the fusion,
+# offline, against the simulator's truth (README, "Several cameras").
+add_executable(fusion_replay fusion_replay.cpp)
+target_link_libraries(fusion_replay PRIVATE raf_referee CLI11::CLI11 raf_warnings)

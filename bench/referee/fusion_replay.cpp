@@ -1,0 +1,120 @@
+// fusion_replay: a two-camera demo folder (scripts/demo --cameras 2 --out
+// DIR) replayed through the referee's fusion, offline, against the
+// simulator's truth frames the demo rendered (DIR/truth-cam0): each
+// camera's mean error, the fused mean error and the plain mean of the two
+// cameras' readings, on the frames both cameras and the truth have. The
+// same data through two builds compares two weightings on equal terms.
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+
+#include "raf/referee/fusion.hpp"
+
+namespace {
+
+using raf::proto::Detections;
+using raf::referee::Vec2d;
+using Json = nlohmann::json;
+
+std::vector<Detections> read_tap(const std::filesystem::path& file) {
+  std::vector<Detections> out;
+  std::ifstream in(file);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto r = Json::parse(line, nullptr, false);
+    if (r.is_discarded() || r.value("topic", "") != "detections") continue;
+    out.push_back(r.at("msg").get<Detections>());
+  }
+  return out;
+}
+
+// frame -> part -> true position
+std::map<std::int64_t, std::map<int, Vec2d>> read_truth(const std::filesystem::path& dir) {
+  std::map<std::int64_t, std::map<int, Vec2d>> out;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() != ".json") continue;
+    std::ifstream in(e.path());
+    const auto t = Json::parse(in);
+    for (const auto& p : t.at("parts")) {
+      out[t.at("frame").get<std::int64_t>()][p.at("id").get<int>()] =
+          Vec2d(p.at("x_mm").get<double>(), p.at("y_mm").get<double>());
+    }
+  }
+  return out;
+}
+
+std::optional<Vec2d> raw_of(const Detections& d, int id) {
+  for (const auto& p : d.parts) {
+    if (p.id == id && p.smoothing != "invalid") {
+      return Vec2d(p.raw_x_mm.value_or(p.x_mm), p.raw_y_mm.value_or(p.y_mm));
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"A two-camera demo folder replayed through the referee's fusion, against the truth"};
+  std::filesystem::path dir;
+  double height_sigma_mm = raf::referee::TrackerSettings{}.height_sigma_mm;
+  double skip_mm = 5;
+  app.add_option("dir", dir, "the demo's --out folder")->required()->check(CLI::ExistingDirectory);
+  app.add_option("--height-sigma-mm", height_sigma_mm, "the parts' height known to within");
+  app.add_option("--skip-mm", skip_mm,
+                 "leave out a fused error beyond this (a part moved between the two views' "
+                 "frames: the demo paces its cameras apart)");
+  CLI11_PARSE(app, argc, argv);
+
+  auto all = read_tap(dir / "detections.jsonl");
+  std::map<std::int64_t, Detections> second;
+  for (auto& d : read_tap(dir / "detections-cam1.jsonl")) {
+    second[d.frame] = d;
+    all.push_back(d);
+  }
+  std::stable_sort(all.begin(), all.end(),
+                   [](const auto& a, const auto& b) { return a.t_capture_ns < b.t_capture_ns; });
+  const auto truth = read_truth(dir / "truth-cam0");
+
+  raf::referee::FusionSettings settings;
+  settings.tracker.height_sigma_mm = height_sigma_mm;
+  raf::referee::Fusion fusion(settings);
+  double sum0 = 0, sum1 = 0, sum_fused = 0, sum_mean = 0;
+  int n = 0, skipped = 0;
+  for (const auto& d : all) {
+    // One host: the capture stamps are already the referee's time.
+    fusion.add(raf::referee::camera_frame(d, d.t_capture_ns, settings));
+    const auto at = truth.find(d.frame);
+    const auto other = second.find(d.frame);
+    if (d.camera_id != "cam0" || at == truth.end() || other == second.end()) continue;
+    for (const auto& [id, t] : at->second) {
+      const auto a = raw_of(d, id), b = raw_of(other->second, id);
+      const auto fused = fusion.part(id, d.t_capture_ns);
+      if (!a || !b || !fused) continue;
+      const double e = (fused->estimate.position - t).norm();
+      if (e > skip_mm) {
+        ++skipped;
+        continue;
+      }
+      sum0 += (*a - t).norm();
+      sum1 += (*b - t).norm();
+      sum_fused += e;
+      sum_mean += ((*a + *b) / 2 - t).norm();
+      ++n;
+    }
+  }
+  if (n == 0) {
+    std::fprintf(stderr, "%s: no frame that both cameras and the truth have\n", dir.c_str());
+    return 1;
+  }
+  std::printf(
+      "{\"samples\":%d,\"skipped\":%d,\"cam0_mm\":%.4f,\"cam1_mm\":%.4f,\"fused_mm\":%.4f,"
+      "\"mean_of_two_mm\":%.4f}\n",
+      n, skipped, sum0 / n, sum1 / n, sum_fused / n, sum_mean / n);
+  return 0;
+}
