@@ -2,13 +2,17 @@
 // DIR) replayed through the referee's fusion, offline, against the
 // simulator's truth frames the demo rendered (DIR/truth-cam0): each
 // camera's mean error, the fused mean error and the plain mean of the two
-// cameras' readings, on the frames both cameras and the truth have. The
-// same data through two builds compares two weightings on equal terms.
+// cameras' readings, on the frames both cameras and the truth have, in all
+// and split into the parts at rest and the parts carried. The same data
+// through two builds compares two fusions on equal terms.
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -57,6 +61,34 @@ std::optional<Vec2d> raw_of(const Detections& d, int id) {
   return std::nullopt;
 }
 
+// Mean errors of each source over a set of samples.
+struct Errors {
+  int n = 0;
+  double cam0 = 0, cam1 = 0, fused = 0, mean_of_two = 0;
+  void add(double e0, double e1, double ef, double em) {
+    ++n;
+    cam0 += e0;
+    cam1 += e1;
+    fused += ef;
+    mean_of_two += em;
+  }
+  void merge(const Errors& o) {
+    n += o.n;
+    cam0 += o.cam0;
+    cam1 += o.cam1;
+    fused += o.fused;
+    mean_of_two += o.mean_of_two;
+  }
+  Json json() const {
+    const auto mm = [this](double sum) { return n ? std::round(sum / n * 1e4) / 1e4 : 0.0; };
+    return {{"samples", n},
+            {"cam0_mm", mm(cam0)},
+            {"cam1_mm", mm(cam1)},
+            {"fused_mm", mm(fused)},
+            {"mean_of_two_mm", mm(mean_of_two)}};
+  }
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -84,8 +116,18 @@ int main(int argc, char** argv) {
   raf::referee::FusionSettings settings;
   settings.tracker.height_sigma_mm = height_sigma_mm;
   raf::referee::Fusion fusion(settings);
-  double sum0 = 0, sum1 = 0, sum_fused = 0, sum_mean = 0;
-  int n = 0, skipped = 0;
+  // At rest: the truth has the part where it is at the truth frame before
+  // or after (the demo renders the truth only now and then); carried: not.
+  const auto at_rest = [&](decltype(truth)::const_iterator here, int id, const Vec2d& t) {
+    const auto same = [&](decltype(truth)::const_iterator it) {
+      const auto p = it->second.find(id);
+      return p != it->second.end() && (p->second - t).norm() < 1e-6;
+    };
+    return (here != truth.begin() && same(std::prev(here))) ||
+           (std::next(here) != truth.end() && same(std::next(here)));
+  };
+  std::array<Errors, 2> split;  // at rest, carried
+  int skipped = 0;
   for (const auto& d : all) {
     // One host: the capture stamps are already the referee's time.
     fusion.add(raf::referee::camera_frame(d, d.t_capture_ns, settings));
@@ -101,20 +143,21 @@ int main(int argc, char** argv) {
         ++skipped;
         continue;
       }
-      sum0 += (*a - t).norm();
-      sum1 += (*b - t).norm();
-      sum_fused += e;
-      sum_mean += ((*a + *b) / 2 - t).norm();
-      ++n;
+      split[at_rest(at, id, t) ? 0 : 1].add((*a - t).norm(), (*b - t).norm(), e,
+                                            ((*a + *b) / 2 - t).norm());
     }
   }
+  Errors all_samples;
+  for (const auto& e : split) all_samples.merge(e);
+  const int n = all_samples.n;
   if (n == 0) {
     std::fprintf(stderr, "%s: no frame that both cameras and the truth have\n", dir.c_str());
     return 1;
   }
-  std::printf(
-      "{\"samples\":%d,\"skipped\":%d,\"cam0_mm\":%.4f,\"cam1_mm\":%.4f,\"fused_mm\":%.4f,"
-      "\"mean_of_two_mm\":%.4f}\n",
-      n, skipped, sum0 / n, sum1 / n, sum_fused / n, sum_mean / n);
+  Json out = all_samples.json();
+  out["skipped"] = skipped;
+  out["at_rest"] = split[0].json();
+  out["carried"] = split[1].json();
+  std::printf("%s\n", out.dump().c_str());
   return 0;
 }
