@@ -553,5 +553,46 @@ TEST(Tracker, AveragesWhileStillAndFollowsWhenCarriedOff) {
   EXPECT_NEAR(track.predict(t).velocity.x(), 250, 40);
 }
 
+// At rest the track is the information-weighted mean of every sighting
+// since the part came to rest: two cameras' sightings of a still part at
+// the demo's scale of noise (0.05 mm), over a few seconds, are off by about
+// sigma sqrt(2 / n). The constant-velocity filter, even with its steady
+// model, followed the last few sightings (its velocity wanders with them),
+// and every pause between frames longer than gap_s (the demo's cameras,
+// paced by their processing, leave 110-150 ms now and then) made it forget
+// that the part rested: about half a frame's noise.
+TEST(Tracker, AtRestTheTrackIsTheMeanOfEverySightingSinceItCameToRest) {
+  TrackerSettings settings;
+  const double sigma = 0.05;
+  const Mat2d r = Mat2d::Identity() * sigma * sigma;
+  const Vec2d rest(100, 200);
+  const int updates = 150;
+  const auto frame_ns = [&](int i) {
+    // Two cameras at 30 fps, and every 10th pause longer than gap_s.
+    const auto pause = static_cast<std::int64_t>(1.2 * settings.gap_s * 1e9);
+    return i * kPeriodNs / 2 + (i / 10) * pause;
+  };
+  double sum2 = 0;
+  const int runs = 20;
+  for (int run = 0; run < runs; ++run) {
+    std::mt19937 rng(static_cast<unsigned>(100 + run));
+    std::normal_distribution<double> noise(0, sigma);
+    PartTrack track(rest + Vec2d(noise(rng), noise(rng)), r, 0, settings);
+    for (int i = 1; i <= updates; ++i) {
+      track.update(rest + Vec2d(noise(rng), noise(rng)), r, frame_ns(i));
+    }
+    sum2 += (track.predict(frame_ns(updates)).position - rest).squaredNorm();
+  }
+  const double rms = std::sqrt(sum2 / runs);
+  const double mean_of_all = sigma * std::sqrt(2.0 / updates);
+  EXPECT_LT(rms, 2 * mean_of_all) << "one frame is off by " << sigma * std::sqrt(2.0);
+  // Carried off, it leaves the mean at once.
+  PartTrack track(rest, r, 0, settings);
+  for (int i = 1; i <= updates; ++i) track.update(rest, r, frame_ns(i));
+  const auto later = frame_ns(updates + 1);
+  track.update(rest + Vec2d(5, 0), r, later);
+  EXPECT_GT((track.predict(later).position - rest).norm(), 1);
+}
+
 }  // namespace
 }  // namespace raf::referee

@@ -36,7 +36,30 @@ void PartTrack::start(const Vec2d& z, const Mat2d& r, const Vec2d& g, std::int64
   quiet_ = 0;
   past_.assign(1, {t_ns, x_.segment<2>(2)});
   accel_mm_s2_ = 0;
+  reset_still();
   ++updates_;
+}
+
+void PartTrack::reset_still() {
+  still_info_ = Mat2d::Zero();
+  still_weighted_ = Vec2d::Zero();
+  still_updates_ = 0;
+}
+
+// A sighting that agrees with the still mean (within maneuver_sigma of
+// their joint noise) shows the part has not moved, however long no camera
+// saw it: it joins the mean. One that does not starts a new still period.
+void PartTrack::add_still(const Vec2d& z, const Mat2d& r) {
+  if (still_updates_ > 0) {
+    const Mat2d cov = still_info_.inverse();
+    const Vec2d d = z - cov * still_weighted_;
+    const double gate = settings_.maneuver_sigma;
+    if (d.dot((cov + r).ldlt().solve(d)) > gate * gate) reset_still();
+  }
+  const Mat2d w = r.inverse();
+  still_info_ += w;
+  still_weighted_ += w * z;
+  ++still_updates_;
 }
 
 // x' = F x, P' = F P F^T + Q for white acceleration over dt (per axis
@@ -82,6 +105,8 @@ bool PartTrack::update(const Vec2d& z_in, const Mat2d& r, std::int64_t t_ns, con
     start(z, r, g, t_ns_);
     return false;
   }
+  // As seen, not moved along the track's velocity: at rest that is noise.
+  add_still(z_in, r);
   const double maneuver = settings_.maneuver_sigma;
   if (d2 <= maneuver * maneuver) {
     ++quiet_;
@@ -123,6 +148,10 @@ TrackEstimate PartTrack::predict(std::int64_t t_ns) const {
   Mat5 p = p_;
   const std::int64_t t = std::max(t_ns, t_ns_);
   propagate(x, p, static_cast<double>(t - t_ns_) / kNsPerS);
+  if (still_updates_ >= settings_.quiet_updates) {
+    const Mat2d cov = still_info_.inverse();
+    return {cov * still_weighted_, Vec2d::Zero(), cov, t};
+  }
   return {x.head<2>(), x.segment<2>(2), p.topLeftCorner<2, 2>(), t};
 }
 

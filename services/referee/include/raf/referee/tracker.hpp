@@ -87,7 +87,9 @@ class PartTrack {
   // height_shift: the mm on the floor per mm of the part's height error.
   bool update(const Vec2d& z, const Mat2d& r, std::int64_t t_ns,
               const Vec2d& height_shift = Vec2d::Zero());
-  // The state predicted at t_ns (never before the track's own time).
+  // The state predicted at t_ns (never before the track's own time); at rest
+  // (steady and slow since quiet_updates) the information-weighted mean of
+  // every sighting since it came to rest, at zero velocity.
   TrackEstimate predict(std::int64_t t_ns) const;
   std::int64_t last_update_ns() const { return t_ns_; }
   std::uint64_t updates() const { return updates_; }
@@ -119,6 +121,17 @@ class PartTrack {
   };
   std::deque<PastVelocity> past_;
   double accel_mm_s2_ = 0;
+  // Every camera's sightings since the part came to rest (quiet updates
+  // while the track is slow), as an information sum: at rest the part's
+  // position is their information-weighted mean. The constant-velocity
+  // filter, even with its steady model's small process noise, weighs mostly
+  // the last few sightings (its velocity wanders with them), so at rest its
+  // estimate followed one camera's latest frames.
+  void reset_still();
+  void add_still(const Vec2d& z, const Mat2d& r);
+  Mat2d still_info_ = Mat2d::Zero();
+  Vec2d still_weighted_ = Vec2d::Zero();
+  int still_updates_ = 0;
 };
 
 }  // namespace raf::referee
