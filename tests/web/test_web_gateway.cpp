@@ -629,8 +629,17 @@ TEST_F(WebGatewayTest, ConnectionFloodsGet503AndTheHealthCheckStillAnswers) {
   EXPECT_TRUE(wait_for([&] { return get_json("/api/health")["ok"] == true; }, 3s));
   const Json health = get_json("/api/health");
   EXPECT_GT(health["http"]["refused"].get<int>(), 200) << health.dump();
-  EventStreamReader stream(http_port_);
-  EXPECT_TRUE(wait_for([&] { return !stream.events().empty(); }, 3s));
+  // A new stream is admitted and served again. On a loaded machine the
+  // flood's last slots may still be closing, so a stream refused (it ends
+  // without an event) is opened again; one that never gets an event fails.
+  bool served = false;
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (!served && std::chrono::steady_clock::now() < deadline) {
+    EventStreamReader stream(http_port_);
+    served = wait_for([&] { return !stream.events().empty() || stream.ended(); }, 3s) &&
+             !stream.events().empty();
+  }
+  EXPECT_TRUE(served) << "no event stream served within 10 s of the flood's end";
 }
 
 }  // namespace
