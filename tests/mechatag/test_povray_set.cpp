@@ -12,6 +12,7 @@
 
 #include "dev_sample.hpp"
 #include "raf/mechatag/config.hpp"
+#include "score_cases.hpp"
 
 namespace {
 
@@ -48,32 +49,7 @@ TEST(PovraySet, NoWrongAnswerAndTheCommittedRecognition) {
   auto sample = mechatag::dev::load(set_dir());
   ASSERT_TRUE(sample) << sample.error().message;
   ASSERT_EQ(sample->images.size(), 32u);
-  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
-  ASSERT_TRUE(doc);
-  const auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
-  std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;
-  // One detector per case and noise setting, as the bench runs them (one
-  // camera per plate: the loop's threshold hint carries between poses).
-  std::map<std::string, std::unique_ptr<mechatag::Detector>> detectors;
-  for (std::size_t i = 0; i < sample->images.size(); ++i) {
-    const auto& t = sample->images[i];
-    const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
-    ASSERT_FALSE(clean.empty()) << t.image;
-    for (int noisy = 0; noisy < 2; ++noisy) {
-      const cv::Mat img =
-          noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i)) : clean;
-      auto& d = detectors[t.case_name + (noisy ? "+noise" : "")];
-      if (!d) d = std::make_unique<mechatag::Detector>(config);
-      const auto r = d->detect(img, sample->calibration);
-      const auto s = mechatag::dev::score(r, t);
-      EXPECT_FALSE(s.wrong) << t.image << (noisy ? " (noise)" : "") << ": found with a hole "
-                            << s.max_error_px << " px off";
-      if (!r.found) {
-        EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
-      }
-      cases[t.case_name][noisy].add(s, t.image);
-    }
-  }
+  auto cases = mechatag::test::score_cases(*sample);
   for (const auto& [name, limits] : kLimits) {
     ASSERT_TRUE(cases.count(name)) << name;
     for (int noisy = 0; noisy < 2; ++noisy) {

@@ -1,0 +1,54 @@
+// Scores a ray-traced set (the development sample's layout) as the bench
+// does, clean and with the sample's noise model, one detector per case and
+// noise setting (one camera per plate: the loop's threshold hint carries
+// between poses). Every wrong answer and every refusal without a reason
+// fails the calling test.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <array>
+#include <map>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+
+#include "dev_sample.hpp"
+#include "raf/json_file.hpp"
+#include "raf/mechatag/config.hpp"
+
+namespace raf::mechatag::test {
+
+// Per case: [clean, with noise].
+using CaseScores = std::map<std::string, std::array<dev::CaseScore, 2>>;
+
+inline CaseScores score_cases(const dev::DevSample& sample) {
+  CaseScores cases;
+  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
+  EXPECT_TRUE(doc);
+  if (!doc) return cases;
+  const auto config = *parse_mechatag_config(*doc, "mechatag.json");
+  std::map<std::string, std::unique_ptr<Detector>> detectors;
+  for (std::size_t i = 0; i < sample.images.size(); ++i) {
+    const auto& t = sample.images[i];
+    const cv::Mat clean = cv::imread((sample.dir / t.image).string(), cv::IMREAD_GRAYSCALE);
+    EXPECT_FALSE(clean.empty()) << t.image;
+    if (clean.empty()) continue;
+    for (int noisy = 0; noisy < 2; ++noisy) {
+      const cv::Mat img = noisy ? dev::add_sensor_noise(clean, dev::noise_seed(i)) : clean;
+      auto& d = detectors[t.case_name + (noisy ? "+noise" : "")];
+      if (!d) d = std::make_unique<Detector>(config);
+      const auto r = d->detect(img, sample.calibration);
+      const auto s = dev::score(r, t);
+      EXPECT_FALSE(s.wrong) << t.image << (noisy ? " (noise)" : "") << ": found with a hole "
+                            << s.max_error_px << " px off";
+      if (!r.found) {
+        EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
+      }
+      cases[t.case_name][noisy].add(s, t.image);
+    }
+  }
+  return cases;
+}
+
+}  // namespace raf::mechatag::test
