@@ -13,7 +13,11 @@ namespace raf::mechatag::dev {
 
 std::filesystem::path default_dir() {
   if (const char* env = std::getenv("RAF_MECHATAG_DEV"); env && *env) return env;
-  return std::filesystem::path(RAF_SOURCE_DIR) / ".." / "shared" / "data" / "mechatag-dev";
+  const auto shared =
+      std::filesystem::path(RAF_SOURCE_DIR) / ".." / "shared" / "data" / "mechatag-dev";
+  if (std::filesystem::exists(shared / "truth.json")) return shared;
+  // A checkout without ../shared beside it uses the copy committed with the tests.
+  return std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" / "mechatag-dev";
 }
 
 namespace {

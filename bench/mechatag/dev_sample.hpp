@@ -1,6 +1,7 @@
-// The independent development sample (shared/data/mechatag-dev: ray-traced
-// plates with truth and the calibration handed over), its sensor noise model
-// and its scoring, as its README defines them. Used by bench_mechatag and the
+// The independent development sample (shared/data/mechatag-dev, or its copy
+// in tests/mechatag/data/mechatag-dev: ray-traced plates with truth and the
+// calibration handed over), its sensor noise model and its scoring, as its
+// README defines them. Used by bench_mechatag and the
 // tests; reads files, so it lives beside the bench, not in the detector.
 #pragma once
 

@@ -28,7 +28,9 @@ import zmq  # noqa: E402
 
 SOURCE = Path(os.environ.get("RAF_SOURCE_DIR", Path(__file__).resolve().parents[2]))
 BINARY = os.environ.get("RAF_MECHATAG_BIN", str(SOURCE / "build/services/mechatag/raf-mechatag"))
-DEV = Path(os.environ.get("RAF_MECHATAG_DEV", SOURCE / ".." / "shared" / "data" / "mechatag-dev"))
+SHARED_DEV = SOURCE / ".." / "shared" / "data" / "mechatag-dev"
+COPY_DEV = SOURCE / "tests" / "mechatag" / "data" / "mechatag-dev"  # a checkout without ../shared
+DEV = Path(os.environ.get("RAF_MECHATAG_DEV") or (SHARED_DEV if (SHARED_DEV / "truth.json").exists() else COPY_DEV))
 
 
 def free_port() -> int:

@@ -17,7 +17,8 @@ raf_test(test_mechatag_flood SOURCES test_flood.cpp LIBS raf_mechatag_client
 add_dependencies(test_mechatag_flood raf-mechatag)
 
 # The independent development sample (../shared/data/mechatag-dev beside the
-# checkout, as CI lays it out): no wrong answer, committed recognition.
+# checkout, as CI lays it out, else the copy in data/mechatag-dev): no wrong
+# answer, committed recognition.
 raf_test(test_mechatag_dev_sample SOURCES test_dev_sample.cpp
          LIBS raf_mechatag raf_mechatag_devsample LABELS unit TIMEOUT 300)
 

@@ -38,7 +38,8 @@ TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
   auto sample = mechatag::dev::load(dir);
   ASSERT_TRUE(sample) << sample.error().message
                       << " (the development sample is expected at ../shared/data/mechatag-dev "
-                         "beside the checkout, or RAF_MECHATAG_DEV)";
+                         "beside the checkout, tests/mechatag/data/mechatag-dev, or "
+                         "RAF_MECHATAG_DEV)";
   auto cases = mechatag::test::score_cases(*sample);
   for (const auto& [name, floors] : kFloors) {
     ASSERT_TRUE(cases.count(name)) << name;

@@ -192,8 +192,8 @@ class MechaTag(ReportCase):
 
     def test_independent_sample(self):
         truth_path = pathlib.Path(ARGS.shared) / "data" / "mechatag-dev" / "truth.json"
-        if not truth_path.exists():
-            self.skipTest(f"{truth_path} not here")
+        if not truth_path.exists():  # a checkout without ../shared: the copy beside the tests
+            truth_path = pathlib.Path(ARGS.source) / "tests" / "mechatag" / "data" / "mechatag-dev" / "truth.json"
         data = pathlib.Path(ARGS.data) / "mechatag"
         figs = self.make("mechatag", "--detect", data / "dev-detect.jsonl", "--truth", truth_path)
         truth = {i["image"]: i for i in json.loads(truth_path.read_text())["images"]}
