@@ -280,7 +280,12 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
                   << " conf=" << r.confidence << " seed=" << r.seed << " " << r.failure << " "
                   << r.times.total_ms << " ms (cpu " << b.ours_cpu_ms.back() << ", pre "
                   << r.times.preprocess_ms << ", loop " << r.times.loop_ms << ", rims "
-                  << r.times.subpixel_ms << ", pose " << r.times.pose_ms << ")\n";
+                  << r.times.subpixel_ms << ", pose " << r.times.pose_ms << ")"
+                  << (s.pose_mm ? " pose off " + fmt(*s.pose_mm) + " mm (depth " +
+                                      fmt(*s.pose_depth_mm) + "), " + fmt(*s.pose_deg, 2) +
+                                      " deg (normal " + fmt(*s.pose_normal_deg, 2) + ")"
+                                : std::string())
+                  << "\n";
       if (verbose && r.found)
         for (int h = 0; h < 2; ++h) {
           const auto& d = r.holes[h];
@@ -343,15 +348,21 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
         "sample's noise model (Gaussian, variance 0.5 I + 3 grey levels^2, seeded per image). "
         "Scored as that sample's README says: a hole is "
         "recognised when reported with its role within 2 px of the truth; a found reply with a "
-        "hole further off is a wrong answer.\n\n"
+        "hole further off is a wrong answer. The pose error is the found pose's origin "
+        "against the true one and the angle of the rotation between them, with the calibration "
+        "handed over (slightly off the true camera, as a real one is).\n\n"
      << "| case | RR % clean | RR % noise | wrong clean / noise | centre err px clean (mean / "
-        "max) | centre err px noise (mean / max) |\n|---|---|---|---|---|---|\n";
+        "max) | centre err px noise (mean / max) | pose err, noise (mean): origin mm / rotation "
+        "deg / "
+        "normal deg "
+        "|\n|---|---|---|---|---|---|---|\n";
   bool ok = true;
   for (const auto& [name, cs] : b.cases) {
     md << "| " << name << " | " << fmt(100 * cs[0].rr(), 1) << " | " << fmt(100 * cs[1].rr(), 1)
        << " | " << cs[0].wrong << " / " << cs[1].wrong << " | " << fmt(cs[0].mean_error_px())
        << " / " << fmt(cs[0].max_error_px()) << " | " << fmt(cs[1].mean_error_px()) << " / "
-       << fmt(cs[1].max_error_px()) << " |\n";
+       << fmt(cs[1].max_error_px()) << " | " << fmt(cs[1].mean_pose_mm()) << " / "
+       << fmt(cs[1].mean_pose_deg(), 2) << " / " << fmt(cs[1].mean_pose_normal_deg(), 2) << " |\n";
     // The exit status: no wrong answer (the targets are in the table).
     ok = ok && cs[1].wrong == 0 && cs[0].wrong == 0;
   }

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <map>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core/persistence.hpp>
 
 #include "raf/json_file.hpp"
@@ -69,6 +70,11 @@ Result<DevSample> load(const std::filesystem::path& dir) {
       t.distance_mm = im.value("distance_mm", 0.0);
       t.axis = im.value("axis", "");
       t.angle_deg = im.value("angle_deg", 0.0);
+      if (im.contains("rvec") && im.contains("tvec_mm")) {
+        const auto &r = im.at("rvec"), &tv = im.at("tvec_mm");
+        t.rvec = cv::Vec3d(r.at(0), r.at(1), r.at(2));
+        t.tvec_mm = cv::Vec3d(tv.at(0), tv.at(1), tv.at(2));
+      }
       for (const auto& h : im.at("holes")) {
         const auto& c = h.at("center_px");
         const auto& ec = h.at("ellipse_center_px");
@@ -122,6 +128,29 @@ std::uint64_t noise_seed(std::size_t image_index) {
   return 0x6d65636861ULL + image_index;
 }
 
+namespace {
+
+// The sample's plate frame has +z out of the top face and +y up; the
+// detector's marker frame (pose.hpp) has +z into the part, so +y down. Both
+// share the origin and +x: ours = diag(1, -1, -1) theirs.
+void score_pose(ImageScore& s, const MarkerPoseEstimate& found, const TruthImage& truth) {
+  if (!truth.rvec || !truth.tvec_mm) return;
+  cv::Matx33d theirs;
+  cv::Rodrigues(*truth.rvec, theirs);
+  const cv::Matx33d true_R = theirs * cv::Matx33d(1, 0, 0, 0, -1, 0, 0, 0, -1);
+  cv::Vec3d off;
+  cv::Rodrigues(found.R().t() * true_R, off);
+  s.pose_deg = cv::norm(off) * 180 / CV_PI;
+  const cv::Vec3d true_normal(true_R(0, 2), true_R(1, 2), true_R(2, 2));
+  s.pose_normal_deg =
+      std::acos(std::clamp(found.normal().dot(true_normal), -1.0, 1.0)) * 180 / CV_PI;
+  const cv::Vec3d d = found.tvec_mm - *truth.tvec_mm;
+  s.pose_mm = cv::norm(d);
+  s.pose_depth_mm = d.dot(cv::normalize(*truth.tvec_mm));
+}
+
+}  // namespace
+
 ImageScore score(const DetectionResult& r, const TruthImage& truth) {
   ImageScore s;
   s.found = r.found;
@@ -130,6 +159,7 @@ ImageScore score(const DetectionResult& r, const TruthImage& truth) {
   s.ms = r.times.total_ms;
   s.failure = r.failure;
   if (!r.found) return s;
+  if (r.pose) score_pose(s, *r.pose, truth);
   for (const auto& t : truth.holes) {
     const auto it = std::find_if(r.holes.begin(), r.holes.end(),
                                  [&](const HoleDetection& h) { return h.role == t.role; });
@@ -157,16 +187,37 @@ void CaseScore::add(const ImageScore& s, const std::string& image) {
   recognised += s.recognised;
   errors_px.insert(errors_px.end(), s.errors_px.begin(), s.errors_px.end());
   ms.push_back(s.ms);
+  if (s.pose_mm) {
+    pose_mm.push_back(*s.pose_mm);
+    pose_deg.push_back(*s.pose_deg);
+    pose_normal_deg.push_back(*s.pose_normal_deg);
+  }
   if (!s.found) failures.push_back(image + ": " + s.failure);
   if (s.wrong)
     failures.push_back(image + ": wrong answer, " + std::to_string(s.max_error_px) + " px off");
 }
 
-double CaseScore::mean_error_px() const {
-  if (errors_px.empty()) return NAN;
+namespace {
+double mean_of(const std::vector<double>& v) {
+  if (v.empty()) return NAN;
   double sum = 0;
-  for (double e : errors_px) sum += e;
-  return sum / static_cast<double>(errors_px.size());
+  for (double x : v) sum += x;
+  return sum / static_cast<double>(v.size());
+}
+}  // namespace
+
+double CaseScore::mean_error_px() const {
+  return mean_of(errors_px);
+}
+
+double CaseScore::mean_pose_mm() const {
+  return mean_of(pose_mm);
+}
+double CaseScore::mean_pose_deg() const {
+  return mean_of(pose_deg);
+}
+double CaseScore::mean_pose_normal_deg() const {
+  return mean_of(pose_normal_deg);
 }
 
 double CaseScore::max_error_px() const {

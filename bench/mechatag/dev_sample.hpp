@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -32,6 +33,9 @@ struct TruthImage {
   std::string axis;
   double angle_deg = 0;
   std::vector<TruthHole> holes;
+  // The plate's true pose (plate frame to camera, the sample's frame: +z out
+  // of the top face, +y up), when truth.json has one.
+  std::optional<cv::Vec3d> rvec, tvec_mm;
 };
 
 struct DevSample {
@@ -70,6 +74,11 @@ struct ImageScore {
   double confidence = 0;
   double ms = 0;
   std::string failure;
+  // The found pose against the true one (with the calibration handed over,
+  // not the true camera): its origin's distance, and of that the part along
+  // the line of sight (signed, + too far); the rotation's angle, and the
+  // angle between the found and the true plate normal (its tilt).
+  std::optional<double> pose_mm, pose_depth_mm, pose_deg, pose_normal_deg;
 };
 
 ImageScore score(const DetectionResult& r, const TruthImage& truth);
@@ -78,11 +87,16 @@ struct CaseScore {
   int images = 0, found = 0, wrong = 0, holes = 0, recognised = 0;
   std::vector<double> errors_px;
   std::vector<double> ms;
+  // of found replies with a pose, truth with one
+  std::vector<double> pose_mm, pose_deg, pose_normal_deg;
   std::vector<std::string> failures;  // "IMAGE: reason"
   void add(const ImageScore& s, const std::string& image);
   double rr() const { return holes ? static_cast<double>(recognised) / holes : 0; }
   double mean_error_px() const;
   double max_error_px() const;
+  double mean_pose_mm() const;
+  double mean_pose_deg() const;
+  double mean_pose_normal_deg() const;
 };
 
 // The realism check's statistics of one hole (clean image, true rim taken as

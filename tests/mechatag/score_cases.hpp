@@ -19,6 +19,14 @@
 
 namespace raf::mechatag::test {
 
+// A found reply's pose against the truth's, on every image: the origin
+// (mostly its depth) and the plate's normal, which face-on is fixed only to
+// second order by a circle's image (measured worst: 1.8 mm, 7.5 deg, on the
+// development sample and our POV-Ray renders). A gross error (a frame flipped,
+// a wrong pair) fails.
+constexpr double kPoseCeilingMm = 2.5;
+constexpr double kPoseCeilingDeg = 10.0;
+
 // Per case: [clean, with noise].
 using CaseScores = std::map<std::string, std::array<dev::CaseScore, 2>>;
 
@@ -44,6 +52,11 @@ inline CaseScores score_cases(const dev::DevSample& sample) {
                             << s.max_error_px << " px off";
       if (!r.found) {
         EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
+      } else if (t.rvec) {
+        EXPECT_TRUE(s.pose_mm) << t.image << ": found without a pose";
+        EXPECT_LE(s.pose_mm.value_or(0), kPoseCeilingMm) << t.image << (noisy ? " (noise)" : "");
+        EXPECT_LE(s.pose_normal_deg.value_or(0), kPoseCeilingDeg)
+            << t.image << (noisy ? " (noise)" : "");
       }
       cases[t.case_name][noisy].add(s, t.image);
     }
