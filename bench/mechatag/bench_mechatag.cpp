@@ -190,6 +190,10 @@ struct DevBlock {
   std::vector<std::pair<double, double>> confidence_error;  // found replies: (confidence, max err)
   // The noisy images' replies as `raf-mechatag detect` lines, for raf-report.
   std::vector<nlohmann::json> detect_lines;
+  // Per case and role: the clean image's own edge, the found replies' rim
+  // points (clean, noise), each against the true rim.
+  std::map<std::string, std::map<std::string, std::array<std::vector<mechatag::dev::RimOffset>, 3>>>
+      offsets;
 };
 
 nlohmann::json detect_line(const std::string& image, const mechatag::DetectionResult& r,
@@ -250,9 +254,11 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       std::cerr << "dev sample: cannot read " << t.image << "\n";
       continue;
     }
-    for (const auto& h : t.holes)
+    for (const auto& h : t.holes) {
       realism[t.case_name][1].push_back(mechatag::dev::rim_stats(
           clean, h.ellipse_center_px, (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4));
+      b.offsets[t.case_name][h.role][0].push_back(mechatag::dev::image_edge_offset(clean, h));
+    }
     for (int noisy = 0; noisy < 2; ++noisy) {
       const cv::Mat img =
           noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i)) : clean;
@@ -274,6 +280,12 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       if (noisy)
         b.detect_lines.push_back(detect_line((sample.dir / t.image).string(), r, b.ours_ms.back()));
       if (r.found) b.confidence_error.push_back({r.confidence, s.max_error_px});
+      if (r.found)
+        for (const auto& d : r.holes)
+          for (const auto& h : t.holes)
+            if (h.role == d.role)
+              b.offsets[t.case_name][h.role][1 + noisy].push_back(
+                  mechatag::dev::rim_offset(d.rim_points, h));
       if (verbose)
         std::cerr << t.image << (noisy ? " noise" : " clean") << " found=" << r.found
                   << " rec=" << s.recognised << " wrong=" << s.wrong << " err=" << s.max_error_px
@@ -293,6 +305,35 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
     }
   }
   return b;
+}
+
+// Where the rims lie against the truth, per case and hole: the picture's own
+// edge and the detector's rim points. A shift that the clean image's edge
+// already has is in the picture, not in the edge detector.
+void rim_offset_report(const DevBlock& b, std::ostream& md) {
+  md << "\nRims against the true rim (radial offsets of points round the hole, px, positive "
+        "outside, fitted as mean + shift . (cos, sin) of their direction; `mean` is a size error, "
+        "`shift` moves a fitted centre; means over the images, the shift's length): the clean "
+        "image's own edge (steepest grey change within 2 px of the true rim on 360 rays) and the "
+        "found replies' rim points.\n\n"
+     << "| case | hole | image edge mean / shift | rim points clean mean / shift | rim points "
+        "noise mean / shift |\n|---|---|---|---|---|\n";
+  char buf[64];
+  for (const auto& [name, roles] : b.offsets)
+    for (const auto& [role, sets] : roles) {
+      md << "| " << name << " | " << role;
+      for (const auto& set : sets) {
+        if (set.empty()) {
+          md << " | -";
+          continue;
+        }
+        double mean = 0, shift = 0;
+        for (const auto& o : set) mean += o.mean_px, shift += cv::norm(o.shift_px);
+        std::snprintf(buf, sizeof buf, " | %+.2f / %.2f", mean / set.size(), shift / set.size());
+        md << buf;
+      }
+      md << " |\n";
+    }
 }
 
 void realism_report(const Realism& realism, std::ostream& md) {
@@ -382,6 +423,7 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
     md << "| " << fmt(edges[i], 2) << "-" << fmt(std::min(1.0, edges[i + 1]), 2) << " | " << n
        << " | " << (n ? fmt(worst) : "-") << " | " << wrong << " |\n";
   }
+  rim_offset_report(b, md);
   std::vector<std::string> failures;
   for (const auto& [name, cs] : b.cases)
     for (const auto& c : cs) failures.insert(failures.end(), c.failures.begin(), c.failures.end());

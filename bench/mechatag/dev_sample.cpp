@@ -72,7 +72,8 @@ Result<DevSample> load(const std::filesystem::path& dir) {
         t.holes.push_back({h.at("role").get<std::string>(),
                            {c.at(0), c.at(1)},
                            {ec.at(0), ec.at(1)},
-                           {ea.at(0), ea.at(1)}});
+                           {ea.at(0), ea.at(1)},
+                           h.value("ellipse_angle_deg", 0.0)});
       }
       s.images.push_back(std::move(t));
     }
@@ -217,6 +218,73 @@ RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r) {
   st.gradient = quantile(grad, 0.5);
   st.gradient_spread = (quantile(grad, 0.75) - quantile(grad, 0.25)) / std::max(st.gradient, 1e-9);
   return st;
+}
+
+namespace {
+
+// The true rim ellipse's radius in direction t (image angle) from its centre.
+double truth_radius(const TruthHole& truth, double t) {
+  const double phi = t - truth.ellipse_angle_deg * CV_PI / 180;
+  const double c = std::cos(phi) / (truth.ellipse_axes_px.x / 2);
+  const double s = std::sin(phi) / (truth.ellipse_axes_px.y / 2);
+  return 1 / std::sqrt(c * c + s * s);
+}
+
+// Offsets o_i in directions t_i fitted as m + sx cos t + sy sin t.
+RimOffset fit_offsets(const std::vector<double>& t, const std::vector<double>& o) {
+  RimOffset out;
+  out.points = static_cast<int>(o.size());
+  if (o.size() < 3) return out;
+  cv::Matx33d a = cv::Matx33d::zeros();
+  cv::Vec3d b(0, 0, 0);
+  for (std::size_t i = 0; i < o.size(); ++i) {
+    const cv::Vec3d row(1, std::cos(t[i]), std::sin(t[i]));
+    a += row * row.t();
+    b += o[i] * row;
+  }
+  cv::Vec3d x;
+  if (!cv::solve(a, b, x, cv::DECOMP_SVD)) return out;
+  out.mean_px = x[0];
+  out.shift_px = {x[1], x[2]};
+  return out;
+}
+
+}  // namespace
+
+RimOffset rim_offset(const std::vector<cv::Point2d>& rim, const TruthHole& truth) {
+  std::vector<double> t, o;
+  for (const auto& p : rim) {
+    const cv::Point2d v = p - truth.ellipse_center_px;
+    t.push_back(std::atan2(v.y, v.x));
+    o.push_back(cv::norm(v) - truth_radius(truth, t.back()));
+  }
+  return fit_offsets(t, o);
+}
+
+RimOffset image_edge_offset(const cv::Mat& gray, const TruthHole& truth) {
+  const cv::Point2d c = truth.ellipse_center_px;
+  auto at = [&](double t, double r) {
+    return bilinear(gray, c.x + r * std::cos(t), c.y + r * std::sin(t));
+  };
+  // The face's polarity: brighter or darker than the inside, over the hole.
+  double face = 0, inside = 0;
+  for (int i = 0; i < 360; ++i) {
+    const double t = 2 * CV_PI * i / 360, r = truth_radius(truth, t);
+    const double f = at(t, r + 4), n = at(t, r - 4);
+    if (!std::isnan(f) && !std::isnan(n)) face += f, inside += n;
+  }
+  const double sign = face >= inside ? 1.0 : -1.0;
+  std::vector<double> ts, os;
+  for (int i = 0; i < 360; ++i) {
+    const double t = 2 * CV_PI * i / 360, r = truth_radius(truth, t);
+    double best = 0, where = 0;
+    for (double d = -2; d <= 2 + 1e-9; d += 0.05) {
+      const double step = sign * (at(t, r + d + 0.5) - at(t, r + d - 0.5));
+      if (step > best) best = step, where = d;
+    }
+    if (best > 0) ts.push_back(t), os.push_back(where);
+  }
+  return fit_offsets(ts, os);
 }
 
 }  // namespace raf::mechatag::dev

@@ -21,6 +21,7 @@ struct TruthHole {
   cv::Point2d center_px;          // image of the rim circle's centre, through the true lens
   cv::Point2d ellipse_center_px;  // the centre of the rim's image ellipse
   cv::Point2d ellipse_axes_px;    // its full axes
+  double ellipse_angle_deg = 0;   // of its first axis from +x (0 when the truth has none)
 };
 
 struct TruthImage {
@@ -94,5 +95,25 @@ struct RimStats {
   double face = 0, inside = 0, contrast = 0, gradient = 0, gradient_spread = 0;
 };
 RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r);
+
+// Where a rim lies against the true one (the truth's rim ellipse): radial
+// offsets o (px, positive outside) fitted as o = mean + shift . (cos t, sin t)
+// over their directions t from the ellipse's centre. `mean` is a size error;
+// `shift` is how far the offsets move a fitted centre, as an offset that
+// varies round the hole (a crescent, a lit side) does and a uniform one does
+// not.
+struct RimOffset {
+  double mean_px = 0;
+  cv::Point2d shift_px;
+  int points = 0;
+};
+RimOffset rim_offset(const std::vector<cv::Point2d>& rim, const TruthHole& truth);
+
+// The image's own edge against the true rim: on 360 rays from the ellipse's
+// centre, the steepest grey change (over 1 px, of the face's polarity) within
+// 2 px of the true rim, as rim_offset takes points. A detector cannot be
+// expected to beat this on a clean image: it is where the picture puts the
+// rim.
+RimOffset image_edge_offset(const cv::Mat& gray, const TruthHole& truth);
 
 }  // namespace raf::mechatag::dev

@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "dev_sample.hpp"
 #include "raf/mechatag/config.hpp"
@@ -93,6 +94,53 @@ TEST(DevSample, SensorNoiseMatchesTheModel) {
     }
     EXPECT_EQ(cv::countNonZero(mechatag::dev::add_sensor_noise(clean, 7) != noisy), 0);
   }
+}
+
+// The rim-offset measure the bench reports: a rim drawn larger by 0.4 px and
+// shifted by (0.3, -0.2) px against a tilted true ellipse reads back as that
+// size error and that shift; the picture's own edge of a smooth disc drawn
+// the same way too (to the measure's 0.05 px step and the blur's rounding).
+TEST(DevSample, RimOffsetsReadBackASizeErrorAndAShift) {
+  mechatag::dev::TruthHole truth;
+  truth.center_px = truth.ellipse_center_px = {100.3, 90.6};
+  truth.ellipse_axes_px = {80, 72};
+  truth.ellipse_angle_deg = 30;
+  const cv::Point2d shift(0.3, -0.2);
+  const double grow = 0.4, phi = truth.ellipse_angle_deg * CV_PI / 180;
+  auto on_rim = [&](double t, double out) {  // the true ellipse's point at angle t, moved out
+    const double c = std::cos(t - phi) / 40, s = std::sin(t - phi) / 36;
+    const double r = 1 / std::sqrt(c * c + s * s) + out;
+    return truth.ellipse_center_px + r * cv::Point2d(std::cos(t), std::sin(t));
+  };
+  std::vector<cv::Point2d> rim;
+  for (int i = 0; i < 400; ++i) {
+    const double t = 2 * CV_PI * i / 400;
+    rim.push_back(on_rim(t, grow + shift.x * std::cos(t) + shift.y * std::sin(t)));
+  }
+  const auto o = mechatag::dev::rim_offset(rim, truth);
+  EXPECT_EQ(o.points, 400);
+  EXPECT_NEAR(o.mean_px, grow, 1e-3);
+  EXPECT_NEAR(o.shift_px.x, shift.x, 1e-3);
+  EXPECT_NEAR(o.shift_px.y, shift.y, 1e-3);
+  // A dark disc on a bright face, supersampled 8x, its edge where the rim is.
+  constexpr int kSuper = 8;
+  cv::Mat big(200 * kSuper, 200 * kSuper, CV_8UC1, cv::Scalar(200));
+  std::vector<cv::Point> poly;
+  for (int i = 0; i < 2000; ++i) {
+    const double t = 2 * CV_PI * i / 2000;
+    const cv::Point2d p = on_rim(t, grow + shift.x * std::cos(t) + shift.y * std::sin(t));
+    poly.push_back(
+        cv::Point(cvRound((p.x + 0.5) * kSuper - 0.5), cvRound((p.y + 0.5) * kSuper - 0.5)));
+  }
+  cv::fillPoly(big, std::vector<std::vector<cv::Point>>{poly}, cv::Scalar(40), cv::LINE_8);
+  cv::Mat image;
+  cv::resize(big, image, cv::Size(200, 200), 0, 0, cv::INTER_AREA);
+  cv::GaussianBlur(image, image, cv::Size(0, 0), 1.0);
+  const auto e = mechatag::dev::image_edge_offset(image, truth);
+  EXPECT_GT(e.points, 300);
+  EXPECT_NEAR(e.mean_px, grow, 0.1);
+  EXPECT_NEAR(e.shift_px.x, shift.x, 0.05);
+  EXPECT_NEAR(e.shift_px.y, shift.y, 0.05);
 }
 
 }  // namespace
