@@ -47,6 +47,12 @@ def free_udp_port():
         return s.getsockname()[1]
 
 
+# The time a camera takes from its start to its first frame (loading the scenario, building the
+# renderer; about 1 s on a busy machine), with room to spare: the cameras' shared epoch is this far
+# ahead of their start.
+CAMERA_LEAD_S = 1.5
+
+
 class DemoFailed(Exception):
     pass
 
@@ -499,11 +505,18 @@ def run(args):
         ctl(cfg, ports, "start-run")
         wait_for(lambda: (last_referee_state(out / "referee.jsonl") or {}).get("run_active"), startup_s(10),
                  "the referee to follow the run start", stack)
+        # One epoch for every camera: the wall-clock instant of the scenario's time 0, a moment
+        # ahead so that each camera has started by then. Every camera stamps a simulated frame at
+        # the instant it stands for on this one timeline (counted from each camera's own start, two
+        # cameras stamped the same frame up to 118 ms apart).
+        lead_s = startup_s(CAMERA_LEAD_S)
+        epoch_ns = time.time_ns() + int(lead_s * 1e9)
         cameras = [stack.start("camera" + (f"-cam{i}" if i else ""),
                                [*program("raf-camera"), "--config", cfg if i == 0 else out / f"config-cam{i}",
-                                "--source", f"sim:{views[i]}", "--speed", speed], expect_exit=True)
+                                "--source", f"sim:{views[i]}", "--speed", speed, "--epoch-ns", epoch_ns],
+                               expect_exit=True)
                    for i in range(args.cameras)]
-        t0 = time.monotonic()
+        t0 = time.monotonic() + lead_s
         last_print = 0.0
         while any(camera.poll() is None for camera in cameras):
             stack.check()
@@ -511,7 +524,7 @@ def run(args):
                 last_print = time.monotonic()
                 st = last_referee_state(out / "referee.jsonl") or {}
                 frames = sum(1 for _ in open(out / "detections.jsonl")) if (out / "detections.jsonl").exists() else 0
-                match_s = (time.monotonic() - t0) * speed
+                match_s = max(0.0, time.monotonic() - t0) * speed
                 log(f"  match {match_s:6.1f} s / {sc.get('duration_s', 0):.0f} s  frames {frames:5d}  "
                     f"score {st.get('score', 0)}  {parts_line(st)}")
             time.sleep(0.1)

@@ -11,7 +11,7 @@ raf_test(test_camera_aravis SOURCES test_aravis.cpp LIBS raf_camera_io raf_camer
 add_dependencies(test_camera_aravis raf-camera)
 raf_test(test_camera_service SOURCES test_camera_service.cpp LIBS raf_camera_io raf_camera
          LABELS unit TIMEOUT 60)
-raf_test(test_camera_sources SOURCES test_sources.cpp LIBS raf_camera_io raf_camera LABELS unit
+raf_test(test_camera_sources SOURCES test_sources.cpp LIBS raf_camera_io raf_camera raf_runtime LABELS unit
          TIMEOUT 60)
 raf_test(test_camera_cli SOURCES test_camera_cli.cpp LIBS raf_camera_io raf_camera raf_proto raf_net
          LABELS integration TIMEOUT 180)

@@ -1,13 +1,18 @@
 // Frame sources on their own: an image folder with bad files in it (each
-// named, the next file still read) and the libcamera source on a machine
-// without a camera (the camera manager starts, finds nothing, says so).
+// named, the next file still read), the libcamera source on a machine
+// without a camera (the camera manager starts, finds nothing, says so) and
+// two paced simulated cameras of one run (one epoch: the same frame stamped
+// alike, however far apart they start).
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <thread>
 
 #include "raf/camera/sources.hpp"
+#include "raf/runtime.hpp"
 #include "test_data.hpp"
 
 namespace raf::camera {
@@ -112,6 +117,77 @@ TEST(LibcameraSource, BadSizeIsASpecError) {
         << source.error().message;
   }
   EXPECT_TRUE(make_source("libcamera:0,16384x480", SourceOptions{}).ok());
+}
+
+// A paced sim source's next frame: its number and capture stamp.
+std::pair<std::int64_t, std::int64_t> next_paced(FrameSource& source) {
+  Frame frame;
+  for (int reads = 0; reads < 300; ++reads) {
+    const auto status = source.read(frame, 100);
+    if (status == ReadStatus::Ok) return {frame.frame, frame.t_capture_ns};
+    if (status == ReadStatus::End || status == ReadStatus::Failed) break;
+  }
+  return {-1, 0};
+}
+
+// Each camera process counted its stamps from its own start, so two cameras
+// of the demo stamped one simulated frame up to 118 ms apart: with one
+// epoch, frame i is stamped epoch + i / (fps * speed) by every camera,
+// whenever it started; without one, from its own start.
+TEST(SimSource, CamerasOfOneEpochStampTheSameFrameAlike) {
+  const std::string scenario =
+      "sim:" + (test::config_dir() / "scenarios" / "paper-static-binned.json").string();
+  constexpr double kSpeed = 1, kFps = 10;  // the scenario's frame rate (30 frames: 3 s)
+  const auto paced = [&](std::int64_t epoch_ns) {
+    SourceOptions options;
+    options.speed = kSpeed;
+    options.config_dir = test::config_dir().string();
+    options.epoch_ns = epoch_ns;
+    options.loop = epoch_ns != 0;  // a slow machine's renders may outlast the 3 s
+    return make_source(scenario, options).value();
+  };
+  const auto offset = [&](std::int64_t frame) {
+    return std::int64_t(double(frame) * 1e9 / (kFps * kSpeed));
+  };
+  const std::int64_t epoch = raf::wall_ns() + 500'000'000;
+  auto first = paced(epoch), second = paced(epoch), own_clock = paced(0);
+  ASSERT_EQ(open_message(*own_clock), "");
+  const std::int64_t own_start = raf::wall_ns();
+  ASSERT_EQ(open_message(*first), "");
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));  // the second starts after the epoch
+  ASSERT_EQ(open_message(*second), "");
+  const auto [own_frame, own_stamp] = next_paced(*own_clock);
+  ASSERT_GE(own_frame, 0);
+  EXPECT_LE(own_stamp - offset(own_frame), own_start);
+  EXPECT_GT(own_stamp - offset(own_frame), own_start - 100'000'000);
+  std::vector<std::int64_t> a, b;
+  for (int i = 0; i < 4; ++i) {
+    for (auto* source : {first.get(), second.get()}) {
+      const auto [frame, stamp] = next_paced(*source);
+      ASSERT_GE(frame, 0);
+      EXPECT_EQ(stamp, epoch + offset(frame)) << "frame " << frame;
+      (source == first.get() ? a : b).push_back(frame);
+    }
+  }
+  EXPECT_GT(b.front(), 0) << "the frames due before it started are skipped";
+}
+
+// Unpaced (offline), frames keep the scenario's own time, epoch or not
+// (raf-camera refuses --epoch-ns without --speed or --realtime).
+TEST(SimSource, UnpacedFramesKeepTheScenarioTimeWhateverTheEpoch) {
+  SourceOptions options;
+  options.config_dir = test::config_dir().string();
+  options.epoch_ns = raf::wall_ns();
+  auto source =
+      make_source("sim:" + (test::config_dir() / "scenarios" / "paper-static-binned.json").string(),
+                  options)
+          .value();
+  ASSERT_EQ(open_message(*source), "");
+  Frame frame;
+  ASSERT_EQ(source->read(frame, 100), ReadStatus::Ok);
+  ASSERT_EQ(source->read(frame, 100), ReadStatus::Ok);
+  EXPECT_EQ(frame.frame, 1);
+  EXPECT_EQ(frame.t_capture_ns, 100'000'000);  // 10 fps
 }
 
 }  // namespace

@@ -35,6 +35,7 @@ struct Options {
   bool no_smoothing = false;
   bool realtime = false;
   double speed = 0;
+  std::int64_t epoch_ns = 0;
   bool loop = false;
   double fps = 30;
   std::int64_t max_frames = -1;
@@ -163,6 +164,11 @@ int main(int argc, char** argv) {
                  "sim: pace at N times the scenario's rate, stamping frames with wall-clock "
                  "capture times and skipping those the renderer cannot make in time")
       ->check(CLI::PositiveNumber);
+  auto* epoch_opt = app.add_option(
+      "--epoch-ns", o.epoch_ns,
+      "sim with --speed or --realtime: the wall-clock instant (ns since the Unix epoch) of the "
+      "scenario's time 0; the cameras of one run given the same one stamp each simulated "
+      "instant alike (default: the instant this camera opens its source)");
   app.add_flag("--loop", o.loop, "images, video, sim: start again at the end");
   auto* fps_opt =
       app.add_option("--fps", o.fps,
@@ -188,6 +194,14 @@ int main(int argc, char** argv) {
   if (max_frames_opt->count() > 0 && o.max_frames < 1) {
     std::cerr << "--max-frames: expected a number of frames >= 1 (leave it out for no limit), got "
               << o.max_frames << "\n";
+    return 2;
+  }
+  const bool sim = o.source.empty() || o.source.rfind("sim:", 0) == 0;  // sim by default
+  if (epoch_opt->count() > 0 && (o.epoch_ns <= 0 || !sim || (!o.realtime && o.speed <= 0))) {
+    std::cerr << "--epoch-ns: expected a positive wall-clock instant in ns, for a sim: source "
+                 "paced with --speed or --realtime (got "
+              << o.epoch_ns << (sim ? "" : ", source " + o.source)
+              << (o.realtime || o.speed > 0 ? "" : ", not paced") << ")\n";
     return 2;
   }
   raf::install_shutdown_handlers();
@@ -252,7 +266,7 @@ int main(int argc, char** argv) {
               << "\n";
     return 2;
   }
-  SourceOptions so{o.fps, o.realtime, o.speed, o.loop, common.config_dir};
+  SourceOptions so{o.fps, o.realtime, o.speed, o.loop, common.config_dir, o.epoch_ns};
   auto source = make_source(o.source, so);
   if (!source) {
     std::cerr << source.error().message << "\n";

@@ -7,6 +7,13 @@
 // live camera: a frame's capture time is the wall-clock instant it is due, and
 // a frame the renderer could not produce in time is skipped (a camera does not
 // wait for a slow consumer), so a run at speed N takes its duration / N.
+// Several simulated cameras of one run are given one epoch (the wall-clock
+// instant of the scenario's time 0): each process starting its clock when it
+// opens made two cameras stamp the same simulated frame up to 118 ms apart,
+// so a part carried past both was seen by one at another instant than its
+// stamp said. With the epoch, frame i is due (and stamped) at
+// epoch + i / (fps * speed) in every camera; one that opens after the epoch
+// skips the frames already due, as a camera started late would miss them.
 #include <chrono>
 #include <thread>
 
@@ -92,9 +99,19 @@ class SimSource : public FrameSource {
   double pace() const {
     return options_.speed > 0 ? options_.speed : (options_.realtime ? 1.0 : 0.0);
   }
+  // The steady-clock instant of the scenario's time 0 (of this loop) and the
+  // wall-clock one it stands for.
   void restart_clock() {
-    start_ = std::chrono::steady_clock::now();
-    start_wall_ns_ = wall_ns();
+    const auto now = std::chrono::steady_clock::now();
+    const std::int64_t now_wall = wall_ns();
+    if (options_.epoch_ns == 0 || pace() <= 0) {
+      start_ = now;
+      start_wall_ns_ = now_wall;
+      return;
+    }
+    const double loop_ns = double(scenario_->frame_count()) * 1e9 / (scenario_->fps() * pace());
+    start_wall_ns_ = options_.epoch_ns + std::int64_t(double(loops_) * loop_ns);
+    start_ = now + std::chrono::nanoseconds(start_wall_ns_ - now_wall);
   }
 
   std::filesystem::path scenario_path_;

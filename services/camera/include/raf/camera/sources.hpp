@@ -2,6 +2,7 @@
 // v4l2:/dev/videoN, gst:PIPELINE, aravis:NAME, libcamera:[ID][,WxH].
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -17,6 +18,10 @@ struct SourceOptions {
   double speed = 0;        // sim: pace at this many times the scenario's rate (0: off)
   bool loop = false;       // images, video, sim: start again at the end
   std::string config_dir;  // sim: where field.json and parts.json are
+  // sim, paced: the wall-clock instant (ns since the Unix epoch) of the
+  // scenario's time 0, shared by every camera of one run so that they stamp
+  // the same simulated instant alike (0: the instant the source opens).
+  std::int64_t epoch_ns = 0;
 };
 
 Result<std::unique_ptr<FrameSource>> make_source(const std::string& spec,
