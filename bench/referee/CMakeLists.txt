@@ -16,4 +16,4 @@ set_tests_properties(bench_referee_check PROPERTIES LABELS bench TIMEOUT 120 RUN
 # fusion_replay: a two-camera demo folder's detections through the fusion,
 # offline, against the simulator's truth (README, "Several cameras").
 add_executable(fusion_replay fusion_replay.cpp)
-target_link_libraries(fusion_replay PRIVATE raf_referee CLI11::CLI11 raf_warnings)
+target_link_libraries(fusion_replay PRIVATE raf_referee raf_sim CLI11::CLI11 raf_warnings)

@@ -4,7 +4,12 @@
 // camera's mean error, the fused mean error and the plain mean of the two
 // cameras' readings, on the frames both cameras and the truth have, in all
 // and split into the parts at rest and the parts carried. The same data
-// through two builds compares two fusions on equal terms.
+// through two builds compares two fusions on equal terms. The fused
+// position at a frame is the one after every frame stamped up to its stamp
+// (both cameras' frames of one simulated instant, when they stamp it
+// alike). With --scenario the truth is that of every frame, from the
+// scenario itself, not only of the few frames the demo rendered: the parts
+// carried are a few samples of the rendered frames, hundreds of these.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <array>
@@ -18,12 +23,14 @@
 #include <optional>
 
 #include "raf/referee/fusion.hpp"
+#include "raf/sim/field_sim.hpp"
 
 namespace {
 
 using raf::proto::Detections;
 using raf::referee::Vec2d;
 using Json = nlohmann::json;
+using Truth = std::map<std::int64_t, std::map<int, Vec2d>>;  // frame -> part -> true position
 
 std::vector<Detections> read_tap(const std::filesystem::path& file) {
   std::vector<Detections> out;
@@ -37,9 +44,8 @@ std::vector<Detections> read_tap(const std::filesystem::path& file) {
   return out;
 }
 
-// frame -> part -> true position
-std::map<std::int64_t, std::map<int, Vec2d>> read_truth(const std::filesystem::path& dir) {
-  std::map<std::int64_t, std::map<int, Vec2d>> out;
+Truth read_truth(const std::filesystem::path& dir) {
+  Truth out;
   for (const auto& e : std::filesystem::directory_iterator(dir)) {
     if (e.path().extension() != ".json") continue;
     std::ifstream in(e.path());
@@ -47,6 +53,27 @@ std::map<std::int64_t, std::map<int, Vec2d>> read_truth(const std::filesystem::p
     for (const auto& p : t.at("parts")) {
       out[t.at("frame").get<std::int64_t>()][p.at("id").get<int>()] =
           Vec2d(p.at("x_mm").get<double>(), p.at("y_mm").get<double>());
+    }
+  }
+  return out;
+}
+
+// The truth of the frames given and of the frames on either side (which
+// tell a part at rest from a part carried).
+std::optional<Truth> scenario_truth(const std::filesystem::path& file,
+                                    const std::filesystem::path& config_dir,
+                                    const std::vector<std::int64_t>& frames) {
+  auto scenario = raf::sim::Scenario::load(file, config_dir);
+  if (!scenario) {
+    std::fprintf(stderr, "%s\n", scenario.error().message.c_str());
+    return std::nullopt;
+  }
+  Truth out;
+  for (const auto frame : frames) {
+    for (auto f = std::max<std::int64_t>(0, frame - 1);
+         f <= std::min(frame + 1, scenario->frame_count() - 1); ++f) {
+      if (out.count(f)) continue;
+      for (const auto& p : scenario->parts_at(f)) out[f][p.id] = Vec2d(p.x_mm, p.y_mm);
     }
   }
   return out;
@@ -96,11 +123,18 @@ int main(int argc, char** argv) {
   std::filesystem::path dir;
   double height_sigma_mm = raf::referee::TrackerSettings{}.height_sigma_mm;
   double skip_mm = 5;
+  std::filesystem::path scenario;
+  bool list_carried = false;
   app.add_option("dir", dir, "the demo's --out folder")->required()->check(CLI::ExistingDirectory);
+  app.add_option("--scenario", scenario,
+                 "the truth of every frame from this scenario (the first camera's view, e.g. "
+                 "DIR/config/scenarios/round3.json) instead of the frames the demo rendered")
+      ->check(CLI::ExistingFile);
   app.add_option("--height-sigma-mm", height_sigma_mm, "the parts' height known to within");
   app.add_option("--skip-mm", skip_mm,
                  "leave out a fused error beyond this (a part moved between the two views' "
                  "frames: the demo paces its cameras apart)");
+  app.add_flag("--list-carried", list_carried, "a line for each sample of a carried part");
   CLI11_PARSE(app, argc, argv);
 
   auto all = read_tap(dir / "detections.jsonl");
@@ -111,7 +145,18 @@ int main(int argc, char** argv) {
   }
   std::stable_sort(all.begin(), all.end(),
                    [](const auto& a, const auto& b) { return a.t_capture_ns < b.t_capture_ns; });
-  const auto truth = read_truth(dir / "truth-cam0");
+  Truth truth;
+  if (scenario.empty()) {
+    truth = read_truth(dir / "truth-cam0");
+  } else {
+    std::vector<std::int64_t> frames;
+    for (const auto& d : all) {
+      if (d.camera_id == "cam0" && second.count(d.frame)) frames.push_back(d.frame);
+    }
+    auto from_scenario = scenario_truth(scenario, dir / "config", frames);
+    if (!from_scenario) return 1;
+    truth = std::move(*from_scenario);
+  }
 
   raf::referee::FusionSettings settings;
   settings.tracker.height_sigma_mm = height_sigma_mm;
@@ -128,9 +173,12 @@ int main(int argc, char** argv) {
   };
   std::array<Errors, 2> split;  // at rest, carried
   int skipped = 0;
+  std::size_t added = 0;
   for (const auto& d : all) {
     // One host: the capture stamps are already the referee's time.
-    fusion.add(raf::referee::camera_frame(d, d.t_capture_ns, settings));
+    for (; added < all.size() && all[added].t_capture_ns <= d.t_capture_ns; ++added) {
+      fusion.add(raf::referee::camera_frame(all[added], all[added].t_capture_ns, settings));
+    }
     const auto at = truth.find(d.frame);
     const auto other = second.find(d.frame);
     if (d.camera_id != "cam0" || at == truth.end() || other == second.end()) continue;
@@ -143,8 +191,14 @@ int main(int argc, char** argv) {
         ++skipped;
         continue;
       }
-      split[at_rest(at, id, t) ? 0 : 1].add((*a - t).norm(), (*b - t).norm(), e,
-                                            ((*a + *b) / 2 - t).norm());
+      const bool rest = at_rest(at, id, t);
+      split[rest ? 0 : 1].add((*a - t).norm(), (*b - t).norm(), e, ((*a + *b) / 2 - t).norm());
+      if (!rest && list_carried) {
+        std::printf(
+            "carried: frame %lld part %d at %.0f mm/s: cam0 %.3f, cam1 %.3f, fused %.3f mm\n",
+            static_cast<long long>(d.frame), id, fused->estimate.velocity.norm(), (*a - t).norm(),
+            (*b - t).norm(), e);
+      }
     }
   }
   Errors all_samples;

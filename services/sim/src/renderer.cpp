@@ -564,17 +564,8 @@ FrameTruth compute_truth(const Scene& scene, const Scenario::Impl& s, const Fiel
   t.intrinsics = s.intrinsics;
   t.camera = pose;
   const cv::Vec3d eye = pose.position_mm();
-  const double time = s.time_s(frame);
   const int cells = scene.field_decals().empty() ? 7 : scene.field_decals().front().cells;
-  for (const PartTrack& track : s.parts) {
-    const auto v = track.path.at(time);
-    PartTruth p;
-    p.id = track.id;
-    p.type = track.type_at(time);
-    p.x_mm = v[0];
-    p.y_mm = v[1];
-    p.z_mm = v[2];
-    p.yaw_deg = v[3];
+  for (PartTruth p : s.part_places(frame)) {
     const auto c3 = part_corners(p, parts.marker_size_mm);
     p.corners_px = project4(s.intrinsics, pose, c3);
     p.visible = marker_seen(scene, c3, {0, 0, 1}, eye, pose, grid, p.corners_px, cells);

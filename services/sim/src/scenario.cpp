@@ -479,4 +479,25 @@ std::int64_t Scenario::t_capture_ns(std::int64_t frame_index) const {
   return std::llround(double(frame_index) * 1e9 / impl_->fps);
 }
 
+std::vector<PartTruth> Scenario::Impl::part_places(std::int64_t frame) const {
+  const double time = time_s(frame);
+  std::vector<PartTruth> out;
+  for (const PartTrack& track : parts) {
+    const auto v = track.path.at(time);
+    PartTruth p;
+    p.id = track.id;
+    p.type = track.type_at(time);
+    p.x_mm = v[0];
+    p.y_mm = v[1];
+    p.z_mm = v[2];
+    p.yaw_deg = v[3];
+    out.push_back(p);
+  }
+  return out;
+}
+
+std::vector<PartTruth> Scenario::parts_at(std::int64_t frame_index) const {
+  return impl_->part_places(frame_index);
+}
+
 }  // namespace raf::sim

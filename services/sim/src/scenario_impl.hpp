@@ -118,6 +118,9 @@ struct Scenario::Impl {
 
   double time_s(std::int64_t frame) const { return double(frame) / fps; }
   CameraPose camera_pose(double t_s) const;
+  // Where each part is at a frame: id, type, position and yaw (no corners,
+  // no visibility: those need the camera and the scene).
+  std::vector<PartTruth> part_places(std::int64_t frame) const;
 };
 
 }  // namespace raf::sim

@@ -85,6 +85,10 @@ class Scenario {
   std::string name() const;
   std::uint64_t seed() const;
   std::int64_t t_capture_ns(std::int64_t frame_index) const;
+  // Where every part is at a frame (id, type, position, yaw), without
+  // rendering: the truth of every frame for an evaluation, where a render's
+  // is for a few. Visibility and corners are the renderer's (left unset).
+  std::vector<PartTruth> parts_at(std::int64_t frame_index) const;
   std::string image_format() const;  // "png" or "jpg"
   int jpeg_quality() const;          // for image_format() == "jpg"
   Intrinsics intrinsics() const;
