@@ -402,6 +402,38 @@ TEST(Fusion, APartCarriedFastRoundATightCurveIsNotLagged) {
   EXPECT_LE(mean(fused), kMovingTolerance * cameras_mean(raw_a, raw_b));
 }
 
+// Two cameras' frames of a part carried at 340 mm/s reach the referee out
+// of order (B's frame after A's later one, B's pipeline the slower): the
+// state B's frame causes has the part where it was at B's capture, not at
+// the track's later time (1.7 mm off for 5 ms, in a demo run before).
+TEST(Fusion, ALateFramesStateHasThePartsAtItsOwnTime) {
+  FusionSettings settings;
+  Fusion fusion(settings);
+  raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
+  raf::test::SimCamera b{"camB", {1100, 800, 1600}};
+  a.noise_scale = b.noise_scale = 0.1;
+  const auto truth = [](std::int64_t t_ns) {
+    return std::map<int, Vec2d>{{41, {-600 + 340 * static_cast<double>(t_ns) / 1e9, 100}}};
+  };
+  std::vector<double> late_error, raw;
+  for (std::int64_t k = 0; k < 60; ++k) {
+    const std::int64_t ta = k * kPeriodNs + 5 * kMs, tb = k * kPeriodNs;  // B captured first
+    for (const auto& [cam, t] : {std::pair{&a, ta}, std::pair{&b, tb}}) {
+      const auto d = cam->frame(t, k, truth(t), settings);
+      const auto added = fusion.add(camera_frame(d, t, settings));
+      if (k < 20) continue;
+      ASSERT_TRUE(added.frame);
+      ASSERT_EQ(added.frame->parts.size(), 1u);
+      raw.push_back((Vec2d(d.parts[0].x_mm, d.parts[0].y_mm) - truth(t).at(41)).norm());
+      const auto& p = added.frame->parts[0];
+      if (cam == &b) late_error.push_back((Vec2d(p.x_mm, p.y_mm) - truth(t).at(41)).norm());
+    }
+  }
+  std::printf("late frames: the part %.3f mm off at their time (the cameras %.3f mm)\n",
+              mean(late_error), mean(raw));
+  EXPECT_LT(mean(late_error), 2 * mean(raw)) << "at the track's later time: 1.7 mm off";
+}
+
 // Runs of two biased cameras (the simulator's kind of error: one offset per
 // part and one for the pose, the same every frame), four parts at rest
 // where the seed puts them, each camera's pose error drawn from

@@ -146,13 +146,19 @@ void PartTrack::measure_acceleration() {
 TrackEstimate PartTrack::predict(std::int64_t t_ns) const {
   Vec5 x = x_;
   Mat5 p = p_;
-  const std::int64_t t = std::max(t_ns, t_ns_);
-  propagate(x, p, static_cast<double>(t - t_ns_) / kNsPerS);
+  propagate(x, p, static_cast<double>(t_ns - t_ns_) / kNsPerS);
   if (still_updates_ >= settings_.quiet_updates) {
     const Mat2d cov = still_info_.inverse();
-    return {cov * still_weighted_, Vec2d::Zero(), cov, t};
+    return {cov * still_weighted_, Vec2d::Zero(), cov, t_ns};
   }
-  return {x.head<2>(), x.segment<2>(2), p.topLeftCorner<2, 2>(), t};
+  if (t_ns < t_ns_) {
+    // Before the track's time (a camera's frame that came after another's
+    // later one): where the part was then, back along its velocity, as sure
+    // as now. The track's own position is that of another instant: a state
+    // for the late frame put a part carried at 340 mm/s 1.7 mm off.
+    x.head<2>() -= x.segment<2>(2) * (static_cast<double>(t_ns_ - t_ns) / kNsPerS);
+  }
+  return {x.head<2>(), x.segment<2>(2), p.topLeftCorner<2, 2>(), t_ns};
 }
 
 }  // namespace raf::referee

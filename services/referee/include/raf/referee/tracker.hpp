@@ -87,7 +87,8 @@ class PartTrack {
   // height_shift: the mm on the floor per mm of the part's height error.
   bool update(const Vec2d& z, const Mat2d& r, std::int64_t t_ns,
               const Vec2d& height_shift = Vec2d::Zero());
-  // The state predicted at t_ns (never before the track's own time); at rest
+  // The state predicted at t_ns (before the track's own time, a late
+  // frame's, moved back along the track's velocity); at rest
   // (steady and slow since quiet_updates) the information-weighted mean of
   // every sighting since it came to rest, at zero velocity.
   TrackEstimate predict(std::int64_t t_ns) const;
