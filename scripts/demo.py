@@ -48,8 +48,8 @@ def free_udp_port():
 
 
 # The time a camera takes from its start to its first frame (loading the scenario, building the
-# renderer; about 1 s on a busy machine), with room to spare: the cameras' shared epoch is this far
-# ahead of their start.
+# renderer; about 1 s on a busy machine), with room to spare: with several cameras, their shared
+# epoch is this far ahead of their start.
 CAMERA_LEAD_S = 1.5
 
 
@@ -505,15 +505,15 @@ def run(args):
         ctl(cfg, ports, "start-run")
         wait_for(lambda: (last_referee_state(out / "referee.jsonl") or {}).get("run_active"), startup_s(10),
                  "the referee to follow the run start", stack)
-        # One epoch for every camera: the wall-clock instant of the scenario's time 0, a moment
-        # ahead so that each camera has started by then. Every camera stamps a simulated frame at
-        # the instant it stands for on this one timeline (counted from each camera's own start, two
-        # cameras stamped the same frame up to 118 ms apart).
-        lead_s = startup_s(CAMERA_LEAD_S)
-        epoch_ns = time.time_ns() + int(lead_s * 1e9)
+        # Several cameras get one epoch: the wall-clock instant of the scenario's time 0, a moment
+        # ahead so that each has started by then. Every camera stamps a simulated frame at the
+        # instant it stands for on this one timeline (counted from each camera's own start, two
+        # cameras stamped the same frame up to 118 ms apart). One camera counts from its start.
+        lead_s = startup_s(CAMERA_LEAD_S) if args.cameras > 1 else 0.0
+        epoch = ["--epoch-ns", time.time_ns() + int(lead_s * 1e9)] if args.cameras > 1 else []
         cameras = [stack.start("camera" + (f"-cam{i}" if i else ""),
                                [*program("raf-camera"), "--config", cfg if i == 0 else out / f"config-cam{i}",
-                                "--source", f"sim:{views[i]}", "--speed", speed, "--epoch-ns", epoch_ns],
+                                "--source", f"sim:{views[i]}", "--speed", speed, *epoch],
                                expect_exit=True)
                    for i in range(args.cameras)]
         t0 = time.monotonic() + lead_s
