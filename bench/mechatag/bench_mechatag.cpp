@@ -194,6 +194,7 @@ struct DevBlock {
   // points (clean, noise), each against the true rim.
   std::map<std::string, std::map<std::string, std::array<std::vector<mechatag::dev::RimOffset>, 3>>>
       offsets;
+  double noise_variance_scale = 1;  // the noise model's variance times this
 };
 
 nlohmann::json detect_line(const std::string& image, const mechatag::DetectionResult& r,
@@ -242,8 +243,10 @@ double process_cpu_ms() {
 }
 
 DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
-                       const mechatag::dev::DevSample& sample, bool verbose, Realism& realism) {
+                       const mechatag::dev::DevSample& sample, bool verbose, Realism& realism,
+                       double noise_variance_scale) {
   DevBlock b;
+  b.noise_variance_scale = noise_variance_scale;
   // A detector per case and noise setting, as one camera per plate: the
   // loop's threshold hint is carried between a case's poses, not across cases.
   std::map<std::string, std::array<std::unique_ptr<mechatag::Detector>, 2>> detectors;
@@ -260,8 +263,9 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       b.offsets[t.case_name][h.role][0].push_back(mechatag::dev::image_edge_offset(clean, h));
     }
     for (int noisy = 0; noisy < 2; ++noisy) {
-      const cv::Mat img =
-          noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i)) : clean;
+      const cv::Mat img = noisy ? mechatag::dev::add_sensor_noise(
+                                      clean, mechatag::dev::noise_seed(i), noise_variance_scale)
+                                : clean;
       auto& detector = detectors[t.case_name][noisy];
       if (!detector) detector = std::make_unique<mechatag::Detector>(config);
       const double cpu0 = process_cpu_ms();
@@ -386,7 +390,11 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
      << "Images: " << sample.images.size() << " in `" << sample.name() << "` ("
      << (sample.title.empty() ? "" : "\"" + sample.title + "\", ") << sample.layout()
      << ", with the folder's calibration, `camera.yaml`), each clean and with the development "
-        "sample's noise model (Gaussian, variance 0.5 I + 3 grey levels^2, seeded per image). "
+        "sample's noise model (Gaussian, variance 0.5 I + 3 grey levels^2, seeded per image"
+     << (b.noise_variance_scale != 1
+             ? "; here " + std::to_string(b.noise_variance_scale) + " times that variance"
+             : std::string())
+     << "). "
         "Scored as that sample's README says: a hole is "
         "recognised when reported with its role within 2 px of the truth; a found reply with a "
         "hole further off is a wrong answer. The pose error is the found pose's origin "
@@ -515,6 +523,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--dev-only", dev_only, "Only the development sample");
   app.add_flag("--verbose", verbose, "One line per development image on stderr");
+  double noise_variance_scale = 1;
+  app.add_option("--noise-variance-scale", noise_variance_scale,
+                 "The development sample's noise model with its variance times this (2: a camera "
+                 "twice as noisy; the same draws, each sqrt(2) times as large)")
+      ->check(CLI::Range(0.0, 100.0))
+      ->capture_default_str();
   std::string figures;
   app.add_option("--figures", figures,
                  "Write the development sample's MechaTag report (HTML, figures) in this folder");
@@ -536,7 +550,7 @@ int main(int argc, char** argv) {
   if (dev_only) {
     if (!sample) return std::cerr << "--dev-only needs --dev\n", 2;
     Realism realism;
-    const auto block = run_dev_block(*config, *sample, verbose, realism);
+    const auto block = run_dev_block(*config, *sample, verbose, realism, noise_variance_scale);
     std::ostringstream md;
     const bool ok = dev_report(block, *sample, md);
     const bool drawn = figures.empty() || write_dev_figures(block, *sample, figures);
@@ -632,7 +646,7 @@ int main(int argc, char** argv) {
   const bool hard_ok = hard_report(hard, md);
   bool dev_ok = true;
   if (sample) {
-    const auto block = run_dev_block(*config, *sample, verbose, realism);
+    const auto block = run_dev_block(*config, *sample, verbose, realism, noise_variance_scale);
     dev_ok = dev_report(block, *sample, md);
     if (!figures.empty()) dev_ok = write_dev_figures(block, *sample, figures) && dev_ok;
     realism_report(realism, md);

@@ -110,7 +110,7 @@ std::string DevSample::layout() const {
   return cases + ", " + std::to_string(least) + " to " + std::to_string(most) + " images each";
 }
 
-cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed) {
+cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed, double variance_scale) {
   CV_Assert(clean.type() == CV_8UC1);
   cv::RNG rng(seed);
   cv::Mat out(clean.size(), CV_8UC1);
@@ -118,7 +118,7 @@ cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed) {
     const auto* in = clean.ptr<std::uint8_t>(y);
     auto* o = out.ptr<std::uint8_t>(y);
     for (int x = 0; x < clean.cols; ++x) {
-      const double v = in[x] + rng.gaussian(std::sqrt(0.5 * in[x] + 3.0));
+      const double v = in[x] + rng.gaussian(std::sqrt(variance_scale * (0.5 * in[x] + 3.0)));
       o[x] = static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
     }
   }

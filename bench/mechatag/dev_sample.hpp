@@ -56,8 +56,10 @@ std::filesystem::path default_dir();
 Result<DevSample> load(const std::filesystem::path& dir);
 
 // The README's camera noise: per-pixel Gaussian of variance 0.5 I + 3 grey
-// levels^2 (I the clean value), rounded and clipped to 0..255.
-cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed);
+// levels^2 (I the clean value), rounded and clipped to 0..255. A
+// variance_scale of k is a camera k times as noisy (the same draws, each
+// sqrt(k) times as large): a margin test beyond the README's model.
+cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed, double variance_scale = 1.0);
 // One fixed seed per image (its index in truth.json), so runs compare.
 std::uint64_t noise_seed(std::size_t image_index);
 
