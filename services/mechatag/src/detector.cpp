@@ -638,6 +638,22 @@ double sample_at(const cv::Mat& f32, double x, double y) {
          fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
 }
 
+constexpr int kRingPoints = 64;
+
+// The ring's directions, computed once: the partner search measures some
+// seven hundred rings a hole, and their sines and cosines were half its cost.
+const std::array<cv::Point2d, kRingPoints>& ring_directions() {
+  static const std::array<cv::Point2d, kRingPoints> directions = [] {
+    std::array<cv::Point2d, kRingPoints> d;
+    for (int k = 0; k < kRingPoints; ++k) {
+      const double t = 2 * CV_PI * k / kRingPoints;
+      d[k] = {std::cos(t), std::sin(t)};
+    }
+    return d;
+  }();
+  return directions;
+}
+
 // A circle's edge contrast: the mean over its circumference of the grey one
 // pixel outside less one pixel inside (signed: a hole in a face is darker),
 // each point's clipped to twice the median magnitude round the circle. A
@@ -645,10 +661,11 @@ double sample_at(const cv::Mat& f32, double x, double y) {
 // circle that only crosses another hole's dark disc has it on a short arc;
 // clipped, that arc cannot outweigh a faint rim all round.
 double ring_contrast(const cv::Mat& f32, cv::Point2d c, double r) {
-  constexpr int kPoints = 64;
+  constexpr int kPoints = kRingPoints;
+  const auto& directions = ring_directions();
   std::array<double, kPoints> v{}, magnitude{};
   for (int k = 0; k < kPoints; ++k) {
-    const double t = 2 * CV_PI * k / kPoints, cx = std::cos(t), cy = std::sin(t);
+    const double cx = directions[k].x, cy = directions[k].y;
     v[k] = sample_at(f32, c.x + (r + 1) * cx, c.y + (r + 1) * cy) -
            sample_at(f32, c.x + (r - 1) * cx, c.y + (r - 1) * cy);
     magnitude[k] = std::abs(v[k]);
@@ -1312,11 +1329,28 @@ DetectionResult Detector::detect(const cv::Mat& image,
     });
     if (!known) anchors.push_back(*h);
   };
+  // The votes' pairs share circles, and each pair refined its circles' rims
+  // again; a rim depends only on its seed and the parameters, so each is
+  // refined once a frame.
+  struct RefinedSeed {
+    EllipseParams seed;
+    const DetectorParams* params;
+    std::optional<RefinedHole> hole;
+  };
+  std::vector<RefinedSeed> refined_seeds;
+  auto refine = [&](const EllipseParams& e, const DetectorParams& q) {
+    for (const RefinedSeed& m : refined_seeds)
+      if (m.params == &q && m.seed.center == e.center && m.seed.a == e.a && m.seed.b == e.b &&
+          m.seed.angle_deg == e.angle_deg)
+        return m.hole;
+    refined_seeds.push_back({e, &q, refine_hole_on_rays(gray, e, q)});
+    return refined_seeds.back().hole;
+  };
   auto on_rays = [&](const SeedPair& s, const char* seed) {
     for (const DetectorParams* q : {&p, &smooth}) {
       const auto t_rays = Clock::now();
-      auto small = refine_hole_on_rays(gray, s.small, *q);
-      auto large = refine_hole_on_rays(gray, s.large, *q);
+      auto small = refine(s.small, *q);
+      auto large = refine(s.large, *q);
       // A clean rim is an anchor even when its partner's refinement failed.
       note_anchor(small);
       note_anchor(large);
@@ -1354,7 +1388,7 @@ DetectionResult Detector::detect(const cv::Mat& image,
             cv::norm(s.small.center - e.center) < cv::norm(s.large.center - e.center) ? s.large
                                                                                       : s.small;
         const auto t_rays = Clock::now();
-        auto refined = refine_hole_on_rays(gray, partner, p);
+        auto refined = refine(partner, p);
         // A partner refined onto the anchor itself is no pair.
         if (refined && cv::norm(refined->detection.ellipse.center - e.center) < e.b) continue;
         if (consider(ordered(anchor, std::move(refined)), ms_since(t_rays), "anchor partner"))
