@@ -195,6 +195,7 @@ struct DevBlock {
   std::map<std::string, std::map<std::string, std::array<std::vector<mechatag::dev::RimOffset>, 3>>>
       offsets;
   double noise_variance_scale = 1;  // the noise model's variance times this
+  int noise_realisations = 1;       // that many independent realisations added on top
 };
 
 nlohmann::json detect_line(const std::string& image, const mechatag::DetectionResult& r,
@@ -244,9 +245,10 @@ double process_cpu_ms() {
 
 DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
                        const mechatag::dev::DevSample& sample, bool verbose, Realism& realism,
-                       double noise_variance_scale) {
+                       double noise_variance_scale, int noise_realisations) {
   DevBlock b;
   b.noise_variance_scale = noise_variance_scale;
+  b.noise_realisations = noise_realisations;
   // A detector per case and noise setting, as one camera per plate: the
   // loop's threshold hint is carried between a case's poses, not across cases.
   std::map<std::string, std::array<std::unique_ptr<mechatag::Detector>, 2>> detectors;
@@ -263,9 +265,14 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       b.offsets[t.case_name][h.role][0].push_back(mechatag::dev::image_edge_offset(clean, h));
     }
     for (int noisy = 0; noisy < 2; ++noisy) {
-      const cv::Mat img = noisy ? mechatag::dev::add_sensor_noise(
-                                      clean, mechatag::dev::noise_seed(i), noise_variance_scale)
-                                : clean;
+      cv::Mat img = noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i),
+                                                            noise_variance_scale)
+                          : clean;
+      // Each further realisation on top of the last (its own seed per image):
+      // about k times the model's variance, from independent draws.
+      for (int k = 1; noisy && k < noise_realisations; ++k)
+        img = mechatag::dev::add_sensor_noise(img, mechatag::dev::noise_seed(i) + 100 * k,
+                                              noise_variance_scale);
       auto& detector = detectors[t.case_name][noisy];
       if (!detector) detector = std::make_unique<mechatag::Detector>(config);
       const double cpu0 = process_cpu_ms();
@@ -393,6 +400,9 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
         "sample's noise model (Gaussian, variance 0.5 I + 3 grey levels^2, seeded per image"
      << (b.noise_variance_scale != 1
              ? "; here " + std::to_string(b.noise_variance_scale) + " times that variance"
+             : std::string())
+     << (b.noise_realisations > 1
+             ? "; " + std::to_string(b.noise_realisations) + " realisations added on top of another"
              : std::string())
      << "). "
         "Scored as that sample's README says: a hole is "
@@ -529,6 +539,12 @@ int main(int argc, char** argv) {
                  "twice as noisy; the same draws, each sqrt(2) times as large)")
       ->check(CLI::Range(0.0, 100.0))
       ->capture_default_str();
+  int noise_realisations = 1;
+  app.add_option("--noise-realisations", noise_realisations,
+                 "Independent realisations of the noise model added on top of one another (2: "
+                 "about twice its variance, from other draws; seeds noise_seed(i) + 100 k)")
+      ->check(CLI::Range(1, 10))
+      ->capture_default_str();
   std::string figures;
   app.add_option("--figures", figures,
                  "Write the development sample's MechaTag report (HTML, figures) in this folder");
@@ -550,7 +566,8 @@ int main(int argc, char** argv) {
   if (dev_only) {
     if (!sample) return std::cerr << "--dev-only needs --dev\n", 2;
     Realism realism;
-    const auto block = run_dev_block(*config, *sample, verbose, realism, noise_variance_scale);
+    const auto block =
+        run_dev_block(*config, *sample, verbose, realism, noise_variance_scale, noise_realisations);
     std::ostringstream md;
     const bool ok = dev_report(block, *sample, md);
     const bool drawn = figures.empty() || write_dev_figures(block, *sample, figures);
@@ -646,7 +663,8 @@ int main(int argc, char** argv) {
   const bool hard_ok = hard_report(hard, md);
   bool dev_ok = true;
   if (sample) {
-    const auto block = run_dev_block(*config, *sample, verbose, realism, noise_variance_scale);
+    const auto block =
+        run_dev_block(*config, *sample, verbose, realism, noise_variance_scale, noise_realisations);
     dev_ok = dev_report(block, *sample, md);
     if (!figures.empty()) dev_ok = write_dev_figures(block, *sample, figures) && dev_ok;
     realism_report(realism, md);
