@@ -280,11 +280,17 @@ async function run() {
     }), 5000, 'the run active at the clock and the referee');
     check(true, 'run started by the page (clock and referee agree)');
 
-    // A part moves on the field drawing.
-    const x0 = await waitFor(() => partX(page, 41), 5000, 'part 41 on the field');
-    await sleep(1500);
-    const x1 = await partX(page, 41);
-    check(Math.abs(x1 - x0) > 50, `part 41 moved on the drawing (${x0.toFixed(0)} -> ${x1.toFixed(0)} mm)`);
+    // A part moves on the field drawing. It goes back and forth, so two
+    // samples 1.5 s apart can straddle a turn and lie close together: the
+    // span of several samples over that time says whether it moved.
+    const xs = [await waitFor(() => partX(page, 41), 5000, 'part 41 on the field')];
+    for (let i = 0; i < 6; ++i) {
+      await sleep(250);
+      xs.push(await partX(page, 41));
+    }
+    const seen = xs.filter((x) => x !== null);
+    const span = Math.max(...seen) - Math.min(...seen);
+    check(span > 50, `part 41 moved on the drawing (${seen.map((x) => x.toFixed(0)).join(' -> ')} mm)`);
     const reproj = await page.getAttribute('#camera-caption', 'data-reprojection');
     check(reproj && Math.abs(Number(reproj) - 0.4) < 0.06, `camera reprojection error shown (${reproj} px)`);
 
