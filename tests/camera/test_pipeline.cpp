@@ -245,5 +245,41 @@ TEST_F(PipelineTest, PlanarPoseFromExactCornersIsExact) {
   EXPECT_GT(std::hypot(wrong->x_mm - 123.4, wrong->y_mm + 56.7), 30);
 }
 
+// A corner pulled by 2 px (a gripper over it or over the marker's quiet
+// zone) moves the part by about a millimetre: the square's fit says so, and
+// the gate sets it aside; corner noise as large as the field markers' is kept.
+TEST_F(PipelineTest, APartMarkerWithACornerPulledOffItsSquareIsSetAside) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const test::SyntheticPart p{40, 123.4, -56.7, 65, 33};
+  std::vector<cv::Point3d> obj;
+  for (auto& c : test::part_corners(p, 40)) obj.emplace_back(c[0], c[1], c[2]);
+  std::vector<cv::Point2d> img;
+  cv::projectPoints(obj, cam.rvec, cam.tvec, camera_matrix(k), dist_coeffs(k), img);
+  const double pose_rms_px = 0.2;
+  const PartCornerGate gate;
+  cv::RNG rng(5);
+  int kept = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    std::array<cv::Point2f, 4> noisy;
+    for (int i = 0; i < 4; ++i)
+      noisy[i] = cv::Point2d(img[i].x + rng.gaussian(pose_rms_px / std::sqrt(2.0)),
+                             img[i].y + rng.gaussian(pose_rms_px / std::sqrt(2.0)));
+    const auto pose = part_pose_on_plane(noisy, k, cam.rvec, cam.tvec, 65, 40);
+    ASSERT_TRUE(pose);
+    kept += gate.passes(*pose, pose_rms_px);
+  }
+  EXPECT_EQ(kept, 200) << "corner noise like the field markers' must not set a part aside";
+
+  std::array<cv::Point2f, 4> pulled;
+  for (int i = 0; i < 4; ++i) pulled[i] = img[i];
+  pulled[2] += cv::Point2f(1.6f, -1.2f);  // 2 px
+  const auto pose = part_pose_on_plane(pulled, k, cam.rvec, cam.tvec, 65, 40);
+  ASSERT_TRUE(pose);
+  EXPECT_GT(std::hypot(pose->x_mm - 123.4, pose->y_mm + 56.7), 0.3) << "the pull moves the part";
+  EXPECT_NEAR(pose->fit_error_px, 2.0 * std::sqrt(3.0) / 4.0, 0.15);  // one corner's pull, spread
+  EXPECT_FALSE(gate.passes(*pose, pose_rms_px));
+  EXPECT_TRUE(PartCornerGate{.min_px = 0}.passes(*pose, pose_rms_px)) << "0 turns the gate off";
+}
+
 }  // namespace
 }  // namespace raf::camera

@@ -51,6 +51,10 @@ std::optional<PlanarPose> part_pose_on_plane(const std::array<cv::Point2f, 4>& c
   pose.y_mm = mean[1];
   pose.yaw_deg = theta * 180.0 / CV_PI;
   pose.fit_error_mm = std::sqrt(sq / 4.0);
+  double side_px = 0;
+  for (int i = 0; i < 4; ++i)
+    side_px += cv::norm(cv::Point2d(corners_px[i]) - cv::Point2d(corners_px[(i + 1) % 4])) / 4.0;
+  pose.fit_error_px = pose.fit_error_mm * side_px / marker_size_mm;
   return pose;
 }
 

@@ -154,6 +154,7 @@ std::vector<PartResult> CameraPipeline::find_parts(const std::vector<DetectedMar
     auto measured = part_pose_on_plane(m.corners, k, pose.rvec, pose.tvec, spec->height_mm,
                                        parts_.marker_size_mm);
     if (!measured) continue;
+    if (!settings_.part_corners.passes(*measured, pose.rms_px)) continue;
     // Two parts cannot carry the same id; a second sighting is a misread.
     const bool seen =
         std::any_of(found.begin(), found.end(), [&](const PartResult& p) { return p.id == m.id; });

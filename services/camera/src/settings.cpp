@@ -42,7 +42,7 @@ void read_detector(const JsonReader& d, DetectorSettings& ds) {
 CameraServiceSettings read_camera(const JsonReader& r) {
   CameraServiceSettings s;
   r.only_keys({"pub_bind", "camera_id", "min_field_markers", "reprojection_error_max_px",
-               "detector", "smoothing"});
+               "detector", "smoothing", "part_corner_error_min_px", "part_corner_error_ratio"});
   s.pub_bind = r.string_or("pub_bind", s.pub_bind);
   s.pipeline.camera_id = r.string_or("camera_id", s.pipeline.camera_id);
   s.pipeline.extrinsics.min_markers = r.integer_or("min_field_markers", 4);
@@ -57,6 +57,13 @@ CameraServiceSettings read_camera(const JsonReader& r) {
   if (s.pipeline.camera_id.empty()) r.at("camera_id").fail("must not be empty");
   if (r.has("detector")) read_detector(r.at("detector"), s.pipeline.detector);
   if (r.has("smoothing")) s.pipeline.smoothing = read_smoothing(r.at("smoothing"));
+  auto& gate = s.pipeline.part_corners;
+  gate.min_px = r.number_or("part_corner_error_min_px", gate.min_px);
+  gate.ratio = r.number_or("part_corner_error_ratio", gate.ratio);
+  if (!(gate.min_px >= 0 && gate.min_px <= 100))
+    r.at("part_corner_error_min_px").fail("must be 0 to 100 (pixels; 0: every part reported)");
+  if (!(gate.ratio >= 0 && gate.ratio <= 100))
+    r.at("part_corner_error_ratio").fail("must be 0 to 100");
   return s;
 }
 

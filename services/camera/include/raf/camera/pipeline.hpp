@@ -59,6 +59,7 @@ struct PipelineSettings {
   ExtrinsicsSettings extrinsics;
   SmoothingSettings smoothing;
   bool smoothing_enabled = true;
+  PartCornerGate part_corners;
   bool report_markers = true;  // include every marker's corners in the message
 };
 
