@@ -224,13 +224,20 @@ TEST_F(PipelineTest, CaptureTimeGoingBackStartsAgainWithAFullSearch) {
   expect_parts(d, truth, 1.5, 3.0);
 }
 
-TEST_F(PipelineTest, PlanarPoseFromExactCornersIsExact) {
-  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
-  const test::SyntheticPart p{40, 123.4, -56.7, 65, 33};
+// The image of a part's 40 mm marker corners through a camera (distorted px).
+std::vector<cv::Point2d> marker_corners_seen(const test::SyntheticCamera& cam,
+                                             const test::SyntheticPart& p, const Intrinsics& k) {
   std::vector<cv::Point3d> obj;
   for (auto& c : test::part_corners(p, 40)) obj.emplace_back(c[0], c[1], c[2]);
   std::vector<cv::Point2d> img;
   cv::projectPoints(obj, cam.rvec, cam.tvec, camera_matrix(k), dist_coeffs(k), img);
+  return img;
+}
+
+TEST_F(PipelineTest, PlanarPoseFromExactCornersIsExact) {
+  const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
+  const test::SyntheticPart p{40, 123.4, -56.7, 65, 33};
+  const auto img = marker_corners_seen(cam, p, k);
   std::array<cv::Point2f, 4> corners;
   for (int i = 0; i < 4; ++i) corners[i] = img[i];
   auto pose = part_pose_on_plane(corners, k, cam.rvec, cam.tvec, 65, 40);
@@ -251,10 +258,7 @@ TEST_F(PipelineTest, PlanarPoseFromExactCornersIsExact) {
 TEST_F(PipelineTest, APartMarkerWithACornerPulledOffItsSquareIsSetAside) {
   const auto cam = test::look_at(k, {-300, -1500, 1400}, {0, 0, 0});
   const test::SyntheticPart p{40, 123.4, -56.7, 65, 33};
-  std::vector<cv::Point3d> obj;
-  for (auto& c : test::part_corners(p, 40)) obj.emplace_back(c[0], c[1], c[2]);
-  std::vector<cv::Point2d> img;
-  cv::projectPoints(obj, cam.rvec, cam.tvec, camera_matrix(k), dist_coeffs(k), img);
+  const auto img = marker_corners_seen(cam, p, k);
   const double pose_rms_px = 0.2;
   const PartCornerGate gate;
   cv::RNG rng(5);

@@ -18,9 +18,11 @@
 #include "raf/proto/clock.hpp"
 #include "raf/proto/detections.hpp"
 #include "raf/proto/referee.hpp"
+#include "raf/referee/replay.hpp"
 #include "raf/referee/service.hpp"
 #include "raf/time_source.hpp"
 #include "raf/zmq_util.hpp"
+#include "scenario.hpp"
 #include "temp_journal.hpp"
 
 namespace raf::referee::test {
@@ -78,6 +80,26 @@ class InProcessRefereeFixture : public ::testing::Test {
     using namespace std::chrono_literals;
     send_topic_message(pub, proto::Detections::kTopic, proto::encode(d));
     service_->poll_once(100ms);
+  }
+
+  // Trial 1 and its run 1 of round 3 with the four parts of the paper's
+  // round-3 run, started by the clock; returns the run's message.
+  proto::ClockRun start_round3_run() {
+    auto draw = parse_parts_spec(raf::test::kRound3Parts);
+    EXPECT_TRUE(draw);
+    if (!draw) return {};
+    proto::ClockRun trial;
+    trial.event = "trial_started";
+    trial.trial_id = 1;
+    trial.round = 3;
+    send_clock(trial);
+    proto::ClockRun run = trial;
+    run.event = "run_started";
+    run.run = 1;
+    run.draw = *draw;
+    send_clock(run);
+    EXPECT_TRUE(service_->state().run_active);
+    return run;
   }
 
   // The latest referee.state published (waits for at least one).

@@ -35,22 +35,6 @@ class TwoCameraReferee : public test::InProcessRefereeFixture {
 
   void send_frame(const proto::Detections& d) { send_detections(cameras_.at(d.camera_id), d); }
 
-  void start_round3_run() {
-    auto draw = parse_parts_spec(raf::test::kRound3Parts);
-    ASSERT_TRUE(draw);
-    proto::ClockRun trial;
-    trial.event = "trial_started";
-    trial.trial_id = 1;
-    trial.round = 3;
-    send_clock(trial);
-    proto::ClockRun run = trial;
-    run.event = "run_started";
-    run.run = 1;
-    run.draw = *draw;
-    send_clock(run);
-    ASSERT_TRUE(service_->state().run_active);
-  }
-
   std::map<std::string, zmq::socket_t> cameras_;
 };
 

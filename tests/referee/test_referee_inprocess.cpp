@@ -34,18 +34,7 @@ class InProcessReferee : public test::InProcessRefereeFixture {
 };
 
 TEST_F(InProcessReferee, TheRound3RunScores8FromItsSocketsWithNoSleep) {
-  auto draw = parse_parts_spec(raf::test::kRound3Parts);
-  ASSERT_TRUE(draw);
-  proto::ClockRun trial;
-  trial.event = "trial_started";
-  trial.trial_id = 1;
-  trial.round = 3;
-  send_clock(trial);
-  proto::ClockRun run = trial;
-  run.event = "run_started";
-  run.run = 1;
-  run.draw = *draw;
-  send_clock(run);
+  const proto::ClockRun run = start_round3_run();
   ASSERT_TRUE(service_->state().run_active);
 
   // The camera's stamps are its own clock: an hour off the referee's.
