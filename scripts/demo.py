@@ -20,6 +20,7 @@ import json
 import math
 import os
 import pathlib
+import random
 import shutil
 import signal
 import socket
@@ -35,16 +36,44 @@ def log(msg):
     print(msg, flush=True)
 
 
+def ephemeral_range_start():
+    """The first port of the kernel's ephemeral range (connect()'s source ports)."""
+    try:
+        low = int(pathlib.Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+        return low if low > 11000 else 32768
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
+_HANDED_OUT = set()
+
+
+def free_port(kind):
+    """A free 127.0.0.1 port for a child to bind, below the ephemeral range: one the kernel
+    hands out there can be taken, before the child binds it, as the source port of another
+    process's outgoing connection (the services started meanwhile connect their sockets), and the
+    child then fails with "Address already in use". Never the same port twice in one demo."""
+    rng = random.SystemRandom()
+    for _ in range(1000):
+        port = rng.randrange(10000, ephemeral_range_start())
+        if port in _HANDED_OUT:
+            continue
+        with socket.socket(socket.AF_INET, kind) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        _HANDED_OUT.add(port)
+        return port
+    raise DemoFailed("no free port on 127.0.0.1 below the ephemeral range")
+
+
 def free_tcp_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return free_port(socket.SOCK_STREAM)
 
 
 def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return free_port(socket.SOCK_DGRAM)
 
 
 # The time a camera takes from its start to its first frame (loading the scenario, building the

@@ -12,6 +12,7 @@ no service answers.
 import json
 import math
 import os
+import random
 import re
 import shutil
 import socket
@@ -34,9 +35,19 @@ DEV = Path(os.environ.get("RAF_MECHATAG_DEV") or (SHARED_DEV if (SHARED_DEV / "t
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A free 127.0.0.1 port below the kernel's ephemeral range, where no outgoing connection
+    can take it before the service binds it."""
+    low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    rng = random.SystemRandom()
+    for _ in range(1000):
+        port = rng.randrange(10000, max(low, 11000))
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+    raise RuntimeError("no free port below the ephemeral range")
 
 
 def calibration(path: Path) -> dict:
