@@ -60,27 +60,43 @@ async function waitFor(fn, timeoutMs, what) {
 
 // --- ports and config ---------------------------------------------------------
 
-function freeTcpPort() {
-  return new Promise((resolve, reject) => {
-    const s = net.createServer();
-    s.once('error', reject);
-    s.listen(0, '127.0.0.1', () => {
-      const { port } = s.address();
-      s.close(() => resolve(port));
-    });
+// Ports are picked below the kernel's ephemeral range, where connect() takes
+// its source ports: one handed out by listen(0) can be taken by a service's
+// outgoing connection before the child binds it. Never the same one twice.
+const handedOut = new Set();
+
+function ephemeralRangeStart() {
+  try {
+    const low = Number(fs.readFileSync('/proc/sys/net/ipv4/ip_local_port_range', 'utf8').split(/\s+/)[0]);
+    return low > 11000 ? low : 32768;
+  } catch {
+    return 32768;
+  }
+}
+
+function canBind(port, udp) {
+  return new Promise((resolve) => {
+    const s = udp ? dgram.createSocket('udp4') : net.createServer();
+    s.once('error', () => resolve(false));
+    const done = () => s.close(() => resolve(true));
+    if (udp) s.bind(port, '127.0.0.1', done);
+    else s.listen(port, '127.0.0.1', done);
   });
 }
 
-function freeUdpPort() {
-  return new Promise((resolve, reject) => {
-    const s = dgram.createSocket('udp4');
-    s.once('error', reject);
-    s.bind(0, '127.0.0.1', () => {
-      const { port } = s.address();
-      s.close(() => resolve(port));
-    });
-  });
+async function freePort(udp) {
+  const high = ephemeralRangeStart();
+  for (let attempt = 0; attempt < 1000; ++attempt) {
+    const port = 10000 + Math.floor(Math.random() * (high - 10000));
+    if (handedOut.has(port) || !(await canBind(port, udp))) continue;
+    handedOut.add(port);
+    return port;
+  }
+  throw new Error('no free port on 127.0.0.1 below the ephemeral range');
 }
+
+const freeTcpPort = () => freePort(false);
+const freeUdpPort = () => freePort(true);
 
 async function writeConfig(dir) {
   const src = path.join(args.source, 'config');
