@@ -53,9 +53,9 @@ def free_port(kind):
     hands out there can be taken, before the child binds it, as the source port of another
     process's outgoing connection (the services started meanwhile connect their sockets), and the
     child then fails with "Address already in use". Never the same port twice in one demo."""
-    rng = random.SystemRandom()
+    rng, high = random.SystemRandom(), ephemeral_range_start()
     for _ in range(1000):
-        port = rng.randrange(10000, ephemeral_range_start())
+        port = rng.randrange(10000, high)
         if port in _HANDED_OUT:
             continue
         with socket.socket(socket.AF_INET, kind) as s:

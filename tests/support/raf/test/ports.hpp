@@ -46,7 +46,8 @@ inline std::uint16_t free_port(int type = SOCK_STREAM) {
   static std::set<std::uint16_t> handed_out;
   static std::mt19937 rng(std::random_device{}());
   std::lock_guard lock(mutex);
-  std::uniform_int_distribution<int> pick(10000, ephemeral_range_start() - 1);
+  static const int ephemeral_start = ephemeral_range_start();
+  std::uniform_int_distribution<int> pick(10000, ephemeral_start - 1);
   for (int attempt = 0; attempt < 1000; ++attempt) {
     const auto port = static_cast<std::uint16_t>(pick(rng));
     if (handed_out.count(port) || !can_bind(port, type)) continue;
