@@ -194,6 +194,9 @@ struct DevBlock {
   // points (clean, noise), each against the true rim.
   std::map<std::string, std::map<std::string, std::array<std::vector<mechatag::dev::RimOffset>, 3>>>
       offsets;
+  // Per case: each hole's information limit (mean centre error px) under
+  // the noise the noisy images get.
+  std::map<std::string, std::vector<double>> bound_px;
   double noise_variance_scale = 1;  // the noise model's variance times this
   int noise_realisations = 1;       // that many independent realisations added on top
 };
@@ -263,6 +266,10 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       realism[t.case_name][1].push_back(mechatag::dev::rim_stats(
           clean, h.ellipse_center_px, (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4));
       b.offsets[t.case_name][h.role][0].push_back(mechatag::dev::image_edge_offset(clean, h));
+      // Realisations on top of one another add their variances.
+      const auto bound = mechatag::dev::centre_information_bound(
+          clean, h, noise_variance_scale * noise_realisations);
+      if (bound.mean_error_px > 0) b.bound_px[t.case_name].push_back(bound.mean_error_px);
     }
     for (int noisy = 0; noisy < 2; ++noisy) {
       cv::Mat img = noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i),
@@ -321,6 +328,34 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
     }
   }
   return b;
+}
+
+// How close the noisy images' centres come to what the pictures allow: the
+// Cramer-Rao floor of each hole's centre under the noise model, against the
+// mean error of the found replies.
+void information_limit_report(const DevBlock& b, std::ostream& md) {
+  md << "\nThe information limit (Cramer-Rao) of each hole's centre with the noise model, from "
+        "the clean picture's grey profile within 3 px of the true rim (the least mean error any "
+        "unbiased estimator could reach, even knowing the rim's picture exactly; it leaves out "
+        "the clipping at 255, which only raises it), against the found replies' mean "
+        "centre error with noise:\n\n"
+     << "| case | limit px (mean / max over holes) | ours clean px (mean) | ours noise px (mean) "
+        "| ours noise / limit |\n|---|---|---|---|---|\n";
+  for (const auto& [name, bounds] : b.bound_px) {
+    double mean = 0, most = 0;
+    for (double v : bounds)
+      mean += v / static_cast<double>(bounds.size()), most = std::max(most, v);
+    const auto it = b.cases.find(name);
+    auto ours = [&](int noisy) {
+      return it == b.cases.end() || it->second[noisy].errors_px.empty()
+                 ? std::optional<double>()
+                 : std::optional<double>(it->second[noisy].mean_error_px());
+    };
+    const auto clean = ours(0), noisy = ours(1);
+    md << "| " << name << " | " << fmt(mean) << " / " << fmt(most) << " | "
+       << (clean ? fmt(*clean) : "-") << " | " << (noisy ? fmt(*noisy) : "-") << " | "
+       << (noisy ? fmt(*noisy / mean, 1) : "-") << " |\n";
+  }
 }
 
 // Where the rims lie against the truth, per case and hole: the picture's own
@@ -453,6 +488,7 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
     md << "| " << fmt(edges[i], 2) << "-" << fmt(std::min(1.0, edges[i + 1]), 2) << " | " << n
        << " | " << (n ? fmt(worst) : "-") << " | " << wrong << " |\n";
   }
+  information_limit_report(b, md);
   rim_offset_report(b, md);
   std::vector<std::string> failures;
   for (const auto& [name, cs] : b.cases)

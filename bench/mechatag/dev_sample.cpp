@@ -7,6 +7,7 @@
 #include <map>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/persistence.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "raf/json_file.hpp"
 
@@ -118,11 +119,16 @@ cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed, double varian
     const auto* in = clean.ptr<std::uint8_t>(y);
     auto* o = out.ptr<std::uint8_t>(y);
     for (int x = 0; x < clean.cols; ++x) {
-      const double v = in[x] + rng.gaussian(std::sqrt(variance_scale * (0.5 * in[x] + 3.0)));
+      const double v =
+          in[x] + rng.gaussian(std::sqrt(sensor_noise_variance(in[x], variance_scale)));
       o[x] = static_cast<std::uint8_t>(std::clamp(std::lround(v), 0L, 255L));
     }
   }
   return out;
+}
+
+double sensor_noise_variance(double grey, double variance_scale) {
+  return variance_scale * (0.5 * grey + 3.0);
 }
 
 std::uint64_t noise_seed(std::size_t image_index) {
@@ -340,6 +346,48 @@ RimOffset image_edge_offset(const cv::Mat& gray, const TruthHole& truth) {
     if (best > 0) ts.push_back(t), os.push_back(where);
   }
   return fit_offsets(ts, os);
+}
+
+CentreBound centre_information_bound(const cv::Mat& clean, const TruthHole& truth,
+                                     double variance_scale) {
+  constexpr double kBand = 3, kStep = 0.25, kAlongSigma = 3;  // px; rays are 1 px of arc apart
+  const cv::Point2d c = truth.ellipse_center_px;
+  const double major = std::max(truth.ellipse_axes_px.x, truth.ellipse_axes_px.y) / 2;
+  const int rays = std::max(64, static_cast<int>(2 * CV_PI * major));
+  const int samples = static_cast<int>(2 * kBand / kStep) + 1;
+  cv::Mat polar(rays, samples, CV_64F);
+  std::vector<double> t(rays), rho(rays);
+  for (int i = 0; i < rays; ++i) {
+    t[i] = 2 * CV_PI * i / rays, rho[i] = truth_radius(truth, t[i]);
+    for (int j = 0; j < samples; ++j) {
+      const double r = rho[i] - kBand + j * kStep;
+      const double grey = bilinear(clean, c.x + r * std::cos(t[i]), c.y + r * std::sin(t[i]));
+      if (std::isnan(grey)) return {};  // the band leaves the image
+      polar.at<double>(i, j) = grey;
+    }
+  }
+  // Along the rim only (the rays wrap round): the grain between rays is not the rim.
+  const int pad = static_cast<int>(3 * kAlongSigma) + 1;
+  cv::Mat padded;
+  cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
+  cv::GaussianBlur(padded, padded, cv::Size(1, 2 * pad + 1), 0, kAlongSigma);
+  polar = padded.rowRange(pad, pad + rays);
+  cv::Matx22d info = cv::Matx22d::zeros();
+  for (int i = 0; i < rays; ++i) {
+    const double area = 2 * CV_PI * rho[i] / rays * kStep;  // of one sample
+    const cv::Vec2d u(std::cos(t[i]), std::sin(t[i]));
+    for (int j = 1; j + 1 < samples; ++j) {
+      const double level = polar.at<double>(i, j);
+      const double d = (polar.at<double>(i, j + 1) - polar.at<double>(i, j - 1)) / (2 * kStep);
+      info += (d * d / sensor_noise_variance(level, variance_scale) * area) * (u * u.t());
+    }
+  }
+  if (cv::determinant(info) <= 0) return {};
+  const cv::Matx22d cov = info.inv();
+  CentreBound b;
+  b.sigma_x_px = std::sqrt(cov(0, 0)), b.sigma_y_px = std::sqrt(cov(1, 1));
+  b.mean_error_px = std::sqrt(CV_PI / 2) * std::sqrt((cov(0, 0) + cov(1, 1)) / 2);
+  return b;
 }
 
 }  // namespace raf::mechatag::dev

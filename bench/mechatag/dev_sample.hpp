@@ -60,6 +60,8 @@ Result<DevSample> load(const std::filesystem::path& dir);
 // variance_scale of k is a camera k times as noisy (the same draws, each
 // sqrt(k) times as large): a margin test beyond the README's model.
 cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed, double variance_scale = 1.0);
+// That model's variance at a clean grey level, grey levels^2.
+double sensor_noise_variance(double grey, double variance_scale = 1.0);
 // One fixed seed per image (its index in truth.json), so runs compare.
 std::uint64_t noise_seed(std::size_t image_index);
 
@@ -132,5 +134,23 @@ RimOffset rim_offset(const std::vector<cv::Point2d>& rim, const TruthHole& truth
 // expected to beat this on a clean image: it is where the picture puts the
 // rim.
 RimOffset image_edge_offset(const cv::Mat& gray, const TruthHole& truth);
+
+// The information limit of a hole's centre (Cramer-Rao): with the sensor
+// noise model added to this clean picture, how well could any unbiased
+// estimator place the centre from the rim, even one that knew the rim's
+// picture exactly? From the clean image's radial grey profile within 3 px of
+// the true rim, smoothed a little along the rim (the face's grain is not the
+// rim), the Fisher information of a shift of the hole's picture: the sum of
+// (dI/dr)^2 (cos t, sin t)(cos t, sin t)^T / var over the band's area. It is
+// a floor, not an estimate: it leaves out the clipping at 255 (which loses
+// information) and that the profile is not known beforehand.
+struct CentreBound {
+  double sigma_x_px = 0, sigma_y_px = 0;
+  // The mean distance of a 2-D Gaussian with those sigmas, as the centre
+  // error is scored: sqrt(pi / 2) x their rms.
+  double mean_error_px = 0;
+};
+CentreBound centre_information_bound(const cv::Mat& clean, const TruthHole& truth,
+                                     double variance_scale = 1.0);
 
 }  // namespace raf::mechatag::dev

@@ -97,6 +97,47 @@ TEST(DevSample, SensorNoiseMatchesTheModel) {
   }
 }
 
+// The information limit the bench reports, against its closed form for a
+// blurred dark disc on a bright face: shifting the disc by dx changes the
+// grey of every point of the edge by g(r) cos t, so the information is
+// pi R integral g^2 / var dr, g the edge's derivative (a Gaussian of the
+// blur, height the contrast) and var the noise model at that grey.
+TEST(DevSample, TheCentresInformationLimitIsThatOfABlurredEdge) {
+  constexpr double kRadius = 40, kFace = 200, kInside = 100, kBlur = 1.2;
+  constexpr int kSuper = 8, kSize = 140;
+  cv::Mat big(kSize * kSuper, kSize * kSuper, CV_8UC1, cv::Scalar(kFace));
+  const cv::Point2d centre(70.3, 69.8);
+  cv::circle(
+      big,
+      cv::Point(cvRound((centre.x + 0.5) * kSuper - 0.5), cvRound((centre.y + 0.5) * kSuper - 0.5)),
+      cvRound(kRadius * kSuper), cv::Scalar(kInside), cv::FILLED, cv::LINE_8);
+  cv::Mat image;
+  cv::resize(big, image, cv::Size(kSize, kSize), 0, 0, cv::INTER_AREA);
+  cv::GaussianBlur(image, image, cv::Size(0, 0), kBlur);
+  mechatag::dev::TruthHole truth;
+  truth.center_px = truth.ellipse_center_px = centre;
+  truth.ellipse_axes_px = {2 * kRadius, 2 * kRadius};
+  for (double scale : {1.0, 4.0}) {
+    // The closed form, integrated over the 3 px band either side of the rim.
+    double per_length = 0;
+    for (double r = -3; r <= 3; r += 0.001) {
+      const double g = (kFace - kInside) * std::exp(-0.5 * r * r / (kBlur * kBlur)) /
+                       (std::sqrt(2 * CV_PI) * kBlur);
+      const double grey =
+          kInside + (kFace - kInside) * 0.5 * std::erfc(-r / (std::sqrt(2.0) * kBlur));
+      per_length += g * g / mechatag::dev::sensor_noise_variance(grey, scale) * 0.001;
+    }
+    const double sigma = 1 / std::sqrt(CV_PI * kRadius * per_length);
+    const auto b = mechatag::dev::centre_information_bound(image, truth, scale);
+    EXPECT_NEAR(b.sigma_x_px, sigma, 0.1 * sigma) << scale;
+    EXPECT_NEAR(b.sigma_y_px, sigma, 0.1 * sigma) << scale;
+    EXPECT_NEAR(b.mean_error_px, std::sqrt(CV_PI / 2) * sigma, 0.1 * sigma) << scale;
+  }
+  // A band that leaves the image has no limit to report.
+  truth.ellipse_center_px = {10, 70};
+  EXPECT_EQ(mechatag::dev::centre_information_bound(image, truth).mean_error_px, 0);
+}
+
 // The rim-offset measure the bench reports: a rim drawn larger by 0.4 px and
 // shifted by (0.3, -0.2) px against a tilted true ellipse reads back as that
 // size error and that shift; the picture's own edge of a smooth disc drawn
