@@ -26,6 +26,9 @@
 #ifndef (CX) #declare CX = 962.8; #end
 #ifndef (CY) #declare CY = 597.1; #end
 #ifndef (GrainSeed) #declare GrainSeed = 1; #end
+// 1: diffuse interreflection (radiosity): light that the face and the hole's
+// bottom scatter lights the hole's wall, which the lights alone graze
+#ifndef (Radiosity) #declare Radiosity = 0; #end
 
 #declare W = image_width;
 #declare H = image_height;
@@ -34,6 +37,13 @@ global_settings {
   assumed_gamma 1.0
   max_trace_level 6
   ambient_light rgb 0
+  #if (Radiosity)
+    radiosity {
+      pretrace_start 0.08 pretrace_end 0.01
+      count 150 nearest_count 8 error_bound 0.6 recursion_limit 2
+      low_error_factor 0.5 gray_threshold 0 brightness 1
+    }
+  #end
 }
 
 // ---- camera: pixel i's centre at (i + 0.5) / W across `right`, so the

@@ -160,11 +160,12 @@ def truth_holes(R, t):
     return holes
 
 
-def povray_render(case, R, t, seed, out_png, quality):
+def povray_render(case, R, t, seed, out_png, quality, radiosity=False):
     steel, blind, ring = case[0] == "S", case[1] == "B", case.endswith("I") and not case.endswith("NI")
     decl = dict(Steel=int(steel), Blind=int(blind), RingLight=int(ring),
                 FX=TRUE["fx"], FY=TRUE["fy"], CX=TRUE["cx"] + MARGIN, CY=TRUE["cy"] + MARGIN,
-                T0=t[0], T1=t[1], T2=t[2], GrainSeed=seed % 997)
+                T0=t[0], T1=t[1], T2=t[2], GrainSeed=seed % 997,
+                Radiosity=int(radiosity))
     for i in range(3):
         for j in range(3):
             decl[f"R{i}{j}"] = R[i, j]
@@ -242,6 +243,9 @@ def main():
     ap.add_argument("--out", required=True, help="output folder (the development sample's layout)")
     ap.add_argument("--quality", choices=["fast", "high"], default="fast",
                     help="antialiasing: fast (+A0.3 depth 2) or high (+A0.1 depth 3)")
+    ap.add_argument("--radiosity", action="store_true",
+                    help="diffuse interreflection: light scattered by the face and the hole's "
+                         "bottom lights its wall (a fainter rim, as on the development sample)")
     ap.add_argument("--resume", action="store_true",
                     help="keep images already in --out (same --seed and --poses): render the rest")
     a = ap.parse_args()
@@ -263,7 +267,8 @@ def main():
                 kept = a.resume and os.path.exists(os.path.join(a.out, name))
                 if not kept:
                     raw = os.path.join(tmp, "raw.png")
-                    povray_render(case, p["R"], p["t"], a.seed * 1000 + i, raw, a.quality)
+                    povray_render(case, p["R"], p["t"], a.seed * 1000 + i, raw, a.quality,
+                                  a.radiosity)
                     img = camera_image(np.asarray(Image.open(raw)), p["distance_mm"])
                     Image.fromarray(img).save(os.path.join(a.out, name))
                 images.append(dict(image=name, case=case, sweep=p["sweep"],
