@@ -23,14 +23,15 @@ struct Floors {
   double max_mean_px;  // mean centre error over recognised holes, with noise
 };
 
-// Committed from the run (REPORT.md; noise: PTNI 0.14, PTI 0.12,
-// steel 0.08-0.10 px): every hole of every case but PBI is found; PBI (a
+// Committed from the run (REPORT.md; noise: PTNI 0.13, PTI 0.12,
+// steel 0.08-0.11 px): every hole of every case but PBI is found; PBI (a
 // saturated PMMA face where a hole is a faint grey disc, noise sigma 11)
-// finds 2 of 4 and answers the others not found, never wrongly (one of them,
-// about 1.2 px off, is refused by the centre-against-pose check). The blind
-// PMMA holes are not yet within 0.2 px with the noise (PBNI 0.27, PBI 0.39).
+// finds 3 of 4 and answers the other not found, never wrongly (its large
+// rim is found on 38 % of its circumference). The blind PMMA holes are not
+// yet within 0.2 px with the noise (PBNI 0.33, PBI 0.34; their information
+// limits, the bench's table, are 0.054 and 0.124 px).
 const std::map<std::string, Floors> kFloors = {
-    {"PTNI", {1.0, 0.2}},  {"PTI", {1.0, 0.2}},  {"PBNI", {1.0, 0.35}}, {"PBI", {0.5, 0.5}},
+    {"PTNI", {1.0, 0.2}},  {"PTI", {1.0, 0.2}},  {"PBNI", {1.0, 0.4}},  {"PBI", {0.75, 0.45}},
     {"STNI", {1.0, 0.15}}, {"STI", {1.0, 0.15}}, {"SBNI", {1.0, 0.15}}, {"SBI", {1.0, 0.15}},
 };
 

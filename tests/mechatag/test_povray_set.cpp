@@ -27,18 +27,19 @@ struct CaseLimits {
   Limits clean, noise;
 };
 
-// The run these come from (bench_mechatag --dev on this folder), recognition
-// clean / noise and mean error clean / noise: PTNI 100 / 100 %, 0.160 / 0.196
-// px; PTI 100 / 100 %, 0.090 / 0.114; PBNI 75 / 25 %, 0.186 / 0.197; PBI 75 /
-// 75 %, 0.130 / 0.292; STNI 100 / 100 %, 0.087 / 0.120; STI 100 / 100 %,
-// 0.057 / 0.080; SBNI 100 / 75 %, 0.154 / 0.381; SBI 25 / 50 %, 0.058 /
-// 0.066. The floors are one hole (of 8) below; the ceilings about a quarter
-// above (1.25 x + 0.02 px, rounded up to 0.05). Every miss was a refusal.
+// The run these come from (bench_mechatag --dev on this folder; each centre
+// from the pose's rim shape moved to its points), recognition clean / noise
+// and mean error clean / noise: PTNI 100 / 100 %, 0.139 / 0.172 px; PTI 100 /
+// 100 %, 0.094 / 0.114; PBNI 75 / 100 %, 0.156 / 0.187; PBI 100 / 100 %,
+// 0.149 / 0.266; STNI 100 / 100 %, 0.083 / 0.109; STI 100 / 100 %, 0.054 /
+// 0.085; SBNI 100 / 75 %, 0.148 / 0.281; SBI 100 / 75 %, 0.101 / 0.124. The
+// floors are one hole (of 8) below; the ceilings about a quarter above
+// (1.25 x + 0.02 px, rounded up to 0.05). Every miss was a refusal.
 const std::map<std::string, CaseLimits> kLimits = {
-    {"PTNI", {{0.875, 0.25}, {0.875, 0.30}}}, {"PTI", {{0.875, 0.15}, {0.875, 0.20}}},
-    {"PBNI", {{0.625, 0.30}, {0.125, 0.30}}}, {"PBI", {{0.625, 0.20}, {0.625, 0.40}}},
+    {"PTNI", {{0.875, 0.20}, {0.875, 0.25}}}, {"PTI", {{0.875, 0.15}, {0.875, 0.20}}},
+    {"PBNI", {{0.625, 0.25}, {0.875, 0.30}}}, {"PBI", {{0.875, 0.25}, {0.875, 0.40}}},
     {"STNI", {{0.875, 0.15}, {0.875, 0.20}}}, {"STI", {{0.875, 0.10}, {0.875, 0.15}}},
-    {"SBNI", {{0.875, 0.25}, {0.625, 0.50}}}, {"SBI", {{0.125, 0.10}, {0.375, 0.15}}},
+    {"SBNI", {{0.875, 0.25}, {0.625, 0.40}}}, {"SBI", {{0.875, 0.15}, {0.625, 0.20}}},
 };
 
 std::filesystem::path set_dir() {

@@ -438,12 +438,79 @@ double bend_noise_factor(double sigma_r, double sigma_t) {
   return std::sqrt(3.0 / (16 * CV_PI * std::pow(r, 5) * t));
 }
 
+// The polar image (rays x samples) smoothed across the rim (sigma_r, in
+// samples) and along it (sigma_t, in rays); the rays wrap round, so the angle
+// axis is padded from its other end first.
+cv::Mat smoothed_along_rim(const cv::Mat& polar, double sigma_r, double sigma_t) {
+  const int pad = std::min(polar.rows, static_cast<int>(std::ceil(3 * sigma_t)) + 1);
+  cv::Mat padded;
+  cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
+  cv::GaussianBlur(padded, padded, cv::Size(0, 0), sigma_r, sigma_t, cv::BORDER_REPLICATE);
+  return padded.rowRange(pad, pad + polar.rows).clone();
+}
+
 // A hole's state across its passes: the image's noise round it, measured on
 // the first pass, and the smoothing along the rim its later passes take.
 struct RayState {
   double noise_sigma = 0;
   std::optional<double> tangential_sigma_px;
 };
+
+// Where the rim is on one ray's profile (samples, from the ray's start): the
+// outermost run of |d/dr| above the floor is the rim's edge; with
+// rim_face_knee and an edge rim_knee_min_snr times above the noise, the
+// outermost significant bend of the profile onto the face (`knee`, with the
+// edge's blur from its other bend), else the edge's peak.
+struct RayEdge {
+  double at = 0;
+  bool knee = false;
+  double blur = 0;  // samples
+};
+
+std::optional<RayEdge> edge_on_ray(const float* row, int samples, double threshold,
+                                   double bend_threshold, const DetectorParams& p) {
+  constexpr double kStep = 0.5;
+  std::vector<double> d(samples), d2(samples);
+  double strongest = 0;
+  for (int j = 1; j + 1 < samples; ++j) {
+    d[j] = (row[j + 1] - row[j - 1]) / (2 * kStep);
+    d2[j] = (row[j + 1] - 2 * row[j] + row[j - 1]) / (kStep * kStep);
+    strongest = std::max(strongest, std::abs(d[j]));
+  }
+  const double floor_level = std::max(threshold, strongest / 3);
+  if (strongest < threshold) return std::nullopt;
+  // The outermost run of samples above the floor is the rim's edge; its
+  // peak (not the run's first local maximum: noise makes those on the
+  // edge's outer flank) to a sub-sample parabola.
+  int j = samples - 2;
+  while (j >= 1 && std::abs(d[j]) < floor_level) --j;
+  if (j < 2) return std::nullopt;
+  const int run_end = j;
+  int peak = j;
+  for (; j >= 1 && std::abs(d[j]) >= floor_level; --j)
+    if (std::abs(d[j]) > std::abs(d[peak])) peak = j;
+  if (peak >= samples - 2 || peak <= 1) return std::nullopt;  // the band cut the edge
+  // A bend is a second derivative: far noisier than the edge's peak, so a
+  // weak edge (less than rim_knee_min_snr times the noise floor) keeps its peak.
+  if (!p.rim_face_knee || strongest < p.rim_knee_min_snr * threshold) {
+    const double a = std::abs(d[peak - 1]), b = std::abs(d[peak]), c = std::abs(d[peak + 1]);
+    return RayEdge{peak + subsample_peak(a, b, c), false, 0};
+  }
+  // The face's end: the outermost significant bend of the profile onto
+  // the face between the edge's peak and 3 px beyond the run; the edge's
+  // other bend (the strongest within 3 px inside the peak) gives its blur.
+  const double sign = d[peak] > 0 ? 1.0 : -1.0;
+  const int reach = static_cast<int>(3 / kStep);
+  const int outer =
+      outermost_bend(d2, -sign, peak, std::min(samples - 2, run_end + reach), bend_threshold);
+  const int inner = strongest_bend(d2, sign, std::max(1, peak - reach), peak);
+  if (outer <= 1 || outer >= samples - 2) return std::nullopt;
+  const double knee =
+      outer + subsample_peak(-sign * d2[outer - 1], -sign * d2[outer], -sign * d2[outer + 1]);
+  const double inner_knee =
+      inner + subsample_peak(sign * d2[inner - 1], sign * d2[inner], sign * d2[inner + 1]);
+  return RayEdge{knee, true, (knee - inner_knee) / 2};
+}
 
 // Rim points of a hole near `e`: one ray a pixel of circumference, sampled
 // every half pixel from (1 - band) to (1 + band) of the ellipse's radius,
@@ -482,15 +549,9 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
       map_y.at<float>(i, j) = static_cast<float>(e.center.y + s * sin_t[i] - box.y);
     }
   }
-  cv::Mat polar;
-  cv::remap(roi, polar, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
-  // Rays wrap round: pad the angle axis from the other end before smoothing.
-  const int pad = static_cast<int>(std::ceil(3 * sigma_t)) + 1;
-  cv::Mat padded;
-  cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
-  cv::GaussianBlur(padded, padded, cv::Size(0, 0), p.rim_radial_sigma_px / kStep, sigma_t,
-                   cv::BORDER_REPLICATE);
-  polar = padded.rowRange(pad, pad + rays);
+  cv::Mat sampled;
+  cv::remap(roi, sampled, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  const cv::Mat polar = smoothed_along_rim(sampled, p.rim_radial_sigma_px / kStep, sigma_t);
   // The image's noise round the hole, measured once per hole (its first pass).
   if (noise_sigma <= 0) noise_sigma = image_noise_sigma(roi);
   const double threshold =
@@ -523,54 +584,13 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
   std::vector<int> ray_of;
   std::vector<double> where, blur;
   std::vector<bool> knee_ray;
-  std::vector<double> d(samples), d2(samples);
   for (int i = 0; i < rays; ++i) {
-    const float* row = polar.ptr<float>(i);
-    double strongest = 0;
-    for (int j = 1; j + 1 < samples; ++j) {
-      d[j] = (row[j + 1] - row[j - 1]) / (2 * kStep);
-      d2[j] = (row[j + 1] - 2 * row[j] + row[j - 1]) / (kStep * kStep);
-      strongest = std::max(strongest, std::abs(d[j]));
-    }
-    const double floor_level = std::max(threshold, strongest / 3);
-    if (strongest < threshold) continue;
-    // The outermost run of samples above the floor is the rim's edge; its
-    // peak (not the run's first local maximum: noise makes those on the
-    // edge's outer flank) to a sub-sample parabola.
-    int j = samples - 2;
-    while (j >= 1 && std::abs(d[j]) < floor_level) --j;
-    if (j < 2) continue;
-    const int run_end = j;
-    int peak = j;
-    for (; j >= 1 && std::abs(d[j]) >= floor_level; --j)
-      if (std::abs(d[j]) > std::abs(d[peak])) peak = j;
-    if (peak >= samples - 2 || peak <= 1) continue;  // the band cut the edge
-    // A bend is a second derivative: far noisier than the edge's peak, so a
-    // weak edge (less than rim_knee_min_snr times the noise floor) keeps its peak.
-    if (!p.rim_face_knee || strongest < p.rim_knee_min_snr * threshold) {
-      const double a = std::abs(d[peak - 1]), b = std::abs(d[peak]), c = std::abs(d[peak + 1]);
-      ray_of.push_back(i);
-      where.push_back(start[i] + (peak + subsample_peak(a, b, c)) * kStep);
-      knee_ray.push_back(false);
-      continue;
-    }
-    // The face's end: the outermost significant bend of the profile onto
-    // the face between the edge's peak and 3 px beyond the run; the edge's
-    // other bend (the strongest within 3 px inside the peak) gives its blur.
-    const double sign = d[peak] > 0 ? 1.0 : -1.0;
-    const int reach = static_cast<int>(3 / kStep);
-    const int outer =
-        outermost_bend(d2, -sign, peak, std::min(samples - 2, run_end + reach), bend_threshold);
-    const int inner = strongest_bend(d2, sign, std::max(1, peak - reach), peak);
-    if (outer <= 1 || outer >= samples - 2) continue;
-    const double knee =
-        outer + subsample_peak(-sign * d2[outer - 1], -sign * d2[outer], -sign * d2[outer + 1]);
-    const double inner_knee =
-        inner + subsample_peak(sign * d2[inner - 1], sign * d2[inner], sign * d2[inner + 1]);
+    const auto edge = edge_on_ray(polar.ptr<float>(i), samples, threshold, bend_threshold, p);
+    if (!edge) continue;
     ray_of.push_back(i);
-    where.push_back(start[i] + knee * kStep);
-    knee_ray.push_back(true);
-    blur.push_back((knee - inner_knee) * kStep / 2);
+    where.push_back(start[i] + edge->at * kStep);
+    knee_ray.push_back(edge->knee);
+    if (edge->knee) blur.push_back(edge->blur * kStep);
   }
   // The edge's blur: a clean step's two bends are one blur sigma either side
   // of it; rays where the rim's edge merges with an inner one have farther
@@ -980,6 +1000,64 @@ bool wall_passes_can_reach_range(const MarkerPoseEstimate& pose, const DetectorP
          z <= 2 * p.max_distance_mm;
 }
 
+// A hole's rim as the pose's image of its circle, moved and scaled to its
+// rim points (robust least squares over the offset and the scale; the shape,
+// its axes' ratio and direction, from the pose). A rim found on part of its
+// circumference (a faint arc without points) fixes a free ellipse's five
+// parameters poorly, and these three well; the shape changes only to second
+// order with the pose's tilt, so a tilt a few degrees off moves nothing; and
+// a bias of the rim points the same all round (blur, a face's clipping) is
+// taken by the scale, as it moves no centre.
+std::optional<ConicMat> rim_shaped_by_pose(const ConicMat& predicted,
+                                           const std::vector<cv::Point2d>& pts, double robust_k) {
+  const auto shape = ellipse_from_conic(predicted);
+  if (!shape || pts.size() < 16) return std::nullopt;
+  const double th = shape->angle_deg * CV_PI / 180, ct = std::cos(th), st = std::sin(th);
+  cv::Vec3d x(0, 0, 1);  // offset (px) and scale
+  std::vector<double> w(pts.size(), 1.0), res(pts.size());
+  // The distance of each point outside the rim, and its derivatives.
+  auto residuals = [&](const cv::Vec3d& v, std::vector<cv::Vec3d>* jac) {
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const cv::Point2d q = pts[i] - shape->center - cv::Point2d(v[0], v[1]);
+      const double u = ct * q.x + st * q.y, t = -st * q.x + ct * q.y;
+      const double A = v[2] * shape->a, B = v[2] * shape->b;
+      const double rho = std::sqrt(u * u / (A * A) + t * t / (B * B));
+      const double len = std::hypot(u, t);
+      res[i] = len - len / std::max(rho, 1e-9);  // along the ray from the centre
+      if (jac) {
+        // d res / d offset: minus the ray's direction; d res / d scale: the rim's radius there.
+        const double r = len / std::max(rho, 1e-9) / std::max(v[2], 1e-9);
+        (*jac)[i] = cv::Vec3d(-q.x / std::max(len, 1e-9), -q.y / std::max(len, 1e-9), -r);
+      }
+    }
+  };
+  std::vector<cv::Vec3d> jac(pts.size());
+  for (int it = 0; it < 8; ++it) {
+    residuals(x, &jac);
+    std::vector<double> sorted(res.size());
+    for (std::size_t i = 0; i < res.size(); ++i) sorted[i] = std::abs(res[i]);
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double sigma = std::max(0.02, 1.4826 * sorted[sorted.size() / 2]);
+    cv::Matx33d jtj = cv::Matx33d::zeros();
+    cv::Vec3d jtr(0, 0, 0);
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const double u = res[i] / (robust_k * sigma);
+      w[i] = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
+      jtj += w[i] * jac[i] * jac[i].t();
+      jtr += w[i] * res[i] * jac[i];
+    }
+    cv::Vec3d step;
+    if (!cv::solve(jtj, -jtr, step, cv::DECOMP_CHOLESKY)) return std::nullopt;
+    x += step;
+    if (cv::norm(step) < 1e-4) break;
+  }
+  if (x[2] <= 0.5 || x[2] >= 2) return std::nullopt;
+  EllipseParams e = *shape;
+  e.center += cv::Point2d(x[0], x[1]);
+  e.a *= x[2], e.b *= x[2];
+  return conic_from_ellipse(e);
+}
+
 // The pose from both rims (then, for a hole with depth, wall-aware), then
 // each centre as the pole of the plate's vanishing line with respect to its
 // rim conic (measured; the pose's after the wall-aware passes, as the clean
@@ -996,11 +1074,13 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
   // do, unless something pulls the rims: the hole's wall, when it shows.
   const double ellipse_rms = 0.5 * (r.holes[0].fit_rms_px + r.holes[1].fit_rms_px);
   const bool wall_suspected = stage->pose.rms_px > p.wall_trigger_ratio * ellipse_rms;
+  bool wall_aware_taken = false;
   if (wall_aware_allowed && wall_suspected && p.wall_min_band_px > 0 && marker.depth_mm > 0 &&
       wall_passes_can_reach_range(stage->pose, p)) {
     const std::array<std::vector<cv::Point2d>, 2> undistorted{undistort(holes[0].edge_points, k),
                                                               undistort(holes[1].edge_points, k)};
     if (auto wall_aware = wall_aware_pose(*stage, undistorted, marker, k, p)) {
+      wall_aware_taken = true;
       stage = wall_aware;
       for (int h = 0; h < 2; ++h) {
         if (stage->clean[h].size() >= 24) measured[h] = stage->clean[h];
@@ -1018,6 +1098,14 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
       }
     }
   }
+  // The wall-aware passes' rims are the pose's own already.
+  if (!wall_aware_taken && p.rim_shape_from_pose)
+    for (int h = 0; h < 2; ++h) {
+      const ConicMat predicted =
+          predicted_rim(marker, h, camera_matrix(k), stage->pose.rvec, stage->pose.tvec_mm);
+      if (const auto fitted = rim_shaped_by_pose(predicted, measured[h], p.rim_shape_robust_k))
+        stage->conics[h] = *fitted;
+    }
   r.pose = stage->pose;
   const cv::Vec3d line = camera_matrix(k).inv().t() * stage->pose.normal();
   for (int h = 0; h < 2; ++h) {

@@ -120,6 +120,14 @@ struct DetectorParams {
   // smoothed along the rim rim_low_contrast_factor times as much in its later
   // passes (at most a sixth of a radian of arc).
   bool rim_faint_smoothing = true;
+  // Each centre from the pose's image of its rim, moved and scaled to the rim
+  // points (three parameters, Tukey's cut at rim_shape_robust_k robust
+  // sigmas), not from a free ellipse (five): a rim found on part of its
+  // circumference fixes five poorly. The cut is wider than the free fit's
+  // (robust_k): these residuals also hold the rim points' bias that varies
+  // round the hole, which a free ellipse's shape partly takes.
+  bool rim_shape_from_pose = true;
+  double rim_shape_robust_k = 4.0;
   // The rims along rays from the loop's pair first; the contour rims (with
   // the wall-aware pose) only when those fail the checks.
   bool rays_first = true;
