@@ -204,6 +204,79 @@ TEST(Detector, HardPlatesWithTheSampleNoise) {
   }
 }
 
+// A rim found on part of its circumference (a side light leaves an arc with
+// no edge): a free ellipse through the rest extrapolates, the pose's image of
+// the rim moved and scaled to the points does not. The large hole's rim is
+// faded out over 150 degrees, the image gets heavy noise (sigma 20 grey
+// levels); over eight noise draws the centre from the pose's shape is within
+// 0.35 px each time and its mean error at most 0.8 of the free ellipse's
+// (here 0.099 against 0.146 px).
+TEST(Detector, ARimSeenOnPartOfItsCircumferenceKeepsItsCentre) {
+  Fixture f;
+  const auto k = f.intrinsics();
+  const auto pose = sim::PlatePose::from_angles({2, -1.5, 165}, 8, -6, 0);
+  const auto img =
+      sim::render_plate(f.geometry, *sim::PlateCase::parse("STNI"), f.camera, pose, {4, 0, 0, 1});
+  const auto& large = img.truth.holes[1];
+  const auto& rim = large.rim;
+  // The face's grey outside the arc; over a 150-degree sector of the hole
+  // (tapered over 15 degrees each side) the picture is faded to 8 % of its
+  // contrast against it: no edge is left there, and none made inside.
+  cv::Mat wiped = img.image.clone();
+  const double phi = rim.angle_deg * CV_PI / 180;
+  std::vector<double> face;
+  for (double t = 0; t < 2 * CV_PI; t += 0.01) {
+    const cv::Point2d u(1.2 * rim.a * std::cos(t), 1.2 * rim.b * std::sin(t));
+    const cv::Point2d q = rim.center + cv::Point2d(u.x * std::cos(phi) - u.y * std::sin(phi),
+                                                   u.x * std::sin(phi) + u.y * std::cos(phi));
+    face.push_back(wiped.at<std::uint8_t>(cvRound(q.y), cvRound(q.x)));
+  }
+  std::nth_element(face.begin(), face.begin() + face.size() / 2, face.end());
+  const double grey = face[face.size() / 2];
+  const int reach = static_cast<int>(1.4 * rim.a);
+  for (int y = cvRound(rim.center.y) - reach; y <= cvRound(rim.center.y) + reach; ++y)
+    for (int x = cvRound(rim.center.x) - reach; x <= cvRound(rim.center.x) + reach; ++x) {
+      const cv::Point2d v = cv::Point2d(x, y) - rim.center;
+      const double u = v.x * std::cos(phi) + v.y * std::sin(phi);
+      const double w = -v.x * std::sin(phi) + v.y * std::cos(phi);
+      if (std::hypot(u / rim.a, w / rim.b) > 1.3) continue;
+      const double t = std::atan2(v.y, v.x) * 180 / CV_PI;  // image angle, degrees
+      const double inside = std::min(t + 15, 135 - t);      // degrees into the sector
+      if (inside <= -15) continue;
+      const double keep = inside >= 0 ? 0.08 : 0.08 + 0.92 * (-inside / 15);
+      auto& px = wiped.at<std::uint8_t>(y, x);
+      px = cv::saturate_cast<std::uint8_t>(grey + keep * (px - grey));
+    }
+  double mean[2] = {0, 0};
+  double worst_shaped = 0;
+  constexpr int kDraws = 8;
+  for (int shaped = 0; shaped < 2; ++shaped) {
+    auto config = f.config;
+    config.detector.rim_shape_from_pose = shaped == 1;
+    const mechatag::Detector detector(config);
+    for (int draw = 0; draw < kDraws; ++draw) {
+      cv::Mat noisy;
+      cv::Mat noise(wiped.size(), CV_32F);
+      cv::RNG rng(100 + draw);
+      rng.fill(noise, cv::RNG::NORMAL, 0, 20);
+      wiped.convertTo(noisy, CV_32F);
+      noisy += noise;
+      noisy.convertTo(noisy, CV_8U);
+      const auto r = detector.detect(noisy, k);
+      ASSERT_TRUE(r.found) << "draw " << draw << " shaped " << shaped << ": " << r.failure;
+      const double e = cv::norm(r.holes[1].center_px - large.center_px);
+      mean[shaped] += e / kDraws;
+      if (shaped) worst_shaped = std::max(worst_shaped, e);
+    }
+  }
+  std::printf(
+      "large hole's centre over %d draws: free ellipse %.3f px, pose's shape %.3f px "
+      "(worst %.3f)\n",
+      kDraws, mean[0], mean[1], worst_shaped);
+  EXPECT_LT(worst_shaped, 0.35);
+  EXPECT_LT(mean[1], 0.8 * mean[0]);
+}
+
 TEST(Detector, NothingToFind) {
   Fixture f;
   const mechatag::Detector detector(f.config);
