@@ -34,7 +34,17 @@ struct Case {
   const char* name;
   cv::Vec3d angles;
   double distance_mm;
+  sim::PlatePose pose() const {
+    return sim::PlatePose::from_angles({2, -1.5, distance_mm}, angles[0], angles[1], angles[2]);
+  }
 };
+
+// A subset of the paper's sweep, every case, PTNI facing the camera and
+// tilted (its wall shows round the opening).
+const Case kSubset[] = {{"PBI", {0, 0, 0}, 150},    {"PBNI", {10, 0, 0}, 150},
+                        {"STI", {0, -10, 0}, 150},  {"SBNI", {0, 0, 15}, 180},
+                        {"PTI", {5, 0, 0}, 225},    {"PTNI", {0, 0, 0}, 150},
+                        {"PTNI", {0, 0, -10}, 165}, {"PTNI", {-10, 0, 0}, 150}};
 
 // The targets: centre error <= 0.05 px mean on noiseless images, pose
 // within 0.1 mm and 0.5 deg at 150 mm (here: means over the subset; single
@@ -51,12 +61,8 @@ TEST(Detector, NoiselessSubsetMatchesGroundTruth) {
   const auto k = f.intrinsics();
   double centre_sum = 0, t_sum = 0, r_sum = 0;
   int centres = 0, poses = 0;
-  for (const Case& c :
-       {Case{"PBI", {0, 0, 0}, 150}, Case{"PBNI", {10, 0, 0}, 150}, Case{"STI", {0, -10, 0}, 150},
-        Case{"SBNI", {0, 0, 15}, 180}, Case{"PTI", {5, 0, 0}, 225}, Case{"PTNI", {0, 0, 0}, 150},
-        Case{"PTNI", {0, 0, -10}, 165}, Case{"PTNI", {-10, 0, 0}, 150}}) {
-    const auto pose = sim::PlatePose::from_angles({2, -1.5, c.distance_mm}, c.angles[0],
-                                                  c.angles[1], c.angles[2]);
+  for (const Case& c : kSubset) {
+    const auto pose = c.pose();
     const auto img =
         sim::render_plate(f.geometry, *sim::PlateCase::parse(c.name), f.camera, pose, {4, 0, 0, 1});
     const auto r = detector.detect(img.image, k);
@@ -149,12 +155,8 @@ TEST(Detector, SubsetWithRimsAlongRays) {
   const auto k = f.intrinsics();
   double sum = 0;
   int n = 0;
-  for (const Case& c :
-       {Case{"PBI", {0, 0, 0}, 150}, Case{"PBNI", {10, 0, 0}, 150}, Case{"STI", {0, -10, 0}, 150},
-        Case{"SBNI", {0, 0, 15}, 180}, Case{"PTI", {5, 0, 0}, 225}, Case{"PTNI", {0, 0, 0}, 150},
-        Case{"PTNI", {0, 0, -10}, 165}, Case{"PTNI", {-10, 0, 0}, 150}}) {
-    const auto pose = sim::PlatePose::from_angles({2, -1.5, c.distance_mm}, c.angles[0],
-                                                  c.angles[1], c.angles[2]);
+  for (const Case& c : kSubset) {
+    const auto pose = c.pose();
     const auto img =
         sim::render_plate(f.geometry, *sim::PlateCase::parse(c.name), f.camera, pose, {4, 0, 0, 1});
     const auto r = detector.detect(img.image, k);

@@ -327,22 +327,22 @@ TEST(Fusion, APartFoundAgainAfterAGapIsNotLagged) {
   EXPECT_LT(worst, 8 * std::max(mean(raw_a), mean(raw_b))) << "lagging the part after the gap";
 }
 
-// Cameras ten times better than their modelled noise and a part carried
-// round a curve at 250 mm/s: a track that took the carried part for steady
-// would lag it by up to maneuver_sigma of the modelled noise, many times
-// the cameras' real error.
-TEST(Fusion, APartCarriedRoundACurveIsTrackedNoWorseThanTheBetterCamera) {
+// Part 41 carried along `truth` (time in ns to its position) for ten
+// seconds, seen by two cameras ten times better than their modelled noise:
+// each camera's sightings' errors and the fused track's, after its first
+// second.
+struct CarriedErrors {
+  std::vector<double> fused, raw_a, raw_b;
+};
+template <class Truth>
+CarriedErrors carried_part_errors(Truth&& truth) {
   FusionSettings settings;
   Fusion fusion(settings);
   raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
   raf::test::SimCamera b{"camB", {1100, 800, 1600}};
   b.phase_ns = 13 * kMs;
   a.noise_scale = b.noise_scale = 0.1;
-  const auto truth = [](std::int64_t t_ns) {
-    const double w = 250.0 / 300, t = static_cast<double>(t_ns) / 1e9;
-    return std::map<int, Vec2d>{{41, {180 * std::cos(w * t), 120 * std::sin(w * t)}}};
-  };
-  std::vector<double> fused, raw_a, raw_b;
+  CarriedErrors e;
   for (std::int64_t k = 0; k < 300; ++k) {
     for (auto* cam : {&a, &b}) {
       const std::int64_t t = k * kPeriodNs + cam->phase_ns;
@@ -351,17 +351,30 @@ TEST(Fusion, APartCarriedRoundACurveIsTrackedNoWorseThanTheBetterCamera) {
       const auto added = fusion.add(camera_frame(d, t, settings));
       if (k < 30) continue;  // the track's start
       for (const auto& p : d.parts) {
-        (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
+        (cam == &a ? e.raw_a : e.raw_b).push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
       }
-      ASSERT_TRUE(added.frame);
+      EXPECT_TRUE(added.frame) << "frame " << k << " of " << cam->id;
+      if (!added.frame) continue;
       for (const auto& p : added.frame->parts) {
-        fused.push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
+        e.fused.push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
       }
     }
   }
-  std::printf("on the curve: mean error camA %.4f mm, camB %.4f mm, fused %.4f mm\n", mean(raw_a),
-              mean(raw_b), mean(fused));
-  EXPECT_LE(mean(fused), kMovingTolerance * cameras_mean(raw_a, raw_b));
+  return e;
+}
+
+// Cameras ten times better than their modelled noise and a part carried
+// round a curve at 250 mm/s: a track that took the carried part for steady
+// would lag it by up to maneuver_sigma of the modelled noise, many times
+// the cameras' real error.
+TEST(Fusion, APartCarriedRoundACurveIsTrackedNoWorseThanTheBetterCamera) {
+  const auto e = carried_part_errors([](std::int64_t t_ns) {
+    const double w = 250.0 / 300, t = static_cast<double>(t_ns) / 1e9;
+    return std::map<int, Vec2d>{{41, {180 * std::cos(w * t), 120 * std::sin(w * t)}}};
+  });
+  std::printf("on the curve: mean error camA %.4f mm, camB %.4f mm, fused %.4f mm\n", mean(e.raw_a),
+              mean(e.raw_b), mean(e.fused));
+  EXPECT_LE(mean(e.fused), kMovingTolerance * cameras_mean(e.raw_a, e.raw_b));
 }
 
 // The same cameras and a part carried at 1 m/s round a circle of 300 mm
@@ -369,37 +382,14 @@ TEST(Fusion, APartCarriedRoundACurveIsTrackedNoWorseThanTheBetterCamera) {
 // made for the robot's starts and stops lagged it (2.4 times the cameras'
 // error); the acceleration the track measures must be modelled.
 TEST(Fusion, APartCarriedFastRoundATightCurveIsNotLagged) {
-  FusionSettings settings;
-  Fusion fusion(settings);
-  raf::test::SimCamera a{"camA", {-1100, -800, 1600}};
-  raf::test::SimCamera b{"camB", {1100, 800, 1600}};
-  b.phase_ns = 13 * kMs;
-  a.noise_scale = b.noise_scale = 0.1;
   const double radius = 300, speed = 1000;
-  const auto truth = [&](std::int64_t t_ns) {
+  const auto e = carried_part_errors([&](std::int64_t t_ns) {
     const double w = speed / radius, t = static_cast<double>(t_ns) / 1e9;
     return std::map<int, Vec2d>{{41, {radius * std::cos(w * t), radius * std::sin(w * t)}}};
-  };
-  std::vector<double> fused, raw_a, raw_b;
-  for (std::int64_t k = 0; k < 300; ++k) {
-    for (auto* cam : {&a, &b}) {
-      const std::int64_t t = k * kPeriodNs + cam->phase_ns;
-      const auto at = truth(t);
-      const auto d = cam->frame(t, k, at, settings);
-      const auto added = fusion.add(camera_frame(d, t, settings));
-      if (k < 30) continue;  // the track's start
-      for (const auto& p : d.parts) {
-        (cam == &a ? raw_a : raw_b).push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
-      }
-      ASSERT_TRUE(added.frame);
-      for (const auto& p : added.frame->parts) {
-        fused.push_back((Vec2d(p.x_mm, p.y_mm) - at.at(41)).norm());
-      }
-    }
-  }
+  });
   std::printf("on the tight curve: mean error camA %.4f mm, camB %.4f mm, fused %.4f mm\n",
-              mean(raw_a), mean(raw_b), mean(fused));
-  EXPECT_LE(mean(fused), kMovingTolerance * cameras_mean(raw_a, raw_b));
+              mean(e.raw_a), mean(e.raw_b), mean(e.fused));
+  EXPECT_LE(mean(e.fused), kMovingTolerance * cameras_mean(e.raw_a, e.raw_b));
 }
 
 // Two cameras' frames of a part carried at 340 mm/s reach the referee out
