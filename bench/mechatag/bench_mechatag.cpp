@@ -181,6 +181,19 @@ double percentile(std::vector<double> v, double q) {
 // simulator's hard plates ([2], noiseless: RenderOptions::hard).
 using Realism = std::map<std::string, std::array<std::vector<mechatag::dev::RimStats>, 3>>;
 
+// A simulator hole's truth as the development sample's, and its realism
+// statistics with the centre's information limit under the sample's noise.
+mechatag::dev::TruthHole as_sample_truth(const sim::HoleTruth& h) {
+  return mechatag::dev::TruthHole::from_rim(h.role, h.center_px, h.rim.center, h.rim.a, h.rim.b,
+                                            h.rim.angle_deg);
+}
+mechatag::dev::RimStats realism_of(const cv::Mat& clean, const mechatag::dev::TruthHole& h) {
+  auto st = mechatag::dev::rim_stats(clean, h.ellipse_center_px,
+                                     (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4);
+  st.limit_px = mechatag::dev::centre_information_bound(clean, h).mean_error_px;
+  return st;
+}
+
 struct DevBlock {
   std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;  // clean, noisy
   std::vector<double> ours_ms, hough_ms;
@@ -263,8 +276,7 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       continue;
     }
     for (const auto& h : t.holes) {
-      realism[t.case_name][1].push_back(mechatag::dev::rim_stats(
-          clean, h.ellipse_center_px, (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4));
+      realism[t.case_name][1].push_back(realism_of(clean, h));
       b.offsets[t.case_name][h.role][0].push_back(mechatag::dev::image_edge_offset(clean, h));
       // Realisations on top of one another add their variances.
       const auto bound = mechatag::dev::centre_information_bound(
@@ -394,21 +406,25 @@ void realism_report(const Realism& realism, std::ostream& md) {
         "1.15-1.4 r and 0.55-0.8 r round the true rim), their contrast (face - inside) / face, "
         "the rim's gradient (median over 360 rays of the strongest |dI/dr| within 0.1 r of the "
         "rim, grey/px) and its spread round the hole (quartile range / median; the median over the "
-        "holes).\n\n"
+        "holes), and the centre's information limit under the development sample's noise model "
+        "(the Cramer-Rao floor of its mean error, as in the sample's table; the mean over the "
+        "holes): what the picture allows, whatever detects it.\n\n"
      << "Three figures per cell: default sim / hard sim (`RenderOptions::hard`: directional "
         "room light shadowed by the rim, PMMA face saturated by the ring light, optical blur "
         "before clipping) / development sample.\n\n"
-     << "| case | face | inside | contrast | rim gradient | gradient spread |\n"
-        "|---|---|---|---|---|---|\n";
+     << "| case | face | inside | contrast | rim gradient | gradient spread | information limit "
+        "px |\n|---|---|---|---|---|---|---|\n";
   for (const auto& [name, both] : realism) {
     std::array<mechatag::dev::RimStats, 3> m{};
     for (int k = 0; k < 3; ++k) {
       for (const auto& s : both[k]) {
         m[k].face += s.face, m[k].inside += s.inside, m[k].contrast += s.contrast;
         m[k].gradient += s.gradient, m[k].gradient_spread += s.gradient_spread;
+        m[k].limit_px += s.limit_px;
       }
       const double n = std::max<std::size_t>(1, both[k].size());
       m[k].face /= n, m[k].inside /= n, m[k].contrast /= n, m[k].gradient /= n;
+      m[k].limit_px /= n;
       // The spread is a ratio to the median gradient, ~0 round a hole whose
       // face and inside both clip: its median over the holes.
       std::vector<double> spreads;
@@ -422,7 +438,8 @@ void realism_report(const Realism& realism, std::ostream& md) {
        << cell(&mechatag::dev::RimStats::inside, 0) << " | "
        << cell(&mechatag::dev::RimStats::contrast, 2) << " | "
        << cell(&mechatag::dev::RimStats::gradient, 1) << " | "
-       << cell(&mechatag::dev::RimStats::gradient_spread, 2) << " |\n";
+       << cell(&mechatag::dev::RimStats::gradient_spread, 2) << " | "
+       << cell(&mechatag::dev::RimStats::limit_px, 3) << " |\n";
   }
 }
 
@@ -516,8 +533,7 @@ void run_hard_plate(const mechatag::Detector& detector, const sim::PlateGeometry
   o.hard = true;
   const auto clean = sim::render_plate(geometry, c, camera, p.pose, o);
   for (const auto& h : clean.truth.holes)
-    realism[c.name()][2].push_back(
-        mechatag::dev::rim_stats(clean.image, h.rim.center, (h.rim.a + h.rim.b) / 2));
+    realism[c.name()][2].push_back(realism_of(clean.image, as_sample_truth(h)));
   o.read_noise = std::sqrt(3.0);
   o.shot_noise = 0.5;
   const auto img = sim::render_plate(geometry, c, camera, p.pose, o);
@@ -636,8 +652,7 @@ int main(int argc, char** argv) {
         const auto img = sim::render_plate(geometry, c, camera, p.pose, o);
         if (!noisy)
           for (const auto& h : img.truth.holes)
-            realism[c.name()][0].push_back(
-                mechatag::dev::rim_stats(img.image, h.rim.center, (h.rim.a + h.rim.b) / 2));
+            realism[c.name()][0].push_back(realism_of(img.image, as_sample_truth(h)));
         if (noisy)
           run_hard_plate(detector, geometry, c, camera, p, k, seed++, hard[c.name()], realism);
         std::optional<mechatag::MarkerPoseEstimate> pose;

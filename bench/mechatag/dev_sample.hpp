@@ -24,6 +24,11 @@ struct TruthHole {
   cv::Point2d ellipse_center_px;  // the centre of the rim's image ellipse
   cv::Point2d ellipse_axes_px;    // its full axes
   double ellipse_angle_deg = 0;   // of its first axis from +x (0 when the truth has none)
+  // From a rim ellipse given by its semi-axes (as the plate simulator's truth).
+  static TruthHole from_rim(std::string role, cv::Point2d center_px, cv::Point2d ellipse_center,
+                            double a, double b, double angle_deg) {
+    return {std::move(role), center_px, ellipse_center, {2 * a, 2 * b}, angle_deg};
+  }
 };
 
 struct TruthImage {
@@ -112,6 +117,9 @@ struct CaseScore {
 // whose edge comes and goes round the hole, as under a side light).
 struct RimStats {
   double face = 0, inside = 0, contrast = 0, gradient = 0, gradient_spread = 0;
+  // The centre's information limit under the sample's noise model
+  // (centre_information_bound's mean error), when the caller measures it.
+  double limit_px = 0;
 };
 RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r);
 

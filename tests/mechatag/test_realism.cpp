@@ -24,9 +24,10 @@ RimStats mean_of(const std::vector<RimStats>& v) {
   for (const auto& s : v) {
     m.face += s.face, m.inside += s.inside, m.contrast += s.contrast;
     m.gradient += s.gradient, m.gradient_spread += s.gradient_spread;
+    m.limit_px += s.limit_px;
   }
   const double n = std::max<std::size_t>(1, v.size());
-  m.face /= n, m.inside /= n, m.contrast /= n, m.gradient /= n;
+  m.face /= n, m.inside /= n, m.contrast /= n, m.gradient /= n, m.limit_px /= n;
   // The spread is a ratio to the median gradient, which is ~0 round a hole
   // whose face and inside both clip: its median over the holes, not its mean.
   std::vector<double> spreads;
@@ -53,9 +54,12 @@ Measured measure() {
   std::map<std::string, std::vector<RimStats>> dev, sim, hard_sim;
   for (const auto& t : sample->images) {
     const cv::Mat img = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
-    for (const auto& h : t.holes)
-      dev[t.case_name].push_back(mechatag::dev::rim_stats(
-          img, h.ellipse_center_px, (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4));
+    for (const auto& h : t.holes) {
+      auto st = mechatag::dev::rim_stats(img, h.ellipse_center_px,
+                                         (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4);
+      st.limit_px = mechatag::dev::centre_information_bound(img, h).mean_error_px;
+      dev[t.case_name].push_back(st);
+    }
   }
   const auto doc = *load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
   const auto geometry = *sim::PlateGeometry::from_config(doc);
@@ -68,9 +72,15 @@ Measured measure() {
         sim::RenderOptions o{4, 0, 0, 1};
         o.hard = hard;
         const auto img = sim::render_plate(geometry, c, camera, pose, o);
-        for (const auto& h : img.truth.holes)
-          (hard ? hard_sim : sim)[c.name()].push_back(
-              mechatag::dev::rim_stats(img.image, h.rim.center, (h.rim.a + h.rim.b) / 2));
+        for (const auto& h : img.truth.holes) {
+          auto st = mechatag::dev::rim_stats(img.image, h.rim.center, (h.rim.a + h.rim.b) / 2);
+          st.limit_px =
+              mechatag::dev::centre_information_bound(
+                  img.image, mechatag::dev::TruthHole::from_rim(h.role, h.center_px, h.rim.center,
+                                                                h.rim.a, h.rim.b, h.rim.angle_deg))
+                  .mean_error_px;
+          (hard ? hard_sim : sim)[c.name()].push_back(st);
+        }
       }
   for (auto& [name, v] : dev) out.dev[name] = mean_of(v);
   for (auto& [name, v] : sim) out.sim[name] = mean_of(v);
@@ -86,13 +96,18 @@ const Measured& measured() {
 TEST(Realism, PrintsTheTable) {
   const auto& m = measured();
   ASSERT_EQ(m.dev.size(), 8u);
-  std::printf("case  contrast sim/hard/dev   rim gradient sim/hard/dev   spread sim/hard/dev\n");
+  std::printf(
+      "case  contrast sim/hard/dev   rim gradient sim/hard/dev   spread sim/hard/dev   "
+      "information limit px sim/hard/dev\n");
   for (const auto& [name, d] : m.dev) {
     const auto& s = m.sim.at(name);
     const auto& h = m.hard.at(name);
-    std::printf("%-5s %.2f / %.2f / %.2f   %6.1f / %6.1f / %6.1f   %.2f / %.2f / %.2f\n",
-                name.c_str(), s.contrast, h.contrast, d.contrast, s.gradient, h.gradient,
-                d.gradient, s.gradient_spread, h.gradient_spread, d.gradient_spread);
+    std::printf(
+        "%-5s %.2f / %.2f / %.2f   %6.1f / %6.1f / %6.1f   %.2f / %.2f / %.2f   %.3f / %.3f / "
+        "%.3f\n",
+        name.c_str(), s.contrast, h.contrast, d.contrast, s.gradient, h.gradient, d.gradient,
+        s.gradient_spread, h.gradient_spread, d.gradient_spread, s.limit_px, h.limit_px,
+        d.limit_px);
   }
 }
 // Every case of the hard plates within committed bounds of the sample:
@@ -106,6 +121,30 @@ TEST(Realism, HardPlatesMatchTheSamplePerCase) {
     EXPECT_LT(std::abs(std::log(h.gradient / d.gradient)), std::log(2.5))
         << name << ": rim gradient " << h.gradient << " against " << d.gradient;
   }
+}
+
+// What the pictures allow at all: each case's centre information limit
+// under the sample's noise model (the Cramer-Rao floor, the bench's table).
+// The hard plates are at most 3 times easier than the sample in every case
+// (steel 1.3-1.9 times easier here), and within 3 times harder but for PBI:
+// their clipped face leaves PBI's hole 7 times less information than the
+// sample's (0.92 against 0.12 px), a harder test than the sample, not a
+// kinder one. The default plates' PBI is more than 5 times easier (a dark
+// disc where the sample has a faint grey one).
+TEST(Realism, TheHardPlatesAllowNoMoreThanTheSampleAllows) {
+  const auto& m = measured();
+  ASSERT_EQ(m.dev.size(), 8u);
+  for (const auto& [name, d] : m.dev) {
+    const auto& h = m.hard.at(name);
+    ASSERT_GT(d.limit_px, 0) << name;
+    EXPECT_GT(h.limit_px, d.limit_px / 3)
+        << name << ": information limit " << h.limit_px << " px against " << d.limit_px;
+    if (name != "PBI") {
+      EXPECT_LT(h.limit_px, 3 * d.limit_px)
+          << name << ": information limit " << h.limit_px << " px against " << d.limit_px;
+    }
+  }
+  EXPECT_LT(m.sim.at("PBI").limit_px, m.dev.at("PBI").limit_px / 5);
 }
 
 // The effects by name: a saturated PMMA face where the blind hole is a faint
