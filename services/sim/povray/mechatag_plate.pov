@@ -38,10 +38,15 @@ global_settings {
   max_trace_level 6
   ambient_light rgb 0
   #if (Radiosity)
+    // converged where it matters, at the hole's wall: against a render with
+    // twice the rays, a finer error bound and a 2.5x finer reuse, these
+    // differ by 0.1-0.6 grey on average within 1.5 r of a hole; the first
+    // settings (count 150, error_bound 0.6, pretrace_end 0.01) by 0.3-1.6,
+    // up to 29 grey on the wall (services/sim/povray/README.md)
     radiosity {
-      pretrace_start 0.08 pretrace_end 0.01
-      count 150 nearest_count 8 error_bound 0.6 recursion_limit 2
-      low_error_factor 0.5 gray_threshold 0 brightness 1
+      pretrace_start 0.08 pretrace_end 0.005
+      count 800 nearest_count 10 error_bound 0.25 recursion_limit 2
+      low_error_factor 0.5 gray_threshold 0 brightness 1 minimum_reuse 0.005
     }
   #end
 }
