@@ -1,9 +1,11 @@
-// The detector on our own POV-Ray renders (tests/mechatag/data/povray-seed11:
-// 8 cases x 4 poses, made by services/sim/povray, a second renderer beside
-// the plate simulator), clean and with the development sample's noise model,
-// scored against the render's truth. No wrong answer anywhere; per case the
-// recognition and the mean centre error are held to committed figures a
-// margin off the current ones.
+// The detector on our own POV-Ray renders (services/sim/povray, a second
+// renderer beside the plate simulator), 8 cases x 4 poses per committed set
+// in tests/mechatag/data: povray-seed11 (direct light only) and
+// povray-radiosity-seed13 (with diffuse interreflection, fainter rims), each
+// clean and with the development sample's noise model, scored against the
+// render's truth. No wrong answer anywhere; per case the recognition and the
+// mean centre error are held to committed figures a margin off the current
+// ones.
 #include <gtest/gtest.h>
 
 #include <map>
@@ -27,45 +29,71 @@ struct CaseLimits {
   Limits clean, noise;
 };
 
-// The run these come from (bench_mechatag --dev on this folder; each centre
+// The floors are one hole (of 8) below the measured recognition; the ceilings
+// about a quarter above the measured mean error (1.25 x + 0.02 px, rounded up
+// to 0.05). Every miss was a refusal.
+
+// povray-seed11, measured (bench_mechatag --dev on the folder; each centre
 // from the pose's rim shape moved to its points), recognition clean / noise
 // and mean error clean / noise: PTNI 100 / 100 %, 0.139 / 0.172 px; PTI 100 /
 // 100 %, 0.094 / 0.114; PBNI 75 / 100 %, 0.156 / 0.187; PBI 100 / 100 %,
 // 0.149 / 0.266; STNI 100 / 100 %, 0.083 / 0.109; STI 100 / 100 %, 0.054 /
-// 0.085; SBNI 100 / 75 %, 0.148 / 0.281; SBI 100 / 75 %, 0.101 / 0.124. The
-// floors are one hole (of 8) below; the ceilings about a quarter above
-// (1.25 x + 0.02 px, rounded up to 0.05). Every miss was a refusal.
-const std::map<std::string, CaseLimits> kLimits = {
+// 0.085; SBNI 100 / 75 %, 0.148 / 0.281; SBI 100 / 75 %, 0.101 / 0.124.
+const std::map<std::string, CaseLimits> kSeed11 = {
     {"PTNI", {{0.875, 0.20}, {0.875, 0.25}}}, {"PTI", {{0.875, 0.15}, {0.875, 0.20}}},
     {"PBNI", {{0.625, 0.25}, {0.875, 0.30}}}, {"PBI", {{0.875, 0.25}, {0.875, 0.40}}},
     {"STNI", {{0.875, 0.15}, {0.875, 0.20}}}, {"STI", {{0.875, 0.10}, {0.875, 0.15}}},
     {"SBNI", {{0.875, 0.25}, {0.625, 0.40}}}, {"SBI", {{0.875, 0.15}, {0.625, 0.20}}},
 };
 
-std::filesystem::path set_dir() {
-  return std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" / "povray-seed11";
-}
+// povray-radiosity-seed13, measured the same way: PTNI 100 / 100 %, 0.193 /
+// 0.138 px; PTI 100 / 100 %, 0.213 / 0.136; PBNI 75 / 100 %, 0.137 / 0.620;
+// PBI 75 / 50 %, 0.366 / 0.702; STNI 100 / 100 %, 0.166 / 0.187; STI 100 /
+// 100 %, 0.180 / 0.087; SBNI 100 / 100 %, 0.255 / 0.498; SBI 75 / 75 %, 0.120
+// / 0.135.
+const std::map<std::string, CaseLimits> kRadiositySeed13 = {
+    {"PTNI", {{0.875, 0.30}, {0.875, 0.20}}}, {"PTI", {{0.875, 0.30}, {0.875, 0.20}}},
+    {"PBNI", {{0.625, 0.20}, {0.875, 0.80}}}, {"PBI", {{0.625, 0.50}, {0.375, 0.90}}},
+    {"STNI", {{0.875, 0.25}, {0.875, 0.30}}}, {"STI", {{0.875, 0.25}, {0.875, 0.15}}},
+    {"SBNI", {{0.875, 0.35}, {0.875, 0.65}}}, {"SBI", {{0.625, 0.20}, {0.625, 0.20}}},
+};
 
-TEST(PovraySet, NoWrongAnswerAndTheCommittedRecognition) {
-  auto sample = mechatag::dev::load(set_dir());
+void expect_committed_figures(const std::string& folder,
+                              const std::map<std::string, CaseLimits>& limits) {
+  const auto dir = std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" / folder;
+  auto sample = mechatag::dev::load(dir);
   ASSERT_TRUE(sample) << sample.error().message;
   ASSERT_EQ(sample->images.size(), 32u);
   auto cases = mechatag::test::score_cases(*sample);
-  for (const auto& [name, limits] : kLimits) {
+  for (const auto& [name, l] : limits) {
     ASSERT_TRUE(cases.count(name)) << name;
     for (int noisy = 0; noisy < 2; ++noisy) {
       const auto& c = cases[name][noisy];
-      const Limits& l = noisy ? limits.noise : limits.clean;
+      const Limits& lim = noisy ? l.noise : l.clean;
       const char* what = noisy ? " (noise)" : " (clean)";
-      EXPECT_GE(c.rr(), l.min_rr) << name << what;
+      EXPECT_GE(c.rr(), lim.min_rr) << folder << " " << name << what;
       if (!c.errors_px.empty()) {
-        EXPECT_LE(c.mean_error_px(), l.max_mean_px) << name << what;
+        EXPECT_LE(c.mean_error_px(), lim.max_mean_px) << folder << " " << name << what;
       }
     }
-    std::printf("%-5s RR clean %.1f%% noise %.1f%%, mean err clean %.3f noise %.3f px\n",
-                name.c_str(), 100 * cases[name][0].rr(), 100 * cases[name][1].rr(),
+    std::printf("%s %-5s RR clean %.1f%% noise %.1f%%, mean err clean %.3f noise %.3f px\n",
+                folder.c_str(), name.c_str(), 100 * cases[name][0].rr(), 100 * cases[name][1].rr(),
                 cases[name][0].mean_error_px(), cases[name][1].mean_error_px());
   }
+}
+
+TEST(PovraySet, NoWrongAnswerAndTheCommittedRecognition) {
+  expect_committed_figures("povray-seed11", kSeed11);
+}
+
+// Disabled until the detector passes score_cases' gross-pose check here
+// (not loosened): every hole's centre is within 2 px, but on the face-on
+// plates at 214.9 mm (pose 000) three found poses are further off than
+// kPoseCeilingMm / kPoseCeilingDeg: SBNI/000 clean 4.38 mm (depth) / 8.5
+// deg, with noise 1.89 mm / 11.9 deg; PBNI/000 with noise 1.03 mm / 11.4
+// deg (confidence 0.20-0.25). The floors and ceilings below pass.
+TEST(PovraySet, DISABLED_WithRadiosityNoWrongAnswerAndTheCommittedRecognition) {
+  expect_committed_figures("povray-radiosity-seed13", kRadiositySeed13);
 }
 
 }  // namespace
