@@ -24,13 +24,15 @@ namespace raf::mechatag::test {
 // second order by a circle's image (measured worst: 1.8 mm, 7.5 deg, on the
 // development sample and our POV-Ray renders). A gross error (a frame flipped,
 // a wrong pair) fails.
-constexpr double kPoseCeilingMm = 2.5;
-constexpr double kPoseCeilingDeg = 10.0;
+struct PoseCeiling {
+  double mm = 2.5;
+  double deg = 10.0;
+};
 
 // Per case: [clean, with noise].
 using CaseScores = std::map<std::string, std::array<dev::CaseScore, 2>>;
 
-inline CaseScores score_cases(const dev::DevSample& sample) {
+inline CaseScores score_cases(const dev::DevSample& sample, PoseCeiling pose = {}) {
   CaseScores cases;
   auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
   EXPECT_TRUE(doc);
@@ -54,9 +56,8 @@ inline CaseScores score_cases(const dev::DevSample& sample) {
         EXPECT_FALSE(r.failure.empty()) << t.image << ": not found without a reason";
       } else if (t.rvec) {
         EXPECT_TRUE(s.pose_mm) << t.image << ": found without a pose";
-        EXPECT_LE(s.pose_mm.value_or(0), kPoseCeilingMm) << t.image << (noisy ? " (noise)" : "");
-        EXPECT_LE(s.pose_normal_deg.value_or(0), kPoseCeilingDeg)
-            << t.image << (noisy ? " (noise)" : "");
+        EXPECT_LE(s.pose_mm.value_or(0), pose.mm) << t.image << (noisy ? " (noise)" : "");
+        EXPECT_LE(s.pose_normal_deg.value_or(0), pose.deg) << t.image << (noisy ? " (noise)" : "");
       }
       cases[t.case_name][noisy].add(s, t.image);
     }
