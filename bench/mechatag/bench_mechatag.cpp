@@ -323,6 +323,7 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
                   << r.times.total_ms << " ms (cpu " << b.ours_cpu_ms.back() << ", pre "
                   << r.times.preprocess_ms << ", loop " << r.times.loop_ms << ", rims "
                   << r.times.subpixel_ms << ", pose " << r.times.pose_ms << ")"
+                  << (r.pose ? " pose rms " + fmt(r.pose->rms_px) + " px" : std::string())
                   << (s.pose_mm ? " pose off " + fmt(*s.pose_mm) + " mm (depth " +
                                       fmt(*s.pose_depth_mm) + "), " + fmt(*s.pose_deg, 2) +
                                       " deg (normal " + fmt(*s.pose_normal_deg, 2) + ")"
