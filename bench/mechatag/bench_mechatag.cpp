@@ -181,17 +181,10 @@ double percentile(std::vector<double> v, double q) {
 // simulator's hard plates ([2], noiseless: RenderOptions::hard).
 using Realism = std::map<std::string, std::array<std::vector<mechatag::dev::RimStats>, 3>>;
 
-// A simulator hole's truth as the development sample's, and its realism
-// statistics with the centre's information limit under the sample's noise.
+// A simulator hole's truth as the development sample's.
 mechatag::dev::TruthHole as_sample_truth(const sim::HoleTruth& h) {
   return mechatag::dev::TruthHole::from_rim(h.role, h.center_px, h.rim.center, h.rim.a, h.rim.b,
                                             h.rim.angle_deg);
-}
-mechatag::dev::RimStats realism_of(const cv::Mat& clean, const mechatag::dev::TruthHole& h) {
-  auto st = mechatag::dev::rim_stats(clean, h.ellipse_center_px,
-                                     (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4);
-  st.limit_px = mechatag::dev::centre_information_bound(clean, h).mean_error_px;
-  return st;
 }
 
 struct DevBlock {
@@ -276,12 +269,15 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       continue;
     }
     for (const auto& h : t.holes) {
-      realism[t.case_name][1].push_back(realism_of(clean, h));
+      const auto stats = mechatag::dev::rim_stats(clean, h);
+      realism[t.case_name][1].push_back(stats);
       b.offsets[t.case_name][h.role][0].push_back(mechatag::dev::image_edge_offset(clean, h));
-      // Realisations on top of one another add their variances.
-      const auto bound = mechatag::dev::centre_information_bound(
-          clean, h, noise_variance_scale * noise_realisations);
-      if (bound.mean_error_px > 0) b.bound_px[t.case_name].push_back(bound.mean_error_px);
+      // The limit under the noisy images' noise: the model's variance times
+      // the scale, realisations on top of one another adding theirs; the
+      // limit goes as the noise's sigma.
+      if (stats.limit_px > 0)
+        b.bound_px[t.case_name].push_back(stats.limit_px *
+                                          std::sqrt(noise_variance_scale * noise_realisations));
     }
     for (int noisy = 0; noisy < 2; ++noisy) {
       cv::Mat img = noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i),
@@ -534,7 +530,7 @@ void run_hard_plate(const mechatag::Detector& detector, const sim::PlateGeometry
   o.hard = true;
   const auto clean = sim::render_plate(geometry, c, camera, p.pose, o);
   for (const auto& h : clean.truth.holes)
-    realism[c.name()][2].push_back(realism_of(clean.image, as_sample_truth(h)));
+    realism[c.name()][2].push_back(mechatag::dev::rim_stats(clean.image, as_sample_truth(h)));
   o.read_noise = std::sqrt(3.0);
   o.shot_noise = 0.5;
   const auto img = sim::render_plate(geometry, c, camera, p.pose, o);
@@ -653,7 +649,7 @@ int main(int argc, char** argv) {
         const auto img = sim::render_plate(geometry, c, camera, p.pose, o);
         if (!noisy)
           for (const auto& h : img.truth.holes)
-            realism[c.name()][0].push_back(realism_of(img.image, as_sample_truth(h)));
+            realism[c.name()][0].push_back(mechatag::dev::rim_stats(img.image, as_sample_truth(h)));
         if (noisy)
           run_hard_plate(detector, geometry, c, camera, p, k, seed++, hard[c.name()], realism);
         std::optional<mechatag::MarkerPoseEstimate> pose;

@@ -390,4 +390,11 @@ CentreBound centre_information_bound(const cv::Mat& clean, const TruthHole& trut
   return b;
 }
 
+RimStats rim_stats(const cv::Mat& clean, const TruthHole& truth) {
+  RimStats st = rim_stats(clean, truth.ellipse_center_px,
+                          (truth.ellipse_axes_px.x + truth.ellipse_axes_px.y) / 4);
+  st.limit_px = centre_information_bound(clean, truth).mean_error_px;
+  return st;
+}
+
 }  // namespace raf::mechatag::dev

@@ -118,7 +118,7 @@ struct CaseScore {
 struct RimStats {
   double face = 0, inside = 0, contrast = 0, gradient = 0, gradient_spread = 0;
   // The centre's information limit under the sample's noise model
-  // (centre_information_bound's mean error), when the caller measures it.
+  // (centre_information_bound's mean error; the TruthHole overload below).
   double limit_px = 0;
 };
 RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r);
@@ -160,5 +160,10 @@ struct CentreBound {
 };
 CentreBound centre_information_bound(const cv::Mat& clean, const TruthHole& truth,
                                      double variance_scale = 1.0);
+
+// A hole's realism statistics from its truth (rim_stats at the ellipse's
+// mean radius) with its centre's information limit under the sample's noise
+// model.
+RimStats rim_stats(const cv::Mat& clean, const TruthHole& truth);
 
 }  // namespace raf::mechatag::dev

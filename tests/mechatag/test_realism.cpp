@@ -54,12 +54,7 @@ Measured measure() {
   std::map<std::string, std::vector<RimStats>> dev, sim, hard_sim;
   for (const auto& t : sample->images) {
     const cv::Mat img = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
-    for (const auto& h : t.holes) {
-      auto st = mechatag::dev::rim_stats(img, h.ellipse_center_px,
-                                         (h.ellipse_axes_px.x + h.ellipse_axes_px.y) / 4);
-      st.limit_px = mechatag::dev::centre_information_bound(img, h).mean_error_px;
-      dev[t.case_name].push_back(st);
-    }
+    for (const auto& h : t.holes) dev[t.case_name].push_back(mechatag::dev::rim_stats(img, h));
   }
   const auto doc = *load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
   const auto geometry = *sim::PlateGeometry::from_config(doc);
@@ -72,15 +67,10 @@ Measured measure() {
         sim::RenderOptions o{4, 0, 0, 1};
         o.hard = hard;
         const auto img = sim::render_plate(geometry, c, camera, pose, o);
-        for (const auto& h : img.truth.holes) {
-          auto st = mechatag::dev::rim_stats(img.image, h.rim.center, (h.rim.a + h.rim.b) / 2);
-          st.limit_px =
-              mechatag::dev::centre_information_bound(
-                  img.image, mechatag::dev::TruthHole::from_rim(h.role, h.center_px, h.rim.center,
-                                                                h.rim.a, h.rim.b, h.rim.angle_deg))
-                  .mean_error_px;
-          (hard ? hard_sim : sim)[c.name()].push_back(st);
-        }
+        for (const auto& h : img.truth.holes)
+          (hard ? hard_sim : sim)[c.name()].push_back(mechatag::dev::rim_stats(
+              img.image, mechatag::dev::TruthHole::from_rim(h.role, h.center_px, h.rim.center,
+                                                            h.rim.a, h.rim.b, h.rim.angle_deg)));
       }
   for (auto& [name, v] : dev) out.dev[name] = mean_of(v);
   for (auto& [name, v] : sim) out.sim[name] = mean_of(v);

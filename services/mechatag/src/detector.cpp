@@ -446,7 +446,7 @@ cv::Mat smoothed_along_rim(const cv::Mat& polar, double sigma_r, double sigma_t)
   cv::Mat padded;
   cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
   cv::GaussianBlur(padded, padded, cv::Size(0, 0), sigma_r, sigma_t, cv::BORDER_REPLICATE);
-  return padded.rowRange(pad, pad + polar.rows).clone();
+  return padded.rowRange(pad, pad + polar.rows);
 }
 
 // A hole's state across its passes: the image's noise round it, measured on
@@ -455,6 +455,9 @@ struct RayState {
   double noise_sigma = 0;
   std::optional<double> tangential_sigma_px;
 };
+
+// The rays' sampling step along themselves, px.
+constexpr double kRayStep = 0.5;
 
 // Where the rim is on one ray's profile (samples, from the ray's start): the
 // outermost run of |d/dr| above the floor is the rim's edge; with
@@ -467,10 +470,12 @@ struct RayEdge {
   double blur = 0;  // samples
 };
 
+// `d` and `d2` are the caller's scratch for the profile's derivatives (at
+// least `samples` long), reused from ray to ray.
 std::optional<RayEdge> edge_on_ray(const float* row, int samples, double threshold,
-                                   double bend_threshold, const DetectorParams& p) {
-  constexpr double kStep = 0.5;
-  std::vector<double> d(samples), d2(samples);
+                                   double bend_threshold, const DetectorParams& p,
+                                   std::vector<double>& d, std::vector<double>& d2) {
+  constexpr double kStep = kRayStep;
   double strongest = 0;
   for (int j = 1; j + 1 < samples; ++j) {
     d[j] = (row[j + 1] - row[j - 1]) / (2 * kStep);
@@ -524,7 +529,7 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
   double& noise_sigma = state.noise_sigma;
   const bool first_pass = !state.tangential_sigma_px.has_value();
   const double sigma_t = state.tangential_sigma_px.value_or(p.rim_tangential_sigma_px);
-  constexpr double kStep = 0.5;
+  constexpr double kStep = kRayStep;
   const double reach = e.a * (1 + band) + 4;
   const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(std::floor(e.center.x - reach)),
                                           static_cast<int>(std::floor(e.center.y - reach))),
@@ -584,8 +589,10 @@ std::vector<cv::Point2d> rim_points_on_rays(const cv::Mat& gray, const EllipsePa
   std::vector<int> ray_of;
   std::vector<double> where, blur;
   std::vector<bool> knee_ray;
+  std::vector<double> d(samples), d2(samples);
   for (int i = 0; i < rays; ++i) {
-    const auto edge = edge_on_ray(polar.ptr<float>(i), samples, threshold, bend_threshold, p);
+    const auto edge =
+        edge_on_ray(polar.ptr<float>(i), samples, threshold, bend_threshold, p, d, d2);
     if (!edge) continue;
     ray_of.push_back(i);
     where.push_back(start[i] + edge->at * kStep);
@@ -1014,26 +1021,21 @@ std::optional<ConicMat> rim_shaped_by_pose(const ConicMat& predicted,
   if (!shape || pts.size() < 16) return std::nullopt;
   const double th = shape->angle_deg * CV_PI / 180, ct = std::cos(th), st = std::sin(th);
   cv::Vec3d x(0, 0, 1);  // offset (px) and scale
-  std::vector<double> w(pts.size(), 1.0), res(pts.size());
-  // The distance of each point outside the rim, and its derivatives.
-  auto residuals = [&](const cv::Vec3d& v, std::vector<cv::Vec3d>* jac) {
-    for (std::size_t i = 0; i < pts.size(); ++i) {
-      const cv::Point2d q = pts[i] - shape->center - cv::Point2d(v[0], v[1]);
-      const double u = ct * q.x + st * q.y, t = -st * q.x + ct * q.y;
-      const double A = v[2] * shape->a, B = v[2] * shape->b;
-      const double rho = std::sqrt(u * u / (A * A) + t * t / (B * B));
-      const double len = std::hypot(u, t);
-      res[i] = len - len / std::max(rho, 1e-9);  // along the ray from the centre
-      if (jac) {
-        // d res / d offset: minus the ray's direction; d res / d scale: the rim's radius there.
-        const double r = len / std::max(rho, 1e-9) / std::max(v[2], 1e-9);
-        (*jac)[i] = cv::Vec3d(-q.x / std::max(len, 1e-9), -q.y / std::max(len, 1e-9), -r);
-      }
-    }
-  };
+  std::vector<double> res(pts.size());
   std::vector<cv::Vec3d> jac(pts.size());
   for (int it = 0; it < 8; ++it) {
-    residuals(x, &jac);
+    // Each point's distance outside the rim along the ray from its centre,
+    // and its derivatives: minus the ray's direction for the offset, minus
+    // the unscaled rim's radius there for the scale.
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const cv::Point2d q = pts[i] - shape->center - cv::Point2d(x[0], x[1]);
+      const double u = ct * q.x + st * q.y, t = -st * q.x + ct * q.y;
+      const double A = x[2] * shape->a, B = x[2] * shape->b;
+      const double rho = std::max(std::sqrt(u * u / (A * A) + t * t / (B * B)), 1e-9);
+      const double len = std::max(std::hypot(u, t), 1e-9);
+      res[i] = len - len / rho;
+      jac[i] = cv::Vec3d(-q.x / len, -q.y / len, -len / rho / std::max(x[2], 1e-9));
+    }
     std::vector<double> sorted(res.size());
     for (std::size_t i = 0; i < res.size(); ++i) sorted[i] = std::abs(res[i]);
     std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
@@ -1042,9 +1044,9 @@ std::optional<ConicMat> rim_shaped_by_pose(const ConicMat& predicted,
     cv::Vec3d jtr(0, 0, 0);
     for (std::size_t i = 0; i < pts.size(); ++i) {
       const double u = res[i] / (robust_k * sigma);
-      w[i] = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;
-      jtj += w[i] * jac[i] * jac[i].t();
-      jtr += w[i] * res[i] * jac[i];
+      const double w = u < 1 ? (1 - u * u) * (1 - u * u) : 0.0;  // Tukey's biweight
+      jtj += w * jac[i] * jac[i].t();
+      jtr += w * res[i] * jac[i];
     }
     cv::Vec3d step;
     if (!cv::solve(jtj, -jtr, step, cv::DECOMP_CHOLESKY)) return std::nullopt;
