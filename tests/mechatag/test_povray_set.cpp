@@ -13,7 +13,9 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "dev_sample.hpp"
+#include "raf/json_file.hpp"
 #include "raf/mechatag/config.hpp"
+#include "raf/mechatag/detector.hpp"
 #include "score_cases.hpp"
 
 namespace {
@@ -98,6 +100,43 @@ TEST(PovraySet, NoWrongAnswerAndTheCommittedRecognition) {
 // those: 5.5 mm, 15 deg.
 TEST(PovraySet, WithRadiosityNoWrongAnswerAndTheCommittedRecognition) {
   expect_committed_figures("povray-radiosity-seed13", kRadiositySeed13, {5.5, 15.0});
+}
+
+// Two renders with the radiosity settings first tried (count 150,
+// error_bound 0.6: not converged, the hole's wall up to 29 grey off a
+// converged render), kept because the detector answered wrongly on both,
+// clean, before max_outer_edge_ratio (2.12 and 2.94 px off). On an arc of the
+// large rim the rim's edge is faint, and its rays took an edge 5-7 px inside
+// the hole for it; the pose bent with it, and every check on the plate
+// (roundness, sizes, spacing) passed. The sectors' mean grey profile shows the
+// true rim outside the fitted one, the pair is refused, and the search goes on
+// to the right one (measured 0.07 and 0.14 px off).
+TEST(PovraySet, AnEdgeInsideTheHoleOnAFaintArcIsNotTakenForTheRim) {
+  const auto dir = std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" /
+                   "povray-radiosity-rough-seed13";
+  auto sample = mechatag::dev::load(dir);
+  ASSERT_TRUE(sample) << sample.error().message;
+  ASSERT_EQ(sample->images.size(), 2u);
+  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
+  ASSERT_TRUE(doc);
+  const auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
+  auto without_check = config;
+  without_check.detector.max_outer_edge_ratio = 1e9;
+  for (const auto& t : sample->images) {
+    const cv::Mat img = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(img.empty()) << t.image;
+    const auto s =
+        mechatag::dev::score(mechatag::Detector(config).detect(img, sample->calibration), t);
+    EXPECT_FALSE(s.wrong) << t.image << ": found with a hole " << s.max_error_px << " px off";
+    EXPECT_EQ(s.recognised, 2) << t.image << ": " << s.failure;
+    for (double e : s.errors_px) EXPECT_LT(e, 0.5) << t.image;
+    // The images still hold what the check is for: without it, the wrong answer.
+    const auto unchecked =
+        mechatag::dev::score(mechatag::Detector(without_check).detect(img, sample->calibration), t);
+    EXPECT_TRUE(unchecked.wrong) << t.image
+                                 << ": no longer answered wrongly without the check; "
+                                    "this test needs another image";
+  }
 }
 
 }  // namespace

@@ -1067,7 +1067,8 @@ std::optional<ConicMat> rim_shaped_by_pose(const ConicMat& predicted,
 // every fitted point, or after the wall-aware passes the clean ones.
 std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
     DetectionResult& r, const std::array<RefinedHole, 2>& holes, const MarkerSpec& marker,
-    const Intrinsics& k, const DetectorParams& p, bool wall_aware_allowed) {
+    const Intrinsics& k, const DetectorParams& p, bool wall_aware_allowed,
+    std::array<std::optional<EllipseParams>, 2>& rims) {
   std::array<std::vector<cv::Point2d>, 2> measured{undistort(r.holes[0].rim_points, k),
                                                    undistort(r.holes[1].rim_points, k)};
   auto stage = first_pose(r, marker, k);
@@ -1109,6 +1110,7 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
         stage->conics[h] = *fitted;
     }
   r.pose = stage->pose;
+  for (int h = 0; h < 2; ++h) rims[h] = ellipse_from_conic(stage->conics[h]);
   const cv::Vec3d line = camera_matrix(k).inv().t() * stage->pose.normal();
   for (int h = 0; h < 2; ++h) {
     const auto pole = pole_of_line(stage->conics[h], line);
@@ -1273,6 +1275,75 @@ Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2
   return v;
 }
 
+// The rim is the outermost edge (max_outer_edge_ratio): each 15-degree
+// sector's mean grey profile across the rim, sampled through the lens when
+// the rim is in undistorted coordinates; the strongest edge (|d/dr| over 2 px)
+// from 3 px to max(11 px, a quarter of the radius) outside the rim, against
+// the rim's own edge within 2 px of it, the median over the sectors. Returns
+// the largest ratio over the sectors (0 when the rim cannot be sampled).
+double outer_edge_ratio(const cv::Mat& gray, const EllipseParams& rim, const Intrinsics* lens) {
+  constexpr int kSectors = 24;
+  constexpr double kStep = 0.5, kInside = 2.0, kOuterFrom = 3.0;
+  const double outer_to = std::max(11.0, rim.b / 4);
+  const int samples = static_cast<int>((kInside + outer_to + 1) / kStep) + 1;
+  const int rays = std::clamp(static_cast<int>(rim.perimeter()), 48, 2048);
+  const double th = rim.angle_deg * CV_PI / 180;
+  const cv::Point2d u(std::cos(th), std::sin(th)), v(-std::sin(th), std::cos(th));
+  std::vector<cv::Point2d> at;
+  at.reserve(static_cast<std::size_t>(rays * samples));
+  for (int i = 0; i < rays; ++i) {
+    const double t = 2 * CV_PI * i / rays, c = std::cos(t), s = std::sin(t);
+    const cv::Point2d foot = rim.center + rim.a * c * u + rim.b * s * v;
+    cv::Point2d normal = (c / rim.a) * u + (s / rim.b) * v;
+    normal *= 1 / std::max(cv::norm(normal), 1e-12);
+    for (int j = 0; j < samples; ++j) at.push_back(foot + (-kInside - 1 + j * kStep) * normal);
+  }
+  if (lens && has_distortion(*lens)) {
+    std::vector<cv::Point3d> rays3(at.size());
+    for (std::size_t i = 0; i < at.size(); ++i)
+      rays3[i] = {(at[i].x - lens->cx) / lens->fx, (at[i].y - lens->cy) / lens->fy, 1};
+    cv::projectPoints(rays3, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Mat(camera_matrix(*lens)),
+                      lens->dist, at);
+  }
+  std::vector<std::vector<double>> mean(kSectors, std::vector<double>(samples, 0));
+  std::vector<std::vector<int>> count(kSectors, std::vector<int>(samples, 0));
+  for (int i = 0; i < rays; ++i) {
+    const int sector = std::min(kSectors - 1, i * kSectors / rays);
+    for (int j = 0; j < samples; ++j) {
+      const cv::Point2d& q = at[static_cast<std::size_t>(i * samples + j)];
+      const int x = static_cast<int>(std::floor(q.x)), y = static_cast<int>(std::floor(q.y));
+      if (x < 0 || y < 0 || x + 1 >= gray.cols || y + 1 >= gray.rows) continue;
+      const double fx = q.x - x, fy = q.y - y;
+      const uchar* r0 = gray.ptr<uchar>(y) + x;
+      const uchar* r1 = gray.ptr<uchar>(y + 1) + x;
+      mean[sector][j] +=
+          (1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]);
+      ++count[sector][j];
+    }
+  }
+  std::vector<double> rim_edge, outer_edge;
+  const int half = static_cast<int>(1 / kStep);  // |d/dr| over 2 px
+  for (int s = 0; s < kSectors; ++s) {
+    if (*std::min_element(count[s].begin(), count[s].end()) == 0) continue;
+    double at_rim = 0, outside = 0;
+    for (int j = half; j + half < samples; ++j) {
+      const double d = std::abs(mean[s][j + half] / count[s][j + half] -
+                                mean[s][j - half] / count[s][j - half]) /
+                       2;
+      const double r = -kInside - 1 + j * kStep;
+      if (std::abs(r) <= kInside) at_rim = std::max(at_rim, d);
+      if (r >= kOuterFrom && r <= outer_to) outside = std::max(outside, d);
+    }
+    rim_edge.push_back(at_rim);
+    outer_edge.push_back(outside);
+  }
+  if (rim_edge.size() < kSectors / 2) return 0;
+  std::vector<double> sorted = rim_edge;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double typical = std::max(sorted[sorted.size() / 2], 1e-3);
+  return *std::max_element(outer_edge.begin(), outer_edge.end()) / typical;
+}
+
 cv::Mat to_gray8(const cv::Mat& image) {
   cv::Mat gray;
   if (image.channels() == 3) {
@@ -1310,7 +1381,7 @@ namespace {
 // the wall's far edge merges with the rim's; the rays take the outermost edge.
 DetectionResult evaluate(const DetectionResult& base, std::array<RefinedHole, 2> holes,
                          const MechaTagConfig& config, const std::optional<Intrinsics>& intrinsics,
-                         bool from_contours) {
+                         bool from_contours, const cv::Mat& gray) {
   DetectionResult r = base;
   const DetectorParams& p = config.detector;
   holes[0].detection.role = config.marker.small().role;
@@ -1327,9 +1398,20 @@ DetectionResult evaluate(const DetectionResult& base, std::array<RefinedHole, 2>
   }
   const auto t = Clock::now();
   std::array<std::vector<cv::Point2d>, 2> measured{r.holes[0].rim_points, r.holes[1].rim_points};
-  if (intrinsics && p.pose)
-    measured = correct_for_perspective(r, holes, config.marker, *intrinsics, p, from_contours);
-  const Verdict v = verify(r, measured, config.marker, intrinsics, p);
+  // The rims the centres come from: undistorted with the pose, else the
+  // free ellipses in the image.
+  std::array<std::optional<EllipseParams>, 2> rims{r.holes[0].ellipse, r.holes[1].ellipse};
+  const bool undistorted = intrinsics && p.pose;
+  if (undistorted)
+    measured =
+        correct_for_perspective(r, holes, config.marker, *intrinsics, p, from_contours, rims);
+  Verdict v = verify(r, measured, config.marker, intrinsics, p);
+  if (v.failure.empty())
+    for (int h = 0; h < 2; ++h)
+      if (rims[h])
+        v.check(outer_edge_ratio(gray, *rims[h], undistorted ? &*intrinsics : nullptr),
+                p.max_outer_edge_ratio,
+                r.holes[h].role + " hole: an edge outside the rim against the rim's, ratio");
   r.times.pose_ms += ms_since(t);
   r.confidence = v.confidence;
   if (!v.failure.empty()) {
@@ -1389,7 +1471,7 @@ DetectionResult Detector::detect(const cv::Mat& image,
       return false;
     }
     DetectionResult c =
-        evaluate(r, std::move(*holes), config_, intrinsics, std::string(seed) == "contours");
+        evaluate(r, std::move(*holes), config_, intrinsics, std::string(seed) == "contours", gray);
     r.times.pose_ms = c.times.pose_ms;
     if (c.found) {
       r = std::move(c);

@@ -141,6 +141,12 @@ struct DetectorParams {
   // pose has six freedoms, the two rims ten measurements): half the 2 px
   // within which an answer counts as right.
   double max_centre_disagreement_px = 1.0;
+  // The rim is the outermost edge: in no 15-degree sector of a rim may the
+  // mean grey profile show an edge from 3 px to max(11 px, a quarter of the
+  // radius) outside it stronger than this times the rim's own edge (median
+  // over the sectors). A faint arc of the true rim, whose rays took an edge
+  // inside the hole instead, shows there once its rays are averaged.
+  double max_outer_edge_ratio = 2.0;
   double min_confidence = 0.1;  // the least margin of the checks a reply needs
 };
 
