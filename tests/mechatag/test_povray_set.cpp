@@ -105,7 +105,8 @@ TEST(PovraySet, WithRadiosityNoWrongAnswerAndTheCommittedRecognition) {
 // Two renders with the radiosity settings first tried (count 150,
 // error_bound 0.6: not converged, the hole's wall up to 29 grey off a
 // converged render), kept because the detector answered wrongly on both,
-// clean, before max_outer_edge_ratio (2.12 and 2.94 px off). On an arc of the
+// clean, before max_outer_edge_ratio (2.12 and 2.94 px off; their ratios
+// 3.6 and 2.96). On an arc of the
 // large rim the rim's edge is faint, and its rays took an edge 5-7 px inside
 // the hole for it; the pose bent with it, and every check on the plate
 // (roundness, sizes, spacing) passed. The sectors' mean grey profile shows the

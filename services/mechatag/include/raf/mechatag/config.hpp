@@ -145,8 +145,10 @@ struct DetectorParams {
   // mean grey profile show an edge from 3 px to max(11 px, a quarter of the
   // radius) outside it stronger than this times the rim's own edge (median
   // over the sectors). A faint arc of the true rim, whose rays took an edge
-  // inside the hole instead, shows there once its rays are averaged.
-  double max_outer_edge_ratio = 2.0;
+  // inside the hole instead, shows there once its rays are averaged. Right
+  // answers measured up to 0.96 with the noise model (1.17 at twice its
+  // variance), wrong ones 1.76-3.6.
+  double max_outer_edge_ratio = 1.5;
   double min_confidence = 0.1;  // the least margin of the checks a reply needs
 };
 
