@@ -23,16 +23,16 @@ struct Floors {
   double max_mean_px;  // mean centre error over recognised holes, with noise
 };
 
-// Committed from the run (REPORT.md; noise: PTNI 0.13, PTI 0.12,
-// steel 0.08-0.11 px): every hole of every case but PBI is found; PBI (a
+// Committed from the run (REPORT.md; noise: PTNI 0.10, PTI 0.04,
+// steel 0.06-0.10 px): every hole of every case but PBI is found; PBI (a
 // saturated PMMA face where a hole is a faint grey disc, noise sigma 11)
 // finds 3 of 4 and answers the other not found, never wrongly (its large
 // rim is found on 38 % of its circumference). The blind PMMA holes are not
-// yet within 0.2 px with the noise (PBNI 0.33, PBI 0.34; their information
+// yet within 0.2 px with the noise (PBNI 0.36, PBI 0.32; their information
 // limits, the bench's table, are 0.054 and 0.124 px).
 const std::map<std::string, Floors> kFloors = {
-    {"PTNI", {1.0, 0.2}},  {"PTI", {1.0, 0.2}},  {"PBNI", {1.0, 0.4}},  {"PBI", {0.75, 0.45}},
-    {"STNI", {1.0, 0.15}}, {"STI", {1.0, 0.15}}, {"SBNI", {1.0, 0.15}}, {"SBI", {1.0, 0.15}},
+    {"PTNI", {1.0, 0.15}}, {"PTI", {1.0, 0.1}}, {"PBNI", {1.0, 0.45}}, {"PBI", {0.75, 0.45}},
+    {"STNI", {1.0, 0.1}},  {"STI", {1.0, 0.1}}, {"SBNI", {1.0, 0.15}}, {"SBI", {1.0, 0.15}},
 };
 
 TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {

@@ -3,7 +3,9 @@
 // guesses and, for the wall-aware observations, from a start degrees off.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <opencv2/calib3d.hpp>
 
 #include "raf/mechatag/ellipse.hpp"
@@ -77,6 +79,49 @@ TEST(Pose, FindsThePoseOfExactRimsFromItsOwnGuesses) {
     EXPECT_LT(est->rms_px, 1e-6);
     EXPECT_LT(rotation_error_deg(est->rvec, truth.rvec), 1e-4);
     EXPECT_LT(cv::norm(est->tvec_mm - truth.tvec), 1e-4);
+  }
+}
+
+double normal_error_deg(const cv::Vec3d& a, const cv::Vec3d& b) {
+  cv::Matx33d Ra, Rb;
+  cv::Rodrigues(a, Ra);
+  cv::Rodrigues(b, Rb);
+  const cv::Vec3d na(Ra(0, 2), Ra(1, 2), Ra(2, 2)), nb(Rb(0, 2), Rb(1, 2), Rb(2, 2));
+  return std::acos(std::clamp(na.dot(nb), -1.0, 1.0)) * 180 / CV_PI;
+}
+
+// An edge finder's bias on a blurred rim: every rim point 0.3 px inside its
+// rim (radially, in the image). Alone, the pose takes it for a tilt: face-on
+// it is 5.4 degrees off (1.3 degrees at 7.5; 0.16 degrees face-on for 0.3 px
+// outside); with the offset fitted (PoseOptions::rim_bias) it lands on the
+// true tilt and measures the offset.
+TEST(Pose, AnOffsetOfEveryRimPointIsNotTakenForATilt) {
+  constexpr double kOffset =
+      -0.3;  // inside: the dev sample's through holes' rim points, -0.26 to -0.29
+  const MarkerSpec m = marker();
+  for (const Pose& truth : {pose(0, 0, {0.4, -0.3, 160}), pose(0, 7.5, {-2, 1, 178})}) {
+    std::array<std::vector<cv::Point2d>, 2> pts;
+    std::array<EllipseParams, 2> ellipses;
+    for (int h = 0; h < 2; ++h) {
+      pts[h] = rim(m, h, truth, 0);
+      const auto exact = ellipse_from_conic(*fit_ellipse_direct(pts[h]));
+      for (auto& q : pts[h]) q += kOffset * (q - exact->center) / cv::norm(q - exact->center);
+      ellipses[h] = *ellipse_from_conic(*fit_ellipse_direct(pts[h]));
+    }
+    const auto plain = estimate_marker_pose(m, K, pts, ellipses);
+    const auto biased = estimate_marker_pose(m, K, pts, ellipses, PoseOptions{true});
+    ASSERT_TRUE(plain && biased);
+    const double plain_deg = normal_error_deg(plain->rvec, truth.rvec);
+    const double biased_deg = normal_error_deg(biased->rvec, truth.rvec);
+    std::printf("normal off: %.2f deg alone, %.3f deg with the offset (%.3f px)\n", plain_deg,
+                biased_deg, biased->rim_bias_px);
+    EXPECT_LT(biased_deg, 0.2);
+    EXPECT_NEAR(biased->rim_bias_px, kOffset, 0.01);
+    EXPECT_LT(cv::norm(biased->tvec_mm - truth.tvec), 0.05);
+    EXPECT_LT(biased->rms_px, 0.01);
+    if (truth.rvec == cv::Vec3d(0, 0, 0)) {
+      EXPECT_GT(plain_deg, 2.0);  // what the offset is for
+    }
   }
 }
 

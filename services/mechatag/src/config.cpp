@@ -105,6 +105,8 @@ const std::map<std::string, ParamField>& param_fields() {
       {"rim_knee_min_snr", field<double>(&P::rim_knee_min_snr, nonneg)},
       {"rim_faint_smoothing", field<bool>(&P::rim_faint_smoothing, [](bool) { return true; })},
       {"rim_shape_from_pose", field<bool>(&P::rim_shape_from_pose, [](bool) { return true; })},
+      {"pose_rim_bias", field<bool>(&P::pose_rim_bias, [](bool) { return true; })},
+      {"max_pose_rim_bias_px", field<double>(&P::max_pose_rim_bias_px, nonneg)},
       {"rim_shape_robust_k", field<double>(&P::rim_shape_robust_k, pos)},
       {"rays_first", field<bool>(&P::rays_first, [](bool) { return true; })},
       {"min_rim_coverage", field<double>(&P::min_rim_coverage, unit)},

@@ -866,12 +866,18 @@ bool on_clean_rim(const ConicMat& top_rim, const ConicMat& bottom_rim, const cv:
 struct PoseStage {
   std::array<ConicMat, 2> conics;  // measured rims (undistorted)
   MarkerPoseEstimate pose;
+  // The pose without the rims' common offset (pose_rim_bias): its tilt about
+  // the line through the holes takes up the offset, so its rim images follow
+  // the rim points' own shape, which the rims shaped by the pose need (a
+  // shape off the points' leaks into the centre through a rim's gaps); the
+  // plate's vanishing line and the reply need the plate's tilt (`pose`).
+  MarkerPoseEstimate shape_pose;
   std::array<std::vector<cv::Point2d>, 2> clean;  // undistorted, after a wall-aware pass
 };
 
 // The first pose from every rim point, as the ellipse fits kept them.
 std::optional<PoseStage> first_pose(const DetectionResult& r, const MarkerSpec& marker,
-                                    const Intrinsics& k) {
+                                    const Intrinsics& k, const DetectorParams& p) {
   PoseStage s;
   std::array<std::vector<cv::Point2d>, 2> sparse;
   std::array<EllipseParams, 2> ellipses;
@@ -888,7 +894,16 @@ std::optional<PoseStage> first_pose(const DetectionResult& r, const MarkerSpec& 
   }
   const auto pose = estimate_marker_pose(marker, camera_matrix(k), sparse, ellipses);
   if (!pose) return std::nullopt;
-  s.pose = *pose;
+  s.pose = s.shape_pose = *pose;
+  if (p.pose_rim_bias) {
+    // An offset beyond max_pose_rim_bias_px is not an edge's bias on a
+    // blurred rim but something else absorbed (an arc of a rim off): the
+    // pose without it is kept.
+    const std::array<RimObservations, 2> obs{RimObservations{sparse[0], {}, {}},
+                                             RimObservations{sparse[1], {}, {}}};
+    const auto biased = refine_marker_pose(marker, camera_matrix(k), obs, *pose, PoseOptions{true});
+    if (biased && std::abs(biased->rim_bias_px) <= p.max_pose_rim_bias_px) s.pose = *biased;
+  }
   return s;
 }
 
@@ -1071,20 +1086,24 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
     std::array<std::optional<EllipseParams>, 2>& rims) {
   std::array<std::vector<cv::Point2d>, 2> measured{undistort(r.holes[0].rim_points, k),
                                                    undistort(r.holes[1].rim_points, k)};
-  auto stage = first_pose(r, marker, k);
+  auto stage = first_pose(r, marker, k, p);
   if (!stage) return measured;
   // Free ellipses fit the rims about as well as the two circles of one pose
   // do, unless something pulls the rims: the hole's wall, when it shows.
   const double ellipse_rms = 0.5 * (r.holes[0].fit_rms_px + r.holes[1].fit_rms_px);
-  const bool wall_suspected = stage->pose.rms_px > p.wall_trigger_ratio * ellipse_rms;
+  const bool wall_suspected = stage->shape_pose.rms_px > p.wall_trigger_ratio * ellipse_rms;
   bool wall_aware_taken = false;
   if (wall_aware_allowed && wall_suspected && p.wall_min_band_px > 0 && marker.depth_mm > 0 &&
-      wall_passes_can_reach_range(stage->pose, p)) {
+      wall_passes_can_reach_range(stage->shape_pose, p)) {
     const std::array<std::vector<cv::Point2d>, 2> undistorted{undistort(holes[0].edge_points, k),
                                                               undistort(holes[1].edge_points, k)};
-    if (auto wall_aware = wall_aware_pose(*stage, undistorted, marker, k, p)) {
+    // The wall-aware passes fit the pose alone (no rim offset).
+    PoseStage plain = *stage;
+    plain.pose = stage->shape_pose;
+    if (auto wall_aware = wall_aware_pose(plain, undistorted, marker, k, p)) {
       wall_aware_taken = true;
       stage = wall_aware;
+      stage->shape_pose = stage->pose;
       for (int h = 0; h < 2; ++h) {
         if (stage->clean[h].size() >= 24) measured[h] = stage->clean[h];
         stage->conics[h] =
@@ -1104,8 +1123,8 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
   // The wall-aware passes' rims are the pose's own already.
   if (!wall_aware_taken && p.rim_shape_from_pose)
     for (int h = 0; h < 2; ++h) {
-      const ConicMat predicted =
-          predicted_rim(marker, h, camera_matrix(k), stage->pose.rvec, stage->pose.tvec_mm);
+      const ConicMat predicted = predicted_rim(marker, h, camera_matrix(k), stage->shape_pose.rvec,
+                                               stage->shape_pose.tvec_mm);
       if (const auto fitted = rim_shaped_by_pose(predicted, measured[h], p.rim_shape_robust_k))
         stage->conics[h] = *fitted;
     }

@@ -100,6 +100,9 @@ struct Problem {
   const MarkerSpec& marker;
   const cv::Matx33d& K;
   const std::array<RimObservations, 2>& obs;
+  bool rim_bias = false;  // a 7th parameter: every edge point's offset outside its rim
+
+  int parameters() const { return rim_bias ? 7 : 6; }
 
   std::size_t size() const {
     std::size_t n = 0;
@@ -112,15 +115,15 @@ struct Problem {
   // point on the opening, the larger of its distances to the top and bottom
   // rims; for a point within the wall's band, how far it lies outside the
   // band (zero inside it).
-  Eigen::VectorXd residuals(const Eigen::Matrix<double, 6, 1>& p,
-                            Eigen::MatrixXd* J = nullptr) const {
+  Eigen::VectorXd residuals(const Eigen::VectorXd& p, Eigen::MatrixXd* J = nullptr) const {
     const cv::Vec3d rvec(p(0), p(1), p(2)), t(p(3), p(4), p(5));
+    const double bias = rim_bias ? p(6) : 0.0;
     cv::Matx33d R;
     cv::Matx<double, 3, 9> dR;
     cv::Rodrigues(rvec, R, dR);
     const bool derive = J != nullptr;
     Eigen::VectorXd out(size());
-    if (J) J->resize(out.size(), 6);
+    if (J) J->setZero(out.size(), parameters());
     Row top_gradient, bottom_gradient;
     Row* const gt = derive ? &top_gradient : nullptr;
     Row* const gb = derive ? &bottom_gradient : nullptr;
@@ -128,8 +131,9 @@ struct Problem {
     for (int h = 0; h < 2; ++h) {
       const RimImage top = rim_image(marker, h, K, R, dR, t, 0, derive);
       for (const auto& pt : obs[h].on_rim) {
-        out(k) = sampson_with_gradient(top, pt, gt);
-        if (J) J->row(k) = top_gradient;
+        out(k) = sampson_with_gradient(top, pt, gt) - bias;
+        if (J) J->block<1, 6>(k, 0) = top_gradient;
+        if (J && rim_bias) (*J)(k, 6) = -1;
         ++k;
       }
       if (obs[h].within_wall.empty() && obs[h].on_opening.empty()) continue;
@@ -137,17 +141,20 @@ struct Problem {
       for (const auto& pt : obs[h].on_opening) {
         const double st = sampson_with_gradient(top, pt, gt);
         const double sb = sampson_with_gradient(bottom, pt, gb);
-        out(k) = std::max(st, sb);
-        if (J) J->row(k) = st < sb ? bottom_gradient : top_gradient;
+        out(k) = std::max(st, sb) - bias;
+        if (J) J->block<1, 6>(k, 0) = st < sb ? bottom_gradient : top_gradient;
+        if (J && rim_bias) (*J)(k, 6) = -1;
         ++k;
       }
       for (const auto& pt : obs[h].within_wall) {
-        const double st = sampson_with_gradient(top, pt, gt);
-        const double sb = sampson_with_gradient(bottom, pt, gb);
+        const double st = sampson_with_gradient(top, pt, gt) - bias;
+        const double sb = sampson_with_gradient(bottom, pt, gb) - bias;
         out(k) = std::max(0.0, st) + std::min(0.0, sb);
-        if (J)
-          J->row(k) =
+        if (J) {
+          J->block<1, 6>(k, 0) =
               (st > 0 ? top_gradient : Row::Zero()) + (sb < 0 ? bottom_gradient : Row::Zero());
+          if (rim_bias) (*J)(k, 6) = -((st > 0 ? 1.0 : 0.0) + (sb < 0 ? 1.0 : 0.0));
+        }
         ++k;
       }
     }
@@ -155,21 +162,20 @@ struct Problem {
   }
 };
 
-std::optional<MarkerPoseEstimate> levenberg_marquardt(const Problem& problem,
-                                                      Eigen::Matrix<double, 6, 1> p) {
+std::optional<MarkerPoseEstimate> levenberg_marquardt(const Problem& problem, Eigen::VectorXd p) {
   Eigen::MatrixXd J;
   Eigen::VectorXd r = problem.residuals(p, &J);
   double cost = r.squaredNorm();
   double lambda = 1e-3;
   for (int it = 0; it < 50; ++it) {
-    const Eigen::Matrix<double, 6, 6> JtJ = J.transpose() * J;
-    const Eigen::Matrix<double, 6, 1> g = J.transpose() * r;
+    const Eigen::MatrixXd JtJ = J.transpose() * J;
+    const Eigen::VectorXd g = J.transpose() * r;
     bool improved = false;
     for (int tries = 0; tries < 10 && !improved; ++tries) {
-      Eigen::Matrix<double, 6, 6> A = JtJ;
+      Eigen::MatrixXd A = JtJ;
       A.diagonal() *= 1 + lambda;
-      const Eigen::Matrix<double, 6, 1> step = A.ldlt().solve(-g);
-      const Eigen::Matrix<double, 6, 1> q = p + step;
+      const Eigen::VectorXd step = A.ldlt().solve(-g);
+      const Eigen::VectorXd q = p + step;
       const Eigen::VectorXd rq = problem.residuals(q);
       const double cq = rq.squaredNorm();
       if (std::isfinite(cq) && cq < cost) {
@@ -194,15 +200,15 @@ std::optional<MarkerPoseEstimate> levenberg_marquardt(const Problem& problem,
   e.rvec = cv::Vec3d(p(0), p(1), p(2));
   e.tvec_mm = cv::Vec3d(p(3), p(4), p(5));
   e.rms_px = std::sqrt(cost / static_cast<double>(r.size()));
+  if (problem.rim_bias) e.rim_bias_px = p(6);
   return e;
 }
 
 // A first guess: the holes' centres back-projected at the depth their major
 // axes imply, the plate tilted by acos(b / a) about the large ellipse's major
 // axis (either way: both are tried).
-std::vector<Eigen::Matrix<double, 6, 1>> initial_guesses(const MarkerSpec& marker,
-                                                         const cv::Matx33d& K,
-                                                         const std::array<EllipseParams, 2>& e) {
+std::vector<Eigen::VectorXd> initial_guesses(const MarkerSpec& marker, const cv::Matx33d& K,
+                                             const std::array<EllipseParams, 2>& e) {
   const double f = (K(0, 0) + K(1, 1)) / 2;
   std::array<cv::Vec3d, 2> P;
   for (int h = 0; h < 2; ++h) {
@@ -216,7 +222,7 @@ std::vector<Eigen::Matrix<double, 6, 1>> initial_guesses(const MarkerSpec& marke
   const double tilt = std::acos(std::clamp(e[1].b / e[1].a, 0.0, 1.0));
   const double phi = e[1].angle_deg * CV_PI / 180.0;
   const cv::Vec3d axis(std::cos(phi), std::sin(phi), 0);
-  std::vector<Eigen::Matrix<double, 6, 1>> out;
+  std::vector<Eigen::VectorXd> out;
   for (double sign : {0.0, 1.0, -1.0}) {
     const cv::Matx33d tiltR = rodrigues(axis * (sign * tilt));
     cv::Vec3d z = tiltR * cv::Vec3d(0, 0, 1);
@@ -224,7 +230,7 @@ std::vector<Eigen::Matrix<double, 6, 1>> initial_guesses(const MarkerSpec& marke
     const cv::Vec3d y = z.cross(x);
     const cv::Matx33d R(x[0], y[0], z[0], x[1], y[1], z[1], x[2], y[2], z[2]);
     const cv::Vec3d r = rodrigues(R);
-    Eigen::Matrix<double, 6, 1> p;
+    Eigen::VectorXd p(6);
     p << r[0], r[1], r[2], mid[0], mid[1], mid[2];
     out.push_back(p);
     if (tilt < 1e-6) break;
@@ -251,13 +257,14 @@ ConicMat predicted_rim(const MarkerSpec& marker, int hole, const cv::Matx33d& K,
 std::optional<MarkerPoseEstimate> estimate_marker_pose(
     const MarkerSpec& marker, const cv::Matx33d& K,
     const std::array<std::vector<cv::Point2d>, 2>& rim_points,
-    const std::array<EllipseParams, 2>& ellipses) {
+    const std::array<EllipseParams, 2>& ellipses, const PoseOptions& options) {
   if (rim_points[0].size() < 6 || rim_points[1].size() < 6) return std::nullopt;
   const std::array<RimObservations, 2> obs{RimObservations{rim_points[0], {}, {}},
                                            RimObservations{rim_points[1], {}, {}}};
-  const Problem problem{marker, K, obs};
+  const Problem problem{marker, K, obs, options.rim_bias};
   std::optional<MarkerPoseEstimate> best;
-  for (const auto& guess : initial_guesses(marker, K, ellipses)) {
+  for (auto guess : initial_guesses(marker, K, ellipses)) {
+    if (options.rim_bias) guess.conservativeResizeLike(Eigen::VectorXd::Zero(7));
     auto e = levenberg_marquardt(problem, guess);
     if (e && (!best || e->rms_px < best->rms_px)) best = e;
   }
@@ -266,13 +273,15 @@ std::optional<MarkerPoseEstimate> estimate_marker_pose(
 
 std::optional<MarkerPoseEstimate> refine_marker_pose(const MarkerSpec& marker, const cv::Matx33d& K,
                                                      const std::array<RimObservations, 2>& obs,
-                                                     const MarkerPoseEstimate& start) {
+                                                     const MarkerPoseEstimate& start,
+                                                     const PoseOptions& options) {
   for (const auto& o : obs)
     if (o.on_rim.size() + o.on_opening.size() + o.within_wall.size() < 6) return std::nullopt;
-  Eigen::Matrix<double, 6, 1> p;
-  p << start.rvec[0], start.rvec[1], start.rvec[2], start.tvec_mm[0], start.tvec_mm[1],
+  Eigen::VectorXd p(options.rim_bias ? 7 : 6);
+  p.head<6>() << start.rvec[0], start.rvec[1], start.rvec[2], start.tvec_mm[0], start.tvec_mm[1],
       start.tvec_mm[2];
-  return levenberg_marquardt(Problem{marker, K, obs}, p);
+  if (options.rim_bias) p(6) = start.rim_bias_px;
+  return levenberg_marquardt(Problem{marker, K, obs, options.rim_bias}, p);
 }
 
 }  // namespace raf::mechatag

@@ -127,6 +127,14 @@ struct DetectorParams {
   // (robust_k): these residuals also hold the rim points' bias that varies
   // round the hole, which a free ellipse's shape partly takes.
   bool rim_shape_from_pose = true;
+  // The pose fits, besides its six freedoms, one offset of every rim point
+  // outside the circles' images (pose.hpp, PoseOptions): an edge's bias on a
+  // blurred rim, else taken for a tilt about the line through the holes.
+  // An offset beyond max_pose_rim_bias_px (the rim points' size bias measured
+  // on the sample and our renders reaches 0.61 px) is something else: the
+  // pose without the offset is kept.
+  bool pose_rim_bias = true;
+  double max_pose_rim_bias_px = 0.6;
   double rim_shape_robust_k = 4.0;
   // The rims along rays from the loop's pair first; the contour rims (with
   // the wall-aware pose) only when those fail the checks.

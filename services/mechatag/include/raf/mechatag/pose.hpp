@@ -22,6 +22,10 @@ struct MarkerPoseEstimate {
   cv::Vec3d rvec;
   cv::Vec3d tvec_mm;
   double rms_px = 0;  // of the rim points against the predicted rims
+  // With PoseOptions::rim_bias: how far outside the circles' images the edge
+  // points lie, the same for every point (px; the edge finder's bias on a
+  // blurred rim), estimated with the pose.
+  double rim_bias_px = 0;
   cv::Matx33d R() const;
   cv::Vec3d normal() const;  // the plate's +z in the camera frame
 };
@@ -32,11 +36,21 @@ struct MarkerPoseEstimate {
 ConicMat predicted_rim(const MarkerSpec& marker, int hole, const cv::Matx33d& K,
                        const cv::Vec3d& rvec, const cv::Vec3d& tvec, double depth_mm = 0);
 
+// rim_bias: fit, besides the pose, one offset of every edge point outside
+// the circles' images (rim_bias_px). An edge finder's bias on a blurred rim
+// is nearly the same all round both holes; without the offset the pose
+// explains it by a tilt about the line through the holes, whose cosine
+// shrinks the rims' minor axes (a 0.3 px bias on a 50 px rim: 6 degrees).
+// Two sizes and a spacing fix the distance and the offset apart.
+struct PoseOptions {
+  bool rim_bias = false;
+};
+
 // rim_points are undistorted pixel coordinates; ellipses are their fits.
 std::optional<MarkerPoseEstimate> estimate_marker_pose(
     const MarkerSpec& marker, const cv::Matx33d& K,
     const std::array<std::vector<cv::Point2d>, 2>& rim_points,
-    const std::array<EllipseParams, 2>& ellipses);
+    const std::array<EllipseParams, 2>& ellipses, const PoseOptions& options = {});
 
 // One hole's edge points for the wall-aware pose: those on its top rim, and
 // those where the rim's edge merged with the wall's far edge, which lie
@@ -53,6 +67,7 @@ struct RimObservations {
 // penalised only when outside their band.
 std::optional<MarkerPoseEstimate> refine_marker_pose(const MarkerSpec& marker, const cv::Matx33d& K,
                                                      const std::array<RimObservations, 2>& obs,
-                                                     const MarkerPoseEstimate& start);
+                                                     const MarkerPoseEstimate& start,
+                                                     const PoseOptions& options = {});
 
 }  // namespace raf::mechatag
