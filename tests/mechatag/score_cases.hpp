@@ -8,9 +8,11 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <string>
 
 #include "dev_sample.hpp"
@@ -32,12 +34,27 @@ struct PoseCeiling {
 // Per case: [clean, with noise].
 using CaseScores = std::map<std::string, std::array<dev::CaseScore, 2>>;
 
-inline CaseScores score_cases(const dev::DevSample& sample, PoseCeiling pose = {}) {
-  CaseScores cases;
+// The detector's configuration as committed (config/mechatag.json).
+inline std::optional<MechaTagConfig> committed_config() {
   auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
   EXPECT_TRUE(doc);
-  if (!doc) return cases;
-  const auto config = *parse_mechatag_config(*doc, "mechatag.json");
+  if (!doc) return std::nullopt;
+  auto config = parse_mechatag_config(*doc, "mechatag.json");
+  EXPECT_TRUE(config);
+  if (!config) return std::nullopt;
+  return *config;
+}
+
+// A committed set of renders in tests/mechatag/data.
+inline std::filesystem::path committed_set(const std::string& folder) {
+  return std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" / folder;
+}
+
+inline CaseScores score_cases(const dev::DevSample& sample, PoseCeiling pose = {}) {
+  CaseScores cases;
+  const auto committed = committed_config();
+  if (!committed) return cases;
+  const MechaTagConfig& config = *committed;
   std::map<std::string, std::unique_ptr<Detector>> detectors;
   for (std::size_t i = 0; i < sample.images.size(); ++i) {
     const auto& t = sample.images[i];

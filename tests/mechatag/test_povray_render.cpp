@@ -16,6 +16,7 @@
 #include "dev_sample.hpp"
 #include "raf/mechatag/config.hpp"
 #include "raf/test/temp_dir.hpp"
+#include "score_cases.hpp"
 
 namespace {
 
@@ -43,9 +44,9 @@ TEST(PovrayRender, FreshRendersAreAnsweredRightOrRefused) {
   auto sample = mechatag::dev::load(out);
   ASSERT_TRUE(sample) << sample.error().message;
   ASSERT_EQ(sample->images.size(), 2u);
-  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
-  ASSERT_TRUE(doc);
-  const auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
+  const auto committed = mechatag::test::committed_config();
+  ASSERT_TRUE(committed);
+  const mechatag::MechaTagConfig& config = *committed;
   for (std::size_t i = 0; i < sample->images.size(); ++i) {
     const auto& t = sample->images[i];
     const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);

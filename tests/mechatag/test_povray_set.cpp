@@ -13,7 +13,6 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "dev_sample.hpp"
-#include "raf/json_file.hpp"
 #include "raf/mechatag/config.hpp"
 #include "raf/mechatag/detector.hpp"
 #include "score_cases.hpp"
@@ -64,8 +63,7 @@ const std::map<std::string, CaseLimits> kRadiositySeed13 = {
 void expect_committed_figures(const std::string& folder,
                               const std::map<std::string, CaseLimits>& limits,
                               mechatag::test::PoseCeiling pose = {}) {
-  const auto dir = std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" / folder;
-  auto sample = mechatag::dev::load(dir);
+  auto sample = mechatag::dev::load(mechatag::test::committed_set(folder));
   ASSERT_TRUE(sample) << sample.error().message;
   ASSERT_EQ(sample->images.size(), 32u);
   auto cases = mechatag::test::score_cases(*sample, pose);
@@ -114,14 +112,12 @@ TEST(PovraySet, WithRadiosityNoWrongAnswerAndTheCommittedRecognition) {
 // true rim outside the fitted one, the pair is refused, and the search goes on
 // to the right one (measured 0.07 and 0.14 px off).
 TEST(PovraySet, AnEdgeInsideTheHoleOnAFaintArcIsNotTakenForTheRim) {
-  const auto dir = std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" /
-                   "povray-radiosity-rough-seed13";
-  auto sample = mechatag::dev::load(dir);
+  auto sample = mechatag::dev::load(mechatag::test::committed_set("povray-radiosity-rough-seed13"));
   ASSERT_TRUE(sample) << sample.error().message;
   ASSERT_EQ(sample->images.size(), 2u);
-  auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
-  ASSERT_TRUE(doc);
-  const auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
+  const auto committed = mechatag::test::committed_config();
+  ASSERT_TRUE(committed);
+  const mechatag::MechaTagConfig& config = *committed;
   auto without_check = config;
   without_check.detector.max_outer_edge_ratio = 1e9;
   for (const auto& t : sample->images) {

@@ -831,14 +831,20 @@ std::vector<cv::Point2d> undistort(const std::vector<cv::Point2d>& pts, const In
   return out;
 }
 
-cv::Point2d redistort(const cv::Point2d& p, const Intrinsics& k) {
-  if (!has_distortion(k)) return p;
-  const cv::Vec3d ray((p.x - k.cx) / k.fx, (p.y - k.cy) / k.fy, 1);
-  std::vector<cv::Point3d> obj{cv::Point3d(ray[0], ray[1], ray[2])};
+// Undistorted pixel coordinates back through the lens, in one batch.
+std::vector<cv::Point2d> redistort(const std::vector<cv::Point2d>& pts, const Intrinsics& k) {
+  if (!has_distortion(k) || pts.empty()) return pts;
+  std::vector<cv::Point3d> rays(pts.size());
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    rays[i] = {(pts[i].x - k.cx) / k.fx, (pts[i].y - k.cy) / k.fy, 1};
   std::vector<cv::Point2d> img;
-  cv::projectPoints(obj, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Mat(camera_matrix(k)), k.dist,
+  cv::projectPoints(rays, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Mat(camera_matrix(k)), k.dist,
                     img);
-  return img[0];
+  return img;
+}
+
+cv::Point2d redistort(const cv::Point2d& p, const Intrinsics& k) {
+  return redistort(std::vector<cv::Point2d>{p}, k)[0];
 }
 
 std::vector<cv::Point2d> every_nth(const std::vector<cv::Point2d>& pts, std::size_t at_most) {
@@ -1317,13 +1323,7 @@ double outer_edge_ratio(const cv::Mat& gray, const EllipseParams& rim, const Int
     normal *= 1 / std::max(cv::norm(normal), 1e-12);
     for (int j = 0; j < samples; ++j) at.push_back(foot + (-kInside - 1 + j * kStep) * normal);
   }
-  if (lens && has_distortion(*lens)) {
-    std::vector<cv::Point3d> rays3(at.size());
-    for (std::size_t i = 0; i < at.size(); ++i)
-      rays3[i] = {(at[i].x - lens->cx) / lens->fx, (at[i].y - lens->cy) / lens->fy, 1};
-    cv::projectPoints(rays3, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Mat(camera_matrix(*lens)),
-                      lens->dist, at);
-  }
+  if (lens) at = redistort(at, *lens);
   std::vector<std::vector<double>> mean(kSectors, std::vector<double>(samples, 0));
   std::vector<std::vector<int>> count(kSectors, std::vector<int>(samples, 0));
   for (int i = 0; i < rays; ++i) {
