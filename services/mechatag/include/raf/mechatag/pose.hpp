@@ -39,8 +39,8 @@ ConicMat predicted_rim(const MarkerSpec& marker, int hole, const cv::Matx33d& K,
 // rim_bias: fit, besides the pose, one offset of every edge point outside
 // the circles' images (rim_bias_px). An edge finder's bias on a blurred rim
 // is nearly the same all round both holes; without the offset the pose
-// explains it by a tilt about the line through the holes, whose cosine
-// shrinks the rims' minor axes (a 0.3 px bias on a 50 px rim: 6 degrees).
+// explains it by a tilt (every point 0.3 px inside: a face-on plate 5.4
+// degrees off, test Pose.AnOffsetOfEveryRimPointIsNotTakenForATilt).
 // Two sizes and a spacing fix the distance and the offset apart.
 struct PoseOptions {
   bool rim_bias = false;
