@@ -202,7 +202,7 @@ struct DevBlock {
       offsets;
   // Per case: each hole's information limit (mean centre error px) under
   // the noise the noisy images get.
-  std::map<std::string, std::vector<double>> bound_px;
+  std::map<std::string, std::vector<double>> bound_px, free_size_bound_px;
   double noise_variance_scale = 1;  // the noise model's variance times this
   int noise_realisations = 1;       // that many independent realisations added on top
 };
@@ -275,9 +275,11 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       // The limit under the noisy images' noise: the model's variance times
       // the scale, realisations on top of one another adding theirs; the
       // limit goes as the noise's sigma.
-      if (stats.limit_px > 0)
-        b.bound_px[t.case_name].push_back(stats.limit_px *
-                                          std::sqrt(noise_variance_scale * noise_realisations));
+      const double noise_sigma_scale = std::sqrt(noise_variance_scale * noise_realisations);
+      if (stats.limit_px > 0) {
+        b.bound_px[t.case_name].push_back(stats.limit_px * noise_sigma_scale);
+        b.free_size_bound_px[t.case_name].push_back(stats.limit_free_size_px * noise_sigma_scale);
+      }
     }
     for (int noisy = 0; noisy < 2; ++noisy) {
       cv::Mat img = noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i),
@@ -347,13 +349,22 @@ void information_limit_report(const DevBlock& b, std::ostream& md) {
         "the clean picture's grey profile within 3 px of the true rim (the least mean error any "
         "unbiased estimator could reach, even knowing the rim's picture exactly; it leaves out "
         "the clipping at 255, which only raises it), against the found replies' mean "
-        "centre error with noise:\n\n"
-     << "| case | limit px (mean / max over holes) | ours clean px (mean) | ours noise px (mean) "
-        "| ours noise / limit |\n|---|---|---|---|---|\n";
-  for (const auto& [name, bounds] : b.bound_px) {
+        "centre error with noise. The limit is given twice: with the rim's size known, and "
+        "with it unknown (fitted with the centre, as a detector must when the rim's edge "
+        "lies off the true rim by an amount it cannot know); a rim strong on one side only "
+        "fixes its centre and its size together there, and its faint far side must tell "
+        "them apart:\n\n"
+     << "| case | limit px, size known (mean / max over holes) | limit px, size unknown (mean / "
+        "max) | ours clean px (mean) | ours noise px (mean) | ours noise / limit (size "
+        "unknown) |\n|---|---|---|---|---|---|\n";
+  auto mean_and_max = [](const std::vector<double>& v) {
     double mean = 0, most = 0;
-    for (double v : bounds)
-      mean += v / static_cast<double>(bounds.size()), most = std::max(most, v);
+    for (double x : v) mean += x / static_cast<double>(v.size()), most = std::max(most, x);
+    return std::pair{mean, most};
+  };
+  for (const auto& [name, bounds] : b.bound_px) {
+    const auto [known_mean, known_max] = mean_and_max(bounds);
+    const auto [mean, most] = mean_and_max(b.free_size_bound_px.at(name));
     const auto it = b.cases.find(name);
     auto ours = [&](int noisy) {
       return it == b.cases.end() || it->second[noisy].errors_px.empty()
@@ -361,9 +372,9 @@ void information_limit_report(const DevBlock& b, std::ostream& md) {
                  : std::optional<double>(it->second[noisy].mean_error_px());
     };
     const auto clean = ours(0), noisy = ours(1);
-    md << "| " << name << " | " << fmt(mean) << " / " << fmt(most) << " | "
-       << (clean ? fmt(*clean) : "-") << " | " << (noisy ? fmt(*noisy) : "-") << " | "
-       << (noisy ? fmt(*noisy / mean, 1) : "-") << " |\n";
+    md << "| " << name << " | " << fmt(known_mean) << " / " << fmt(known_max) << " | " << fmt(mean)
+       << " / " << fmt(most) << " | " << (clean ? fmt(*clean) : "-") << " | "
+       << (noisy ? fmt(*noisy) : "-") << " | " << (noisy ? fmt(*noisy / mean, 1) : "-") << " |\n";
   }
 }
 

@@ -372,28 +372,36 @@ CentreBound centre_information_bound(const cv::Mat& clean, const TruthHole& trut
   cv::copyMakeBorder(polar, padded, pad, pad, 0, 0, cv::BORDER_WRAP);
   cv::GaussianBlur(padded, padded, cv::Size(1, 2 * pad + 1), 0, kAlongSigma);
   polar = padded.rowRange(pad, pad + rays);
-  cv::Matx22d info = cv::Matx22d::zeros();
+  // The picture moved (x, y) and scaled about its centre (the rim's size,
+  // each sample's radial move rho times the scale's change).
+  cv::Matx33d info = cv::Matx33d::zeros();
   for (int i = 0; i < rays; ++i) {
     const double area = 2 * CV_PI * rho[i] / rays * kStep;  // of one sample
-    const cv::Vec2d u(std::cos(t[i]), std::sin(t[i]));
+    const cv::Vec3d u(std::cos(t[i]), std::sin(t[i]), rho[i]);
     for (int j = 1; j + 1 < samples; ++j) {
       const double level = polar.at<double>(i, j);
       const double d = (polar.at<double>(i, j + 1) - polar.at<double>(i, j - 1)) / (2 * kStep);
       info += (d * d / sensor_noise_variance(level, variance_scale) * area) * (u * u.t());
     }
   }
-  if (cv::determinant(info) <= 0) return {};
-  const cv::Matx22d cov = info.inv();
+  const cv::Matx22d known_size(info(0, 0), info(0, 1), info(1, 0), info(1, 1));
+  if (cv::determinant(known_size) <= 0 || cv::determinant(info) <= 0) return {};
+  const cv::Matx22d cov = known_size.inv();
+  const cv::Matx33d cov_free = info.inv();
   CentreBound b;
   b.sigma_x_px = std::sqrt(cov(0, 0)), b.sigma_y_px = std::sqrt(cov(1, 1));
   b.mean_error_px = std::sqrt(CV_PI / 2) * std::sqrt((cov(0, 0) + cov(1, 1)) / 2);
+  b.free_size_mean_error_px =
+      std::sqrt(CV_PI / 2) * std::sqrt((cov_free(0, 0) + cov_free(1, 1)) / 2);
   return b;
 }
 
 RimStats rim_stats(const cv::Mat& clean, const TruthHole& truth) {
   RimStats st = rim_stats(clean, truth.ellipse_center_px,
                           (truth.ellipse_axes_px.x + truth.ellipse_axes_px.y) / 4);
-  st.limit_px = centre_information_bound(clean, truth).mean_error_px;
+  const CentreBound b = centre_information_bound(clean, truth);
+  st.limit_px = b.mean_error_px;
+  st.limit_free_size_px = b.free_size_mean_error_px;
   return st;
 }
 

@@ -120,6 +120,7 @@ struct RimStats {
   // The centre's information limit under the sample's noise model
   // (centre_information_bound's mean error; the TruthHole overload below).
   double limit_px = 0;
+  double limit_free_size_px = 0;  // the same with the rim's size unknown
 };
 RimStats rim_stats(const cv::Mat& gray, cv::Point2d c, double r);
 
@@ -157,6 +158,10 @@ struct CentreBound {
   // The mean distance of a 2-D Gaussian with those sigmas, as the centre
   // error is scored: sqrt(pi / 2) x their rms.
   double mean_error_px = 0;
+  // The same with the rim's size unknown (fitted with the centre): a rim
+  // whose edge is strong on one side only fixes the centre across that side
+  // and its size together, and a faint far side must tell them apart.
+  double free_size_mean_error_px = 0;
 };
 CentreBound centre_information_bound(const cv::Mat& clean, const TruthHole& truth,
                                      double variance_scale = 1.0);

@@ -133,7 +133,27 @@ TEST(DevSample, TheCentresInformationLimitIsThatOfABlurredEdge) {
     EXPECT_NEAR(b.sigma_x_px, sigma, 0.1 * sigma) << scale;
     EXPECT_NEAR(b.sigma_y_px, sigma, 0.1 * sigma) << scale;
     EXPECT_NEAR(b.mean_error_px, std::sqrt(CV_PI / 2) * sigma, 0.1 * sigma) << scale;
+    // A rim of the same edge all round: its size tells nothing of its centre.
+    EXPECT_NEAR(b.free_size_mean_error_px, b.mean_error_px, 0.02 * b.mean_error_px) << scale;
   }
+  // The disc's right half faded to a tenth of the contrast: the strong left
+  // arc fixes the centre's x and the size together, and only the faint right
+  // arc tells them apart. Per unit angle the information goes as the
+  // contrast squared (W left, W / 100 right), so I_xx = W pi / 2 (1.01),
+  // I_xs = W R (-2 + 0.02), I_ss = W R^2 pi (1.01) and I_yy = I_xx, and x's
+  // variance with the size unknown is I_ss / (I_xx I_ss - I_xs^2).
+  cv::Mat faded = image.clone();
+  for (int y = 0; y < faded.rows; ++y)
+    for (int x = static_cast<int>(centre.x); x < faded.cols; ++x) {
+      uchar& v = faded.at<uchar>(y, x);
+      v = cv::saturate_cast<uchar>(kFace - 0.1 * (kFace - v));
+    }
+  const double ixx = CV_PI / 2 * 1.01, ixs = -1.98, iss = CV_PI * 1.01;  // W = R = 1
+  const double var_x_free = iss / (ixx * iss - ixs * ixs), var_known = 1 / ixx;
+  const double expected_ratio = std::sqrt((var_x_free + var_known) / (2 * var_known));
+  const auto half = mechatag::dev::centre_information_bound(faded, truth);
+  EXPECT_NEAR(half.free_size_mean_error_px / half.mean_error_px, expected_ratio,
+              0.1 * expected_ratio);
   // A band that leaves the image has no limit to report.
   truth.ellipse_center_px = {10, 70};
   EXPECT_EQ(mechatag::dev::centre_information_bound(image, truth).mean_error_px, 0);

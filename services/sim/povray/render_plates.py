@@ -72,14 +72,16 @@ def axis_rotation(axis, deg):
     return rodrigues(np.array(v, float) * math.radians(deg))
 
 
-def draw_poses(n, rng):
+SWEEPS = ["distance", "x", "y", "z"]
+
+
+def draw_poses(n, rng, sweeps=SWEEPS):
     """n poses cycling through the sweeps; values drawn from the paper's
     ranges (distance 150..225 mm; x, y tilt +-10 deg, z +-15 deg at 150..180
     mm), the plate centre up to 2 mm off the optical axis."""
-    sweeps = ["distance", "x", "y", "z"]
     out = []
     while len(out) < n:
-        sweep = sweeps[len(out) % 4]
+        sweep = sweeps[len(out) % len(sweeps)]
         if sweep == "distance":
             value = round(float(rng.uniform(150, 225)), 1)
             dist, axis, angle = value, "x", 0.0
@@ -246,15 +248,22 @@ def main():
     ap.add_argument("--radiosity", action="store_true",
                     help="diffuse interreflection: light scattered by the face and the hole's "
                          "bottom lights its wall (a fainter rim, as on the development sample)")
+    ap.add_argument("--sweeps", default=",".join(SWEEPS),
+                    help="the sweeps the poses cycle through, e.g. distance (the far plates, "
+                         "smaller and more defocused); the default draws the same poses as before")
     ap.add_argument("--resume", action="store_true",
                     help="keep images already in --out (same --seed and --poses): render the rest")
     a = ap.parse_args()
     cases = [c for c in a.cases.split(",") if c]
     bad = [c for c in cases if c not in CASES]
+    sweeps = [s for s in a.sweeps.split(",") if s]
+    bad_sweeps = [s for s in sweeps if s not in SWEEPS]
     if bad or a.poses < 1:
         sys.exit(f"unknown case(s) {bad}; known: {CASES}" if bad else "--poses must be >= 1")
+    if bad_sweeps or not sweeps:
+        sys.exit(f"unknown sweep(s) {bad_sweeps}; known: {SWEEPS}")
     rng = np.random.default_rng(a.seed)
-    poses = draw_poses(a.poses, rng)
+    poses = draw_poses(a.poses, rng, sweeps)
     os.makedirs(a.out, exist_ok=True)
     write_calibration(os.path.join(a.out, "camera.yaml"))
     images = []
