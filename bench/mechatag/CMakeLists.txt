@@ -22,3 +22,10 @@ add_test(NAME bench_mechatag_figures
          COMMAND sh -c "rm -rf \"$1\" && \"$0\" --dev-only --figures \"$1\" >/dev/null && /usr/bin/python3 -c \"import json,sys; d=json.load(open(sys.argv[1]+'/figures.json')); n=d['numbers']; c=n['per_case']; assert n['images']==32, n['images']; assert len(c)==8, c.keys(); assert all(v['wrong']==0 for v in c.values()); print('report figures: 32 images, 8 cases, no wrong answer')\" \"$1\""
                  $<TARGET_FILE:bench_mechatag> ${CMAKE_CURRENT_BINARY_DIR}/dev-figures)
 set_tests_properties(bench_mechatag_figures PROPERTIES LABELS "bench;report" TIMEOUT 300)
+
+# --noise-draws N scores N independent noisy images of each development image
+# together: the report's replies are N times the sample's, draw 0 the default's.
+add_test(NAME bench_mechatag_noise_draws
+         COMMAND sh -c "rm -rf \"$1\" && \"$0\" --dev-only --noise-draws 2 --figures \"$1\" >/dev/null && /usr/bin/python3 -c \"import json,sys; lines=[json.loads(l) for l in open(sys.argv[1]+'/dev-detect.jsonl')]; assert len(lines)==64, len(lines); names=sorted(l['image'] for l in lines); assert all(names.count(n)==2 for n in names), 'each image twice'; print('64 noisy replies, each image twice')\" \"$1\""
+                 $<TARGET_FILE:bench_mechatag> ${CMAKE_CURRENT_BINARY_DIR}/dev-draws)
+set_tests_properties(bench_mechatag_noise_draws PROPERTIES LABELS bench TIMEOUT 300)

@@ -205,7 +205,19 @@ struct DevBlock {
   std::map<std::string, std::vector<double>> bound_px, free_size_bound_px;
   double noise_variance_scale = 1;  // the noise model's variance times this
   int noise_realisations = 1;       // that many independent realisations added on top
+  int noise_draws = 1;              // independent noisy images per clean one, scored together
 };
+
+// How the development block's noisy images are made (the sample's model).
+struct NoiseOptions {
+  double variance_scale = 1;  // the model's variance times this
+  int realisations = 1;       // independent realisations added on top of one another
+  int draws = 1;              // independent noisy images per clean image
+};
+
+// Draw d of image i's noise is seeded noise_seed(i) + kDrawSeedStride d: draw
+// 0 is the sample's own seed, so one draw scores as before.
+constexpr std::uint64_t kDrawSeedStride = 7919;
 
 nlohmann::json detect_line(const std::string& image, const mechatag::DetectionResult& r,
                            double ms) {
@@ -254,10 +266,13 @@ double process_cpu_ms() {
 
 DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
                        const mechatag::dev::DevSample& sample, bool verbose, Realism& realism,
-                       double noise_variance_scale, int noise_realisations) {
+                       const NoiseOptions& noise) {
   DevBlock b;
+  const double noise_variance_scale = noise.variance_scale;
+  const int noise_realisations = noise.realisations;
   b.noise_variance_scale = noise_variance_scale;
   b.noise_realisations = noise_realisations;
+  b.noise_draws = noise.draws;
   // A detector per case and noise setting, as one camera per plate: the
   // loop's threshold hint is carried between a case's poses, not across cases.
   std::map<std::string, std::array<std::unique_ptr<mechatag::Detector>, 2>> detectors;
@@ -281,15 +296,17 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
         b.free_size_bound_px[t.case_name].push_back(stats.limit_free_size_px * noise_sigma_scale);
       }
     }
-    for (int noisy = 0; noisy < 2; ++noisy) {
-      cv::Mat img = noisy ? mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i),
-                                                            noise_variance_scale)
-                          : clean;
+    // The clean image, then each noisy draw.
+    for (int pass = 0; pass <= noise.draws; ++pass) {
+      const int noisy = pass > 0 ? 1 : 0;
+      const std::uint64_t seed =
+          mechatag::dev::noise_seed(i) + kDrawSeedStride * static_cast<std::uint64_t>(pass - noisy);
+      cv::Mat img =
+          noisy ? mechatag::dev::add_sensor_noise(clean, seed, noise_variance_scale) : clean;
       // Each further realisation on top of the last (its own seed per image):
       // about k times the model's variance, from independent draws.
       for (int k = 1; noisy && k < noise_realisations; ++k)
-        img = mechatag::dev::add_sensor_noise(img, mechatag::dev::noise_seed(i) + 100 * k,
-                                              noise_variance_scale);
+        img = mechatag::dev::add_sensor_noise(img, seed + 100 * k, noise_variance_scale);
       auto& detector = detectors[t.case_name][noisy];
       if (!detector) detector = std::make_unique<mechatag::Detector>(config);
       const double cpu0 = process_cpu_ms();
@@ -315,12 +332,16 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
               b.offsets[t.case_name][h.role][1 + noisy].push_back(
                   mechatag::dev::rim_offset(d.rim_points, h));
       if (verbose)
-        std::cerr << t.image << (noisy ? " noise" : " clean") << " found=" << r.found
-                  << " rec=" << s.recognised << " wrong=" << s.wrong << " err=" << s.max_error_px
-                  << " conf=" << r.confidence << " seed=" << r.seed << " " << r.failure << " "
-                  << r.times.total_ms << " ms (cpu " << b.ours_cpu_ms.back() << ", pre "
-                  << r.times.preprocess_ms << ", loop " << r.times.loop_ms << ", rims "
-                  << r.times.subpixel_ms << ", pose " << r.times.pose_ms << ")"
+        std::cerr << t.image
+                  << (noisy ? (noise.draws > 1 ? " noise draw " + std::to_string(pass - 1)
+                                               : std::string(" noise"))
+                            : std::string(" clean"))
+                  << " found=" << r.found << " rec=" << s.recognised << " wrong=" << s.wrong
+                  << " err=" << s.max_error_px << " conf=" << r.confidence << " seed=" << r.seed
+                  << " " << r.failure << " " << r.times.total_ms << " ms (cpu "
+                  << b.ours_cpu_ms.back() << ", pre " << r.times.preprocess_ms << ", loop "
+                  << r.times.loop_ms << ", rims " << r.times.subpixel_ms << ", pose "
+                  << r.times.pose_ms << ")"
                   << (r.pose ? " pose rms " + fmt(r.pose->rms_px) + " px" : std::string())
                   << (s.pose_mm ? " pose off " + fmt(*s.pose_mm) + " mm (depth " +
                                       fmt(*s.pose_depth_mm) + "), " + fmt(*s.pose_deg, 2) +
@@ -464,6 +485,10 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
      << (b.noise_realisations > 1
              ? "; " + std::to_string(b.noise_realisations) + " realisations added on top of another"
              : std::string())
+     << (b.noise_draws > 1 ? "; " + std::to_string(b.noise_draws) +
+                                 " independent noisy images of each, scored together (the "
+                                 "noise columns are over all of them)"
+                           : std::string())
      << "). "
         "Scored as that sample's README says: a hole is "
         "recognised when reported with its role within 2 px of the truth; a found reply with a "
@@ -606,6 +631,13 @@ int main(int argc, char** argv) {
                  "about twice its variance, from other draws; seeds noise_seed(i) + 100 k)")
       ->check(CLI::Range(1, 10))
       ->capture_default_str();
+  int noise_draws = 1;
+  app.add_option("--noise-draws", noise_draws,
+                 "Independent noisy images of each development image, scored together (10: the "
+                 "noise columns are an expectation over draws, not one draw's luck; draw d is "
+                 "seeded noise_seed(i) + 7919 d, so draw 0 is the default's image)")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
   std::string figures;
   app.add_option("--figures", figures,
                  "Write the development sample's MechaTag report (HTML, figures) in this folder");
@@ -628,7 +660,8 @@ int main(int argc, char** argv) {
     if (!sample) return std::cerr << "--dev-only needs --dev\n", 2;
     Realism realism;
     const auto block =
-        run_dev_block(*config, *sample, verbose, realism, noise_variance_scale, noise_realisations);
+        run_dev_block(*config, *sample, verbose, realism,
+                      NoiseOptions{noise_variance_scale, noise_realisations, noise_draws});
     std::ostringstream md;
     const bool ok = dev_report(block, *sample, md);
     const bool drawn = figures.empty() || write_dev_figures(block, *sample, figures);
@@ -724,7 +757,8 @@ int main(int argc, char** argv) {
   bool dev_ok = true;
   if (sample) {
     const auto block =
-        run_dev_block(*config, *sample, verbose, realism, noise_variance_scale, noise_realisations);
+        run_dev_block(*config, *sample, verbose, realism,
+                      NoiseOptions{noise_variance_scale, noise_realisations, noise_draws});
     dev_ok = dev_report(block, *sample, md);
     if (!figures.empty()) dev_ok = write_dev_figures(block, *sample, figures) && dev_ok;
     realism_report(realism, md);
