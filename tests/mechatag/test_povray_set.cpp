@@ -60,13 +60,27 @@ const std::map<std::string, CaseLimits> kRadiositySeed13 = {
     {"SBNI", {{0.875, 0.35}, {0.875, 0.50}}}, {"SBI", {{0.625, 0.20}, {0.625, 0.20}}},
 };
 
+// povray-far-seed21 (distances only: 208.6, 156.7, 181.8 and 200.7 mm; at
+// 200 mm the lens's defocus blurs an edge by about 2 px), the through holes,
+// measured the same way: PTNI 100 / 100 %, 0.265 / 0.310 px; PTI 100 / 100 %,
+// 0.066 / 0.097; STNI 100 / 100 %, 0.162 / 0.233; STI 100 / 100 %, 0.150 /
+// 0.165. The blind holes are not held here: from 181.8 mm on, the ring-lit
+// ones give wrong answers (bench/mechatag/REPORT.md, far plates), open work.
+const std::map<std::string, CaseLimits> kFarThroughSeed21 = {
+    {"PTNI", {{0.875, 0.40}, {0.875, 0.45}}},
+    {"PTI", {{0.875, 0.15}, {0.875, 0.15}}},
+    {"STNI", {{0.875, 0.25}, {0.875, 0.35}}},
+    {"STI", {{0.875, 0.25}, {0.875, 0.25}}},
+};
+
 void expect_committed_figures(const std::string& folder,
                               const std::map<std::string, CaseLimits>& limits,
-                              mechatag::test::PoseCeiling pose = {}) {
+                              mechatag::test::PoseCeiling pose = {},
+                              const std::vector<std::string>& only = {}) {
   auto sample = mechatag::dev::load(mechatag::test::committed_set(folder));
   ASSERT_TRUE(sample) << sample.error().message;
   ASSERT_EQ(sample->images.size(), 32u);
-  auto cases = mechatag::test::score_cases(*sample, pose);
+  auto cases = mechatag::test::score_cases(*sample, pose, only);
   for (const auto& [name, l] : limits) {
     ASSERT_TRUE(cases.count(name)) << name;
     for (int noisy = 0; noisy < 2; ++noisy) {
@@ -99,6 +113,13 @@ TEST(PovraySet, NoWrongAnswerAndTheCommittedRecognition) {
 // those: 5.5 mm, 15 deg.
 TEST(PovraySet, WithRadiosityNoWrongAnswerAndTheCommittedRecognition) {
   expect_committed_figures("povray-radiosity-seed13", kRadiositySeed13, {5.5, 15.0});
+}
+
+// The far end of the paper's distance sweep, through holes only (see
+// kFarThroughSeed21): found, no wrong answer, at the other sets' pose ceilings.
+TEST(PovraySet, FarThroughHolesNoWrongAnswerAndTheCommittedRecognition) {
+  expect_committed_figures("povray-far-seed21", kFarThroughSeed21, {},
+                           {"PTNI", "PTI", "STNI", "STI"});
 }
 
 // Two renders with the radiosity settings first tried (count 150,
