@@ -187,6 +187,17 @@ mechatag::dev::TruthHole as_sample_truth(const sim::HoleTruth& h) {
                                             h.rim.angle_deg);
 }
 
+// How the development block's noisy images are made (the sample's model).
+struct NoiseOptions {
+  double variance_scale = 1;  // the model's variance times this
+  int realisations = 1;       // independent realisations added on top of one another
+  int draws = 1;              // independent noisy images per clean image
+};
+
+// Draw d of image i's noise is seeded noise_seed(i) + kDrawSeedStride d: draw
+// 0 is the sample's own seed, so one draw scores as before.
+constexpr std::uint64_t kDrawSeedStride = 7919;
+
 struct DevBlock {
   std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;  // clean, noisy
   std::vector<double> ours_ms, hough_ms;
@@ -203,21 +214,8 @@ struct DevBlock {
   // Per case: each hole's information limit (mean centre error px) under
   // the noise the noisy images get.
   std::map<std::string, std::vector<double>> bound_px, free_size_bound_px;
-  double noise_variance_scale = 1;  // the noise model's variance times this
-  int noise_realisations = 1;       // that many independent realisations added on top
-  int noise_draws = 1;              // independent noisy images per clean one, scored together
+  NoiseOptions noise;  // how the noisy images were made
 };
-
-// How the development block's noisy images are made (the sample's model).
-struct NoiseOptions {
-  double variance_scale = 1;  // the model's variance times this
-  int realisations = 1;       // independent realisations added on top of one another
-  int draws = 1;              // independent noisy images per clean image
-};
-
-// Draw d of image i's noise is seeded noise_seed(i) + kDrawSeedStride d: draw
-// 0 is the sample's own seed, so one draw scores as before.
-constexpr std::uint64_t kDrawSeedStride = 7919;
 
 nlohmann::json detect_line(const std::string& image, const mechatag::DetectionResult& r,
                            double ms) {
@@ -268,11 +266,7 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
                        const mechatag::dev::DevSample& sample, bool verbose, Realism& realism,
                        const NoiseOptions& noise) {
   DevBlock b;
-  const double noise_variance_scale = noise.variance_scale;
-  const int noise_realisations = noise.realisations;
-  b.noise_variance_scale = noise_variance_scale;
-  b.noise_realisations = noise_realisations;
-  b.noise_draws = noise.draws;
+  b.noise = noise;
   // A detector per case and noise setting, as one camera per plate: the
   // loop's threshold hint is carried between a case's poses, not across cases.
   std::map<std::string, std::array<std::unique_ptr<mechatag::Detector>, 2>> detectors;
@@ -290,7 +284,7 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       // The limit under the noisy images' noise: the model's variance times
       // the scale, realisations on top of one another adding theirs; the
       // limit goes as the noise's sigma.
-      const double noise_sigma_scale = std::sqrt(noise_variance_scale * noise_realisations);
+      const double noise_sigma_scale = std::sqrt(noise.variance_scale * noise.realisations);
       if (stats.limit_px > 0) {
         b.bound_px[t.case_name].push_back(stats.limit_px * noise_sigma_scale);
         b.free_size_bound_px[t.case_name].push_back(stats.limit_free_size_px * noise_sigma_scale);
@@ -302,11 +296,11 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
       const std::uint64_t seed =
           mechatag::dev::noise_seed(i) + kDrawSeedStride * static_cast<std::uint64_t>(pass - noisy);
       cv::Mat img =
-          noisy ? mechatag::dev::add_sensor_noise(clean, seed, noise_variance_scale) : clean;
+          noisy ? mechatag::dev::add_sensor_noise(clean, seed, noise.variance_scale) : clean;
       // Each further realisation on top of the last (its own seed per image):
       // about k times the model's variance, from independent draws.
-      for (int k = 1; noisy && k < noise_realisations; ++k)
-        img = mechatag::dev::add_sensor_noise(img, seed + 100 * k, noise_variance_scale);
+      for (int k = 1; noisy && k < noise.realisations; ++k)
+        img = mechatag::dev::add_sensor_noise(img, seed + 100 * k, noise.variance_scale);
       auto& detector = detectors[t.case_name][noisy];
       if (!detector) detector = std::make_unique<mechatag::Detector>(config);
       const double cpu0 = process_cpu_ms();
@@ -479,13 +473,13 @@ bool dev_report(const DevBlock& b, const mechatag::dev::DevSample& sample, std::
      << (sample.title.empty() ? "" : "\"" + sample.title + "\", ") << sample.layout()
      << ", with the folder's calibration, `camera.yaml`), each clean and with the development "
         "sample's noise model (Gaussian, variance 0.5 I + 3 grey levels^2, seeded per image"
-     << (b.noise_variance_scale != 1
-             ? "; here " + std::to_string(b.noise_variance_scale) + " times that variance"
+     << (b.noise.variance_scale != 1
+             ? "; here " + std::to_string(b.noise.variance_scale) + " times that variance"
              : std::string())
-     << (b.noise_realisations > 1
-             ? "; " + std::to_string(b.noise_realisations) + " realisations added on top of another"
+     << (b.noise.realisations > 1
+             ? "; " + std::to_string(b.noise.realisations) + " realisations added on top of another"
              : std::string())
-     << (b.noise_draws > 1 ? "; " + std::to_string(b.noise_draws) +
+     << (b.noise.draws > 1 ? "; " + std::to_string(b.noise.draws) +
                                  " independent noisy images of each, scored together (the "
                                  "noise columns are over all of them)"
                            : std::string())
@@ -619,23 +613,22 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--dev-only", dev_only, "Only the development sample");
   app.add_flag("--verbose", verbose, "One line per development image on stderr");
-  double noise_variance_scale = 1;
-  app.add_option("--noise-variance-scale", noise_variance_scale,
+  NoiseOptions noise;
+  app.add_option("--noise-variance-scale", noise.variance_scale,
                  "The development sample's noise model with its variance times this (2: a camera "
                  "twice as noisy; the same draws, each sqrt(2) times as large)")
       ->check(CLI::Range(0.0, 100.0))
       ->capture_default_str();
-  int noise_realisations = 1;
-  app.add_option("--noise-realisations", noise_realisations,
+  app.add_option("--noise-realisations", noise.realisations,
                  "Independent realisations of the noise model added on top of one another (2: "
                  "about twice its variance, from other draws; seeds noise_seed(i) + 100 k)")
       ->check(CLI::Range(1, 10))
       ->capture_default_str();
-  int noise_draws = 1;
-  app.add_option("--noise-draws", noise_draws,
+  app.add_option("--noise-draws", noise.draws,
                  "Independent noisy images of each development image, scored together (10: the "
                  "noise columns are an expectation over draws, not one draw's luck; draw d is "
-                 "seeded noise_seed(i) + 7919 d, so draw 0 is the default's image)")
+                 "seeded noise_seed(i) + " +
+                     std::to_string(kDrawSeedStride) + " d, so draw 0 is the default's image)")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   std::string figures;
@@ -659,9 +652,7 @@ int main(int argc, char** argv) {
   if (dev_only) {
     if (!sample) return std::cerr << "--dev-only needs --dev\n", 2;
     Realism realism;
-    const auto block =
-        run_dev_block(*config, *sample, verbose, realism,
-                      NoiseOptions{noise_variance_scale, noise_realisations, noise_draws});
+    const auto block = run_dev_block(*config, *sample, verbose, realism, noise);
     std::ostringstream md;
     const bool ok = dev_report(block, *sample, md);
     const bool drawn = figures.empty() || write_dev_figures(block, *sample, figures);
@@ -756,9 +747,7 @@ int main(int argc, char** argv) {
   const bool hard_ok = hard_report(hard, md);
   bool dev_ok = true;
   if (sample) {
-    const auto block =
-        run_dev_block(*config, *sample, verbose, realism,
-                      NoiseOptions{noise_variance_scale, noise_realisations, noise_draws});
+    const auto block = run_dev_block(*config, *sample, verbose, realism, noise);
     dev_ok = dev_report(block, *sample, md);
     if (!figures.empty()) dev_ok = write_dev_figures(block, *sample, figures) && dev_ok;
     realism_report(realism, md);

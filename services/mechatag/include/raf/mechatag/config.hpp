@@ -127,6 +127,7 @@ struct DetectorParams {
   // (robust_k): these residuals also hold the rim points' bias that varies
   // round the hole, which a free ellipse's shape partly takes.
   bool rim_shape_from_pose = true;
+  double rim_shape_robust_k = 4.0;
   // The pose fits, besides its six freedoms, one offset of every rim point
   // outside the circles' images (pose.hpp, PoseOptions): an edge's bias on a
   // blurred rim, else taken for a tilt about the line through the holes.
@@ -135,7 +136,6 @@ struct DetectorParams {
   // pose without the offset is kept.
   bool pose_rim_bias = true;
   double max_pose_rim_bias_px = 0.6;
-  double rim_shape_robust_k = 4.0;
   // The rims along rays from the loop's pair first; the contour rims (with
   // the wall-aware pose) only when those fail the checks.
   bool rays_first = true;
