@@ -29,6 +29,26 @@
 // 1: diffuse interreflection (radiosity): light that the face and the hole's
 // bottom scatter lights the hole's wall, which the lights alone graze
 #ifndef (Radiosity) #declare Radiosity = 0; #end
+// Materials and lights (render_plates.py --declare NAME=VALUE). The defaults
+// bring the holes' look near the development sample's on its distances
+// (services/sim/povray/appearance.py; README.md, "How it compares"): the
+// illuminator a disc of light round the lens rather than a ring of points,
+// a PMMA dim enough that the saturating face leaves the cone just below
+// white, steel that shows the ring light mostly by its metallic lobe (a
+// blind hole's cone, tilted 31 degrees, is dark), and a broad room light.
+#ifndef (RingDisc)       #declare RingDisc = 1; #end     // 0: 16 points on the ring
+#ifndef (RingPower)      #declare RingPower = 2.0; #end
+#ifndef (PMMADiffuse)    #declare PMMADiffuse = 0.6; #end
+#ifndef (SteelDiffuse)   #declare SteelDiffuse = 0.12; #end
+#ifndef (SteelSpecular)  #declare SteelSpecular = 0.45; #end
+#ifndef (SteelRoughness) #declare SteelRoughness = 0.03; #end
+#ifndef (SteelBump)      #declare SteelBump = 0.25; #end
+#ifndef (SteelReflection) #declare SteelReflection = 0.25; #end
+#ifndef (RoomPower)      #declare RoomPower = 0.95; #end
+#ifndef (RoomPanel)      #declare RoomPanel = 1000; #end  // mm across
+#ifndef (RoomX)          #declare RoomX = 175; #end       // its centre, plate frame
+#ifndef (RoomZ)          #declare RoomZ = 450; #end
+#ifndef (FillPower)      #declare FillPower = 0.15; #end
 
 #declare W = image_width;
 #declare H = image_height;
@@ -79,9 +99,14 @@ camera {
 #macro HoleCutter(C, D)
   #local Rr = D / 2;
   #if (Blind)
+    // The cone starts a micrometre above the cylinder's end: where the two
+    // met exactly, the cylinder's flat end cap and the cone's base shared a
+    // plane, and the renderer showed that cap (a flat bottom lit like the
+    // face, speckled) over much of the cone. The lip it leaves is 1.7 um.
+    #local Overlap = 0.001;
     union {
       cylinder { C + <0, 0, 1>, C - <0, 0, HoleDepth>, Rr }
-      cone { C - <0, 0, HoleDepth>, Rr,
+      cone { C - <0, 0, HoleDepth - Overlap>, Rr,
              C - <0, 0, HoleDepth + Rr / tan(radians(ConeHalf))>, 0 }
     }
   #else
@@ -92,16 +117,16 @@ camera {
 #declare PMMA = texture {
   pigment { rgb 0.86 }
   normal { granite 0.04 scale 0.35 translate GrainSeed * <3.1, 1.7, 0> }
-  finish { ambient 0 emission 0 diffuse 0.85 specular 0.12 roughness 0.02
+  finish { ambient 0 emission 0 diffuse PMMADiffuse specular 0.12 roughness 0.02
            reflection 0 }
 };
 // brushed: bumps stretched along x (plate frame), a metallic lobe and a
 // blurred reflection of the dark room
 #declare SteelTex = texture {
   pigment { rgb <0.62, 0.63, 0.65> }
-  normal { bumps 0.25 scale <6, 0.025, 0.025> translate GrainSeed * <3.1, 1.7, 0> }
-  finish { ambient 0 diffuse 0.2 metallic specular 0.5 roughness 0.03
-           reflection { 0.25 metallic } }
+  normal { bumps SteelBump scale <6, 0.025, 0.025> translate GrainSeed * <3.1, 1.7, 0> }
+  finish { ambient 0 diffuse SteelDiffuse metallic specular SteelSpecular roughness SteelRoughness
+           reflection { SteelReflection metallic } }
 };
 
 #declare Plate = difference {
@@ -120,7 +145,18 @@ object { Plate transform { Pose } transform { Flip } }
 object { Table transform { Pose } transform { Flip } }
 
 // ---- lights
-#if (RingLight)
+#if (RingLight & RingDisc)
+  // the illuminator as a disc 40 mm across round the lens (an area light):
+  // every point the camera sees is lit from the camera's own direction too
+  light_source {
+    <0, 0, 0>
+    rgb RingPower
+    area_light <40, 0, 0>, <0, 40, 0>, 9, 9
+    adaptive 1 jitter circular orient
+    fade_distance 150 fade_power 2
+    transform { Flip }
+  }
+#elseif (RingLight)
   // coaxial ring around the lens, 40 mm across, intensity falling off as
   // 1/d^2 from the ring (fade_distance sets the level at the plate)
   #declare N = 16;
@@ -128,7 +164,7 @@ object { Table transform { Pose } transform { Flip } }
   #while (I < N)
     light_source {
       <20 * cos(2 * pi * I / N), 20 * sin(2 * pi * I / N), 0>
-      rgb 2.0 / N
+      rgb RingPower / N
       fade_distance 150 fade_power 2
       transform { Flip }
     }
@@ -138,12 +174,12 @@ object { Table transform { Pose } transform { Flip } }
   // dim broad room light: a 300 mm panel above the plate and to the side
   // (plate frame), jittered so the blind holes' insides shade smoothly
   light_source {
-    <250, 120, 450>
-    rgb 0.62
-    area_light <300, 0, 0>, <0, 300, 0>, 6, 6
+    <RoomX, 120, RoomZ>
+    rgb RoomPower
+    area_light <RoomPanel, 0, 0>, <0, RoomPanel, 0>, 6, 6
     adaptive 1 jitter circular orient
     transform { Pose } transform { Flip }
   }
   // faint fill from everywhere else (walls, ceiling)
-  light_source { <-200, -300, 600> rgb 0.06 shadowless transform { Pose } transform { Flip } }
+  light_source { <-200, -300, 600> rgb FillPower shadowless transform { Pose } transform { Flip } }
 #end

@@ -162,7 +162,7 @@ def truth_holes(R, t):
     return holes
 
 
-def povray_render(case, R, t, seed, out_png, quality, radiosity=False):
+def povray_render(case, R, t, seed, out_png, quality, radiosity=False, extra=None):
     steel, blind, ring = case[0] == "S", case[1] == "B", case.endswith("I") and not case.endswith("NI")
     decl = dict(Steel=int(steel), Blind=int(blind), RingLight=int(ring),
                 FX=TRUE["fx"], FY=TRUE["fy"], CX=TRUE["cx"] + MARGIN, CY=TRUE["cy"] + MARGIN,
@@ -171,6 +171,7 @@ def povray_render(case, R, t, seed, out_png, quality, radiosity=False):
     for i in range(3):
         for j in range(3):
             decl[f"R{i}{j}"] = R[i, j]
+    decl.update(extra or {})
     args = ["povray", "+I" + SCENE, "+O" + out_png, f"+W{W + 2 * MARGIN}", f"+H{H + 2 * MARGIN}",
             "-D", "-V", "+FN16", "-GA", "+WT1", "File_Gamma=1.0",
             "Grayscale_Output=on"]
@@ -251,6 +252,9 @@ def main():
     ap.add_argument("--sweeps", default=",".join(SWEEPS),
                     help="the sweeps the poses cycle through, e.g. distance (the far plates, "
                          "smaller and more defocused); the default draws the same poses as before")
+    ap.add_argument("--declare", action="append", default=[], metavar="NAME=VALUE",
+                    help="a scene parameter (mechatag_plate.pov's #ifndef block), e.g. "
+                         "SteelDiffuse=0.05; repeatable")
     ap.add_argument("--resume", action="store_true",
                     help="keep images already in --out (same --seed and --poses): render the rest")
     a = ap.parse_args()
@@ -262,6 +266,13 @@ def main():
         sys.exit(f"unknown case(s) {bad}; known: {CASES}" if bad else "--poses must be >= 1")
     if bad_sweeps or not sweeps:
         sys.exit(f"unknown sweep(s) {bad_sweeps}; known: {SWEEPS}")
+    extra = {}
+    for d in a.declare:
+        name, _, value = d.partition("=")
+        try:
+            extra[name] = float(value)
+        except ValueError:
+            sys.exit(f"--declare wants NAME=NUMBER, got {d!r}")
     rng = np.random.default_rng(a.seed)
     poses = draw_poses(a.poses, rng, sweeps)
     os.makedirs(a.out, exist_ok=True)
@@ -277,7 +288,7 @@ def main():
                 if not kept:
                     raw = os.path.join(tmp, "raw.png")
                     povray_render(case, p["R"], p["t"], a.seed * 1000 + i, raw, a.quality,
-                                  a.radiosity)
+                                  a.radiosity, extra)
                     img = camera_image(np.asarray(Image.open(raw)), p["distance_mm"])
                     Image.fromarray(img).save(os.path.join(a.out, name))
                 images.append(dict(image=name, case=case, sweep=p["sweep"],
