@@ -7,7 +7,6 @@
 
 #include <gtest/gtest.h>
 
-#include <algorithm>
 #include <array>
 #include <filesystem>
 #include <map>
@@ -15,7 +14,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
 #include <string>
-#include <vector>
 
 #include "dev_sample.hpp"
 #include "raf/json_file.hpp"
@@ -52,9 +50,7 @@ inline std::filesystem::path committed_set(const std::string& folder) {
   return std::filesystem::path(RAF_SOURCE_DIR) / "tests" / "mechatag" / "data" / folder;
 }
 
-// Only the cases named in `only` when it is not empty.
-inline CaseScores score_cases(const dev::DevSample& sample, PoseCeiling pose = {},
-                              const std::vector<std::string>& only = {}) {
+inline CaseScores score_cases(const dev::DevSample& sample, PoseCeiling pose = {}) {
   CaseScores cases;
   const auto committed = committed_config();
   if (!committed) return cases;
@@ -62,7 +58,6 @@ inline CaseScores score_cases(const dev::DevSample& sample, PoseCeiling pose = {
   std::map<std::string, std::unique_ptr<Detector>> detectors;
   for (std::size_t i = 0; i < sample.images.size(); ++i) {
     const auto& t = sample.images[i];
-    if (!only.empty() && std::find(only.begin(), only.end(), t.case_name) == only.end()) continue;
     const cv::Mat clean = cv::imread((sample.dir / t.image).string(), cv::IMREAD_GRAYSCALE);
     EXPECT_FALSE(clean.empty()) << t.image;
     if (clean.empty()) continue;

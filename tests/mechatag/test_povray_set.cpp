@@ -61,26 +61,29 @@ const std::map<std::string, CaseLimits> kRadiositySeed13 = {
 };
 
 // povray-far-seed21 (distances only: 208.6, 156.7, 181.8 and 200.7 mm; at
-// 200 mm the lens's defocus blurs an edge by about 2 px), the through holes,
-// measured the same way: PTNI 100 / 100 %, 0.265 / 0.310 px; PTI 100 / 100 %,
-// 0.066 / 0.097; STNI 100 / 100 %, 0.162 / 0.233; STI 100 / 100 %, 0.150 /
-// 0.165. The blind holes are not held here: from 181.8 mm on, the ring-lit
-// ones give wrong answers (bench/mechatag/REPORT.md, far plates), open work.
-const std::map<std::string, CaseLimits> kFarThroughSeed21 = {
-    {"PTNI", {{0.875, 0.40}, {0.875, 0.45}}},
-    {"PTI", {{0.875, 0.15}, {0.875, 0.15}}},
-    {"STNI", {{0.875, 0.25}, {0.875, 0.35}}},
-    {"STI", {{0.875, 0.25}, {0.875, 0.25}}},
+// 200 mm the lens's defocus blurs an edge by about 2 px), rendered by the
+// scene with the cone's fix, measured the same way: PTNI 100 / 100 %, 0.128 /
+// 0.123 px; PTI 100 / 100 %, 0.025 / 0.089; PBNI 100 / 100 %, 0.160 / 0.459;
+// PBI 100 / 75 %, 0.397 / 0.345; STNI 100 / 75 %, 0.052 / 0.178; STI 100 /
+// 100 %, 0.048 / 0.189; SBNI 100 / 100 %, 0.050 / 0.200; SBI 100 / 100 %,
+// 0.042 / 0.166. (The former scene's renders of these poses, whose blind
+// holes showed a flat cap lit like the face, gave wrong answers on the
+// ring-lit blind holes from 181.8 mm on; these give none, over ten draws of
+// the noise nor at twice its variance: bench/mechatag/REPORT.md, far plates.)
+const std::map<std::string, CaseLimits> kFarSeed21 = {
+    {"PTNI", {{0.875, 0.16}, {0.875, 0.16}}}, {"PTI", {{0.875, 0.05}, {0.875, 0.11}}},
+    {"PBNI", {{0.875, 0.20}, {0.875, 0.57}}}, {"PBI", {{0.875, 0.50}, {0.625, 0.43}}},
+    {"STNI", {{0.875, 0.07}, {0.625, 0.22}}}, {"STI", {{0.875, 0.06}, {0.875, 0.24}}},
+    {"SBNI", {{0.875, 0.07}, {0.875, 0.25}}}, {"SBI", {{0.875, 0.06}, {0.875, 0.21}}},
 };
 
 void expect_committed_figures(const std::string& folder,
                               const std::map<std::string, CaseLimits>& limits,
-                              mechatag::test::PoseCeiling pose = {},
-                              const std::vector<std::string>& only = {}) {
+                              mechatag::test::PoseCeiling pose = {}) {
   auto sample = mechatag::dev::load(mechatag::test::committed_set(folder));
   ASSERT_TRUE(sample) << sample.error().message;
   ASSERT_EQ(sample->images.size(), 32u);
-  auto cases = mechatag::test::score_cases(*sample, pose, only);
+  auto cases = mechatag::test::score_cases(*sample, pose);
   for (const auto& [name, l] : limits) {
     ASSERT_TRUE(cases.count(name)) << name;
     for (int noisy = 0; noisy < 2; ++noisy) {
@@ -115,11 +118,15 @@ TEST(PovraySet, WithRadiosityNoWrongAnswerAndTheCommittedRecognition) {
   expect_committed_figures("povray-radiosity-seed13", kRadiositySeed13, {5.5, 15.0});
 }
 
-// The far end of the paper's distance sweep, through holes only (see
-// kFarThroughSeed21): found, no wrong answer, at the other sets' pose ceilings.
-TEST(PovraySet, FarThroughHolesNoWrongAnswerAndTheCommittedRecognition) {
-  expect_committed_figures("povray-far-seed21", kFarThroughSeed21, {},
-                           {"PTNI", "PTI", "STNI", "STI"});
+// The far end of the paper's distance sweep, every case (see kFarSeed21):
+// no wrong answer and the committed recognition. The poses' ceilings are this
+// set's own, as the radiosity set's: every hole within 2 px, but the PMMA
+// blind plates' poses, face-on at 181.8-208.6 mm (a blur of sigma 1.6-2.1
+// px), up to 3.55 mm off in depth (PBNI/003 with noise) and 11.9 deg in
+// their normal (the same), where the other sets hold 2.5 mm and 10 deg. A
+// quarter above those: 4.5 mm, 15 deg.
+TEST(PovraySet, FarPlatesNoWrongAnswerAndTheCommittedRecognition) {
+  expect_committed_figures("povray-far-seed21", kFarSeed21, {4.5, 15.0});
 }
 
 // Two renders with the radiosity settings first tried (count 150,
