@@ -171,8 +171,9 @@ object { Table transform { Pose } transform { Flip } }
     #declare I = I + 1;
   #end
 #else
-  // dim broad room light: a 300 mm panel above the plate and to the side
-  // (plate frame), jittered so the blind holes' insides shade smoothly
+  // dim broad room light: a panel RoomPanel mm across above the plate and to
+  // the side (plate frame), jittered so the blind holes' insides shade
+  // smoothly
   light_source {
     <RoomX, 120, RoomZ>
     rgb RoomPower
