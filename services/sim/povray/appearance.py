@@ -32,22 +32,11 @@ import sys
 import numpy as np
 from PIL import Image
 
+from render_plates import bilinear
+
 OFFSETS = np.arange(-8.0, 6.0001, 0.5)  # px along the ray, positive outside
 RAY_STEP_DEG = 2
 SECTORS = 12
-
-
-def bilinear(img, x, y):
-    """Grey at sub-pixel points (x, y arrays); NaN outside the image."""
-    h, w = img.shape
-    inside = (x >= 0) & (y >= 0) & (x < w - 1) & (y < h - 1)
-    xi = np.clip(x, 0, w - 1.001)
-    yi = np.clip(y, 0, h - 1.001)
-    x0, y0 = xi.astype(int), yi.astype(int)
-    fx, fy = xi - x0, yi - y0
-    v = ((1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x0 + 1]) +
-         fy * ((1 - fx) * img[y0 + 1, x0] + fx * img[y0 + 1, x0 + 1]))
-    return np.where(inside, v, np.nan)
 
 
 def rim_profiles(img, hole):
@@ -61,7 +50,11 @@ def rim_profiles(img, hole):
     r = rho[:, None] + OFFSETS[None, :]
     x = cx + r * np.cos(theta)[:, None]
     y = cy + r * np.sin(theta)[:, None]
-    return bilinear(img, x, y), theta
+    # render_plates' sampler clamps at the border: rays that leave the image
+    # are marked NaN and left out by the caller
+    h, w = img.shape
+    inside = (x >= 0) & (y >= 0) & (x < w - 1) & (y < h - 1)
+    return np.where(inside, bilinear(img, x, y), np.nan), theta
 
 
 def hole_figures(img, hole):
@@ -108,8 +101,6 @@ def main():
     ap.add_argument("--cases", default="PTNI,PTI,PBNI,PBI,STNI,STI,SBNI,SBI")
     ap.add_argument("--max-distance", type=float, default=1e9,
                     help="only images whose truth distance_mm is at most this")
-    ap.add_argument("--json", metavar="FILE",
-                    help="also write the figures: {folder: {\"CASE/role\": {face, ...}}}")
     a = ap.parse_args()
     cases = a.cases.split(",")
     figures = []
@@ -118,10 +109,6 @@ def main():
             sys.exit(f"appearance.py: no truth.json in {folder}")
         figures.append(folder_figures(folder, cases, a.max_distance))
     names = [os.path.basename(os.path.normpath(f)) for f in a.folders]
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump({folder: {f"{c}/{r}": v for (c, r), v in fig.items()}
-                       for folder, fig in zip(a.folders, figures)}, f, indent=1)
     keys = ["face", "inside", "line", "step", "edge", "crescent"]
     print("| case | hole | " + " | ".join(f"{k}: " + " / ".join(names) for k in keys) + " |")
     print("|---|---|" + "---|" * len(keys))
