@@ -3,6 +3,10 @@ raf_test(test_mechatag_detector SOURCES test_detector.cpp LIBS raf_mechatag raf_
          LABELS unit TIMEOUT 180)
 raf_test(test_mechatag_service SOURCES test_service.cpp
          LIBS raf_mechatag_service raf_mechatag_client LABELS integration TIMEOUT 180)
+raf_test(test_mechatag_faint_rim SOURCES test_faint_rim.cpp
+         LIBS raf_mechatag raf_mechatag_devsample LABELS unit TIMEOUT 60)
+# faint_rim.hpp is the detector's own (not its public interface).
+target_include_directories(test_mechatag_faint_rim PRIVATE ${RAF_SOURCE_DIR}/services/mechatag/src)
 raf_test(test_mechatag_pose SOURCES test_pose.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
 raf_test(test_mechatag_codec SOURCES test_codec.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
 raf_test(test_mechatag_shutdown SOURCES test_shutdown.cpp LIBS raf_mechatag_client

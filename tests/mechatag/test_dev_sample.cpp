@@ -5,6 +5,7 @@
 // the committed figures (bench/mechatag/REPORT.md has the full table).
 #include <gtest/gtest.h>
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
@@ -24,14 +25,13 @@ struct Floors {
 };
 
 // Committed from the run (REPORT.md; noise: PTNI 0.10, PTI 0.04,
-// steel 0.06-0.10 px): every hole of every case but PBI is found; PBI (a
-// saturated PMMA face where a hole is a faint grey disc, noise sigma 11)
-// finds 3 of 4 and answers the other not found, never wrongly (its large
-// rim is found on 38 % of its circumference). The blind PMMA holes are not
-// yet within 0.2 px with the noise (PBNI 0.36, PBI 0.32; their information
-// limits, the bench's table, are 0.054 and 0.124 px).
+// steel 0.06-0.10 px): every hole of every case is found. PBI (a saturated
+// PMMA face where a hole is a faint grey disc, noise sigma 11) needs the
+// faint partner on PBI/003, whose large rim no ray finds. The blind PMMA
+// holes are not yet within 0.2 px with the noise (PBNI 0.36, PBI 0.27; their
+// information limits, the bench's table, are 0.054 and 0.124 px).
 const std::map<std::string, Floors> kFloors = {
-    {"PTNI", {1.0, 0.15}}, {"PTI", {1.0, 0.1}}, {"PBNI", {1.0, 0.45}}, {"PBI", {0.75, 0.45}},
+    {"PTNI", {1.0, 0.15}}, {"PTI", {1.0, 0.1}}, {"PBNI", {1.0, 0.45}}, {"PBI", {1.0, 0.35}},
     {"STNI", {1.0, 0.1}},  {"STI", {1.0, 0.1}}, {"SBNI", {1.0, 0.15}}, {"SBI", {1.0, 0.15}},
 };
 
@@ -55,32 +55,62 @@ TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
   }
 }
 
-// PBI/003 with the noise: the voting finds the small hole's circle and not
-// the faint large one's. Without partner seeds there is no candidate at all;
-// with them the large hole's seed is placed from the geometry and the refined
-// pair reaches the checks (which refuse it, the large rim being too short).
-TEST(DevSample, PartnerSeedFromTheMarkersGeometry) {
+// PBI/003 with the noise (its first draw), the configuration as committed
+// but for `change`.
+struct Pbi003 {
+  mechatag::DetectionResult result;
+  mechatag::dev::ImageScore score;
+};
+
+Pbi003 detect_pbi003(const std::function<void(mechatag::DetectorParams&)>& change) {
   auto sample = mechatag::dev::load(mechatag::dev::default_dir());
-  ASSERT_TRUE(sample) << sample.error().message;
+  EXPECT_TRUE(sample) << sample.error().message;
   auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
-  ASSERT_TRUE(doc);
+  EXPECT_TRUE(doc);
   auto config = *mechatag::parse_mechatag_config(*doc, "mechatag.json");
-  for (std::size_t i = 0; i < sample->images.size(); ++i) {
+  change(config.detector);
+  for (std::size_t i = 0; sample && i < sample->images.size(); ++i) {
     const auto& t = sample->images[i];
     if (t.image != "PBI/003.png") continue;
     const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
     const cv::Mat img = mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i));
-    config.detector.partner_seeds = false;
-    const auto without = mechatag::Detector(config).detect(img, sample->calibration);
-    config.detector.partner_seeds = true;
-    const auto with = mechatag::Detector(config).detect(img, sample->calibration);
-    EXPECT_FALSE(without.found);
-    EXPECT_EQ(without.failure, "no hole pair passed the evaluation");
-    EXPECT_NE(with.failure, "no hole pair passed the evaluation") << with.failure;
-    EXPECT_FALSE(mechatag::dev::score(with, t).wrong);
-    return;
+    auto r = mechatag::Detector(config).detect(img, sample->calibration);
+    return {r, mechatag::dev::score(r, t)};
   }
-  FAIL() << "PBI/003.png is not in the sample";
+  ADD_FAILURE() << "PBI/003.png is not in the sample";
+  return {};
+}
+
+// The voting finds the small hole's circle and not the faint large one's.
+// Without partner seeds there is no candidate at all; with them the large
+// hole's seed is placed from the geometry and the refined pair reaches the
+// checks (which refuse it, the large rim being too short for its rays).
+TEST(DevSample, PartnerSeedFromTheMarkersGeometry) {
+  const auto without = detect_pbi003([](auto& p) {
+    p.partner_seeds = false;
+    p.faint_partners = false;
+  });
+  const auto with = detect_pbi003([](auto& p) { p.faint_partners = false; });
+  EXPECT_FALSE(without.result.found);
+  EXPECT_EQ(without.result.failure, "no hole pair passed the evaluation");
+  EXPECT_FALSE(with.result.found);
+  EXPECT_NE(with.result.failure, "no hole pair passed the evaluation") << with.result.failure;
+}
+
+// The small hole's rim passes its own checks, so it is an anchor; the large
+// rim's rays find too little of it, but its whole circumference at once
+// (faint_partners) stands out of the noise, and the pair passes the checks
+// with both centres within 2 px.
+TEST(DevSample, AFaintPartnerByItsWholeRim) {
+  const auto faint = detect_pbi003([](auto&) {});
+  ASSERT_TRUE(faint.result.found) << faint.result.failure;
+  EXPECT_EQ(faint.result.seed, "faint partner");
+  ASSERT_EQ(faint.result.holes.size(), 2u);
+  EXPECT_FALSE(faint.result.holes[0].faint);
+  EXPECT_TRUE(faint.result.holes[1].faint);
+  EXPECT_GE(faint.result.holes[1].faint_significance, 10);
+  EXPECT_EQ(faint.score.recognised, 2);
+  EXPECT_FALSE(faint.score.wrong);
 }
 
 // The noise model as the README defines it: mean kept, variance 0.5 I + 3.

@@ -64,16 +64,17 @@ const std::map<std::string, CaseLimits> kRadiositySeed13 = {
 // 200 mm the lens's defocus blurs an edge by about 2 px), rendered by the
 // scene with the cone's fix, measured the same way: PTNI 100 / 100 %, 0.128 /
 // 0.123 px; PTI 100 / 100 %, 0.025 / 0.089; PBNI 100 / 100 %, 0.160 / 0.459;
-// PBI 100 / 75 %, 0.397 / 0.345; STNI 100 / 75 %, 0.052 / 0.178; STI 100 /
+// PBI 100 / 100 %, 0.397 / 0.393; STNI 100 / 100 %, 0.052 / 0.253; STI 100 /
 // 100 %, 0.048 / 0.189; SBNI 100 / 100 %, 0.050 / 0.200; SBI 100 / 100 %,
-// 0.042 / 0.166. (The former scene's renders of these poses, whose blind
-// holes showed a flat cap lit like the face, gave wrong answers on the
-// ring-lit blind holes from 181.8 mm on; these give none, over ten draws of
-// the noise nor at twice its variance: bench/mechatag/REPORT.md, far plates.)
+// 0.042 / 0.166; PBI and STNI with noise each have one image found through
+// a faint partner (75 % and 0.345 / 0.178 px without). (The former scene's renders of these poses,
+// whose blind holes showed a flat cap lit like the face, gave wrong answers on the ring-lit blind
+// holes from 181.8 mm on; these give none, over ten draws of the noise nor at twice its variance:
+// bench/mechatag/REPORT.md, far plates.)
 const std::map<std::string, CaseLimits> kFarSeed21 = {
     {"PTNI", {{0.875, 0.16}, {0.875, 0.16}}}, {"PTI", {{0.875, 0.05}, {0.875, 0.11}}},
-    {"PBNI", {{0.875, 0.20}, {0.875, 0.57}}}, {"PBI", {{0.875, 0.50}, {0.625, 0.43}}},
-    {"STNI", {{0.875, 0.07}, {0.625, 0.22}}}, {"STI", {{0.875, 0.06}, {0.875, 0.24}}},
+    {"PBNI", {{0.875, 0.20}, {0.875, 0.57}}}, {"PBI", {{0.875, 0.50}, {0.875, 0.50}}},
+    {"STNI", {{0.875, 0.07}, {0.875, 0.32}}}, {"STI", {{0.875, 0.06}, {0.875, 0.24}}},
     {"SBNI", {{0.875, 0.07}, {0.875, 0.25}}}, {"SBI", {{0.875, 0.06}, {0.875, 0.21}}},
 };
 

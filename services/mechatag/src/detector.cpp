@@ -11,6 +11,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "faint_rim.hpp"
+
 namespace raf::mechatag {
 
 namespace {
@@ -646,6 +648,38 @@ struct SeedPair {
   EllipseParams small, large;
 };
 
+// An anchor's partner by its whole rim at once (faint_partners): the
+// anchor's rim scaled to the partner's size (`seed`'s radius) is the shape,
+// searched round the seed's centre; the rim points are that ellipse's (the
+// pose takes the fit, not the sectors' noisy edges).
+std::optional<RefinedHole> faint_partner(const cv::Mat& gray, const EllipseParams& anchor,
+                                         const EllipseParams& seed) {
+  EllipseParams predicted = anchor;
+  const double scale = seed.a / std::sqrt(anchor.a * anchor.b);
+  predicted.a *= scale;
+  predicted.b *= scale;
+  predicted.center = seed.center;
+  const auto fit = detail::faint_rim_near(gray, predicted, {});
+  if (!fit) return std::nullopt;
+  RefinedHole out;
+  HoleDetection& h = out.detection;
+  h.ellipse = fit->ellipse;
+  h.center_px = h.ellipse_center_px = fit->ellipse.center;
+  h.rim_points =
+      fit->ellipse.points(std::clamp(static_cast<int>(fit->ellipse.perimeter()), 64, 720));
+  h.area_px = fit->ellipse.area();
+  h.eccentricity = fit->ellipse.eccentricity();
+  h.circularity = polygon_circularity(h.rim_points, h.center_px);
+  h.fit_rms_px = fit->rms_px;
+  h.coverage = fit->sector_share;
+  h.faint = true;
+  h.faint_significance = fit->significance;
+  h.faint_spread = fit->spread;
+  h.faint_centre_sigma_px = fit->centre_sigma_px;
+  out.edge_points = h.rim_points;
+  return out;
+}
+
 EllipseParams circle(cv::Point2d c, double r) {
   EllipseParams e;
   e.center = c;
@@ -1162,6 +1196,16 @@ struct Verdict {
       failure = buf;
     }
   }
+  // A measure that must reach `floor`: its margin is 1 - floor / value.
+  void check_at_least(double value, double floor, const std::string& what) {
+    const double margin = value > 0 ? 1 - floor / value : -1;
+    confidence = std::min(confidence, std::max(0.0, margin));
+    if (margin <= 0 && failure.empty()) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf, "%s %.3g (at least %.3g)", what.c_str(), value, floor);
+      failure = buf;
+    }
+  }
   void require(bool ok, const std::string& what) {
     if (!ok) {
       confidence = 0;
@@ -1216,6 +1260,15 @@ std::optional<std::pair<cv::Point2d, double>> fit_circle(const std::vector<cv::P
 void check_rims(Verdict& v, const DetectionResult& r, const DetectorParams& p) {
   for (int h = 0; h < 2; ++h) {
     const HoleDetection& d = r.holes[h];
+    if (d.faint) {
+      v.check_at_least(d.faint_significance, p.min_faint_significance,
+                       d.role + " hole (faint): its rim's edge against the noise, sigmas");
+      v.check_at_least(d.faint_spread, p.min_faint_spread,
+                       d.role + " hole (faint): share of the sectors its edge spreads over");
+      v.check(d.faint_centre_sigma_px, p.max_faint_centre_sigma_px,
+              d.role + " hole (faint): its centre's standard error from its sectors' edges", " px");
+      continue;
+    }
     v.check(1 - d.coverage, 1 - p.min_rim_coverage,
             d.role + " hole: share of its circumference without rim points");
     v.check(d.fit_rms_px, p.max_rim_rms_px, d.role + " hole: rim fit rms", " px");
@@ -1583,6 +1636,11 @@ DetectionResult Detector::detect(const cv::Mat& image,
         // A partner refined onto the anchor itself is no pair.
         if (refined && cv::norm(refined->detection.ellipse.center - e.center) < e.b) continue;
         if (consider(ordered(anchor, std::move(refined)), ms_since(t_rays), "anchor partner"))
+          return true;
+        if (!p.faint_partners || anchor.detection.coverage < p.min_faint_anchor_coverage) continue;
+        const auto t_faint = Clock::now();
+        if (consider(ordered(anchor, faint_partner(gray, e, partner)), ms_since(t_faint),
+                     "faint partner"))
           return true;
       }
     }

@@ -15,6 +15,26 @@ double EllipseParams::perimeter() const {
   return CV_PI * (a + b) * (1 + 3 * h / (10 + std::sqrt(4 - 3 * h)));
 }
 
+cv::Point2d EllipseParams::at(double t) const {
+  const double th = angle_deg * CV_PI / 180;
+  const double x = a * std::cos(t), y = b * std::sin(t);
+  return {center.x + x * std::cos(th) - y * std::sin(th),
+          center.y + x * std::sin(th) + y * std::cos(th)};
+}
+
+cv::Point2d EllipseParams::normal_at(double t) const {
+  const double th = angle_deg * CV_PI / 180;
+  const double x = std::cos(t) / a, y = std::sin(t) / b;
+  const cv::Point2d n(x * std::cos(th) - y * std::sin(th), x * std::sin(th) + y * std::cos(th));
+  return n / cv::norm(n);
+}
+
+std::vector<cv::Point2d> EllipseParams::points(int n) const {
+  std::vector<cv::Point2d> out;
+  for (int i = 0; i < n; ++i) out.push_back(at(2 * CV_PI * i / n));
+  return out;
+}
+
 std::optional<EllipseParams> ellipse_from_conic(const ConicMat& m) {
   const double A = m(0, 0), B = 2 * m(0, 1), C = m(1, 1), D = 2 * m(0, 2), E = 2 * m(1, 2),
                F = m(2, 2);

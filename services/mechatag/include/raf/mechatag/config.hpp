@@ -94,6 +94,27 @@ struct DetectorParams {
   // checks in those pairs (the votes paired them with a texture's or the
   // plate edge's circle) are searched for partners the same way.
   bool anchor_partners = true;
+  // An anchor's partner whose rim no ray can find (a few grey levels of edge
+  // under a noise sigma of ten) by the edge along its whole circumference at
+  // once, with the shape the anchor predicts (faint_rim.hpp). It must stand
+  // min_faint_significance standard deviations above the noise (the best of
+  // the search on a plain face: 1.4-4.7; faint rims of the development
+  // sample's PMMA: 12-26) and be spread over at least min_faint_spread of the
+  // sectors (a plate's border crossing the circle: 0.08; noise: 0.3-0.6).
+  // The anchor's rim gives the partner's shape, size and place, so it must be
+  // seen round min_faint_anchor_coverage of its circumference.
+  bool faint_partners = true;
+  double min_faint_anchor_coverage = 0.75;
+  double min_faint_significance = 10;
+  double min_faint_spread = 0.25;
+  // The fit's centre is checked against its own standard error: each sector
+  // whose own edge is significant gives that edge's offset, a common offset
+  // and the centre's shift along the sectors' normals explain them, and the
+  // scatter left and the sectors' directions give the shift's covariance
+  // (large where the edge shows on one side only). At most this (larger
+  // axis), so that 2 px is beyond 2.5 of them; fewer than four such sectors
+  // give no figure, and are refused.
+  double max_faint_centre_sigma_px = 0.75;
   double min_distance_mm = 100;  // working range: seeds' radii and the pose's check
   double max_distance_mm = 300;
   double max_tilt_deg = 30;

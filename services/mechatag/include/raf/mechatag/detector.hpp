@@ -44,6 +44,12 @@ struct HoleDetection {
   double fit_rms_px = 0;
   double coverage = 0;                  // share of 5-degree sectors with rim points
   std::vector<cv::Point2d> rim_points;  // inliers, image pixels
+  // A faint partner's rim, from its whole circumference at once: the edge's
+  // significance and spread (config: faint_partners); coverage is then the
+  // share of its sectors with an edge of their own, rim_points the ellipse's.
+  bool faint = false;
+  double faint_significance = 0, faint_spread = 0;
+  double faint_centre_sigma_px = 0;  // from its sectors' own edges
 };
 
 struct DetectionResult {

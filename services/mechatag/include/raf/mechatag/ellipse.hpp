@@ -18,8 +18,11 @@ struct EllipseParams {
   double a = 0, b = 0;   // semi-axes, a >= b
   double angle_deg = 0;  // of the a axis from +x
   double area() const { return CV_PI * a * b; }
-  double eccentricity() const;  // c / a
-  double perimeter() const;     // Ramanujan's approximation
+  double eccentricity() const;            // c / a
+  double perimeter() const;               // Ramanujan's approximation
+  cv::Point2d at(double t) const;         // the point at parameter t (radians from the a axis)
+  cv::Point2d normal_at(double t) const;  // the outward unit normal there
+  std::vector<cv::Point2d> points(int n) const;  // n points, t evenly spaced
 };
 
 std::optional<EllipseParams> ellipse_from_conic(const ConicMat& c);

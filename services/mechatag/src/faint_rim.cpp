@@ -1,0 +1,248 @@
+#include "faint_rim.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+namespace raf::mechatag::detail {
+
+namespace {
+
+// The gradient's smoothing, px: about the blur of a rendered or lensed rim,
+// so that the derivative is the edge's matched filter.
+constexpr double kGradientSigma = 1.5;
+
+double bilinear(const cv::Mat& f, double x, double y) {
+  x = std::clamp(x, 0.0, f.cols - 1.001);
+  y = std::clamp(y, 0.0, f.rows - 1.001);
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  const double fx = x - x0, fy = y - y0;
+  const float* r0 = f.ptr<float>(y0);
+  const float* r1 = f.ptr<float>(y0 + 1);
+  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
+         fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
+}
+
+// The predicted rim as rays: each one's point relative to the centre and
+// its outward normal, and its sector.
+struct RimRays {
+  std::vector<cv::Point2d> at, normal;
+  std::vector<int> sector;
+  std::vector<double> sector_arc_px;
+};
+
+RimRays rim_rays(const EllipseParams& e, int sectors) {
+  RimRays r;
+  const int n = std::clamp(static_cast<int>(e.perimeter()), 64, 2048);
+  EllipseParams at_origin = e;
+  at_origin.center = {0, 0};
+  r.sector_arc_px.assign(sectors, 0.0);
+  for (int i = 0; i < n; ++i) {
+    const double t = 2 * CV_PI * i / n;
+    r.at.push_back(at_origin.at(t));
+    r.normal.push_back(at_origin.normal_at(t));
+    r.sector.push_back(i * sectors / n);
+  }
+  for (int i = 0; i < n; ++i) r.sector_arc_px[r.sector[i]] += cv::norm(r.at[(i + 1) % n] - r.at[i]);
+  return r;
+}
+
+// The image's gradient round the hole, smoothed, and its noise (the spread
+// of one component: edges are a small share of the pixels).
+struct Gradient {
+  cv::Mat gx, gy;
+  cv::Point2d origin;
+  double noise = 1;
+};
+
+Gradient gradient_round(const cv::Mat& gray, const cv::Rect& box) {
+  Gradient g;
+  cv::Mat roi, smooth;
+  gray(box).convertTo(roi, CV_32F);
+  cv::GaussianBlur(roi, smooth, cv::Size(0, 0), kGradientSigma);
+  cv::Sobel(smooth, g.gx, CV_32F, 1, 0, 3, 1.0 / 8);
+  cv::Sobel(smooth, g.gy, CV_32F, 0, 1, 3, 1.0 / 8);
+  g.origin = cv::Point2d(box.x, box.y);
+  cv::Mat magnitude = cv::abs(g.gx);
+  std::vector<float> v(magnitude.begin<float>(), magnitude.end<float>());
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  // At least the quantisation's half a grey level (a clean render has none).
+  const double floor = 0.5 / std::sqrt(8 * CV_PI * std::pow(kGradientSigma, 4));
+  g.noise = std::max(floor, 1.4826 * v[v.size() / 2]);
+  return g;
+}
+
+// The edge across the rim at `offset` px outside it, per sector (mean over
+// its rays), for the rim at centre `c` and scale `s`.
+std::vector<double> sector_edges(const Gradient& g, const RimRays& rays, cv::Point2d c, double s,
+                                 double offset, int sectors, std::size_t every = 1) {
+  std::vector<double> sum(sectors, 0.0);
+  std::vector<int> count(sectors, 0);
+  for (std::size_t i = 0; i < rays.at.size(); i += every) {
+    const cv::Point2d q = c + s * rays.at[i] + offset * rays.normal[i] - g.origin;
+    sum[rays.sector[i]] +=
+        bilinear(g.gx, q.x, q.y) * rays.normal[i].x + bilinear(g.gy, q.x, q.y) * rays.normal[i].y;
+    ++count[rays.sector[i]];
+  }
+  for (int k = 0; k < sectors; ++k) sum[k] = count[k] ? sum[k] / count[k] : 0;
+  return sum;
+}
+
+double strength(const std::vector<double>& edges) {
+  double s = 0;
+  for (const double e : edges) s += e * e;
+  return s;
+}
+
+}  // namespace
+
+std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams& predicted,
+                                       const FaintRimParams& params) {
+  const int sectors = params.sectors;
+  const double reach =
+      std::max(predicted.a, predicted.b) * (1 + params.max_scale_change) + params.search_px + 8;
+  const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(predicted.center.x - reach),
+                                          static_cast<int>(predicted.center.y - reach)),
+                                cv::Point(static_cast<int>(predicted.center.x + reach) + 1,
+                                          static_cast<int>(predicted.center.y + reach) + 1)) &
+                       cv::Rect(0, 0, gray.cols, gray.rows);
+  if (box.width < 2 * reach || box.height < 2 * reach) return std::nullopt;  // at the border
+  const Gradient g = gradient_round(gray, box);
+  const RimRays rays = rim_rays(predicted, sectors);
+
+  // Over a grid of centres at the predicted size (every other ray: the
+  // gradient is smooth over more than that), then finer round the best with
+  // the size free by max_scale_change (depth across a tilted plate).
+  cv::Point2d best_c = predicted.center;
+  double best_s = 1, best = -1;
+  auto consider = [&](cv::Point2d c, double s, std::size_t every) {
+    const double v = strength(sector_edges(g, rays, c, s, 0, sectors, every));
+    if (v > best) best = v, best_c = c, best_s = s;
+  };
+  for (double dy = -params.search_px; dy <= params.search_px; dy += 1)
+    for (double dx = -params.search_px; dx <= params.search_px; dx += 1)
+      consider(predicted.center + cv::Point2d(dx, dy), 1, 2);
+  // The size and the centre together (at a wrong size the best centre leans
+  // to the rim's stronger side), climbing on a half-pixel grid and 2 % of
+  // size until the best stays inside its window; then every ray, a quarter
+  // pixel and 1 % round that.
+  for (int climb = 0; climb < 6; ++climb) {
+    const cv::Point2d from = best_c;
+    for (double ds = -params.max_scale_change; ds <= params.max_scale_change + 1e-9; ds += 0.02)
+      for (double dy = -1; dy <= 1; dy += 0.5)
+        for (double dx = -1; dx <= 1; dx += 0.5) consider(from + cv::Point2d(dx, dy), 1 + ds, 2);
+    const cv::Point2d moved = best_c - from;
+    if (std::max(std::abs(moved.x), std::abs(moved.y)) < 0.99) break;
+  }
+  const cv::Point2d half_pixel = best_c;
+  const double half_s = best_s;
+  best = -1;
+  for (double ds = -0.01; ds <= 0.01 + 1e-9; ds += 0.01)
+    for (double dy = -0.25; dy <= 0.25; dy += 0.25)
+      for (double dx = -0.25; dx <= 0.25; dx += 0.25)
+        consider(half_pixel + cv::Point2d(dx, dy), half_s + ds, 1);
+  // A parabola through the best and its neighbours a quarter pixel either
+  // way, on each axis.
+  auto along = [&](cv::Point2d step) {
+    const double a = strength(sector_edges(g, rays, best_c - step, best_s, 0, sectors));
+    const double c = strength(sector_edges(g, rays, best_c + step, best_s, 0, sectors));
+    const double denom = a - 2 * best + c;
+    return denom < 0 ? std::clamp((a - c) / (2 * denom), -0.5, 0.5) : 0.0;
+  };
+  best_c += 0.25 * cv::Point2d(along({0.25, 0}), along({0, 0.25}));
+  // An optimum the search does not bracket is no measurement: the predicted
+  // shape is not the rim's (an anchor's rim seen in part), or no rim is near.
+  const cv::Point2d moved = best_c - predicted.center;
+  if (std::abs(best_s - 1) > params.max_scale_change - 0.005 ||
+      std::max(std::abs(moved.x), std::abs(moved.y)) > params.search_px)
+    return std::nullopt;
+
+  FaintRim out;
+  out.ellipse = predicted;
+  out.ellipse.center = best_c;
+  out.ellipse.a *= best_s;
+  out.ellipse.b *= best_s;
+  // Each sector's noise: the smoothed gradient's, over its arc's independent
+  // stretches (the smoothing's correlation length along the rim).
+  const double correlation_px = 2 * std::sqrt(CV_PI) * kGradientSigma;
+  const std::vector<double> edges = sector_edges(g, rays, best_c, best_s, 0, sectors);
+  double chi2 = 0;
+  std::vector<double> se(sectors);
+  for (int k = 0; k < sectors; ++k) {
+    se[k] = g.noise / std::sqrt(std::max(1.0, best_s * rays.sector_arc_px[k] / correlation_px));
+    chi2 += (edges[k] / se[k]) * (edges[k] / se[k]);
+  }
+  out.significance = (chi2 - sectors) / std::sqrt(2.0 * sectors);
+  // How many sectors the edge is spread over (the participation ratio of
+  // their shares of the chi-square): an arc of another edge crossing the
+  // circle (a plate's border) is strong on a few.
+  double sum_sq = 0;
+  for (int k = 0; k < sectors; ++k) sum_sq += std::pow(edges[k] / se[k], 4);
+  out.spread = sum_sq > 0 ? chi2 * chi2 / sum_sq / sectors : 0;
+  // Each significant sector's own edge: the peak of its mean profile across
+  // the rim, within 3 px.
+  constexpr double kStep = 0.25;
+  constexpr int kHalf = 12;
+  std::vector<std::vector<double>> profile(2 * kHalf + 1);
+  for (int j = -kHalf; j <= kHalf; ++j)
+    profile[j + kHalf] = sector_edges(g, rays, best_c, best_s, j * kStep, sectors);
+  std::vector<double> offsets;
+  std::vector<int> used;
+  for (int k = 0; k < sectors; ++k) {
+    if (std::abs(edges[k]) < 3 * se[k]) continue;
+    const double sign = edges[k] > 0 ? 1 : -1;
+    int peak = kHalf;
+    for (int j = 1; j < 2 * kHalf; ++j)
+      if (sign * profile[j][k] > sign * profile[peak][k]) peak = j;
+    if (peak == 0 || peak == 2 * kHalf) continue;
+    const double a = sign * profile[peak - 1][k], b = sign * profile[peak][k],
+                 c = sign * profile[peak + 1][k];
+    const double denom = a - 2 * b + c;
+    const double sub = denom < 0 ? std::clamp((a - c) / (2 * denom), -0.5, 0.5) : 0.0;
+    offsets.push_back((peak - kHalf + sub) * kStep);
+    used.push_back(k);
+  }
+  out.sector_share = static_cast<double>(used.size()) / sectors;
+  if (used.empty()) return out;
+  double mean = 0;
+  for (const double o : offsets) mean += o;
+  mean /= static_cast<double>(offsets.size());
+  double ss = 0;
+  for (const double o : offsets) ss += (o - mean) * (o - mean);
+  out.rms_px = std::sqrt(ss / static_cast<double>(offsets.size()));
+  // The centre's standard error from those edges: each sector's offset is
+  // a common offset plus the centre's shift along its normal; the scatter
+  // about that fit and the sectors' directions give the shift's covariance
+  // (large where the edge is seen on one side only).
+  const int n = static_cast<int>(rays.at.size());
+  if (used.size() >= 4) {
+    cv::Mat A(static_cast<int>(used.size()), 3, CV_64F),
+        y(static_cast<int>(used.size()), 1, CV_64F);
+    for (std::size_t m = 0; m < used.size(); ++m) {
+      const int i = std::min(n - 1, static_cast<int>((used[m] + 0.5) * n / sectors));
+      A.at<double>(static_cast<int>(m), 0) = 1;
+      A.at<double>(static_cast<int>(m), 1) = -rays.normal[i].x;
+      A.at<double>(static_cast<int>(m), 2) = -rays.normal[i].y;
+      y.at<double>(static_cast<int>(m), 0) = offsets[m];
+    }
+    cv::Mat x, AtA = A.t() * A;
+    if (cv::solve(A, y, x, cv::DECOMP_SVD) && cv::determinant(AtA) > 1e-9) {
+      const cv::Mat r = A * x - y;
+      const double dof = std::max(1.0, static_cast<double>(used.size()) - 3);
+      const double s2 = r.dot(r) / dof;
+      const cv::Mat cov = s2 * AtA.inv(cv::DECOMP_SVD);
+      cv::Mat eig;
+      cv::eigen(cov(cv::Rect(1, 1, 2, 2)), eig);
+      out.centre_sigma_px = std::sqrt(std::max(0.0, eig.at<double>(0)));
+    }
+  }
+  // The sector's middle ray carries its edge point.
+  for (std::size_t m = 0; m < used.size(); ++m) {
+    const int i = std::min(n - 1, static_cast<int>((used[m] + 0.5) * n / sectors));
+    out.rim.push_back(best_c + best_s * rays.at[i] + offsets[m] * rays.normal[i]);
+  }
+  return out;
+}
+
+}  // namespace raf::mechatag::detail
