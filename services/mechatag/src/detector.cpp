@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "faint_rim.hpp"
+#include "sampling.hpp"
 
 namespace raf::mechatag {
 
@@ -687,17 +688,7 @@ EllipseParams circle(cv::Point2d c, double r) {
   return e;
 }
 
-// The grey level at a sub-pixel point (bilinear; the border replicated).
-double sample_at(const cv::Mat& f32, double x, double y) {
-  x = std::clamp(x, 0.0, f32.cols - 1.001);
-  y = std::clamp(y, 0.0, f32.rows - 1.001);
-  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
-  const double fx = x - x0, fy = y - y0;
-  const float* r0 = f32.ptr<float>(y0);
-  const float* r1 = f32.ptr<float>(y0 + 1);
-  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
-         fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
-}
+using detail::sample_at;
 
 constexpr int kRingPoints = 64;
 

@@ -5,6 +5,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "sampling.hpp"
+
 namespace raf::mechatag::detail {
 
 namespace {
@@ -12,17 +14,6 @@ namespace {
 // The gradient's smoothing, px: about the blur of a rendered or lensed rim,
 // so that the derivative is the edge's matched filter.
 constexpr double kGradientSigma = 1.5;
-
-double bilinear(const cv::Mat& f, double x, double y) {
-  x = std::clamp(x, 0.0, f.cols - 1.001);
-  y = std::clamp(y, 0.0, f.rows - 1.001);
-  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
-  const double fx = x - x0, fy = y - y0;
-  const float* r0 = f.ptr<float>(y0);
-  const float* r1 = f.ptr<float>(y0 + 1);
-  return (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) +
-         fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
-}
 
 // The predicted rim as rays: each one's point relative to the centre and
 // its outward normal, and its sector.
@@ -82,7 +73,7 @@ std::vector<double> sector_edges(const Gradient& g, const RimRays& rays, cv::Poi
   for (std::size_t i = 0; i < rays.at.size(); i += every) {
     const cv::Point2d q = c + s * rays.at[i] + offset * rays.normal[i] - g.origin;
     sum[rays.sector[i]] +=
-        bilinear(g.gx, q.x, q.y) * rays.normal[i].x + bilinear(g.gy, q.x, q.y) * rays.normal[i].y;
+        sample_at(g.gx, q.x, q.y) * rays.normal[i].x + sample_at(g.gy, q.x, q.y) * rays.normal[i].y;
     ++count[rays.sector[i]];
   }
   for (int k = 0; k < sectors; ++k) sum[k] = count[k] ? sum[k] / count[k] : 0;
