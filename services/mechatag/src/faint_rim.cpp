@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <opencv2/imgproc.hpp>
 
@@ -86,6 +87,150 @@ double strength(const std::vector<double>& edges) {
   return s;
 }
 
+// The predicted rim's centre and scale where the edge along it is strongest.
+struct Placement {
+  cv::Point2d centre;
+  double scale = 1;
+};
+
+// Over a grid of centres at the predicted size (every other ray: the
+// gradient is smooth over more than that); then the size and the centre
+// together (at a wrong size the best centre leans to the rim's stronger
+// side), climbing on a half-pixel grid and 2 % of size until the best stays
+// inside its window; then every ray, a quarter pixel and 1 % round that, and
+// a parabola on each axis. Nothing when the optimum is at the search's
+// limits: the predicted shape is not the rim's (an anchor's rim seen in
+// part), or no rim is near.
+std::optional<Placement> strongest_placement(const Gradient& g, const RimRays& rays,
+                                             const EllipseParams& predicted,
+                                             const FaintRimParams& params) {
+  const int sectors = params.sectors;
+  Placement best_at{predicted.center, 1};
+  double best = -1;
+  auto consider = [&](cv::Point2d c, double s, std::size_t every) {
+    const double v = strength(sector_edges(g, rays, c, s, 0, sectors, every));
+    if (v > best) best = v, best_at = {c, s};
+  };
+  for (double dy = -params.search_px; dy <= params.search_px; dy += 1)
+    for (double dx = -params.search_px; dx <= params.search_px; dx += 1)
+      consider(predicted.center + cv::Point2d(dx, dy), 1, 2);
+  for (int climb = 0; climb < 6; ++climb) {
+    const cv::Point2d from = best_at.centre;
+    for (double ds = -params.max_scale_change; ds <= params.max_scale_change + 1e-9; ds += 0.02)
+      for (double dy = -1; dy <= 1; dy += 0.5)
+        for (double dx = -1; dx <= 1; dx += 0.5) consider(from + cv::Point2d(dx, dy), 1 + ds, 2);
+    const cv::Point2d moved = best_at.centre - from;
+    if (std::max(std::abs(moved.x), std::abs(moved.y)) < 0.99) break;
+  }
+  const Placement half_pixel = best_at;
+  best = -1;
+  for (double ds = -0.01; ds <= 0.01 + 1e-9; ds += 0.01)
+    for (double dy = -0.25; dy <= 0.25; dy += 0.25)
+      for (double dx = -0.25; dx <= 0.25; dx += 0.25)
+        consider(half_pixel.centre + cv::Point2d(dx, dy), half_pixel.scale + ds, 1);
+  auto along = [&](cv::Point2d step) {
+    const double a =
+        strength(sector_edges(g, rays, best_at.centre - step, best_at.scale, 0, sectors));
+    const double c =
+        strength(sector_edges(g, rays, best_at.centre + step, best_at.scale, 0, sectors));
+    const double denom = a - 2 * best + c;
+    return denom < 0 ? std::clamp((a - c) / (2 * denom), -0.5, 0.5) : 0.0;
+  };
+  best_at.centre += 0.25 * cv::Point2d(along({0.25, 0}), along({0, 0.25}));
+  const cv::Point2d moved = best_at.centre - predicted.center;
+  if (std::abs(best_at.scale - 1) > params.max_scale_change - 0.005 ||
+      std::max(std::abs(moved.x), std::abs(moved.y)) > params.search_px)
+    return std::nullopt;
+  return best_at;
+}
+
+// The edge's significance and spread at the placement (into `out`); each
+// sector's mean edge and its noise: the smoothed gradient's, over the arc's
+// independent stretches (the smoothing's correlation length along the rim).
+void edge_statistics(const Gradient& g, const RimRays& rays, const Placement& at, int sectors,
+                     FaintRim& out, std::vector<double>& edges, std::vector<double>& se) {
+  const double correlation_px = 2 * std::sqrt(CV_PI) * kGradientSigma;
+  edges = sector_edges(g, rays, at.centre, at.scale, 0, sectors);
+  se.assign(sectors, 0.0);
+  double chi2 = 0;
+  for (int k = 0; k < sectors; ++k) {
+    se[k] = g.noise / std::sqrt(std::max(1.0, at.scale * rays.sector_arc_px[k] / correlation_px));
+    chi2 += (edges[k] / se[k]) * (edges[k] / se[k]);
+  }
+  out.significance = (chi2 - sectors) / std::sqrt(2.0 * sectors);
+  // How many sectors the edge is spread over (the participation ratio of
+  // their shares of the chi-square): an arc of another edge crossing the
+  // circle (a plate's border) is strong on a few.
+  double sum_sq = 0;
+  for (int k = 0; k < sectors; ++k) sum_sq += std::pow(edges[k] / se[k], 4);
+  out.spread = sum_sq > 0 ? chi2 * chi2 / sum_sq / sectors : 0;
+}
+
+struct SectorEdge {
+  int sector = 0;
+  double offset_px = 0;  // of its own edge, outward from the placed rim
+};
+
+// Each significant sector's own edge (3 noise sigmas): the peak of its mean
+// profile across the rim, within 3 px.
+std::vector<SectorEdge> own_edges(const Gradient& g, const RimRays& rays, const Placement& at,
+                                  const std::vector<double>& edges, const std::vector<double>& se) {
+  constexpr double kStep = 0.25;
+  constexpr int kHalf = 12;
+  const int sectors = static_cast<int>(edges.size());
+  std::vector<std::vector<double>> profile(2 * kHalf + 1);
+  for (int j = -kHalf; j <= kHalf; ++j)
+    profile[j + kHalf] = sector_edges(g, rays, at.centre, at.scale, j * kStep, sectors);
+  std::vector<SectorEdge> out;
+  for (int k = 0; k < sectors; ++k) {
+    if (std::abs(edges[k]) < 3 * se[k]) continue;
+    const double sign = edges[k] > 0 ? 1 : -1;
+    int peak = kHalf;
+    for (int j = 1; j < 2 * kHalf; ++j)
+      if (sign * profile[j][k] > sign * profile[peak][k]) peak = j;
+    if (peak == 0 || peak == 2 * kHalf) continue;
+    const double a = sign * profile[peak - 1][k], b = sign * profile[peak][k],
+                 c = sign * profile[peak + 1][k];
+    const double denom = a - 2 * b + c;
+    const double sub = denom < 0 ? std::clamp((a - c) / (2 * denom), -0.5, 0.5) : 0.0;
+    out.push_back({k, (peak - kHalf + sub) * kStep});
+  }
+  return out;
+}
+
+// The middle ray of a sector.
+int middle_ray(const RimRays& rays, int sector, int sectors) {
+  const int n = static_cast<int>(rays.at.size());
+  return std::min(n - 1, static_cast<int>((sector + 0.5) * n / sectors));
+}
+
+// The centre's standard error from the sectors' own edges: each offset is a
+// common offset plus the centre's shift along its sector's normal; the
+// scatter about that fit and the sectors' directions give the shift's
+// covariance (large where the edge is seen on one side only). Its larger
+// axis; infinite with fewer than four edges.
+double centre_sigma(const RimRays& rays, const std::vector<SectorEdge>& own, int sectors) {
+  if (own.size() < 4) return std::numeric_limits<double>::infinity();
+  const int m = static_cast<int>(own.size());
+  cv::Mat A(m, 3, CV_64F), y(m, 1, CV_64F);
+  for (int r = 0; r < m; ++r) {
+    const cv::Point2d& normal = rays.normal[middle_ray(rays, own[r].sector, sectors)];
+    A.at<double>(r, 0) = 1;
+    A.at<double>(r, 1) = -normal.x;
+    A.at<double>(r, 2) = -normal.y;
+    y.at<double>(r, 0) = own[r].offset_px;
+  }
+  cv::Mat x, AtA = A.t() * A;
+  if (!cv::solve(A, y, x, cv::DECOMP_SVD) || cv::determinant(AtA) <= 1e-9)
+    return std::numeric_limits<double>::infinity();
+  const cv::Mat residual = A * x - y;
+  const double s2 = residual.dot(residual) / std::max(1.0, m - 3.0);
+  const cv::Mat cov = s2 * AtA.inv(cv::DECOMP_SVD);
+  cv::Mat eig;
+  cv::eigen(cov(cv::Rect(1, 1, 2, 2)), eig);
+  return std::sqrt(std::max(0.0, eig.at<double>(0)));
+}
+
 }  // namespace
 
 std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams& predicted,
@@ -101,137 +246,30 @@ std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams&
   if (box.width < 2 * reach || box.height < 2 * reach) return std::nullopt;  // at the border
   const Gradient g = gradient_round(gray, box);
   const RimRays rays = rim_rays(predicted, sectors);
-
-  // Over a grid of centres at the predicted size (every other ray: the
-  // gradient is smooth over more than that), then finer round the best with
-  // the size free by max_scale_change (depth across a tilted plate).
-  cv::Point2d best_c = predicted.center;
-  double best_s = 1, best = -1;
-  auto consider = [&](cv::Point2d c, double s, std::size_t every) {
-    const double v = strength(sector_edges(g, rays, c, s, 0, sectors, every));
-    if (v > best) best = v, best_c = c, best_s = s;
-  };
-  for (double dy = -params.search_px; dy <= params.search_px; dy += 1)
-    for (double dx = -params.search_px; dx <= params.search_px; dx += 1)
-      consider(predicted.center + cv::Point2d(dx, dy), 1, 2);
-  // The size and the centre together (at a wrong size the best centre leans
-  // to the rim's stronger side), climbing on a half-pixel grid and 2 % of
-  // size until the best stays inside its window; then every ray, a quarter
-  // pixel and 1 % round that.
-  for (int climb = 0; climb < 6; ++climb) {
-    const cv::Point2d from = best_c;
-    for (double ds = -params.max_scale_change; ds <= params.max_scale_change + 1e-9; ds += 0.02)
-      for (double dy = -1; dy <= 1; dy += 0.5)
-        for (double dx = -1; dx <= 1; dx += 0.5) consider(from + cv::Point2d(dx, dy), 1 + ds, 2);
-    const cv::Point2d moved = best_c - from;
-    if (std::max(std::abs(moved.x), std::abs(moved.y)) < 0.99) break;
-  }
-  const cv::Point2d half_pixel = best_c;
-  const double half_s = best_s;
-  best = -1;
-  for (double ds = -0.01; ds <= 0.01 + 1e-9; ds += 0.01)
-    for (double dy = -0.25; dy <= 0.25; dy += 0.25)
-      for (double dx = -0.25; dx <= 0.25; dx += 0.25)
-        consider(half_pixel + cv::Point2d(dx, dy), half_s + ds, 1);
-  // A parabola through the best and its neighbours a quarter pixel either
-  // way, on each axis.
-  auto along = [&](cv::Point2d step) {
-    const double a = strength(sector_edges(g, rays, best_c - step, best_s, 0, sectors));
-    const double c = strength(sector_edges(g, rays, best_c + step, best_s, 0, sectors));
-    const double denom = a - 2 * best + c;
-    return denom < 0 ? std::clamp((a - c) / (2 * denom), -0.5, 0.5) : 0.0;
-  };
-  best_c += 0.25 * cv::Point2d(along({0.25, 0}), along({0, 0.25}));
-  // An optimum the search does not bracket is no measurement: the predicted
-  // shape is not the rim's (an anchor's rim seen in part), or no rim is near.
-  const cv::Point2d moved = best_c - predicted.center;
-  if (std::abs(best_s - 1) > params.max_scale_change - 0.005 ||
-      std::max(std::abs(moved.x), std::abs(moved.y)) > params.search_px)
-    return std::nullopt;
+  const auto at = strongest_placement(g, rays, predicted, params);
+  if (!at) return std::nullopt;
 
   FaintRim out;
   out.ellipse = predicted;
-  out.ellipse.center = best_c;
-  out.ellipse.a *= best_s;
-  out.ellipse.b *= best_s;
-  // Each sector's noise: the smoothed gradient's, over its arc's independent
-  // stretches (the smoothing's correlation length along the rim).
-  const double correlation_px = 2 * std::sqrt(CV_PI) * kGradientSigma;
-  const std::vector<double> edges = sector_edges(g, rays, best_c, best_s, 0, sectors);
-  double chi2 = 0;
-  std::vector<double> se(sectors);
-  for (int k = 0; k < sectors; ++k) {
-    se[k] = g.noise / std::sqrt(std::max(1.0, best_s * rays.sector_arc_px[k] / correlation_px));
-    chi2 += (edges[k] / se[k]) * (edges[k] / se[k]);
-  }
-  out.significance = (chi2 - sectors) / std::sqrt(2.0 * sectors);
-  // How many sectors the edge is spread over (the participation ratio of
-  // their shares of the chi-square): an arc of another edge crossing the
-  // circle (a plate's border) is strong on a few.
-  double sum_sq = 0;
-  for (int k = 0; k < sectors; ++k) sum_sq += std::pow(edges[k] / se[k], 4);
-  out.spread = sum_sq > 0 ? chi2 * chi2 / sum_sq / sectors : 0;
-  // Each significant sector's own edge: the peak of its mean profile across
-  // the rim, within 3 px.
-  constexpr double kStep = 0.25;
-  constexpr int kHalf = 12;
-  std::vector<std::vector<double>> profile(2 * kHalf + 1);
-  for (int j = -kHalf; j <= kHalf; ++j)
-    profile[j + kHalf] = sector_edges(g, rays, best_c, best_s, j * kStep, sectors);
-  std::vector<double> offsets;
-  std::vector<int> used;
-  for (int k = 0; k < sectors; ++k) {
-    if (std::abs(edges[k]) < 3 * se[k]) continue;
-    const double sign = edges[k] > 0 ? 1 : -1;
-    int peak = kHalf;
-    for (int j = 1; j < 2 * kHalf; ++j)
-      if (sign * profile[j][k] > sign * profile[peak][k]) peak = j;
-    if (peak == 0 || peak == 2 * kHalf) continue;
-    const double a = sign * profile[peak - 1][k], b = sign * profile[peak][k],
-                 c = sign * profile[peak + 1][k];
-    const double denom = a - 2 * b + c;
-    const double sub = denom < 0 ? std::clamp((a - c) / (2 * denom), -0.5, 0.5) : 0.0;
-    offsets.push_back((peak - kHalf + sub) * kStep);
-    used.push_back(k);
-  }
-  out.sector_share = static_cast<double>(used.size()) / sectors;
-  if (used.empty()) return out;
+  out.ellipse.center = at->centre;
+  out.ellipse.a *= at->scale;
+  out.ellipse.b *= at->scale;
+  std::vector<double> edges, se;
+  edge_statistics(g, rays, *at, sectors, out, edges, se);
+  const std::vector<SectorEdge> own = own_edges(g, rays, *at, edges, se);
+  out.sector_share = static_cast<double>(own.size()) / sectors;
+  if (own.empty()) return out;
   double mean = 0;
-  for (const double o : offsets) mean += o;
-  mean /= static_cast<double>(offsets.size());
+  for (const SectorEdge& e : own) mean += e.offset_px;
+  mean /= static_cast<double>(own.size());
   double ss = 0;
-  for (const double o : offsets) ss += (o - mean) * (o - mean);
-  out.rms_px = std::sqrt(ss / static_cast<double>(offsets.size()));
-  // The centre's standard error from those edges: each sector's offset is
-  // a common offset plus the centre's shift along its normal; the scatter
-  // about that fit and the sectors' directions give the shift's covariance
-  // (large where the edge is seen on one side only).
-  const int n = static_cast<int>(rays.at.size());
-  if (used.size() >= 4) {
-    cv::Mat A(static_cast<int>(used.size()), 3, CV_64F),
-        y(static_cast<int>(used.size()), 1, CV_64F);
-    for (std::size_t m = 0; m < used.size(); ++m) {
-      const int i = std::min(n - 1, static_cast<int>((used[m] + 0.5) * n / sectors));
-      A.at<double>(static_cast<int>(m), 0) = 1;
-      A.at<double>(static_cast<int>(m), 1) = -rays.normal[i].x;
-      A.at<double>(static_cast<int>(m), 2) = -rays.normal[i].y;
-      y.at<double>(static_cast<int>(m), 0) = offsets[m];
-    }
-    cv::Mat x, AtA = A.t() * A;
-    if (cv::solve(A, y, x, cv::DECOMP_SVD) && cv::determinant(AtA) > 1e-9) {
-      const cv::Mat r = A * x - y;
-      const double dof = std::max(1.0, static_cast<double>(used.size()) - 3);
-      const double s2 = r.dot(r) / dof;
-      const cv::Mat cov = s2 * AtA.inv(cv::DECOMP_SVD);
-      cv::Mat eig;
-      cv::eigen(cov(cv::Rect(1, 1, 2, 2)), eig);
-      out.centre_sigma_px = std::sqrt(std::max(0.0, eig.at<double>(0)));
-    }
-  }
-  // The sector's middle ray carries its edge point.
-  for (std::size_t m = 0; m < used.size(); ++m) {
-    const int i = std::min(n - 1, static_cast<int>((used[m] + 0.5) * n / sectors));
-    out.rim.push_back(best_c + best_s * rays.at[i] + offsets[m] * rays.normal[i]);
+  for (const SectorEdge& e : own) ss += (e.offset_px - mean) * (e.offset_px - mean);
+  out.rms_px = std::sqrt(ss / static_cast<double>(own.size()));
+  out.centre_sigma_px = centre_sigma(rays, own, sectors);
+  // Each sector's middle ray carries its edge point.
+  for (const SectorEdge& e : own) {
+    const int i = middle_ray(rays, e.sector, sectors);
+    out.rim.push_back(at->centre + at->scale * rays.at[i] + e.offset_px * rays.normal[i]);
   }
   return out;
 }
