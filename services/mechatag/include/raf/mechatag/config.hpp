@@ -98,8 +98,8 @@ struct DetectorParams {
   // under a noise sigma of ten) by the edge along its whole circumference at
   // once, with the shape the anchor predicts (faint_rim.hpp). It must stand
   // min_faint_significance standard deviations above the noise (the best of
-  // the search on a plain face: 1.4-4.7; faint rims of the development
-  // sample's PMMA: 12-26) and be spread over at least min_faint_spread of the
+  // the search on a plain face: 1.4-4.7; the development sample's PBI/003
+  // large rim: 14-26) and be spread over at least min_faint_spread of the
   // sectors (a plate's border crossing the circle: 0.08; noise: 0.3-0.6).
   // The anchor's rim gives the partner's shape, size and place, so it must be
   // seen round min_faint_anchor_coverage of its circumference.
