@@ -266,11 +266,6 @@ std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams&
   for (const SectorEdge& e : own) ss += (e.offset_px - mean) * (e.offset_px - mean);
   out.rms_px = std::sqrt(ss / static_cast<double>(own.size()));
   out.centre_sigma_px = centre_sigma(rays, own, sectors);
-  // Each sector's middle ray carries its edge point.
-  for (const SectorEdge& e : own) {
-    const int i = middle_ray(rays, e.sector, sectors);
-    out.rim.push_back(at->centre + at->scale * rays.at[i] + e.offset_px * rays.normal[i]);
-  }
   return out;
 }
 

@@ -7,7 +7,6 @@
 
 #include <limits>
 #include <optional>
-#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -27,7 +26,6 @@ struct FaintRim {
   // The centre's standard error from those sectors' edges (larger axis), px;
   // infinite with fewer than four.
   double centre_sigma_px = std::numeric_limits<double>::infinity();
-  std::vector<cv::Point2d> rim;  // one point at each such sector's edge
 };
 
 struct FaintRimParams {
