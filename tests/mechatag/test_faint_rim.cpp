@@ -2,7 +2,8 @@
 // a disc six grey levels below a clipped face under the development
 // sample's noise (sigma 11 there), which no single ray can find, is found
 // from a prediction several pixels off; a plain face and a plate's border
-// crossing the circle are told from it by the significance and the spread.
+// crossing the circle are told from it by the significance and the spread,
+// and an edge outside the rim shows along the whole rim.
 #include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>
@@ -89,6 +90,29 @@ TEST(FaintRim, AStraightBorderHasNoSpread) {
   const auto fit = detail::faint_rim_near(image, predicted_at(kCentre, kRadius), {});
   if (fit) {
     EXPECT_LT(fit->spread, 0.25);
+  }
+}
+
+// The detector's outermost-edge check for a faint rim, along the whole rim:
+// a faint disc alone has nothing outside it; the same disc inside a ring
+// whose outer edge, 14 px further out (beyond the search's reach), is
+// stronger, shows that edge.
+TEST(FaintRim, AnEdgeOutsideTheRimShowsAlongTheWholeRim) {
+  for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+    const auto alone =
+        detail::faint_rim_near(faint_disc(255, 6, seed), predicted_at(kCentre, kRadius), {});
+    ASSERT_TRUE(alone) << seed;
+    EXPECT_LT(alone->outer_edge_ratio, 0.75) << seed;
+
+    cv::Mat ringed(600, 600, CV_8UC1, cv::Scalar(255));
+    cv::circle(ringed, kCentre, cvRound(kRadius + 14), cv::Scalar(237), cv::FILLED, cv::LINE_AA);
+    cv::circle(ringed, kCentre, cvRound(kRadius), cv::Scalar(231), cv::FILLED, cv::LINE_AA);
+    cv::GaussianBlur(ringed, ringed, cv::Size(0, 0), 1.2);
+    const auto inner = detail::faint_rim_near(dev::add_sensor_noise(ringed, seed),
+                                              predicted_at(kCentre, kRadius), {});
+    ASSERT_TRUE(inner) << seed;
+    EXPECT_NEAR(inner->ellipse.a, kRadius, 1.5) << seed;
+    EXPECT_GT(inner->outer_edge_ratio, 1.5) << seed;
   }
 }
 

@@ -677,6 +677,7 @@ std::optional<RefinedHole> faint_partner(const cv::Mat& gray, const EllipseParam
   h.faint_significance = fit->significance;
   h.faint_spread = fit->spread;
   h.faint_centre_sigma_px = fit->centre_sigma_px;
+  h.faint_outer_edge_ratio = fit->outer_edge_ratio;
   out.edge_points = h.rim_points;
   return out;
 }
@@ -1472,7 +1473,9 @@ DetectionResult evaluate(const DetectionResult& base, std::array<RefinedHole, 2>
   if (v.failure.empty())
     for (int h = 0; h < 2; ++h)
       if (rims[h])
-        v.check(outer_edge_ratio(gray, *rims[h], undistorted ? &*intrinsics : nullptr),
+        v.check(r.holes[h].faint
+                    ? r.holes[h].faint_outer_edge_ratio
+                    : outer_edge_ratio(gray, *rims[h], undistorted ? &*intrinsics : nullptr),
                 p.max_outer_edge_ratio,
                 r.holes[h].role + " hole: an edge outside the rim against the rim's, ratio");
   r.times.pose_ms += ms_since(t);

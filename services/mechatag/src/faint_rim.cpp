@@ -16,9 +16,25 @@ namespace {
 // so that the derivative is the edge's matched filter.
 constexpr double kGradientSigma = 1.5;
 
+// Where an edge outside the rim is looked for, px (as the detector's
+// outermost-edge check): from kOuterFrom to max(kOuterTo, a quarter of the
+// radius).
+constexpr double kOuterFrom = 3, kOuterTo = 11;
+
+double outer_reach_px(const EllipseParams& e) {
+  return std::max(kOuterTo, std::min(e.a, e.b) / 4);
+}
+
+// The pixels within `reach` of `c` on each axis.
+cv::Rect square_round(cv::Point2d c, double reach) {
+  return cv::Rect(cv::Point(static_cast<int>(c.x - reach), static_cast<int>(c.y - reach)),
+                  cv::Point(static_cast<int>(c.x + reach) + 1, static_cast<int>(c.y + reach) + 1));
+}
+
 // The predicted rim as rays: each one's point relative to the centre and
 // its outward normal, and its sector.
 struct RimRays {
+  EllipseParams shape;  // the predicted rim
   std::vector<cv::Point2d> at, normal;
   std::vector<int> sector;
   std::vector<double> sector_arc_px;
@@ -26,6 +42,7 @@ struct RimRays {
 
 RimRays rim_rays(const EllipseParams& e, int sectors) {
   RimRays r;
+  r.shape = e;
   const int n = std::clamp(static_cast<int>(e.perimeter()), 64, 2048);
   EllipseParams at_origin = e;
   at_origin.center = {0, 0};
@@ -41,14 +58,14 @@ RimRays rim_rays(const EllipseParams& e, int sectors) {
 }
 
 // The image's gradient round the hole, smoothed, and its noise (the spread
-// of one component: edges are a small share of the pixels).
+// of one component in `noise_box`: edges are a small share of the pixels).
 struct Gradient {
   cv::Mat gx, gy;
   cv::Point2d origin;
   double noise = 1;
 };
 
-Gradient gradient_round(const cv::Mat& gray, const cv::Rect& box) {
+Gradient gradient_round(const cv::Mat& gray, const cv::Rect& box, const cv::Rect& noise_box) {
   Gradient g;
   cv::Mat roi, smooth;
   gray(box).convertTo(roi, CV_32F);
@@ -56,7 +73,7 @@ Gradient gradient_round(const cv::Mat& gray, const cv::Rect& box) {
   cv::Sobel(smooth, g.gx, CV_32F, 1, 0, 3, 1.0 / 8);
   cv::Sobel(smooth, g.gy, CV_32F, 0, 1, 3, 1.0 / 8);
   g.origin = cv::Point2d(box.x, box.y);
-  cv::Mat magnitude = cv::abs(g.gx);
+  cv::Mat magnitude = cv::abs(g.gx((noise_box & box) - box.tl()));
   std::vector<float> v(magnitude.begin<float>(), magnitude.end<float>());
   std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
   // At least the quantisation's half a grey level (a clean render has none).
@@ -158,6 +175,17 @@ void edge_statistics(const Gradient& g, const RimRays& rays, const Placement& at
     chi2 += (edges[k] / se[k]) * (edges[k] / se[k]);
   }
   out.significance = (chi2 - sectors) / std::sqrt(2.0 * sectors);
+  // The same chi-square on rims concentric with it outside, every half pixel.
+  double outer_excess = 0;
+  const double reach = outer_reach_px(rays.shape) * at.scale;
+  for (double offset = kOuterFrom; offset <= reach + 1e-9; offset += 0.5) {
+    const std::vector<double> outside = sector_edges(g, rays, at.centre, at.scale, offset, sectors);
+    double outer_chi2 = 0;
+    for (int k = 0; k < sectors; ++k) outer_chi2 += (outside[k] / se[k]) * (outside[k] / se[k]);
+    outer_excess = std::max(outer_excess, outer_chi2 - sectors);
+  }
+  out.outer_edge_ratio = chi2 > sectors ? std::sqrt(outer_excess / (chi2 - sectors))
+                                        : std::numeric_limits<double>::infinity();
   // How many sectors the edge is spread over (the participation ratio of
   // their shares of the chi-square): an arc of another edge crossing the
   // circle (a plate's border) is strong on a few.
@@ -236,15 +264,14 @@ double centre_sigma(const RimRays& rays, const std::vector<SectorEdge>& own, int
 std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams& predicted,
                                        const FaintRimParams& params) {
   const int sectors = params.sectors;
-  const double reach =
+  // The search's reach (where the noise is measured) and the outer edge's
+  // (the gradient's support).
+  const double search_reach =
       std::max(predicted.a, predicted.b) * (1 + params.max_scale_change) + params.search_px + 8;
-  const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(predicted.center.x - reach),
-                                          static_cast<int>(predicted.center.y - reach)),
-                                cv::Point(static_cast<int>(predicted.center.x + reach) + 1,
-                                          static_cast<int>(predicted.center.y + reach) + 1)) &
-                       cv::Rect(0, 0, gray.cols, gray.rows);
+  const double reach = search_reach + outer_reach_px(predicted) * (1 + params.max_scale_change);
+  const cv::Rect box = square_round(predicted.center, reach) & cv::Rect(0, 0, gray.cols, gray.rows);
   if (box.width < 2 * reach || box.height < 2 * reach) return std::nullopt;  // at the border
-  const Gradient g = gradient_round(gray, box);
+  const Gradient g = gradient_round(gray, box, square_round(predicted.center, search_reach));
   const RimRays rays = rim_rays(predicted, sectors);
   const auto at = strongest_placement(g, rays, predicted, params);
   if (!at) return std::nullopt;

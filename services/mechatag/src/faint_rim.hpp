@@ -26,6 +26,12 @@ struct FaintRim {
   // The centre's standard error from those sectors' edges (larger axis), px;
   // infinite with fewer than four.
   double centre_sigma_px = std::numeric_limits<double>::infinity();
+  // The strongest edge from 3 px to max(11 px, a quarter of the radius)
+  // outside the rim against the rim's own, both along the whole rim (the
+  // square root of their chi-square excesses): the detector's outermost-edge
+  // check, which for a faint rim cannot be taken sector by sector (each
+  // sector's edge is at the noise).
+  double outer_edge_ratio = 0;
 };
 
 struct FaintRimParams {

@@ -176,7 +176,8 @@ struct DetectorParams {
   // over the sectors). A faint arc of the true rim, whose rays took an edge
   // inside the hole instead, shows there once its rays are averaged. Right
   // answers measured up to 0.96 with the noise model (1.17 at twice its
-  // variance), wrong ones 1.76-3.6.
+  // variance), wrong ones 1.76-3.6. A faint partner's rim, at the noise in
+  // every sector, is measured along its whole rim (faint_rim.hpp).
   double max_outer_edge_ratio = 1.5;
   double min_confidence = 0.1;  // the least margin of the checks a reply needs
 };

@@ -49,7 +49,8 @@ struct HoleDetection {
   // share of its sectors with an edge of their own, rim_points the ellipse's.
   bool faint = false;
   double faint_significance = 0, faint_spread = 0;
-  double faint_centre_sigma_px = 0;  // from its sectors' own edges
+  double faint_centre_sigma_px = 0;   // from its sectors' own edges
+  double faint_outer_edge_ratio = 0;  // an edge outside it along the whole rim, against its own
 };
 
 struct DetectionResult {
