@@ -16,10 +16,15 @@ outside), and of it
   crescent the spread (max - min) of the inside grey over twelve 30-degree
           sectors (a side light shades a blind hole's inside unevenly).
 Printed as medians over a case's images, one row per case and hole, each
-folder's figures side by side.
+folder's figures side by side. With --same-poses, the later folders hold
+the first's poses (render_plates.py --poses-from its truth.json), and what
+is printed is how far apart the looks are image by image: the rms
+difference of the twelve sectors' mean profiles across the true rim, grey
+levels, the mean over a case's images.
 
     services/sim/povray/appearance.py ../shared/data/mechatag-dev /tmp/pv
     services/sim/povray/appearance.py --cases PBI,SBI --max-distance 185 A B
+    services/sim/povray/appearance.py --same-poses --cases PBI,PBNI ../shared/data/mechatag-dev /tmp/dv
 
 Needs Debian's python3-numpy and python3-pil.
 """
@@ -78,6 +83,48 @@ def hole_figures(img, hole):
                 crescent=max(levels) - min(levels))
 
 
+def sector_profiles(img, hole):
+    """The mean profile across the true rim per 30-degree sector."""
+    prof, theta = rim_profiles(img, hole)
+    sector = (np.degrees(theta) // (360 / SECTORS)).astype(int)
+    return np.array([np.nanmean(prof[sector == k], axis=0) for k in range(SECTORS)])
+
+
+def same_pose_differences(reference, folder, cases):
+    """Per case and hole, over the images both folders have (the same poses:
+    render_plates.py --poses-from), the rms difference of the sectors' mean
+    profiles across the true rim, grey levels; the mean over the images."""
+    def load(d):
+        with open(os.path.join(d, "truth.json")) as f:
+            return {e["image"]: e for e in json.load(f)["images"]}
+    ref, mine = load(reference), load(folder)
+    rows = {}
+    for name, entry in mine.items():
+        if entry["case"] not in cases or name not in ref:
+            continue
+        a = np.asarray(Image.open(os.path.join(reference, name)).convert("L"), dtype=float)
+        b = np.asarray(Image.open(os.path.join(folder, name)).convert("L"), dtype=float)
+        for hole in ref[name]["holes"]:
+            d = sector_profiles(b, hole) - sector_profiles(a, hole)
+            rows.setdefault((entry["case"], hole["role"]), []).append(
+                float(np.sqrt(np.nanmean(d * d))))
+    return {k: float(np.mean(v)) for k, v in rows.items()}
+
+
+def print_same_pose(folders, cases):
+    names = [os.path.basename(os.path.normpath(f)) for f in folders]
+    diffs = [same_pose_differences(folders[0], f, cases) for f in folders[1:]]
+    print(f"| case | hole | profile rms against {names[0]}, grey: " + " / ".join(names[1:]) +
+          " |")
+    print("|---|---|---|")
+    for case in cases:
+        for role in ("small", "large"):
+            vals = [d.get((case, role)) for d in diffs]
+            if any(v is not None for v in vals):
+                print(f"| {case} | {role} | " +
+                      " / ".join("-" if v is None else "%.1f" % v for v in vals) + " |")
+
+
 def folder_figures(folder, cases, max_distance):
     with open(os.path.join(folder, "truth.json")) as f:
         images = json.load(f)["images"]
@@ -101,12 +148,22 @@ def main():
     ap.add_argument("--cases", default="PTNI,PTI,PBNI,PBI,STNI,STI,SBNI,SBI")
     ap.add_argument("--max-distance", type=float, default=1e9,
                     help="only images whose truth distance_mm is at most this")
+    ap.add_argument("--same-poses", action="store_true",
+                    help="the later folders hold the first's poses (render_plates.py "
+                         "--poses-from): print how far each image's rim profiles are from "
+                         "the first's instead")
     a = ap.parse_args()
     cases = a.cases.split(",")
-    figures = []
     for folder in a.folders:
         if not os.path.isfile(os.path.join(folder, "truth.json")):
             sys.exit(f"appearance.py: no truth.json in {folder}")
+    if a.same_poses:
+        if len(a.folders) < 2:
+            sys.exit("appearance.py: --same-poses wants a reference folder and others")
+        print_same_pose(a.folders, cases)
+        return
+    figures = []
+    for folder in a.folders:
         figures.append(folder_figures(folder, cases, a.max_distance))
     names = [os.path.basename(os.path.normpath(f)) for f in a.folders]
     keys = ["face", "inside", "line", "step", "edge", "crescent"]

@@ -49,6 +49,18 @@
 #ifndef (RoomX)          #declare RoomX = 175; #end       // its centre, plate frame
 #ifndef (RoomZ)          #declare RoomZ = 450; #end
 #ifndef (FillPower)      #declare FillPower = 0.15; #end
+// White PMMA is translucent: light that enters the lit face scatters
+// through the material and leaves anywhere near, the hole's wall and bottom
+// too, so the wall, which the lights only graze, is not dark. This share of
+// what the hole's surfaces send back comes from the face's light (emitted
+// at that share of the face's radiance), the rest from their own (their
+// diffuse scaled down by it): 0 opaque, the default (services/sim/povray/
+// README.md, "Translucency, tried and left off").
+#ifndef (PMMATranslucency) #declare PMMATranslucency = 0; #end
+// PMMA is a dielectric (n 1.49): its surface reflects by Fresnel's law,
+// little head-on and nearly all at grazing incidence, where the camera sees
+// a hole's wall (0: no reflection).
+#ifndef (PMMAFresnel)    #declare PMMAFresnel = 1; #end
 
 #declare W = image_width;
 #declare H = image_height;
@@ -114,11 +126,13 @@ camera {
   #end
 #end
 
+#declare PMMAPigment = 0.86;
 #declare PMMA = texture {
-  pigment { rgb 0.86 }
+  pigment { rgb PMMAPigment }
   normal { granite 0.04 scale 0.35 translate GrainSeed * <3.1, 1.7, 0> }
   finish { ambient 0 emission 0 diffuse PMMADiffuse specular 0.12 roughness 0.02
-           reflection 0 }
+           #if (PMMAFresnel > 0) reflection { 0, PMMAFresnel fresnel on } conserve_energy
+           #else reflection 0 #end }
 };
 // brushed: bumps stretched along x (plate frame), a metallic lobe and a
 // blurred reflection of the dark room
@@ -129,11 +143,30 @@ camera {
            reflection { SteelReflection metallic } }
 };
 
+// The face's irradiance by the lights, the scale of the translucent glow:
+// the illuminator's falloff at the plate's distance, or the room panel's
+// and the fill's incidence on the face (their directions in the plate
+// frame).
+#declare PlateDistance = vlength(<T0, T1, T2>);
+#declare FaceIrradiance = (RingLight ? RingPower * 2 / (1 + pow(PlateDistance / 150, 2))
+                                     : RoomPower * RoomZ / vlength(<RoomX, 120, RoomZ>) +
+                                       FillPower * 600 / vlength(<-200, -300, 600>));
+#declare HoleTex = texture {
+  pigment { rgb PMMAPigment }
+  normal { granite 0.04 scale 0.35 translate GrainSeed * <3.1, 1.7, 0> }
+  finish { ambient 0
+           emission PMMATranslucency * PMMADiffuse * PMMAPigment * FaceIrradiance
+           diffuse PMMADiffuse * (1 - PMMATranslucency) specular 0.12 roughness 0.02
+           #if (PMMAFresnel > 0) reflection { 0, PMMAFresnel fresnel on } conserve_energy
+           #else reflection 0 #end }
+};
 #declare Plate = difference {
   box { <-PlateW / 2, -PlateH / 2, -Thick>, <PlateW / 2, PlateH / 2, 0> }
-  HoleCutter(Small, 8)
-  HoleCutter(Large, 10)
+  // the hole's surfaces are the cutters' (their own texture, when glowing)
+  object { HoleCutter(Small, 8) #if (!Steel & PMMATranslucency > 0) texture { HoleTex } #end }
+  object { HoleCutter(Large, 10) #if (!Steel & PMMATranslucency > 0) texture { HoleTex } #end }
   texture { #if (Steel) SteelTex #else PMMA #end }
+  #if (!Steel & PMMAFresnel > 0) interior { ior 1.49 } #end
 };
 
 // dark matte table 40 mm under the plate's top face

@@ -99,6 +99,27 @@ def draw_poses(n, rng, sweeps=SWEEPS):
     return out
 
 
+def poses_from(truth_json, cases):
+    """Per case, the poses of a truth.json's images of that case, in its
+    order."""
+    try:
+        with open(truth_json) as f:
+            images = json.load(f)["images"]
+        out = {}
+        for case in cases:
+            out[case] = [dict(sweep=im["sweep"], distance_mm=im["distance_mm"], axis=im["axis"],
+                              angle_deg=im["angle_deg"],
+                              R=rodrigues(np.array(im["rvec"], dtype=float)),
+                              t=np.array(im["tvec_mm"], dtype=float))
+                         for im in images if im.get("case") == case]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        sys.exit(f"--poses-from {truth_json}: {e}")
+    missing = [c for c in cases if not out[c]]
+    if missing:
+        sys.exit(f"--poses-from {truth_json}: no image of {missing}")
+    return out
+
+
 def distort(x, y, c):
     r2 = x * x + y * y
     rad = 1 + c["k1"] * r2 + c["k2"] * r2 * r2
@@ -255,6 +276,10 @@ def main():
     ap.add_argument("--declare", action="append", default=[], metavar="NAME=VALUE",
                     help="a scene parameter (mechatag_plate.pov's #ifndef block), e.g. "
                          "SteelDiffuse=0.05; repeatable")
+    ap.add_argument("--poses-from", metavar="TRUTH_JSON",
+                    help="render the poses of a folder's truth.json (e.g. the development "
+                         "sample's, to set its look beside ours image by image) instead of "
+                         "drawing them; --poses and --sweeps are then ignored")
     ap.add_argument("--resume", action="store_true",
                     help="keep images already in --out (same --seed and --poses): render the rest")
     a = ap.parse_args()
@@ -274,14 +299,18 @@ def main():
         except ValueError:
             sys.exit(f"--declare wants NAME=NUMBER, got {d!r}")
     rng = np.random.default_rng(a.seed)
-    poses = draw_poses(a.poses, rng, sweeps)
+    if a.poses_from:
+        poses_of = poses_from(a.poses_from, cases)
+    else:
+        drawn = draw_poses(a.poses, rng, sweeps)
+        poses_of = {case: drawn for case in cases}
     os.makedirs(a.out, exist_ok=True)
     write_calibration(os.path.join(a.out, "camera.yaml"))
     images = []
     with tempfile.TemporaryDirectory() as tmp:
         for case in cases:
             os.makedirs(os.path.join(a.out, case), exist_ok=True)
-            for i, p in enumerate(poses):
+            for i, p in enumerate(poses_of[case]):
                 t0 = time.monotonic()
                 name = f"{case}/{i:03d}.png"
                 kept = a.resume and os.path.exists(os.path.join(a.out, name))
