@@ -1,7 +1,9 @@
 // The detector on our own POV-Ray renders (services/sim/povray, a second
 // renderer beside the plate simulator), 8 cases x 4 poses per committed set
-// in tests/mechatag/data: povray-seed11 (direct light only) and
-// povray-radiosity-seed13 (with diffuse interreflection, fainter rims), each
+// in tests/mechatag/data: povray-seed11 (direct light only),
+// povray-radiosity-seed13 (with diffuse interreflection, fainter rims),
+// povray-far-seed21 (the far plates) and povray-fresnel-seed41 (PMMA blind
+// holes whose surface reflects as a dielectric's, 8 poses each), each
 // clean and with the development sample's noise model, scored against the
 // render's truth. No wrong answer anywhere; per case the recognition and the
 // mean centre error are held to committed figures a margin off the current
@@ -78,12 +80,26 @@ const std::map<std::string, CaseLimits> kFarSeed21 = {
     {"SBNI", {{0.875, 0.07}, {0.875, 0.25}}}, {"SBI", {{0.875, 0.06}, {0.875, 0.21}}},
 };
 
+// povray-fresnel-seed41: ring-lit and room-lit PMMA blind holes only (8
+// poses each, 154.7-223.2 mm), rendered by the scene whose PMMA reflects by
+// Fresnel's law (services/sim/povray/README.md, "How it compares"): at the
+// development sample's own poses that scene answers PBI 0.254 px and PBNI
+// 0.343 px over ten draws, the sample 0.369 and 0.303 (the scene before, 0.080
+// and 0.116). Measured here (16 holes a case): PBI 100 / 87.5 %, 0.240 / 0.267
+// px; PBNI 100 / 100 %, 0.220 / 0.485 px; PBI/004 with noise refused (rims
+// against the pose's circles 0.76 px), and its committed draw's PBI/000 found
+// through a faint partner. Floors one hole (of 16) below.
+const std::map<std::string, CaseLimits> kFresnelSeed41 = {
+    {"PBNI", {{0.9375, 0.30}, {0.9375, 0.65}}},
+    {"PBI", {{0.9375, 0.35}, {0.8125, 0.40}}},
+};
+
 void expect_committed_figures(const std::string& folder,
                               const std::map<std::string, CaseLimits>& limits,
-                              mechatag::test::PoseCeiling pose = {}) {
+                              mechatag::test::PoseCeiling pose = {}, std::size_t images = 32) {
   auto sample = mechatag::dev::load(mechatag::test::committed_set(folder));
   ASSERT_TRUE(sample) << sample.error().message;
-  ASSERT_EQ(sample->images.size(), 32u);
+  ASSERT_EQ(sample->images.size(), images);
   auto cases = mechatag::test::score_cases(*sample, pose);
   for (const auto& [name, l] : limits) {
     ASSERT_TRUE(cases.count(name)) << name;
@@ -128,6 +144,16 @@ TEST(PovraySet, WithRadiosityNoWrongAnswerAndTheCommittedRecognition) {
 // quarter above those: 4.5 mm, 15 deg.
 TEST(PovraySet, FarPlatesNoWrongAnswerAndTheCommittedRecognition) {
   expect_committed_figures("povray-far-seed21", kFarSeed21, {4.5, 15.0});
+}
+
+// PMMA blind holes as hard as the development sample's (see kFresnelSeed41):
+// no wrong answer and the committed recognition. The poses' ceilings are this
+// set's own, as the far set's: the face-on plates at 221.6 and 223.2 mm (a
+// blur of sigma 2.4 px) found with noise 2.72 mm off in depth (PBI/000) and
+// 11.2 deg in their normal (PBI/000, PBNI/004), every hole within 2 px. A
+// quarter above those: 3.5 mm, 15 deg.
+TEST(PovraySet, FresnelPmmaBlindNoWrongAnswerAndTheCommittedRecognition) {
+  expect_committed_figures("povray-fresnel-seed41", kFresnelSeed41, {3.5, 15.0}, 16);
 }
 
 // Two renders with the radiosity settings first tried (count 150,
