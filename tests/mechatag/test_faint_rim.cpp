@@ -6,6 +6,8 @@
 // and an edge outside the rim shows along the whole rim.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <opencv2/imgproc.hpp>
 
 #include "dev_sample.hpp"
@@ -119,6 +121,23 @@ TEST(FaintRim, AnEdgeOutsideTheRimShowsAlongTheWholeRim) {
 TEST(FaintRim, NothingAtTheImagesBorder) {
   const cv::Mat image = faint_disc(255, 6, 1);
   EXPECT_FALSE(detail::faint_rim_near(image, predicted_at({40, 300}, kRadius), {}));
+}
+
+// Shapes no rim can have (a broken prediction), and an image of the wrong
+// type: nothing, and no crash.
+TEST(FaintRim, NothingForAShapeThatIsNoRim) {
+  const cv::Mat image = faint_disc(255, 6, 1);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  for (const EllipseParams& e :
+       {predicted_at(kCentre, 0), predicted_at(kCentre, -5), predicted_at(kCentre, nan),
+        predicted_at(kCentre, inf), predicted_at(kCentre, 1e12), predicted_at({nan, 300}, kRadius),
+        predicted_at({1e300, 300}, kRadius)})
+    EXPECT_FALSE(detail::faint_rim_near(image, e, {})) << e.a << " at " << e.center;
+  cv::Mat as_float;
+  image.convertTo(as_float, CV_32F);
+  EXPECT_FALSE(detail::faint_rim_near(as_float, predicted_at(kCentre, kRadius), {}));
+  EXPECT_FALSE(detail::faint_rim_near(cv::Mat(), predicted_at(kCentre, kRadius), {}));
 }
 
 }  // namespace

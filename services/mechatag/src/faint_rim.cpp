@@ -264,6 +264,14 @@ double centre_sigma(const RimRays& rays, const std::vector<SectorEdge>& own, int
 std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams& predicted,
                                        const FaintRimParams& params) {
   const int sectors = params.sectors;
+  // A shape that is no ellipse, or one larger than the image, holds no rim
+  // (and its box would overflow an int).
+  const double extent = std::max(gray.cols, gray.rows);
+  if (!(predicted.a > 1 && predicted.b > 1 && predicted.a < extent && predicted.b < extent) ||
+      !std::isfinite(predicted.center.x) || !std::isfinite(predicted.center.y) ||
+      std::abs(predicted.center.x) > 4 * extent || std::abs(predicted.center.y) > 4 * extent ||
+      sectors < 4 || gray.type() != CV_8UC1)
+    return std::nullopt;
   // The search's reach (where the noise is measured) and the outer edge's
   // (the gradient's support).
   const double search_reach =
