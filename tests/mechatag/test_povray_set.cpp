@@ -83,9 +83,9 @@ const std::map<std::string, CaseLimits> kFarSeed21 = {
 // povray-fresnel-seed41: ring-lit and room-lit PMMA blind holes only (8
 // poses each, 154.7-223.2 mm), rendered by the scene whose PMMA reflects by
 // Fresnel's law (services/sim/povray/README.md, "How it compares"): at the
-// development sample's own poses that scene answers PBI 0.254 px and PBNI
-// 0.343 px over ten draws, the sample 0.369 and 0.303 (the scene before, 0.080
-// and 0.116). Measured here (16 holes a case): PBI 100 / 87.5 %, 0.240 / 0.267
+// development sample's own poses that scene answers PBI 0.263 px and PBNI
+// 0.365 px over ten draws, the sample 0.369 and 0.303 (the scene before, 0.082
+// and 0.117). Measured here (16 holes a case): PBI 100 / 87.5 %, 0.240 / 0.267
 // px; PBNI 100 / 100 %, 0.220 / 0.485 px; PBI/004 with noise refused (rims
 // against the pose's circles 0.76 px), and its committed draw's PBI/000 found
 // through a faint partner. Floors one hole (of 16) below.
