@@ -106,9 +106,9 @@ TEST(DevSample, AFaintPartnerByItsWholeRim) {
   ASSERT_TRUE(faint.result.found) << faint.result.failure;
   EXPECT_EQ(faint.result.seed, "faint partner");
   ASSERT_EQ(faint.result.holes.size(), 2u);
-  EXPECT_FALSE(faint.result.holes[0].faint);
-  EXPECT_TRUE(faint.result.holes[1].faint);
-  EXPECT_GE(faint.result.holes[1].faint_significance, 10);
+  EXPECT_FALSE(faint.result.holes[0].faint.has_value());
+  ASSERT_TRUE(faint.result.holes[1].faint.has_value());
+  EXPECT_GE(faint.result.holes[1].faint->significance, 10);
   EXPECT_EQ(faint.score.recognised, 2);
   EXPECT_FALSE(faint.score.wrong);
 }

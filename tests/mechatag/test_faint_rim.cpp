@@ -51,8 +51,8 @@ TEST(FaintRim, FindsADiscSixGreyLevelsUnderAClippedFace) {
     ASSERT_TRUE(fit) << seed;
     EXPECT_LT(cv::norm(fit->ellipse.center - kCentre), 0.8) << seed;
     EXPECT_NEAR(fit->ellipse.a, kRadius, 1.5) << seed;
-    EXPECT_GT(fit->significance, 10) << seed;
-    EXPECT_GT(fit->spread, 0.4) << seed;
+    EXPECT_GT(fit->figures.significance, 10) << seed;
+    EXPECT_GT(fit->figures.spread, 0.4) << seed;
   }
 }
 
@@ -67,8 +67,8 @@ TEST(FaintRim, TheCentresStandardErrorFallsWithTheContrast) {
     const auto clear =
         detail::faint_rim_near(faint_disc(255, 12, seed), predicted_at(kCentre, kRadius), {});
     ASSERT_TRUE(faint && clear) << seed;
-    EXPECT_LT(clear->centre_sigma_px, 0.75) << seed;
-    EXPECT_GT(faint->centre_sigma_px, clear->centre_sigma_px) << seed;
+    EXPECT_LT(clear->figures.centre_sigma_px, 0.75) << seed;
+    EXPECT_GT(faint->figures.centre_sigma_px, clear->figures.centre_sigma_px) << seed;
     EXPECT_GT(clear->sector_share, faint->sector_share) << seed;
   }
 }
@@ -78,7 +78,7 @@ TEST(FaintRim, APlainFaceIsNotSignificant) {
     const cv::Mat image = faint_disc(255, 0, seed);
     const auto fit = detail::faint_rim_near(image, predicted_at(kCentre, kRadius), {});
     ASSERT_TRUE(fit);
-    EXPECT_LT(fit->significance, 10) << seed;
+    EXPECT_LT(fit->figures.significance, 10) << seed;
   }
 }
 
@@ -91,7 +91,7 @@ TEST(FaintRim, AStraightBorderHasNoSpread) {
   // Its optimum runs to the search's limit (nothing), or it has no spread.
   const auto fit = detail::faint_rim_near(image, predicted_at(kCentre, kRadius), {});
   if (fit) {
-    EXPECT_LT(fit->spread, 0.25);
+    EXPECT_LT(fit->figures.spread, 0.25);
   }
 }
 
@@ -104,7 +104,7 @@ TEST(FaintRim, AnEdgeOutsideTheRimShowsAlongTheWholeRim) {
     const auto alone =
         detail::faint_rim_near(faint_disc(255, 6, seed), predicted_at(kCentre, kRadius), {});
     ASSERT_TRUE(alone) << seed;
-    EXPECT_LT(alone->outer_edge_ratio, 0.75) << seed;
+    EXPECT_LT(alone->figures.outer_edge_ratio, 0.75) << seed;
 
     cv::Mat ringed(600, 600, CV_8UC1, cv::Scalar(255));
     cv::circle(ringed, kCentre, cvRound(kRadius + 14), cv::Scalar(237), cv::FILLED, cv::LINE_AA);
@@ -114,7 +114,7 @@ TEST(FaintRim, AnEdgeOutsideTheRimShowsAlongTheWholeRim) {
                                               predicted_at(kCentre, kRadius), {});
     ASSERT_TRUE(inner) << seed;
     EXPECT_NEAR(inner->ellipse.a, kRadius, 1.5) << seed;
-    EXPECT_GT(inner->outer_edge_ratio, 1.5) << seed;
+    EXPECT_GT(inner->figures.outer_edge_ratio, 1.5) << seed;
   }
 }
 

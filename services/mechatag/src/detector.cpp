@@ -673,11 +673,7 @@ std::optional<RefinedHole> faint_partner(const cv::Mat& gray, const EllipseParam
   h.circularity = polygon_circularity(h.rim_points, h.center_px);
   h.fit_rms_px = fit->rms_px;
   h.coverage = fit->sector_share;
-  h.faint = true;
-  h.faint_significance = fit->significance;
-  h.faint_spread = fit->spread;
-  h.faint_centre_sigma_px = fit->centre_sigma_px;
-  h.faint_outer_edge_ratio = fit->outer_edge_ratio;
+  h.faint = fit->figures;
   out.edge_points = h.rim_points;
   return out;
 }
@@ -1253,11 +1249,11 @@ void check_rims(Verdict& v, const DetectionResult& r, const DetectorParams& p) {
   for (int h = 0; h < 2; ++h) {
     const HoleDetection& d = r.holes[h];
     if (d.faint) {
-      v.check_at_least(d.faint_significance, p.min_faint_significance,
+      v.check_at_least(d.faint->significance, p.min_faint_significance,
                        d.role + " hole (faint): its rim's edge against the noise, sigmas");
-      v.check_at_least(d.faint_spread, p.min_faint_spread,
+      v.check_at_least(d.faint->spread, p.min_faint_spread,
                        d.role + " hole (faint): share of the sectors its edge spreads over");
-      v.check(d.faint_centre_sigma_px, p.max_faint_centre_sigma_px,
+      v.check(d.faint->centre_sigma_px, p.max_faint_centre_sigma_px,
               d.role + " hole (faint): its centre's standard error from its sectors' edges", " px");
       continue;
     }
@@ -1353,19 +1349,15 @@ Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2
 // the largest ratio over the sectors (0 when the rim cannot be sampled).
 double outer_edge_ratio(const cv::Mat& gray, const EllipseParams& rim, const Intrinsics* lens) {
   constexpr int kSectors = 24;
-  constexpr double kStep = 0.5, kInside = 2.0, kOuterFrom = 3.0;
-  const double outer_to = std::max(11.0, rim.b / 4);
+  constexpr double kStep = 0.5, kInside = 2.0, kOuterFrom = detail::kOuterEdgeFrom;
+  const double outer_to = detail::outer_edge_reach_px(rim);
   const int samples = static_cast<int>((kInside + outer_to + 1) / kStep) + 1;
   const int rays = std::clamp(static_cast<int>(rim.perimeter()), 48, 2048);
-  const double th = rim.angle_deg * CV_PI / 180;
-  const cv::Point2d u(std::cos(th), std::sin(th)), v(-std::sin(th), std::cos(th));
   std::vector<cv::Point2d> at;
   at.reserve(static_cast<std::size_t>(rays * samples));
   for (int i = 0; i < rays; ++i) {
-    const double t = 2 * CV_PI * i / rays, c = std::cos(t), s = std::sin(t);
-    const cv::Point2d foot = rim.center + rim.a * c * u + rim.b * s * v;
-    cv::Point2d normal = (c / rim.a) * u + (s / rim.b) * v;
-    normal *= 1 / std::max(cv::norm(normal), 1e-12);
+    const double t = 2 * CV_PI * i / rays;
+    const cv::Point2d foot = rim.at(t), normal = rim.normal_at(t);
     for (int j = 0; j < samples; ++j) at.push_back(foot + (-kInside - 1 + j * kStep) * normal);
   }
   if (lens) at = redistort(at, *lens);
@@ -1474,7 +1466,7 @@ DetectionResult evaluate(const DetectionResult& base, std::array<RefinedHole, 2>
     for (int h = 0; h < 2; ++h)
       if (rims[h])
         v.check(r.holes[h].faint
-                    ? r.holes[h].faint_outer_edge_ratio
+                    ? r.holes[h].faint->outer_edge_ratio
                     : outer_edge_ratio(gray, *rims[h], undistorted ? &*intrinsics : nullptr),
                 p.max_outer_edge_ratio,
                 r.holes[h].role + " hole: an edge outside the rim against the rim's, ratio");

@@ -16,15 +16,6 @@ namespace {
 // so that the derivative is the edge's matched filter.
 constexpr double kGradientSigma = 1.5;
 
-// Where an edge outside the rim is looked for, px (as the detector's
-// outermost-edge check): from kOuterFrom to max(kOuterTo, a quarter of the
-// radius).
-constexpr double kOuterFrom = 3, kOuterTo = 11;
-
-double outer_reach_px(const EllipseParams& e) {
-  return std::max(kOuterTo, std::min(e.a, e.b) / 4);
-}
-
 // The pixels within `reach` of `c` on each axis.
 cv::Rect square_round(cv::Point2d c, double reach) {
   return cv::Rect(cv::Point(static_cast<int>(c.x - reach), static_cast<int>(c.y - reach)),
@@ -161,37 +152,49 @@ std::optional<Placement> strongest_placement(const Gradient& g, const RimRays& r
   return best_at;
 }
 
-// The edge's significance and spread at the placement (into `out`); each
-// sector's mean edge and its noise: the smoothed gradient's, over the arc's
-// independent stretches (the smoothing's correlation length along the rim).
+// The sectors' mean edges over their noise, squared and summed.
+double chi_square(const std::vector<double>& edges, const std::vector<double>& se) {
+  double chi2 = 0;
+  for (std::size_t k = 0; k < edges.size(); ++k) chi2 += (edges[k] / se[k]) * (edges[k] / se[k]);
+  return chi2;
+}
+
+// The strongest edge outside the placed rim against its own (FaintRimFigures):
+// the same chi-square on rims concentric with it, every half pixel outward.
+double outer_edge_ratio(const Gradient& g, const RimRays& rays, const Placement& at,
+                        const std::vector<double>& se, double rim_chi2) {
+  const double sectors = static_cast<double>(se.size());
+  if (rim_chi2 <= sectors) return std::numeric_limits<double>::infinity();
+  double outer_excess = 0;
+  const double reach = outer_edge_reach_px(rays.shape) * at.scale;
+  for (double offset = kOuterEdgeFrom; offset <= reach + 1e-9; offset += 0.5) {
+    const std::vector<double> outside =
+        sector_edges(g, rays, at.centre, at.scale, offset, static_cast<int>(se.size()));
+    outer_excess = std::max(outer_excess, chi_square(outside, se) - sectors);
+  }
+  return std::sqrt(outer_excess / (rim_chi2 - sectors));
+}
+
+// The edge's significance, spread and outer edge at the placement (into
+// `out`); each sector's mean edge and its noise: the smoothed gradient's,
+// over the arc's independent stretches (the smoothing's correlation length
+// along the rim).
 void edge_statistics(const Gradient& g, const RimRays& rays, const Placement& at, int sectors,
                      FaintRim& out, std::vector<double>& edges, std::vector<double>& se) {
   const double correlation_px = 2 * std::sqrt(CV_PI) * kGradientSigma;
   edges = sector_edges(g, rays, at.centre, at.scale, 0, sectors);
   se.assign(sectors, 0.0);
-  double chi2 = 0;
-  for (int k = 0; k < sectors; ++k) {
+  for (int k = 0; k < sectors; ++k)
     se[k] = g.noise / std::sqrt(std::max(1.0, at.scale * rays.sector_arc_px[k] / correlation_px));
-    chi2 += (edges[k] / se[k]) * (edges[k] / se[k]);
-  }
-  out.significance = (chi2 - sectors) / std::sqrt(2.0 * sectors);
-  // The same chi-square on rims concentric with it outside, every half pixel.
-  double outer_excess = 0;
-  const double reach = outer_reach_px(rays.shape) * at.scale;
-  for (double offset = kOuterFrom; offset <= reach + 1e-9; offset += 0.5) {
-    const std::vector<double> outside = sector_edges(g, rays, at.centre, at.scale, offset, sectors);
-    double outer_chi2 = 0;
-    for (int k = 0; k < sectors; ++k) outer_chi2 += (outside[k] / se[k]) * (outside[k] / se[k]);
-    outer_excess = std::max(outer_excess, outer_chi2 - sectors);
-  }
-  out.outer_edge_ratio = chi2 > sectors ? std::sqrt(outer_excess / (chi2 - sectors))
-                                        : std::numeric_limits<double>::infinity();
+  const double chi2 = chi_square(edges, se);
+  out.figures.significance = (chi2 - sectors) / std::sqrt(2.0 * sectors);
+  out.figures.outer_edge_ratio = outer_edge_ratio(g, rays, at, se, chi2);
   // How many sectors the edge is spread over (the participation ratio of
   // their shares of the chi-square): an arc of another edge crossing the
   // circle (a plate's border) is strong on a few.
   double sum_sq = 0;
   for (int k = 0; k < sectors; ++k) sum_sq += std::pow(edges[k] / se[k], 4);
-  out.spread = sum_sq > 0 ? chi2 * chi2 / sum_sq / sectors : 0;
+  out.figures.spread = sum_sq > 0 ? chi2 * chi2 / sum_sq / sectors : 0;
 }
 
 struct SectorEdge {
@@ -276,7 +279,8 @@ std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams&
   // (the gradient's support).
   const double search_reach =
       std::max(predicted.a, predicted.b) * (1 + params.max_scale_change) + params.search_px + 8;
-  const double reach = search_reach + outer_reach_px(predicted) * (1 + params.max_scale_change);
+  const double reach =
+      search_reach + outer_edge_reach_px(predicted) * (1 + params.max_scale_change);
   const cv::Rect box = square_round(predicted.center, reach) & cv::Rect(0, 0, gray.cols, gray.rows);
   if (box.width < 2 * reach || box.height < 2 * reach) return std::nullopt;  // at the border
   const Gradient g = gradient_round(gray, box, square_round(predicted.center, search_reach));
@@ -300,7 +304,7 @@ std::optional<FaintRim> faint_rim_near(const cv::Mat& gray, const EllipseParams&
   double ss = 0;
   for (const SectorEdge& e : own) ss += (e.offset_px - mean) * (e.offset_px - mean);
   out.rms_px = std::sqrt(ss / static_cast<double>(own.size()));
-  out.centre_sigma_px = centre_sigma(rays, own, sectors);
+  out.figures.centre_sigma_px = centre_sigma(rays, own, sectors);
   return out;
 }
 

@@ -5,33 +5,29 @@
 // together still stands well above the noise. Used for the partner of a hole
 // whose rim was found, with the shape that rim predicts.
 
-#include <limits>
+#include <algorithm>
 #include <optional>
 
 #include <opencv2/core.hpp>
 
+#include "raf/mechatag/detector.hpp"
 #include "raf/mechatag/ellipse.hpp"
 
 namespace raf::mechatag::detail {
 
+// Where an edge outside a rim is looked for, px, by the outermost-edge check
+// (the detector's sector by sector, a faint rim's along the whole rim): from
+// kOuterEdgeFrom to max(11 px, a quarter of the rim's minor radius).
+constexpr double kOuterEdgeFrom = 3;
+inline double outer_edge_reach_px(const EllipseParams& e) {
+  return std::max(11.0, std::min(e.a, e.b) / 4);
+}
+
 struct FaintRim {
-  EllipseParams ellipse;  // the predicted shape where the edge along it is strongest
-  // The edge along the rim against the noise: the excess of the sectors'
-  // chi-square (their mean edge over its noise, squared and summed) over its
-  // expectation without an edge, in its own standard deviations.
-  double significance = 0;
-  double spread = 0;        // share of the sectors the edge is spread over (1: evenly)
+  EllipseParams ellipse;    // the predicted shape where the edge along it is strongest
+  FaintRimFigures figures;  // what the detector checks (detector.hpp)
   double sector_share = 0;  // share of the sectors whose own edge is significant
   double rms_px = 0;        // those sectors' edges about the ellipse (their mean removed)
-  // The centre's standard error from those sectors' edges (larger axis), px;
-  // infinite with fewer than four.
-  double centre_sigma_px = std::numeric_limits<double>::infinity();
-  // The strongest edge from 3 px to max(11 px, a quarter of the radius)
-  // outside the rim against the rim's own, both along the whole rim (the
-  // square root of their chi-square excesses): the detector's outermost-edge
-  // check, which for a faint rim cannot be taken sector by sector (each
-  // sector's edge is at the noise).
-  double outer_edge_ratio = 0;
 };
 
 struct FaintRimParams {

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <atomic>
+#include <limits>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
@@ -33,6 +34,25 @@ struct StageTimes {
   double total_ms = 0;
 };
 
+// A faint rim's figures, found from its whole circumference at once
+// (config: faint_partners; services/mechatag/src/faint_rim.hpp).
+struct FaintRimFigures {
+  // The edge along the rim against the noise: the excess of the sectors'
+  // chi-square (their mean edge over its noise, squared and summed) over its
+  // expectation without an edge, in its own standard deviations.
+  double significance = 0;
+  double spread = 0;  // share of the sectors the edge is spread over (1: evenly)
+  // The centre's standard error from the sectors with an edge of their own
+  // (larger axis), px; infinite with fewer than four.
+  double centre_sigma_px = std::numeric_limits<double>::infinity();
+  // The strongest edge from 3 px to max(11 px, a quarter of the radius)
+  // outside the rim against the rim's own, both along the whole rim (the
+  // square root of their chi-square excesses): the outermost-edge check,
+  // which for a faint rim cannot be taken sector by sector (each sector's
+  // edge is at the noise).
+  double outer_edge_ratio = 0;
+};
+
 struct HoleDetection {
   std::string role;               // "small" or "large"
   cv::Point2d center_px;          // perspective-correct when intrinsics are known
@@ -44,13 +64,10 @@ struct HoleDetection {
   double fit_rms_px = 0;
   double coverage = 0;                  // share of 5-degree sectors with rim points
   std::vector<cv::Point2d> rim_points;  // inliers, image pixels
-  // A faint partner's rim, from its whole circumference at once: the edge's
-  // significance and spread (config: faint_partners); coverage is then the
-  // share of its sectors with an edge of their own, rim_points the ellipse's.
-  bool faint = false;
-  double faint_significance = 0, faint_spread = 0;
-  double faint_centre_sigma_px = 0;   // from its sectors' own edges
-  double faint_outer_edge_ratio = 0;  // an edge outside it along the whole rim, against its own
+  // A faint partner's rim, from its whole circumference at once; coverage is
+  // then the share of its sectors with an edge of their own, rim_points the
+  // fitted ellipse's.
+  std::optional<FaintRimFigures> faint;
 };
 
 struct DetectionResult {
