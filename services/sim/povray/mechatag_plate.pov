@@ -126,14 +126,19 @@ camera {
   #end
 #end
 
+// PMMA: white, fine grain, a mild specular lobe; `Emission` and `Diffuse`
+// differ between the face and a translucent hole's surfaces (HoleTex).
+#macro PMMATexture(Emission, Diffuse)
+  texture {
+    pigment { rgb PMMAPigment }
+    normal { granite 0.04 scale 0.35 translate GrainSeed * <3.1, 1.7, 0> }
+    finish { ambient 0 emission Emission diffuse Diffuse specular 0.12 roughness 0.02
+             #if (PMMAFresnel > 0) reflection { 0, PMMAFresnel fresnel on } conserve_energy
+             #else reflection 0 #end }
+  }
+#end
 #declare PMMAPigment = 0.86;
-#declare PMMA = texture {
-  pigment { rgb PMMAPigment }
-  normal { granite 0.04 scale 0.35 translate GrainSeed * <3.1, 1.7, 0> }
-  finish { ambient 0 emission 0 diffuse PMMADiffuse specular 0.12 roughness 0.02
-           #if (PMMAFresnel > 0) reflection { 0, PMMAFresnel fresnel on } conserve_energy
-           #else reflection 0 #end }
-};
+#declare PMMA = PMMATexture(0, PMMADiffuse);
 // brushed: bumps stretched along x (plate frame), a metallic lobe and a
 // blurred reflection of the dark room
 #declare SteelTex = texture {
@@ -151,15 +156,8 @@ camera {
 #declare FaceIrradiance = (RingLight ? RingPower * 2 / (1 + pow(PlateDistance / 150, 2))
                                      : RoomPower * RoomZ / vlength(<RoomX, 120, RoomZ>) +
                                        FillPower * 600 / vlength(<-200, -300, 600>));
-#declare HoleTex = texture {
-  pigment { rgb PMMAPigment }
-  normal { granite 0.04 scale 0.35 translate GrainSeed * <3.1, 1.7, 0> }
-  finish { ambient 0
-           emission PMMATranslucency * PMMADiffuse * PMMAPigment * FaceIrradiance
-           diffuse PMMADiffuse * (1 - PMMATranslucency) specular 0.12 roughness 0.02
-           #if (PMMAFresnel > 0) reflection { 0, PMMAFresnel fresnel on } conserve_energy
-           #else reflection 0 #end }
-};
+#declare HoleTex = PMMATexture(PMMATranslucency * PMMADiffuse * PMMAPigment * FaceIrradiance,
+                               PMMADiffuse * (1 - PMMATranslucency));
 #declare Plate = difference {
   box { <-PlateW / 2, -PlateH / 2, -Thick>, <PlateW / 2, PlateH / 2, 0> }
   // the hole's surfaces are the cutters' (their own texture, when glowing)
