@@ -194,10 +194,6 @@ struct NoiseOptions {
   int draws = 1;              // independent noisy images per clean image
 };
 
-// Draw d of image i's noise is seeded noise_seed(i) + kDrawSeedStride d: draw
-// 0 is the sample's own seed, so one draw scores as before.
-constexpr std::uint64_t kDrawSeedStride = 7919;
-
 struct DevBlock {
   std::map<std::string, std::array<mechatag::dev::CaseScore, 2>> cases;  // clean, noisy
   std::vector<double> ours_ms, hough_ms;
@@ -293,8 +289,7 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
     // The clean image, then each noisy draw.
     for (int pass = 0; pass <= noise.draws; ++pass) {
       const int noisy = pass > 0 ? 1 : 0;
-      const std::uint64_t seed =
-          mechatag::dev::noise_seed(i) + kDrawSeedStride * static_cast<std::uint64_t>(pass - noisy);
+      const std::uint64_t seed = mechatag::dev::noise_draw_seed(i, pass - noisy);
       cv::Mat img =
           noisy ? mechatag::dev::add_sensor_noise(clean, seed, noise.variance_scale) : clean;
       // Each further realisation on top of the last (its own seed per image):
@@ -349,7 +344,8 @@ DevBlock run_dev_block(const mechatag::MechaTagConfig& config,
           std::cerr << "   " << d.role << " centre " << d.center_px - th.center_px << " ellipse "
                     << d.ellipse_center_px - th.ellipse_center_px << " axes " << 2 * d.ellipse.a
                     << "," << 2 * d.ellipse.b << " vs " << th.ellipse_axes_px << " rms "
-                    << d.fit_rms_px << " cov " << d.coverage << "\n";
+                    << d.fit_rms_px << " cov " << d.coverage << " csig " << d.centre_sigma_px
+                    << "\n";
         }
     }
   }
@@ -628,7 +624,8 @@ int main(int argc, char** argv) {
                  "Independent noisy images of each development image, scored together (10: the "
                  "noise columns are an expectation over draws, not one draw's luck; draw d is "
                  "seeded noise_seed(i) + " +
-                     std::to_string(kDrawSeedStride) + " d, so draw 0 is the default's image)")
+                     std::to_string(mechatag::dev::kDrawSeedStride) +
+                     " d, so draw 0 is the default's image)")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   std::string figures;

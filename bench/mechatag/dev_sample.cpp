@@ -135,6 +135,10 @@ std::uint64_t noise_seed(std::size_t image_index) {
   return 0x6d65636861ULL + image_index;
 }
 
+std::uint64_t noise_draw_seed(std::size_t image_index, int draw) {
+  return noise_seed(image_index) + kDrawSeedStride * static_cast<std::uint64_t>(std::max(0, draw));
+}
+
 namespace {
 
 // The sample's plate frame has +z out of the top face and +y up; the

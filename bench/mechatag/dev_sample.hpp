@@ -69,6 +69,10 @@ cv::Mat add_sensor_noise(const cv::Mat& clean, std::uint64_t seed, double varian
 double sensor_noise_variance(double grey, double variance_scale = 1.0);
 // One fixed seed per image (its index in truth.json), so runs compare.
 std::uint64_t noise_seed(std::size_t image_index);
+// Draw d of an image's noise, seeded noise_seed(i) + kDrawSeedStride d: draw
+// 0 is the sample's own seed (the bench's --noise-draws, the tests' draws).
+constexpr std::uint64_t kDrawSeedStride = 7919;
+std::uint64_t noise_draw_seed(std::size_t image_index, int draw);
 
 // A hole is recognised when one of its role is reported within 2 px of the
 // truth; a reply that says found with a hole further off (or missing a role)

@@ -8,6 +8,7 @@ raf_test(test_mechatag_faint_rim SOURCES test_faint_rim.cpp
 # faint_rim.hpp is the detector's own (not its public interface).
 target_include_directories(test_mechatag_faint_rim PRIVATE ${RAF_SOURCE_DIR}/services/mechatag/src)
 raf_test(test_mechatag_pose SOURCES test_pose.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
+raf_test(test_mechatag_ellipse SOURCES test_ellipse.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
 raf_test(test_mechatag_codec SOURCES test_codec.cpp LIBS raf_mechatag LABELS unit TIMEOUT 60)
 raf_test(test_mechatag_shutdown SOURCES test_shutdown.cpp LIBS raf_mechatag_client
          LABELS integration TIMEOUT 120)

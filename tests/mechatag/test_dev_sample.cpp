@@ -55,14 +55,15 @@ TEST(DevSample, NoWrongAnswerAndTheCommittedRecognition) {
   }
 }
 
-// PBI/003 with the noise (its first draw), the configuration as committed
-// but for `change`.
-struct Pbi003 {
+// A development image with noise draw `draw` (0: the sample's own), the
+// configuration as committed but for `change`.
+struct DevDetection {
   mechatag::DetectionResult result;
   mechatag::dev::ImageScore score;
 };
 
-Pbi003 detect_pbi003(const std::function<void(mechatag::DetectorParams&)>& change) {
+DevDetection detect_dev(const std::string& image, int draw,
+                        const std::function<void(mechatag::DetectorParams&)>& change) {
   auto sample = mechatag::dev::load(mechatag::dev::default_dir());
   EXPECT_TRUE(sample) << sample.error().message;
   auto doc = load_json_file(std::string(RAF_SOURCE_DIR) + "/config/mechatag.json");
@@ -71,14 +72,19 @@ Pbi003 detect_pbi003(const std::function<void(mechatag::DetectorParams&)>& chang
   change(config.detector);
   for (std::size_t i = 0; sample && i < sample->images.size(); ++i) {
     const auto& t = sample->images[i];
-    if (t.image != "PBI/003.png") continue;
+    if (t.image != image) continue;
     const cv::Mat clean = cv::imread((sample->dir / t.image).string(), cv::IMREAD_GRAYSCALE);
-    const cv::Mat img = mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_seed(i));
+    const cv::Mat img =
+        mechatag::dev::add_sensor_noise(clean, mechatag::dev::noise_draw_seed(i, draw));
     auto r = mechatag::Detector(config).detect(img, sample->calibration);
     return {r, mechatag::dev::score(r, t)};
   }
-  ADD_FAILURE() << "PBI/003.png is not in the sample";
+  ADD_FAILURE() << image << " is not in the sample";
   return {};
+}
+
+DevDetection detect_pbi003(const std::function<void(mechatag::DetectorParams&)>& change) {
+  return detect_dev("PBI/003.png", 0, change);
 }
 
 // The voting finds the small hole's circle and not the faint large one's.
@@ -111,6 +117,25 @@ TEST(DevSample, AFaintPartnerByItsWholeRim) {
   EXPECT_GE(faint.result.holes[1].faint->significance, 10);
   EXPECT_EQ(faint.score.recognised, 2);
   EXPECT_FALSE(faint.score.wrong);
+}
+
+// PBI/001's 12th noise draw: the voted circles' pair has a large rim found
+// on 150 degrees of its circumference, one arc of it 3 px inside the true
+// rim, and every check at the pose passes; the pair's large centre is 2.35 px
+// off. Its centre's standard error from its rim's sectors (0.63 px) is over
+// max_centre_sigma_px, so that pair is refused and the next one answers.
+TEST(DevSample, ARimSeenOnOneSideCannotVouchForItsCentre) {
+  const auto unchecked =
+      detect_dev("PBI/001.png", 12, [](auto& p) { p.max_centre_sigma_px = 1e9; });
+  ASSERT_TRUE(unchecked.result.found) << unchecked.result.failure;
+  EXPECT_TRUE(unchecked.score.wrong) << "the draw no longer shows the wrong pair";
+  ASSERT_EQ(unchecked.result.holes.size(), 2u);
+  EXPECT_GT(unchecked.result.holes[1].centre_sigma_px, 0.5);
+  const auto checked = detect_dev("PBI/001.png", 12, [](auto&) {});
+  EXPECT_FALSE(checked.score.wrong);
+  if (checked.result.found) {
+    for (const auto& h : checked.result.holes) EXPECT_LE(h.centre_sigma_px, 0.5) << h.role;
+  }
 }
 
 // The noise model as the README defines it: mean kept, variance 0.5 I + 3.

@@ -120,6 +120,7 @@ const std::map<std::string, ParamField>& param_fields() {
       {"max_size_error", field<double>(&P::max_size_error, pos)},
       {"max_roundness", field<double>(&P::max_roundness, pos)},
       {"max_centre_disagreement_px", field<double>(&P::max_centre_disagreement_px, pos)},
+      {"max_centre_sigma_px", field<double>(&P::max_centre_sigma_px, pos)},
       {"max_outer_edge_ratio", field<double>(&P::max_outer_edge_ratio, pos)},
       {"min_confidence", field<double>(&P::min_confidence, unit)},
   };

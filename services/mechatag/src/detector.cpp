@@ -1157,7 +1157,11 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
         stage->conics[h] = *fitted;
     }
   r.pose = stage->pose;
-  for (int h = 0; h < 2; ++h) rims[h] = ellipse_from_conic(stage->conics[h]);
+  for (int h = 0; h < 2; ++h) {
+    rims[h] = ellipse_from_conic(stage->conics[h]);
+    if (rims[h] && !r.holes[h].faint)
+      r.holes[h].centre_sigma_px = centre_standard_error(*rims[h], measured[h]);
+  }
   const cv::Vec3d line = camera_matrix(k).inv().t() * stage->pose.normal();
   for (int h = 0; h < 2; ++h) {
     const auto pole = pole_of_line(stage->conics[h], line);
@@ -1337,6 +1341,10 @@ Verdict verify(const DetectionResult& r, const std::array<std::vector<cv::Point2
     const cv::Point2d at = redistort({c[0] / c[2], c[1] / c[2]}, *k);
     v.check(cv::norm(at - r.holes[h].center_px), p.max_centre_disagreement_px,
             r.holes[h].role + " hole: centre against the pose's image of it", " px");
+    // A faint rim's own standard error is checked with its figures.
+    if (!r.holes[h].faint)
+      v.check(r.holes[h].centre_sigma_px, p.max_centre_sigma_px,
+              r.holes[h].role + " hole: its centre's standard error from its rim's sectors", " px");
   }
   return v;
 }

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace raf::mechatag {
 
@@ -170,6 +171,57 @@ std::optional<cv::Point2d> pole_of_line(const ConicMat& c, const cv::Vec3d& line
   const cv::Vec3d p = inv * line;
   if (std::abs(p[2]) < 1e-300) return std::nullopt;
   return cv::Point2d(p[0] / p[2], p[1] / p[2]);
+}
+
+double centre_sigma_from_offsets(const std::vector<cv::Point2d>& normals,
+                                 const std::vector<double>& offsets) {
+  constexpr double kInfinite = std::numeric_limits<double>::infinity();
+  const int m = static_cast<int>(std::min(normals.size(), offsets.size()));
+  if (m < 4) return kInfinite;
+  cv::Mat A(m, 3, CV_64F), y(m, 1, CV_64F);
+  for (int r = 0; r < m; ++r) {
+    A.at<double>(r, 0) = 1;
+    A.at<double>(r, 1) = -normals[r].x;
+    A.at<double>(r, 2) = -normals[r].y;
+    y.at<double>(r, 0) = offsets[r];
+  }
+  cv::Mat x;
+  const cv::Mat AtA = A.t() * A;
+  if (!cv::solve(A, y, x, cv::DECOMP_SVD) || cv::determinant(AtA) <= 1e-9) return kInfinite;
+  const cv::Mat residual = A * x - y;
+  const double s2 = residual.dot(residual) / std::max(1.0, m - 3.0);
+  const cv::Mat cov = s2 * AtA.inv(cv::DECOMP_SVD);
+  cv::Mat eig;
+  cv::eigen(cov(cv::Rect(1, 1, 2, 2)), eig);
+  return std::sqrt(std::max(0.0, eig.at<double>(0)));
+}
+
+double centre_standard_error(const EllipseParams& rim, const std::vector<cv::Point2d>& pts,
+                             int sectors, int min_points) {
+  if (sectors < 4 || !(rim.a > 0 && rim.b > 0)) return std::numeric_limits<double>::infinity();
+  const double th = rim.angle_deg * CV_PI / 180, ct = std::cos(th), st = std::sin(th);
+  std::vector<double> sum(sectors, 0.0);
+  std::vector<int> count(sectors, 0);
+  for (const auto& p : pts) {
+    const cv::Point2d q = p - rim.center;
+    const double u = ct * q.x + st * q.y, v = -st * q.x + ct * q.y;
+    const double rho = std::sqrt(u * u / (rim.a * rim.a) + v * v / (rim.b * rim.b));
+    if (!(rho > 1e-9) || !std::isfinite(rho)) continue;
+    const double len = std::hypot(u, v);
+    double t = std::atan2(v / rim.b, u / rim.a);
+    if (t < 0) t += 2 * CV_PI;
+    const int k = std::min(sectors - 1, static_cast<int>(t / (2 * CV_PI) * sectors));
+    sum[k] += len - len / rho;  // along the ray from the centre, positive outside
+    ++count[k];
+  }
+  std::vector<cv::Point2d> normals;
+  std::vector<double> offsets;
+  for (int k = 0; k < sectors; ++k) {
+    if (count[k] < std::max(1, min_points)) continue;
+    normals.push_back(rim.normal_at(2 * CV_PI * (k + 0.5) / sectors));
+    offsets.push_back(sum[k] / count[k]);
+  }
+  return centre_sigma_from_offsets(normals, offsets);
 }
 
 }  // namespace raf::mechatag

@@ -235,31 +235,16 @@ int middle_ray(const RimRays& rays, int sector, int sectors) {
   return std::min(n - 1, static_cast<int>((sector + 0.5) * n / sectors));
 }
 
-// The centre's standard error from the sectors' own edges: each offset is a
-// common offset plus the centre's shift along its sector's normal; the
-// scatter about that fit and the sectors' directions give the shift's
-// covariance (large where the edge is seen on one side only). Its larger
-// axis; infinite with fewer than four edges.
+// The centre's standard error from the sectors' own edges, each along its
+// sector's middle normal (centre_sigma_from_offsets).
 double centre_sigma(const RimRays& rays, const std::vector<SectorEdge>& own, int sectors) {
-  if (own.size() < 4) return std::numeric_limits<double>::infinity();
-  const int m = static_cast<int>(own.size());
-  cv::Mat A(m, 3, CV_64F), y(m, 1, CV_64F);
-  for (int r = 0; r < m; ++r) {
-    const cv::Point2d& normal = rays.normal[middle_ray(rays, own[r].sector, sectors)];
-    A.at<double>(r, 0) = 1;
-    A.at<double>(r, 1) = -normal.x;
-    A.at<double>(r, 2) = -normal.y;
-    y.at<double>(r, 0) = own[r].offset_px;
+  std::vector<cv::Point2d> normals;
+  std::vector<double> offsets;
+  for (const SectorEdge& e : own) {
+    normals.push_back(rays.normal[middle_ray(rays, e.sector, sectors)]);
+    offsets.push_back(e.offset_px);
   }
-  cv::Mat x, AtA = A.t() * A;
-  if (!cv::solve(A, y, x, cv::DECOMP_SVD) || cv::determinant(AtA) <= 1e-9)
-    return std::numeric_limits<double>::infinity();
-  const cv::Mat residual = A * x - y;
-  const double s2 = residual.dot(residual) / std::max(1.0, m - 3.0);
-  const cv::Mat cov = s2 * AtA.inv(cv::DECOMP_SVD);
-  cv::Mat eig;
-  cv::eigen(cov(cv::Rect(1, 1, 2, 2)), eig);
-  return std::sqrt(std::max(0.0, eig.at<double>(0)));
+  return centre_sigma_from_offsets(normals, offsets);
 }
 
 }  // namespace

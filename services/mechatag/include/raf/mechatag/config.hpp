@@ -170,6 +170,13 @@ struct DetectorParams {
   // pose has six freedoms, the two rims ten measurements): half the 2 px
   // within which an answer counts as right.
   double max_centre_disagreement_px = 1.0;
+  // Each rim's centre standard error from its 15-degree sectors
+  // (centre_standard_error: the sectors' mean offsets from the fitted rim,
+  // explained by a common offset and the centre's shift): a quarter of the
+  // 2 px within which an answer counts as right, so that 2 px is four of
+  // them. A rim found on one side only, or whose arcs disagree, cannot
+  // vouch for its centre however well the pose fits it.
+  double max_centre_sigma_px = 0.5;
   // The rim is the outermost edge: in no 15-degree sector of a rim may the
   // mean grey profile show an edge from 3 px to max(11 px, a quarter of the
   // radius) outside it stronger than this times the rim's own edge (median

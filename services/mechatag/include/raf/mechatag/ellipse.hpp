@@ -48,6 +48,23 @@ struct RobustEllipseFit {
 std::optional<RobustEllipseFit> fit_ellipse_robust(const std::vector<cv::Point2d>& pts, double k,
                                                    int iterations = 4);
 
+// The standard error of a rim's centre from offsets of its edge measured
+// along the normals of several of its sectors: each offset is a common
+// offset plus the centre's shift along that normal; the scatter about that
+// fit and the normals' directions give the shift's covariance, whose larger
+// axis is returned (px): large where the edge shows on one side only or its
+// arcs disagree. Infinite with fewer than four offsets.
+double centre_sigma_from_offsets(const std::vector<cv::Point2d>& normals,
+                                 const std::vector<double>& offsets);
+
+// The same from a rim's points: their distances outside `rim`, averaged
+// per sector of the ellipse. Rim points found along smoothed rays share
+// their noise with their neighbours, so the sectors, not the points, are the
+// independent measurements. Sectors with fewer than `min_points` points are
+// left out.
+double centre_standard_error(const EllipseParams& rim, const std::vector<cv::Point2d>& pts,
+                             int sectors = 24, int min_points = 3);
+
 // The pole of a line with respect to a conic: C^-1 l (dehomogenised).
 std::optional<cv::Point2d> pole_of_line(const ConicMat& c, const cv::Vec3d& line);
 
