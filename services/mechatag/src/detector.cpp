@@ -1159,8 +1159,10 @@ std::array<std::vector<cv::Point2d>, 2> correct_for_perspective(
   r.pose = stage->pose;
   for (int h = 0; h < 2; ++h) {
     rims[h] = ellipse_from_conic(stage->conics[h]);
-    if (rims[h] && !r.holes[h].faint)
-      r.holes[h].centre_sigma_px = centre_standard_error(*rims[h], measured[h]);
+    // A rim that is no ellipse pins no centre (the check then refuses it).
+    if (!r.holes[h].faint)
+      r.holes[h].centre_sigma_px = rims[h] ? centre_standard_error(*rims[h], measured[h])
+                                           : std::numeric_limits<double>::infinity();
   }
   const cv::Vec3d line = camera_matrix(k).inv().t() * stage->pose.normal();
   for (int h = 0; h < 2; ++h) {

@@ -65,8 +65,8 @@ struct HoleDetection {
   double coverage = 0;                  // share of 5-degree sectors with rim points
   std::vector<cv::Point2d> rim_points;  // inliers, image pixels
   // The centre's standard error from its rim's sectors (the larger axis,
-  // px; centre_standard_error); 0 when not measured (no pose, or a faint rim,
-  // whose figures carry their own).
+  // px; centre_standard_error; infinite when they cannot pin it); 0 when not
+  // measured (no pose, or a faint rim, whose figures carry their own).
   double centre_sigma_px = 0;
   // A faint partner's rim, from its whole circumference at once; coverage is
   // then the share of its sectors with an edge of their own, rim_points the
