@@ -20,11 +20,13 @@ function(raf_add_all_subdirectories)
   endforeach()
 endfunction()
 
-# raf_test(NAME SOURCES... LIBS ... [LABELS ...] [TIMEOUT s] [LOCK name]): a
-# GoogleTest executable registered with ctest. LOCK names a resource (e.g. a
-# fixed port) that its tests must not share with other tests holding it.
+# raf_test(NAME SOURCES... LIBS ... [LABELS ...] [TIMEOUT s] [LOCK name]
+# [SERIAL]): a GoogleTest executable registered with ctest. LOCK names a
+# resource (e.g. a fixed port) that its tests must not share with other tests
+# holding it. SERIAL runs each of its tests alone: one that measures a rate
+# while it loads both cores itself must not share them with another test.
 function(raf_test name)
-  cmake_parse_arguments(T "" "TIMEOUT;LOCK" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(T "SERIAL" "TIMEOUT;LOCK" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main raf_warnings)
   # What every test shares: child processes, loopback ports, temporary folders.
@@ -34,11 +36,15 @@ function(raf_test name)
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
-  set(lock "")
+  # What it must not share: a named resource (LOCK), or both cores (SERIAL).
+  set(sharing "")
   if(T_LOCK)
-    set(lock RESOURCE_LOCK ${T_LOCK})
+    list(APPEND sharing RESOURCE_LOCK ${T_LOCK})
+  endif()
+  if(T_SERIAL)
+    list(APPEND sharing RUN_SERIAL TRUE)
   endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                        PROPERTIES TIMEOUT ${T_TIMEOUT} LABELS "${T_LABELS}"
-                                  ENVIRONMENT "RAF_CONFIG_DIR=${RAF_SOURCE_DIR}/config" ${lock})
+                                  ENVIRONMENT "RAF_CONFIG_DIR=${RAF_SOURCE_DIR}/config" ${sharing})
 endfunction()

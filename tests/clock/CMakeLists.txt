@@ -20,6 +20,8 @@ if(TARGET raf-referee AND TARGET raf-ctl)
 endif()
 
 # Floods from hostile peers: the broadcast and the other robots keep their share.
+# Alone (SERIAL): the flooders load both cores, and a test beside them took the
+# clock below the broadcast rate the test asks for (8.997 Hz against 9).
 raf_test(test_clock_flood SOURCES test_clock_flood.cpp
-         LIBS raf_net raf_proto raf_common LABELS integration TIMEOUT 120)
+         LIBS raf_net raf_proto raf_common LABELS integration TIMEOUT 120 SERIAL)
 add_dependencies(test_clock_flood raf-clock)
